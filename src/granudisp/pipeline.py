@@ -1,0 +1,498 @@
+"""Scene -> Result: run the steps a scene needs, over whole columns of scenes at once.
+
+One engine serves a single scenario and a sweep of a million rows: :func:`run` takes
+:class:`SceneColumns` (numpy arrays in SI units, one entry per scene) and returns arrays of
+results. :func:`estimate` wraps a single :class:`Scene` as columns of length one, so a scenario
+file and the same scenario as a batch row go through exactly the same arithmetic.
+
+The steps, and when each runs (the pipeline decides; ``Result.steps`` says what it did):
+
+1. mean speed: given, or from the mu(I) rheology when only the incline is given, or from the
+   profile table;
+2. diffusivity scale D0, depth mean and enhancement factor: closed form (power family with
+   Savage–Dai or constant D) or quadrature (Hwang–Hogg, tables, or when asked);
+3. time scales, regime and the width at the runout: only with a runout length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Literal
+
+import numpy as np
+
+from .physics import dispersion, rheology, spreading
+from .physics.diffusivity import MODELS, power_family_mean_ratio, power_family_scale
+from .physics.profiles import NAMED_SHAPES, TableProfile
+
+Method = Literal["auto", "closed", "quadrature"]
+METHODS = ("auto", "closed", "quadrature")
+PROFILE_SHAPES = ("bagnold", "couette", "poiseuille", "power", "table")
+
+#: Below this many grains across the depth the continuum picture is doubtful.
+MIN_GRAINS_DEEP = 10.0
+#: Above this depth-to-runout ratio the layer is not thin (Taylor needs h << length).
+MAX_ASPECT_RATIO = 0.05
+
+#: Numeric scene fields: attribute name -> path in the scenario schema.
+NUMERIC_FIELDS: dict[str, str] = {
+    "d": "material.d",
+    "chi": "material.chi",
+    "phi": "material.phi",
+    "h": "flow.h",
+    "mean_speed": "flow.mean_speed",
+    "incline": "flow.incline",
+    "length": "flow.length",
+    "alpha": "flow.profile.alpha",
+    "D_value": "diffusivity.value",
+    "D_base": "diffusivity.base",
+    "K": "diffusivity.K",
+    "I0": "rheology.I0",
+    "theta0": "rheology.theta0",
+    "theta2": "rheology.theta2",
+    "g": "rheology.g",
+}
+
+STANDARD_GRAVITY = 9.80665  # m/s^2
+
+
+class EstimateError(ValueError):
+    """A scene the engine cannot estimate, e.g. ``--method closed`` without a closed form."""
+
+
+# ------------------------------------------------------------------------------- scenes
+@dataclass(frozen=True)
+class Scene:
+    """One scenario in plain SI floats (None where a field is not given).
+
+    Built by :func:`granudisp.scenario.load_scenario`; a table profile carries its
+    :class:`~granudisp.physics.profiles.TableProfile`, and then ``h`` and ``mean_speed``
+    come from it.
+    """
+
+    name: str
+    profile: str
+    diffusivity: str
+    kind: str = ""
+    source: str = "<scene>"
+    table: TableProfile | None = None
+    d: float | None = None
+    chi: float | None = None
+    phi: float | None = None
+    h: float | None = None
+    mean_speed: float | None = None
+    incline: float | None = None
+    length: float | None = None
+    alpha: float | None = None
+    D_value: float | None = None
+    D_base: float | None = None
+    K: float | None = None
+    I0: float | None = None
+    theta0: float | None = None
+    theta2: float | None = None
+    g: float | None = None
+    notes: tuple[str, ...] = ()  # warnings found while loading (unused fields, ...)
+
+
+@dataclass
+class SceneColumns:
+    """Many scenes as columns: numeric fields as float arrays (nan = not given), the profile
+    shape and diffusivity model as str arrays. All rows with a table profile share ``table``."""
+
+    profile: np.ndarray
+    diffusivity: np.ndarray
+    numeric: dict[str, np.ndarray]
+    table: TableProfile | None = None
+
+    def __len__(self) -> int:
+        return len(self.profile)
+
+    @classmethod
+    def from_scenes(cls, scenes: list[Scene]) -> "SceneColumns":
+        tables = {id(s.table): s.table for s in scenes if s.table is not None}
+        if len(tables) > 1:
+            raise EstimateError("scenes with different profile tables cannot share one batch")
+        numeric = {
+            name: np.array([np.nan if getattr(s, name) is None else getattr(s, name) for s in scenes], dtype=float)
+            for name in NUMERIC_FIELDS
+        }
+        return cls(
+            profile=np.array([s.profile for s in scenes], dtype=object),
+            diffusivity=np.array([s.diffusivity for s in scenes], dtype=object),
+            numeric=numeric,
+            table=next(iter(tables.values()), None),
+        )
+
+
+# --------------------------------------------------------------------------- row checks
+def _given(x):
+    return ~np.isnan(x)
+
+
+def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
+    """What is wrong with each row, as ``"field: what is wrong (expected ...)"``, or ``""``.
+
+    These checks are the one place where values are judged: scenario files (one row) and
+    batch rows alike. Rows are judged by the first failing rule.
+    """
+    n = len(columns)
+    col = columns.numeric
+    errors = np.full(n, "", dtype=object)
+    profile, model = columns.profile, columns.diffusivity
+    is_table = profile == "table"
+    power = ~is_table
+
+    def fail(mask, message):
+        """Record ``message`` (a str, or a function of the row index) for new failures."""
+        new = np.flatnonzero(mask & (errors == ""))
+        for i in new:
+            errors[i] = message(i) if callable(message) else message
+
+    def positive(name, what):
+        x = col[name]
+        fail(_given(x) & ~((x > 0) & np.isfinite(x)),
+             lambda i: f"{NUMERIC_FIELDS[name]}: {x[i]!r} in SI units is not positive (expected {what})")
+
+    fail(~np.isin(profile, PROFILE_SHAPES),
+         lambda i: f"flow.profile.shape: {profile[i]!r} is not one of {', '.join(PROFILE_SHAPES)}")
+    fail(~np.isin(model, list(MODELS)),
+         lambda i: f"diffusivity.model: {model[i]!r} is not one of {', '.join(MODELS)}")
+    fail(is_table & (columns.table is None), "flow.profile.file: shape = 'table' needs a profile table file")
+
+    positive("h", "a positive depth")
+    positive("mean_speed", "a positive speed")
+    positive("length", "a positive runout length")
+    positive("d", "a positive grain diameter")
+    positive("chi", "a positive Savage–Dai coefficient")
+    positive("alpha", "a positive profile exponent, e.g. 1.5")
+    positive("D_value", "a positive diffusivity")
+    positive("D_base", "a positive base diffusivity")
+    positive("I0", "a positive I0, e.g. 0.279")
+    positive("g", "a positive gravity")
+    K = col["K"]
+    fail(_given(K) & ~((K >= 0) & np.isfinite(K)),
+         lambda i: f"diffusivity.K: {K[i]!r} s is negative (expected a time >= 0)")
+    phi = col["phi"]
+    fail(_given(phi) & ~((phi > 0) & (phi <= 1)),
+         lambda i: f"material.phi: {phi[i]!r} is not a solids fraction (expected 0 < phi <= 1, e.g. 0.55)")
+
+    # What each row needs.
+    fail(power & ~_given(col["h"]), "flow.h: missing (expected the depth of the flowing layer, e.g. \"1 m\")")
+    fail(power & ~_given(col["alpha"]), "flow.profile.alpha: missing (shape = 'power' needs alpha, e.g. 1.5)")
+    no_speed = ~_given(col["mean_speed"]) & ~_given(col["incline"])
+    fail(power & no_speed,
+         "flow.mean_speed: missing (expected mean_speed, or incline with a [rheology] table)")
+    both = _given(col["mean_speed"]) & _given(col["incline"])
+    fail(both, "flow.incline: give either mean_speed or incline, not both")
+    fail(is_table & _given(col["incline"]), "flow.incline: not used with a profile table, which gives the speed")
+    from_rheology = power & ~_given(col["mean_speed"]) & _given(col["incline"])
+    for name, what in (("I0", "I0"), ("theta0", "theta0"), ("theta2", "theta2")):
+        fail(from_rheology & ~_given(col[name]),
+             f"rheology.{name}: missing (the mean speed comes from the mu(I) rheology, which needs {what})")
+    fail(from_rheology & ~_given(col["phi"]), "material.phi: missing (the mu(I) rheology needs the solids fraction)")
+    fail(from_rheology & ~_given(col["d"]), "material.d: missing (the mu(I) rheology needs the grain diameter)")
+
+    for name, entry in MODELS.items():
+        rows = model == name
+        for path in entry.needs:
+            attribute = next(a for a, p in NUMERIC_FIELDS.items() if p == path)
+            fail(rows & ~_given(col[attribute]), f"{path}: missing (diffusivity model {name} needs it)")
+    has_D_column = columns.table is not None and columns.table.D is not None
+    fail((model == "table") & ~(is_table & has_D_column),
+         "diffusivity.model: 'table' needs a profile table (shape = 'table') with a D column")
+
+    # Angles: the steady-flow range of the mu(I) law.
+    theta0, theta2, incline = col["theta0"], col["theta2"], col["incline"]
+    right_angle = np.pi / 2
+    fail(_given(theta0) & ~((theta0 > 0) & (theta0 < right_angle)),
+         lambda i: f"rheology.theta0: {np.degrees(theta0[i]):.6g} deg is not between 0 and 90 deg")
+    fail(_given(theta2) & _given(theta0) & ~((theta2 > theta0) & (theta2 < right_angle)),
+         lambda i: f"rheology.theta2: {np.degrees(theta2[i]):.6g} deg must lie between theta0 "
+                   f"({np.degrees(theta0[i]):.6g} deg) and 90 deg")
+    fail(from_rheology & ~rheology.steady_flow_possible(incline, theta0, theta2),
+         lambda i: f"flow.incline: {np.degrees(incline[i]):.6g} deg is outside the steady-flow range "
+                   f"({np.degrees(theta0[i]):.6g} deg, {np.degrees(theta2[i]):.6g} deg) of the mu(I) law "
+                   "(expected theta0 < incline < theta2: below, the layer stops; above, it accelerates)")
+
+    if method == "closed":
+        closed = power & np.isin(model, [m for m, e in MODELS.items() if e.has_closed_form])
+        fail(~closed, lambda i: f"diffusivity.model: no closed form for {model[i]} with a "
+                                f"{profile[i]} profile (expected --method auto or quadrature)")
+    return errors
+
+
+# ---------------------------------------------------------------------------------- run
+#: Result columns of :func:`run`, in the order of the output contract (after the labels).
+RESULT_ARRAYS = (
+    "v_mean", "D0", "D_mean", "Pe", "enhancement", "D_eff",
+    "t_diffusion", "t_advection", "time_ratio", "sigma_runout", "fwhm_runout",
+)
+
+
+def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = spreading.TAYLOR_RATIO,
+        marginal_ratio: float = spreading.MARGINAL_RATIO, errors: np.ndarray | None = None) -> dict:
+    """Estimate every valid row of ``columns``; rows with an error get nan results.
+
+    Returns a dict of arrays: :data:`RESULT_ARRAYS` (SI floats), ``alpha``, ``method``,
+    ``regime`` (str, "" where there is no runout), ``inertial_number`` (nan unless the speed
+    came from the rheology) and ``error`` (str, "" for good rows).
+    """
+    if method not in METHODS:
+        raise EstimateError(f"method {method!r} is not one of {', '.join(METHODS)}")
+    n = len(columns)
+    col = columns.numeric
+    if errors is None:
+        errors = row_errors(columns, method)
+    good = errors == ""
+    out = {name: np.full(n, np.nan) for name in RESULT_ARRAYS}
+    out["inertial_number"] = np.full(n, np.nan)
+    out["alpha"] = np.where(columns.profile == "table", np.nan, col["alpha"])
+    out["method"] = np.full(n, "", dtype=object)
+    out["regime"] = np.full(n, "", dtype=object)
+    out["error"] = errors
+    h = np.where(columns.profile == "table", np.nan, col["h"])
+
+    # 1. mean speed (and depth, for tables)
+    v_mean = col["mean_speed"].copy()
+    from_rheology = good & np.isnan(v_mean) & _given(col["incline"])
+    if from_rheology.any():
+        r = {k: col[k][from_rheology] for k in ("incline", "d", "phi", "I0", "theta0", "theta2")}
+        g = np.where(np.isnan(col["g"][from_rheology]), STANDARD_GRAVITY, col["g"][from_rheology])
+        v_mean[from_rheology] = rheology.mean_speed(col["h"][from_rheology], r["incline"], r["d"], r["phi"], g,
+                                                    r["I0"], r["theta0"], r["theta2"])
+        out["inertial_number"][from_rheology] = rheology.inertial_number(r["incline"], r["I0"], r["theta0"],
+                                                                         r["theta2"])
+    on_table = good & (columns.profile == "table")
+    if on_table.any():
+        h[on_table], v_mean[on_table] = columns.table.h, columns.table.v_mean
+    out["v_mean"] = np.where(good, v_mean, np.nan)
+
+    # 2. diffusivity and dispersion, one model at a time
+    for name, model in MODELS.items():
+        for rows_are_table in (False, True):
+            rows = good & (columns.diffusivity == name) & ((columns.profile == "table") == rows_are_table)
+            if not rows.any():
+                continue
+            use_closed = model.has_closed_form and not rows_are_table and method != "quadrature"
+            out["method"][rows] = "closed" if use_closed else "quadrature"
+            if rows_are_table:
+                _dispersion_on_table(out, rows, name, model, columns)
+            else:
+                _dispersion_on_power_family(out, rows, name, model, col, h, v_mean, use_closed)
+
+    # 3. spreading at the runout
+    with_runout = good & _given(col["length"])
+    if with_runout.any():
+        D0, L, v = out["D0"][with_runout], col["length"][with_runout], out["v_mean"][with_runout]
+        t_diff = spreading.diffusion_time(h[with_runout], D0)
+        t_adv = spreading.advection_time(L, v)
+        out["t_diffusion"][with_runout] = t_diff
+        out["t_advection"][with_runout] = t_adv
+        out["time_ratio"][with_runout] = t_adv / t_diff
+        out["regime"][with_runout] = spreading.regime(t_adv / t_diff, taylor_ratio, marginal_ratio)
+        sigma, fwhm = spreading.gaussian_width(out["D_eff"][with_runout], t_adv)
+        out["sigma_runout"][with_runout], out["fwhm_runout"][with_runout] = sigma, fwhm
+    out["h"] = h
+    return out
+
+
+def _dispersion_on_power_family(out, rows, name, model, col, h, v_mean, use_closed):
+    alpha, hr, vr = col["alpha"][rows], h[rows], v_mean[rows]
+    D_c, beta = model.affine_coefficients(chi=col["chi"][rows], d=col["d"][rows], value=col["D_value"][rows],
+                                          base=col["D_base"][rows], K=col["K"][rows])
+    D0, c, b = power_family_scale(D_c, beta, hr, vr, alpha)
+    if use_closed:
+        mean_ratio = power_family_mean_ratio(alpha, c, b)
+        enhancement = dispersion.CLOSED_ENHANCEMENT[name](alpha)
+    else:
+        mean_ratio, J = dispersion.power_family_integrals(alpha, c, b)
+        enhancement = J / mean_ratio
+    Pe = vr * hr / D0
+    D_mean = D0 * mean_ratio
+    out["D0"][rows], out["D_mean"][rows], out["Pe"][rows] = D0, D_mean, Pe
+    out["enhancement"][rows] = enhancement
+    out["D_eff"][rows] = D_mean * (1.0 + enhancement * Pe**2)
+
+
+def _dispersion_on_table(out, rows, name, model, columns):
+    table, col = columns.table, columns.numeric
+    if name == "table":
+        D_bed, D_mean, shear_part = dispersion.table_integrals(table.z, table.v, D_table=table.D)
+        D0 = D_mean  # a measured D may vanish at the bed: its scale is the depth mean (DESIGN.md)
+    else:
+        D_c, beta = model.affine_coefficients(chi=col["chi"][rows], d=col["d"][rows], value=col["D_value"][rows],
+                                              base=col["D_base"][rows], K=col["K"][rows])
+        D_bed, D_mean, shear_part = dispersion.table_integrals(table.z, table.v, D_c=D_c, beta=beta)
+        D0 = D_bed
+    Pe = table.v_mean * table.h / D0
+    out["D0"][rows], out["D_mean"][rows], out["Pe"][rows] = D0, D_mean, Pe
+    out["enhancement"][rows] = shear_part / (D_mean * Pe**2)
+    out["D_eff"][rows] = D_mean + shear_part
+
+
+# ------------------------------------------------------------------------------- result
+def _q(unit: str, symbol: str, label: str, column: str | None = None):
+    """A result field that is a physical quantity: its unit, symbol, words and CSV column."""
+    return field(default=None, metadata={"unit": unit, "symbol": symbol, "label": label, "column": column})
+
+
+def _text(label: str, column: str | None = None):
+    return field(default="", metadata={"unit": None, "symbol": "", "label": label, "column": column})
+
+
+@dataclass(frozen=True)
+class Result:
+    """The estimate for one scene. Numeric fields are SI floats (None where not computed);
+    each field's metadata gives its ``unit``, ``symbol``, ``label`` and CSV ``column``.
+
+    The order of the fields with a ``column`` is the CSV output contract.
+    """
+
+    scenario: str = _text("scenario", "scenario")
+    kind: str = _text("kind", "kind")
+    profile: str = _text("velocity profile", "profile")
+    alpha: float | None = _q("", "α", "profile exponent", "alpha")
+    diffusivity: str = _text("diffusivity model", "diffusivity")
+    method: str = _text("method for 𝒟", "method")
+    h: float | None = _q("m", "h", "depth of the flowing layer", "h [m]")
+    length: float | None = _q("m", "ℓ", "runout length", "length [m]")
+    v_mean: float | None = _q("m/s", "v̄", "mean speed", "v_mean [m/s]")
+    D0: float | None = _q("m^2/s", "D₀", "diffusivity scale", "D0 [m^2/s]")
+    D_mean: float | None = _q("m^2/s", "D̄", "depth-averaged diffusivity", "D_mean [m^2/s]")
+    Pe: float | None = _q("", "Pe", "Péclet number v̄h/D₀", "Pe")
+    enhancement: float | None = _q("", "f", "enhancement factor, 𝒟 = D̄(1 + f Pe²)", "enhancement")
+    D_eff: float | None = _q("m^2/s", "𝒟", "effective dispersivity", "D_eff [m^2/s]")
+    t_diffusion: float | None = _q("s", "h²/D₀", "transverse diffusion time", "t_diffusion [s]")
+    t_advection: float | None = _q("s", "ℓ/v̄", "advection time to the runout", "t_advection [s]")
+    time_ratio: float | None = _q("", "t_adv/t_diff", "time-scale ratio", "time_ratio")
+    regime: str = _text("regime", "regime")
+    sigma_runout: float | None = _q("m", "σ", "spread (std. dev.) at the runout", "sigma_runout [m]")
+    fwhm_runout: float | None = _q("m", "FWHM", "full width at half maximum at the runout", "fwhm_runout [m]")
+    # not in the CSV contract
+    inertial_number: float | None = _q("", "I", "inertial number")
+    grains_deep: float | None = _q("", "h/d", "grains across the depth")
+    aspect_ratio: float | None = _q("", "h/ℓ", "depth over runout")
+    warnings: tuple[str, ...] = ()
+    steps: tuple[str, ...] = ()
+    check: dict | None = None  # closed form and quadrature side by side (estimate(check=True))
+
+    @classmethod
+    def columns(cls) -> list[str]:
+        """The CSV header of the output contract, in order."""
+        return [f.metadata["column"] for f in fields(cls) if f.metadata.get("column")]
+
+    def row(self) -> list:
+        """This result's values in the order of :meth:`columns`."""
+        return [getattr(self, f.name) for f in fields(self) if f.metadata.get("column")]
+
+    def quantity(self, name: str):
+        """The field ``name`` as a pint Quantity in its unit (dimensionless where it has none)."""
+        from .units import registry
+
+        unit = next(f.metadata["unit"] for f in fields(self) if f.name == name)
+        value = getattr(self, name)
+        return registry().Quantity(np.nan if value is None else value, unit or "dimensionless")
+
+
+def _none_if_nan(x):
+    x = float(x)
+    return None if np.isnan(x) else x
+
+
+def estimate(scene: Scene, method: Method = "auto", check: bool = False,
+             taylor_ratio: float = spreading.TAYLOR_RATIO,
+             marginal_ratio: float = spreading.MARGINAL_RATIO) -> Result:
+    """Estimate one scene. Raises :class:`EstimateError` if the scene cannot be estimated
+    with ``method`` (e.g. ``closed`` for Hwang–Hogg)."""
+    columns = SceneColumns.from_scenes([scene])
+    errors = row_errors(columns, method)
+    if errors[0]:
+        raise EstimateError(errors[0])
+    out = run(columns, method, taylor_ratio, marginal_ratio, errors)
+    value = {k: (v[0] if v.dtype == object else _none_if_nan(v[0])) for k, v in out.items()}
+
+    d, length, h = scene.d, scene.length, value["h"]
+    result = Result(
+        scenario=scene.name, kind=scene.kind, profile=scene.profile, alpha=value["alpha"],
+        diffusivity=scene.diffusivity, method=value["method"], h=h, length=length,
+        **{k: value[k] for k in RESULT_ARRAYS}, regime=value["regime"],
+        inertial_number=value["inertial_number"],
+        grains_deep=None if d is None else h / d,
+        aspect_ratio=None if length is None else h / length,
+        steps=tuple(_steps(scene, value, method)),
+    )
+    result = _with_warnings(result, scene)
+    if check:
+        result = _with_check(result, columns)
+    return result
+
+
+def _steps(scene: Scene, value: dict, method: Method):
+    if scene.table is not None:
+        yield f"mean speed and depth: from the profile table {scene.table.source}"
+    elif scene.mean_speed is not None:
+        yield "mean speed: given (μ(I) rheology skipped)"
+    else:
+        yield "mean speed: from the μ(I) rheology (paper Eq. 7, 9)"
+    if value["method"] == "closed":
+        yield "effective dispersivity: closed form (paper Eq. 17); quadrature skipped"
+    else:
+        why = "asked for" if method == "quadrature" else "no closed form for this profile and model"
+        yield f"effective dispersivity: quadrature of the single integral ({why})"
+    if scene.length is None:
+        yield "time scales and runout width: skipped (no flow.length)"
+    else:
+        yield "time scales, regime and runout width: from flow.length"
+
+
+def _with_warnings(result: Result, scene: Scene) -> Result:
+    import dataclasses
+
+    notes = list(scene.notes)
+    if result.grains_deep is not None and result.grains_deep < MIN_GRAINS_DEEP:
+        notes.append(
+            f"The layer is only {result.grains_deep:.3g} grains deep. A continuum description of the flow "
+            f"and of the diffusivity needs many grains across the depth (at least about {MIN_GRAINS_DEEP:g}); "
+            "read the numbers as an order of magnitude."
+        )
+    if result.aspect_ratio is not None and result.aspect_ratio > MAX_ASPECT_RATIO:
+        notes.append(
+            f"The layer is not thin compared with the runout (h/ℓ = {result.aspect_ratio:.3g}); Taylor's "
+            "theory needs h ≪ ℓ."
+        )
+    if result.inertial_number is not None:
+        low, high = rheology.DENSE_INERTIAL_RANGE
+        if not low <= result.inertial_number <= high:
+            notes.append(
+                f"The inertial number I = {result.inertial_number:.3g} is outside the dense-flow range "
+                f"({low:g} to {high:g}) where the μ(I) law is calibrated; the computed speed is doubtful."
+            )
+        if scene.profile != "bagnold":
+            notes.append(
+                f"The μ(I) rheology gives a Bagnold profile, but the scenario uses shape = '{scene.profile}'; "
+                "the speed comes from the rheology, the profile from the scenario."
+            )
+    if result.enhancement is not None and np.isinf(result.enhancement):
+        notes.append(
+            f"𝒟 is infinite. With D ∝ |dv/dz| the diffusivity vanishes at the free surface as s^(α−1), so "
+            f"V²/D grows like s^(3−α), which cannot be integrated for α ≥ 4 (here α = {result.alpha:g}). "
+            "Tracer near the surface barely mixes across the depth, and Taylor–Aris dispersion does not apply."
+        )
+    return dataclasses.replace(result, warnings=tuple(notes))
+
+
+def _with_check(result: Result, columns: SceneColumns) -> Result:
+    import dataclasses
+
+    closed_ok = row_errors(columns, "closed")[0] == ""
+    check = {"closed": None, "quadrature": None}
+    for method in ("closed", "quadrature"):
+        if method == "closed" and not closed_ok:
+            continue
+        out = run(columns, method)
+        check[method] = {"enhancement": float(out["enhancement"][0]), "D_eff": float(out["D_eff"][0]),
+                         "D_mean": float(out["D_mean"][0])}
+    if check["closed"] and check["quadrature"]:
+        a, b = check["closed"]["D_eff"], check["quadrature"]["D_eff"]
+        check["relative_difference"] = 0.0 if a == b else abs(b - a) / abs(a)
+    return dataclasses.replace(result, check=check)

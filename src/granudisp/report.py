@@ -1,0 +1,150 @@
+"""Result -> CSV, JSON and a rich table. Every writer reads the same :class:`Result` fields.
+
+CSV numbers are ``repr(float)``: the shortest string that reads back as the same float, so
+nothing is lost between granudisp, a spreadsheet and a script. Infinite values (𝒟 for D ∝
+|dv/dz| with alpha >= 4) are written ``inf``; a value that was not computed is empty.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import fields
+
+from .pipeline import Result
+
+REGIME_WORDS = {
+    "taylor": "Taylor regime: the layer mixes across its depth many times before the runout, so the "
+              "patch spreads as a Gaussian with the effective dispersivity 𝒟.",
+    "marginal": "Marginal: the layer mixes across its depth only a few times before the runout. The "
+                "Gaussian width is an estimate; the real patch may still be skewed.",
+    "pre-asymptotic": "Pre-asymptotic: the material reaches the runout before it has mixed across the "
+                      "depth. Taylor's 𝒟 does not apply yet; the patch is stretched by the shear "
+                      "(wider and more skewed than the Gaussian width suggests).",
+}
+
+
+def format_number(value) -> str:
+    """CSV text of a number: full precision (repr), ``inf`` for infinity, empty when absent."""
+    if value is None:
+        return ""
+    value = float(value)
+    if math.isnan(value):
+        return ""
+    return repr(value)
+
+
+def format_cell(value) -> str:
+    return value if isinstance(value, str) else format_number(value)
+
+
+def csv_text(results: list[Result], header: bool = True) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    if header:
+        writer.writerow(Result.columns())
+    for result in results:
+        writer.writerow([format_cell(v) for v in result.row()])
+    return buffer.getvalue()
+
+
+def _json_value(value):
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return None
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return value
+
+
+def as_dict(result: Result) -> dict:
+    """Plain-data form of a result: each quantity as ``{"value", "unit"}`` (JSON-ready)."""
+    quantities, labels = {}, {}
+    for f in fields(result):
+        meta = f.metadata
+        if "unit" not in meta:
+            continue
+        value = getattr(result, f.name)
+        if meta["unit"] is None:
+            labels[f.name] = value
+        else:
+            quantities[f.name] = {"value": _json_value(value), "unit": meta["unit"] or "1",
+                                  "symbol": meta["symbol"], "label": meta["label"]}
+    data = {**labels, "quantities": quantities, "warnings": list(result.warnings), "steps": list(result.steps)}
+    if result.check is not None:
+        data["check"] = {key: ({k: _json_value(v) for k, v in entry.items()} if isinstance(entry, dict)
+                               else _json_value(entry)) for key, entry in result.check.items()}
+    return data
+
+
+def json_text(results: list[Result]) -> str:
+    data = [as_dict(r) for r in results]
+    return json.dumps(data[0] if len(data) == 1 else data, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+# ------------------------------------------------------------------------ readable units
+#: Display units per SI unit: (name, factor from SI), tried from the largest.
+DISPLAY_UNITS = {
+    "m": [("km", 1e3), ("m", 1.0), ("cm", 1e-2), ("mm", 1e-3), ("µm", 1e-6)],
+    "m/s": [("m/s", 1.0), ("cm/s", 1e-2), ("mm/s", 1e-3)],
+    "m^2/s": [("m²/s", 1.0), ("cm²/s", 1e-4), ("mm²/s", 1e-6)],
+    "s": [("yr", 3.15576e7), ("d", 86400.0), ("h", 3600.0), ("min", 60.0), ("s", 1.0), ("ms", 1e-3)],
+}
+
+
+def readable(value, si_unit: str) -> str:
+    """A number in the unit that keeps it near 1-1000, e.g. 12500 m -> '12.5 km'."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "—"
+    if math.isinf(value):
+        return "∞ (diverges)"
+    choices = DISPLAY_UNITS.get(si_unit)
+    if not choices:
+        return f"{value:.4g}"
+    for name, factor in choices:
+        if abs(value) >= factor:
+            return f"{value / factor:.4g} {name}"
+    name, factor = choices[-1]
+    return f"{value / factor:.4g} {name}"
+
+
+def print_table(result: Result, console, verbose: bool = False) -> None:
+    """Print one result as a rich table, then the regime and warnings in words."""
+    from rich.table import Table
+
+    title = f"{result.scenario}" + (f"  ({result.kind})" if result.kind else "")
+    table = Table(title=title, title_justify="left", show_header=True, header_style="bold")
+    table.add_column("quantity")
+    table.add_column("symbol", justify="center")
+    table.add_column("value", justify="right")
+    alpha = "measured" if result.alpha is None else f"α = {result.alpha:g}"
+    table.add_row("velocity profile", "", f"{result.profile} ({alpha})")
+    table.add_row("diffusivity model", "", result.diffusivity)
+    table.add_row("method for 𝒟", "", result.method)
+    shown = ("h", "length", "v_mean", "inertial_number", "D0", "D_mean", "Pe", "enhancement", "D_eff",
+             "t_diffusion", "t_advection", "time_ratio", "sigma_runout", "fwhm_runout", "grains_deep", "aspect_ratio")
+    meta = {f.name: f.metadata for f in fields(result)}
+    for name in shown:
+        value = getattr(result, name)
+        if value is None:
+            continue
+        table.add_row(meta[name]["label"], meta[name]["symbol"], readable(value, meta[name]["unit"]))
+    if result.check is not None:
+        for method in ("closed", "quadrature"):
+            entry = result.check.get(method)
+            text = "no closed form" if entry is None else (
+                f"f = {entry['enhancement']:.15g}, 𝒟 = {readable(entry['D_eff'], 'm^2/s')}")
+            table.add_row(f"check: {method}", "", text)
+        if "relative_difference" in result.check:
+            table.add_row("check: relative difference in 𝒟", "", f"{result.check['relative_difference']:.2e}")
+    console.print(table)
+    if result.regime:
+        console.print(f"[bold]{REGIME_WORDS[result.regime]}[/bold]")
+    else:
+        console.print("No runout length given (flow.length): no time scales, regime or width at the runout.")
+    for warning in result.warnings:
+        console.print(f"[yellow]warning:[/yellow] {warning}")
+    if verbose:
+        for step in result.steps:
+            console.print(f"[dim]step: {step}[/dim]")

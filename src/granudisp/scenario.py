@@ -1,0 +1,293 @@
+"""Scenario files (TOML) -> validated :class:`~granudisp.estimate.Scene` in SI floats.
+
+The schema is the contract of README.md ("Scenario reference"). pydantic checks structure,
+types and units (unknown keys are errors, so typos never pass silently); the values
+themselves (positive depth, incline inside the steady range, ...) are judged by
+:func:`granudisp.estimate.row_errors`, the same checks that judge batch rows.
+
+Every problem becomes a :class:`ScenarioError` whose text is one line:
+``FILE: field: what is wrong (expected ...)``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictFloat, StrictInt, ValidationError
+
+from . import units
+from .pipeline import NUMERIC_FIELDS, Scene, SceneColumns, row_errors
+from .physics.diffusivity import MODELS
+from .physics.profiles import NAMED_SHAPES, TableProfile
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; ``str()`` is one line naming file, field and problem."""
+
+    def __init__(self, source: str, field: str | None, message: str):
+        self.source, self.field, self.message = source, field, message
+        super().__init__(f"{source}: {field}: {message}" if field else f"{source}: {message}")
+
+
+def _quantity(dimension: units.Dimension):
+    def convert(value):
+        try:
+            return units.to_si(value, dimension)
+        except units.UnitError as error:
+            raise ValueError(str(error)) from None
+
+    return Annotated[float, BeforeValidator(convert)]
+
+
+def _finite(value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{value!r} is not a number (expected a plain number, e.g. 0.5)")
+    if not math.isfinite(value):
+        raise ValueError(f"{value!r} is not a finite number")
+    return float(value)
+
+
+Number = Annotated[float, BeforeValidator(_finite)]
+Length = _quantity(units.LENGTH)
+Speed = _quantity(units.SPEED)
+Diffusivity = _quantity(units.DIFFUSIVITY)
+Time = _quantity(units.TIME)
+Acceleration = _quantity(units.ACCELERATION)
+Angle = _quantity(units.ANGLE)
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class MaterialSection(_Strict):
+    d: Length | None = Field(None, description='grain diameter, e.g. "10 cm"')
+    chi: Number | None = Field(None, description="Savage–Dai coefficient χ, e.g. 0.04")
+    phi: Number | None = Field(None, description="solids fraction, e.g. 0.55")
+
+
+class ProfileSection(_Strict):
+    shape: Literal["bagnold", "couette", "poiseuille", "power", "table"] = Field(
+        description="bagnold | couette | poiseuille | power | table")
+    alpha: Number | None = Field(None, description="profile exponent, e.g. 1.5")
+    file: str | None = Field(None, description='profile table, e.g. "profile.csv"')
+
+
+class FlowSection(_Strict):
+    h: Length | None = Field(None, description='depth of the flowing layer, e.g. "1 m"')
+    mean_speed: Speed | None = Field(None, description='mean speed, e.g. "10 m/s"')
+    incline: Angle | None = Field(None, description='incline angle, e.g. "28 deg"')
+    length: Length | None = Field(None, description='runout length, e.g. "10 km"')
+    profile: ProfileSection = Field(description='a [flow.profile] table with shape = "bagnold" (or another)')
+
+
+class DiffusivitySection(_Strict):
+    model: Literal["savage-dai", "constant", "hwang-hogg", "table"] = Field(
+        description="savage-dai | constant | hwang-hogg | table")
+    value: Diffusivity | None = Field(None, description='constant diffusivity, e.g. "1e-6 m^2/s"')
+    base: Diffusivity | None = Field(None, description='base diffusivity D_b, e.g. "1e-6 m^2/s"')
+    K: Time | None = Field(None, description='shear coefficient K, e.g. "0.01 s"')
+
+
+class RheologySection(_Strict):
+    I0: Number = Field(description="I0 of the μ(I) law, e.g. 0.279")
+    theta0: Angle = Field(description='marginal angle θ0, e.g. "20.9 deg"')
+    theta2: Angle = Field(description='maximum steady angle θ2, e.g. "32.76 deg"')
+    g: Acceleration = Field(9.80665, description='gravity, e.g. "9.81 m/s^2"')
+
+
+class ScenarioFile(_Strict):
+    name: str | None = Field(None, description="a name for the scenario")
+    kind: str = Field("", description="a free label")
+    material: MaterialSection = Field(MaterialSection(), description="a [material] table")
+    flow: FlowSection = Field(description="a [flow] table")
+    diffusivity: DiffusivitySection = Field(description='a [diffusivity] table with model = "savage-dai" (or another)')
+    rheology: RheologySection | None = Field(None, description="a [rheology] table")
+
+
+# ---------------------------------------------------------------------- error wording
+def _model_at(loc: tuple) -> type[BaseModel] | None:
+    """The pydantic model class that holds the field at ``loc`` (None if not a model)."""
+    model: Any = ScenarioFile
+    for part in loc[:-1]:
+        info = model.model_fields.get(part) if isinstance(part, str) else None
+        if info is None:
+            return None
+        annotation = info.annotation
+        candidates = [a for a in getattr(annotation, "__args__", (annotation,)) if isinstance(a, type)]
+        model = next((a for a in candidates if issubclass(a, BaseModel)), None)
+        if model is None:
+            return None
+    return model
+
+
+def _describe(error: dict) -> tuple[str, str]:
+    loc = tuple(p for p in error["loc"] if not (isinstance(p, str) and p in ("function-before",)))
+    field = ".".join(str(p) for p in loc) or "(top level)"
+    kind, given = error["type"], error.get("input")
+    owner = _model_at(loc)
+    info = owner.model_fields.get(loc[-1]) if owner is not None and loc else None
+    expected = info.description if info is not None else None
+    if kind == "extra_forbidden":
+        allowed = ", ".join(owner.model_fields) if owner is not None else "no other keys"
+        return field, f"unknown key (expected one of: {allowed})"
+    if kind == "missing":
+        return field, f"missing (expected {expected})" if expected else "missing"
+    if kind == "literal_error":
+        return field, f"{given!r} is not allowed (expected {expected})"
+    if kind == "value_error":
+        return field, str(error["ctx"]["error"])
+    if kind in ("model_type", "model_attributes_type", "dict_type"):
+        return field, f"{given!r} should be a table (expected {expected})" if expected else f"{given!r} should be a table"
+    if kind in ("string_type",):
+        return field, f"{given!r} should be a string (expected {expected})"
+    return field, f"{error['msg']} (got {given!r})"
+
+
+# ----------------------------------------------------------------------------- loading
+def load_scenario(path: str | Path) -> Scene:
+    """Read, check and convert a scenario file. Raises :class:`ScenarioError`."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(source, None, "file not found") from None
+    except IsADirectoryError:
+        raise ScenarioError(source, None, "is a directory, not a scenario file") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ScenarioError(source, None, f"cannot be read ({error})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError(source, "TOML syntax", str(error)) from None
+    return scenario_from_dict(data, source=source, base_dir=path.parent, default_name=path.stem)
+
+
+def scenario_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = ".",
+                       default_name: str = "scenario") -> Scene:
+    """Check and convert a scenario given as a dict (the parsed TOML). Raises :class:`ScenarioError`."""
+    try:
+        parsed = ScenarioFile.model_validate(data)
+    except ValidationError as error:
+        field, message = _describe(error.errors(include_url=False)[0])
+        raise ScenarioError(source, field, message) from None
+    scene = _to_scene(parsed, source, Path(base_dir), default_name)
+    problem = row_errors(SceneColumns.from_scenes([scene]))[0]
+    if problem:
+        field, _, message = problem.partition(": ")
+        raise ScenarioError(source, field, message)
+    return scene
+
+
+def _to_scene(parsed: ScenarioFile, source: str, base_dir: Path, default_name: str) -> Scene:
+    flow, profile, model = parsed.flow, parsed.flow.profile, parsed.diffusivity
+    notes: list[str] = []
+
+    def error(field, message):
+        return ScenarioError(source, field, message)
+
+    alpha = profile.alpha
+    if profile.shape in NAMED_SHAPES:
+        if alpha is not None:
+            raise error("flow.profile.alpha", f"given with shape = '{profile.shape}', which fixes alpha = "
+                        f"{NAMED_SHAPES[profile.shape]:g} (expected shape = 'power' to set alpha)")
+        alpha = NAMED_SHAPES[profile.shape]
+    elif profile.shape == "table" and alpha is not None:
+        raise error("flow.profile.alpha", "not used with shape = 'table' (expected no alpha)")
+    if profile.shape != "table" and profile.file is not None:
+        raise error("flow.profile.file", f"given with shape = '{profile.shape}' (expected shape = 'table')")
+
+    table = None
+    h, mean_speed = flow.h, flow.mean_speed
+    if profile.shape == "table":
+        if profile.file is None:
+            raise error("flow.profile.file", 'missing (shape = "table" needs a file, e.g. "profile.csv")')
+        table = read_profile_table(base_dir / profile.file, source)
+        for field, given, from_table in (("flow.h", h, table.h), ("flow.mean_speed", mean_speed, table.v_mean)):
+            if given is not None and abs(given - from_table) > 0.01 * abs(from_table):
+                raise error(field, f"{given!r} (SI) disagrees with the profile table's {from_table!r} by more "
+                            "than 1 % (expected the table's value, or leave the field out)")
+        h, mean_speed = table.h, table.v_mean
+        if model.model != "table" and table.D is not None:
+            notes.append(f"The profile table's D column is not used: diffusivity.model is '{model.model}'.")
+
+    used = {"savage-dai": (), "constant": ("value",), "hwang-hogg": ("base", "K"), "table": ()}[model.model]
+    for name in ("value", "base", "K"):
+        if getattr(model, name) is not None and name not in used:
+            notes.append(f"diffusivity.{name} is not used by the model '{model.model}'.")
+    rheo = parsed.rheology
+    if rheo is not None and flow.incline is None:
+        notes.append("The [rheology] table is not used: the mean speed is given.")
+
+    return Scene(
+        name=parsed.name or default_name, kind=parsed.kind, source=source, profile=profile.shape,
+        diffusivity=model.model, table=table, alpha=alpha, h=h, mean_speed=mean_speed,
+        incline=flow.incline, length=flow.length, d=parsed.material.d, chi=parsed.material.chi,
+        phi=parsed.material.phi, D_value=model.value, D_base=model.base, K=model.K,
+        I0=rheo.I0 if rheo else None, theta0=rheo.theta0 if rheo else None,
+        theta2=rheo.theta2 if rheo else None, g=rheo.g if rheo else None, notes=tuple(notes),
+    )
+
+
+_HEADER = re.compile(r"^\s*(?P<name>[A-Za-z_]+)\s*(\[(?P<unit>[^\]]*)\])?\s*$")
+_TABLE_COLUMNS = {"z": units.LENGTH, "v": units.SPEED, "D": units.DIFFUSIVITY}
+
+
+def read_profile_table(path: Path, source: str) -> TableProfile:
+    """Read a profile table: CSV with columns ``z [unit]``, ``v [unit]`` and optionally ``D [unit]``."""
+    field = "flow.profile.file"
+
+    def error(message):
+        return ScenarioError(source, field, f"{path.name}: {message}")
+
+    try:
+        with open(path, newline="", encoding="utf-8") as handle:
+            rows = [row for row in csv.reader(handle) if row and any(cell.strip() for cell in row)
+                    and not row[0].lstrip().startswith("#")]
+    except FileNotFoundError:
+        raise error("file not found (paths are relative to the scenario file)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"cannot be read ({exc})") from None
+    if not rows:
+        raise error("is empty (expected a header `z [m], v [m/s]` and rows)")
+    factors: dict[str, float] = {}
+    for position, cell in enumerate(rows[0]):
+        match = _HEADER.match(cell)
+        if not match or match["name"] not in _TABLE_COLUMNS:
+            raise error(f"unknown column {cell.strip()!r} (expected z [unit], v [unit] and optionally D [unit])")
+        name, unit = match["name"], match["unit"]
+        if name in factors:
+            raise error(f"column {name} appears twice")
+        if not unit:
+            raise error(f"column {name} has no unit (expected e.g. `{name} [{_TABLE_COLUMNS[name].si_unit}]`)")
+        try:
+            factors[name] = units.si_factor(unit, _TABLE_COLUMNS[name])
+        except units.UnitError as exc:
+            raise error(f"column {name}: {exc}") from None
+    for needed in ("z", "v"):
+        if needed not in factors:
+            raise error(f"no {needed} column (expected a header `z [m], v [m/s]`, optionally `D [m^2/s]`)")
+    names = list(factors)
+    values: dict[str, list[float]] = {name: [] for name in names}
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(names):
+            raise error(f"row {line} has {len(row)} values (expected {len(names)})")
+        for name, cell in zip(names, row):
+            try:
+                values[name].append(float(cell) * factors[name])
+            except ValueError:
+                raise error(f"row {line}: {cell.strip()!r} is not a number (column {name})") from None
+    table = TableProfile(values["z"], values["v"], values.get("D"), source=path.name)
+    problem = table.check()
+    if problem:
+        raise error(problem)
+    return table
+
+
+__all__ = ["ScenarioError", "load_scenario", "scenario_from_dict", "read_profile_table", "NUMERIC_FIELDS", "MODELS"]
