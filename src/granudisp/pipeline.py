@@ -53,7 +53,20 @@ NUMERIC_FIELDS: dict[str, str] = {
     "g": "rheology.g",
 }
 
+#: SI unit of each numeric field, for messages ("" for dimensionless, "rad" shown in degrees).
+SI_UNITS: dict[str, str] = {
+    "d": "m", "chi": "", "phi": "", "h": "m", "mean_speed": "m/s", "incline": "rad", "length": "m",
+    "alpha": "", "D_value": "m^2/s", "D_base": "m^2/s", "K": "s", "I0": "", "theta0": "rad",
+    "theta2": "rad", "g": "m/s^2",
+}
+
 STANDARD_GRAVITY = 9.80665  # m/s^2
+
+
+def _shown(name: str, value: float) -> str:
+    """A value as a message shows it: SI float with its unit."""
+    unit = SI_UNITS[name]
+    return f"{float(value)!r} {unit}".rstrip()
 
 
 class EstimateError(ValueError):
@@ -151,7 +164,7 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
     def positive(name, what):
         x = col[name]
         fail(_given(x) & ~((x > 0) & np.isfinite(x)),
-             lambda i: f"{NUMERIC_FIELDS[name]}: {x[i]!r} in SI units is not positive (expected {what})")
+             lambda i: f"{NUMERIC_FIELDS[name]}: {_shown(name, x[i])} is not positive (expected {what})")
 
     fail(~np.isin(profile, PROFILE_SHAPES),
          lambda i: f"flow.profile.shape: {profile[i]!r} is not one of {', '.join(PROFILE_SHAPES)}")
@@ -171,10 +184,10 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
     positive("g", "a positive gravity")
     K = col["K"]
     fail(_given(K) & ~((K >= 0) & np.isfinite(K)),
-         lambda i: f"diffusivity.K: {K[i]!r} s is negative (expected a time >= 0)")
+         lambda i: f"diffusivity.K: {_shown('K', K[i])} is negative (expected a time >= 0)")
     phi = col["phi"]
     fail(_given(phi) & ~((phi > 0) & (phi <= 1)),
-         lambda i: f"material.phi: {phi[i]!r} is not a solids fraction (expected 0 < phi <= 1, e.g. 0.55)")
+         lambda i: f"material.phi: {float(phi[i])!r} is not a solids fraction (expected 0 < phi <= 1, e.g. 0.55)")
 
     # What each row needs.
     fail(power & ~_given(col["h"]), "flow.h: missing (expected the depth of the flowing layer, e.g. \"1 m\")")

@@ -1,0 +1,248 @@
+"""Scenario files: units carried through pint, and every kind of bad input as one clear line."""
+
+import copy
+import math
+from pathlib import Path
+
+import pytest
+
+from granudisp import ScenarioError, estimate, load_scenario, scenario_from_dict
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+LANDSLIDE = {
+    "name": "slide",
+    "material": {"d": "10 cm", "chi": 0.04},
+    "flow": {"h": "1 m", "mean_speed": "10 m/s", "length": "10 km", "profile": {"shape": "bagnold"}},
+    "diffusivity": {"model": "savage-dai"},
+}
+
+#: Unit conversions are exact or a couple of roundings (ft = 0.3048 m exactly, km/h = 1/3.6),
+#: and the results are products of powers of them: agreement to 1e-12 leaves a wide margin
+#: over the ~1e-15 actually seen.
+UNIT_TOL = 1e-12
+
+
+def _numbers(result):
+    names = ("v_mean", "D0", "D_mean", "Pe", "enhancement", "D_eff", "t_diffusion", "t_advection",
+             "time_ratio", "sigma_runout", "fwhm_runout", "h", "length")
+    return {n: getattr(result, n) for n in names}
+
+
+def _assert_same(a, b, tol=UNIT_TOL):
+    for name, value in _numbers(a).items():
+        assert getattr(b, name) == pytest.approx(value, rel=tol), name
+
+
+def test_same_scenario_in_other_units_gives_the_same_result():
+    si = estimate(scenario_from_dict(LANDSLIDE))
+    other = copy.deepcopy(LANDSLIDE)
+    other["material"]["d"] = "100 mm"
+    other["flow"]["h"] = f"{1 / 0.3048!r} ft"
+    other["flow"]["mean_speed"] = "36 km/h"
+    other["flow"]["length"] = "10000000 mm"
+    _assert_same(si, estimate(scenario_from_dict(other)))
+
+
+def test_constant_and_hwang_hogg_values_in_other_units():
+    base = copy.deepcopy(LANDSLIDE)
+    base["diffusivity"] = {"model": "hwang-hogg", "base": "1e-2 m^2/s", "K": "0.01 s"}
+    other = copy.deepcopy(base)
+    other["diffusivity"] = {"model": "hwang-hogg", "base": "100 cm²/s", "K": "10 ms"}
+    _assert_same(estimate(scenario_from_dict(base)), estimate(scenario_from_dict(other)))
+    base["diffusivity"] = {"model": "constant", "value": "1e-2 m^2/s"}
+    other["diffusivity"] = {"model": "constant", "value": "100 cm^2/s"}
+    _assert_same(estimate(scenario_from_dict(base)), estimate(scenario_from_dict(other)))
+
+
+def test_incline_in_degrees_or_radians():
+    chute = load_scenario(SCENARIOS / "chute.toml")
+    text = (SCENARIOS / "chute.toml").read_text().replace('incline = "24 deg"', f'incline = "{math.radians(24)!r} rad"')
+    path = Path(__file__).parent / "_tmp_chute_rad.toml"
+    try:
+        path.write_text(text)
+        _assert_same(estimate(chute), estimate(load_scenario(path)))
+    finally:
+        path.unlink()
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.toml")), ids=lambda p: p.stem)
+def test_shipped_scenarios_load_and_estimate(path):
+    result = estimate(load_scenario(path))
+    assert result.D_eff > result.D_mean > 0
+    assert result.regime in ("taylor", "marginal", "pre-asymptotic")
+
+
+def test_name_defaults_to_the_file_stem(tmp_path):
+    text = (SCENARIOS / "landslide.toml").read_text().replace('name = "Debris avalanche, fine debris"\n', "")
+    (tmp_path / "my_slide.toml").write_text(text)
+    assert load_scenario(tmp_path / "my_slide.toml").name == "my_slide"
+
+
+def test_profile_table_relative_to_the_scenario_and_agreement_check(tmp_path):
+    scene = load_scenario(SCENARIOS / "dem_profile.toml")
+    assert scene.h == pytest.approx(0.02) and scene.table is not None
+    # a given depth that disagrees with the table by more than 1 % is an error
+    text = (SCENARIOS / "dem_profile.toml").read_text().replace('[flow]\n', '[flow]\nh = "2.1 cm"\n')
+    text = text.replace('file = "profiles/dem_bagnold.csv"', f'file = "{SCENARIOS / "profiles/dem_bagnold.csv"}"')
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.raises(ScenarioError, match=r"flow\.h: .*disagrees with the profile table"):
+        load_scenario(tmp_path / "s.toml")
+    # within 1 % is accepted
+    (tmp_path / "s.toml").write_text(text.replace('h = "2.1 cm"', 'h = "2.01 cm"'))
+    assert load_scenario(tmp_path / "s.toml").h == pytest.approx(0.02)
+
+
+# ------------------------------------------------------------------------------ bad input
+def _with(path, value):
+    data = copy.deepcopy(LANDSLIDE)
+    *parents, last = path.split(".")
+    node = data
+    for key in parents:
+        node = node.setdefault(key, {})
+    if value is None:
+        del node[last]
+    else:
+        node[last] = value
+    return data
+
+
+BAD = [
+    ("flow.h", None, r"flow\.h: missing"),
+    ("flow.h", 1.0, r"flow\.h: bare number 1\.0 has no unit \(expected a length"),
+    ("flow.h", "1", r"flow\.h: '1' has no unit \(expected a length"),
+    ("flow.h", "1 s", r"flow\.h: '1 s' has dimension \[time\] \(expected a length"),
+    ("flow.h", "1 parsec/s", r"flow\.h: .*expected a length"),
+    ("flow.h", "1 blorp", r"flow\.h: cannot read '1 blorp'"),
+    ("flow.h", "-1 m", r"flow\.h: -1\.0 m is not positive \(expected a positive depth\)"),
+    ("flow.h", "0 m", r"flow\.h: 0\.0 m is not positive"),
+    ("flow.h", "nan m", r"flow\.h: 'nan m' is not a finite number"),
+    ("flow.mean_speed", "-3 m/s", r"flow\.mean_speed: .*not positive"),
+    ("flow.mean_speed", None, r"flow\.mean_speed: missing \(expected mean_speed, or incline"),
+    ("flow.length", "0 km", r"flow\.length: .*not positive"),
+    ("material.d", "-1 cm", r"material\.d: .*not positive \(expected a positive grain diameter\)"),
+    ("material.d", None, r"material\.d: missing \(diffusivity model savage-dai needs it\)"),
+    ("material.chi", None, r"material\.chi: missing"),
+    ("material.chi", "0.04", r"material\.chi: '0\.04' is not a number"),
+    ("material.chi", float("nan"), r"material\.chi: nan is not a finite number"),
+    ("material.phi", 1.5, r"material\.phi: 1\.5 is not a solids fraction"),
+    ("material.colour", "red", r"material\.colour: unknown key \(expected one of: d, chi, phi\)"),
+    ("flow.lenght", "1 km", r"flow\.lenght: unknown key \(expected one of: h, mean_speed"),
+    ("flow.profile.shape", "parabolic", r"flow\.profile\.shape: 'parabolic' is not allowed \(expected bagnold"),
+    ("flow.profile.alpha", 2.0, r"flow\.profile\.alpha: given with shape = 'bagnold'"),
+    ("diffusivity.model", "magic", r"diffusivity\.model: 'magic' is not allowed"),
+    ("diffusivity", None, r"diffusivity: missing"),
+    ("flow.incline", "25 deg", r"flow\.incline: give either mean_speed or incline, not both"),
+]
+
+
+@pytest.mark.parametrize("path, value, message", BAD, ids=[f"{p}={v!r}" for p, v, _ in BAD])
+def test_bad_input_names_the_field_and_what_was_expected(path, value, message):
+    with pytest.raises(ScenarioError, match=message) as caught:
+        scenario_from_dict(_with(path, value), source="s.toml")
+    text = str(caught.value)
+    assert text.startswith("s.toml: ") and "\n" not in text
+
+
+def _power(alpha):
+    data = copy.deepcopy(LANDSLIDE)
+    data["flow"]["profile"] = {"shape": "power", "alpha": alpha}
+    return data
+
+
+@pytest.mark.parametrize("alpha", [0.0, -1.0])
+def test_alpha_must_be_positive(alpha):
+    with pytest.raises(ScenarioError, match=r"flow\.profile\.alpha: .*not positive"):
+        scenario_from_dict(_power(alpha))
+
+
+def test_power_needs_alpha():
+    data = _power(1.0)
+    del data["flow"]["profile"]["alpha"]
+    with pytest.raises(ScenarioError, match=r"flow\.profile\.alpha: missing"):
+        scenario_from_dict(data)
+
+
+def _rheology(incline):
+    data = copy.deepcopy(LANDSLIDE)
+    del data["flow"]["mean_speed"]
+    data["flow"]["incline"] = incline
+    data["material"]["phi"] = 0.6
+    data["rheology"] = {"I0": 0.279, "theta0": "20.9 deg", "theta2": "32.76 deg"}
+    return data
+
+
+@pytest.mark.parametrize("incline", ["20 deg", "20.9 deg", "33 deg", "80 deg"])
+def test_incline_outside_the_steady_range(incline):
+    with pytest.raises(ScenarioError, match=r"flow\.incline: .* outside the steady-flow range \(20\.9 deg, 32\.76 deg\)"):
+        scenario_from_dict(_rheology(incline))
+
+
+def test_incline_without_rheology_or_with_a_bare_number():
+    data = _rheology("25 deg")
+    del data["rheology"]
+    with pytest.raises(ScenarioError, match=r"rheology\.I0: missing"):
+        scenario_from_dict(data)
+    with pytest.raises(ScenarioError, match=r"flow\.incline: '25' has no unit \(expected an angle"):
+        scenario_from_dict(_rheology("25"))
+
+
+def test_inertial_number_is_reported():
+    result = estimate(scenario_from_dict(_rheology("24 deg")))
+    expected = 0.279 * (math.tan(math.radians(24)) - math.tan(math.radians(20.9))) / (
+        math.tan(math.radians(32.76)) - math.tan(math.radians(24)))
+    assert result.inertial_number == pytest.approx(expected, rel=1e-14)
+
+
+def _write_table(tmp_path, text, model="table"):
+    (tmp_path / "p.csv").write_text(text)
+    scenario = (
+        '[flow]\nlength = "1 m"\n[flow.profile]\nshape = "table"\nfile = "p.csv"\n'
+        f'[diffusivity]\nmodel = "{model}"\n'
+    )
+    (tmp_path / "s.toml").write_text(scenario)
+    return tmp_path / "s.toml"
+
+
+TABLES = [
+    ("z [m],v [m/s],D [m^2/s]\n0.001,0,1e-6\n0.01,1,1e-6\n", r"must start at the bed, z = 0"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.005,1,1e-6\n", r"z must be strictly increasing"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.01,1,1e-6\n", r"z must be strictly increasing"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,0\n0.01,1,1e-6\n", r"D must be positive inside the layer"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,-1e-6\n0.01,1,1e-6\n", r"D must not be negative"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,abc,1e-6\n", r"row 3: 'abc' is not a number"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1\n", r"row 3 has 2 values \(expected 3\)"),
+    ("z [m],v [s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n", r"column v: .*expected a speed"),
+    ("z,v [m/s]\n0,0\n0.01,1\n", r"column z has no unit"),
+    ("z [m],w [m/s]\n0,0\n0.01,1\n", r"unknown column 'w \[m/s\]'"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n", r"needs at least two rows"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,nan,1e-6\n", r"contains a non-finite number"),
+    ("", r"is empty"),
+]
+
+
+@pytest.mark.parametrize("text, message", TABLES, ids=range(len(TABLES)))
+def test_malformed_profile_tables(tmp_path, text, message):
+    with pytest.raises(ScenarioError, match=r"flow\.profile\.file: p\.csv: " + message):
+        load_scenario(_write_table(tmp_path, text))
+
+
+def test_table_model_needs_a_D_column(tmp_path):
+    path = _write_table(tmp_path, "z [m],v [m/s]\n0,0\n0.01,1\n")
+    with pytest.raises(ScenarioError, match=r"diffusivity\.model: 'table' needs a profile table .* with a D column"):
+        load_scenario(path)
+
+
+def test_table_with_a_vanishing_surface_D_is_accepted(tmp_path):
+    """D may vanish at the bed or the surface (DESIGN.md: a measured D at the bed may be zero)."""
+    path = _write_table(tmp_path, "z [cm],v [cm/s],D [mm^2/s]\n0,0,0\n0.5,8,1\n1,10,0\n")
+    result = estimate(load_scenario(path))
+    assert math.isfinite(result.D_eff) and result.D_eff > result.D_mean > 0
+
+
+def test_file_level_errors(tmp_path):
+    with pytest.raises(ScenarioError, match=r"nope\.toml: file not found"):
+        load_scenario(tmp_path / "nope.toml")
+    (tmp_path / "bad.toml").write_text("name = \n")
+    with pytest.raises(ScenarioError, match=r"bad\.toml: TOML syntax: .*line 1"):
+        load_scenario(tmp_path / "bad.toml")
