@@ -233,6 +233,14 @@ def test_table_model_needs_a_D_column(tmp_path):
         load_scenario(path)
 
 
+def test_savage_dai_on_a_table_with_an_unsheared_interval(tmp_path):
+    """D = chi d^2 |dv/dz| would vanish on the plug interval: an error, not a division by zero."""
+    path = _write_table(tmp_path, "z [m],v [m/s]\n0,0\n0.005,1\n0.01,1\n", model="savage-dai")
+    path.write_text(path.read_text() + '[material]\nd = "1 mm"\nchi = 0.04\n')
+    with pytest.raises(ScenarioError, match=r"flow\.profile\.file: v is the same on table rows 3 and 4"):
+        load_scenario(path)
+
+
 def test_table_with_a_vanishing_surface_D_is_accepted(tmp_path):
     """D may vanish at the bed or the surface (DESIGN.md: a measured D at the bed may be zero)."""
     path = _write_table(tmp_path, "z [cm],v [cm/s],D [mm^2/s]\n0,0,0\n0.5,8,1\n1,10,0\n")

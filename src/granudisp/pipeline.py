@@ -210,6 +210,13 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
         for path in entry.needs:
             attribute = next(a for a, p in NUMERIC_FIELDS.items() if p == path)
             fail(rows & ~_given(col[attribute]), f"{path}: missing (diffusivity model {name} needs it)")
+    if columns.table is not None:
+        unsheared = np.flatnonzero(columns.table.shear_rate == 0.0)
+        if unsheared.size:
+            i = int(unsheared[0])
+            fail(is_table & (model == "savage-dai"),
+                 f"flow.profile.file: v is the same on table rows {i + 2} and {i + 3}, so D = chi d^2 |dv/dz| "
+                 "vanishes inside the layer (expected a sheared profile, or another diffusivity model)")
     has_D_column = columns.table is not None and columns.table.D is not None
     fail((model == "table") & ~(is_table & has_D_column),
          "diffusivity.model: 'table' needs a profile table (shape = 'table') with a D column")
