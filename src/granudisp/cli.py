@@ -49,21 +49,36 @@ def main():
 @click.option("--marginal-ratio", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
               help="Regime 'marginal' from this ratio up to --taylor-ratio; 'pre-asymptotic' below.")
 @click.option("-v", "--verbose", is_flag=True, help="Say which steps ran and which were skipped.")
-def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio, verbose):
+@click.option("--samples", type=click.IntRange(min=2), default=None,
+              help="Sample the scenario's ranges this many times: median, 5–95 % band, regime shares, drivers.")
+@click.option("--seed", type=click.IntRange(min=0), default=None,
+              help="Seed for --samples (default: fresh, and reported so the run can be repeated).")
+def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio, verbose, samples, seed):
     """Estimate the effective dispersivity of each SCENARIO file (TOML).
 
     Files that fail give one error line each; the others are still estimated, and the exit
-    status is 2 if any failed.
+    status is 2 if any failed. A field given as a range, e.g.
+    d = { dist = "loguniform", low = "1 cm", high = "10 cm" }, is estimated at its median
+    unless --samples is given.
     """
     from .pipeline import EstimateError, estimate as run_estimate
-    from .scenario import ScenarioError, load_scenario
+    from .scenario import ScenarioError, load_uncertain_scenario
 
     if marginal_ratio > taylor_ratio:
         raise click.BadParameter("must not exceed --taylor-ratio", param_hint="--marginal-ratio")
+    if samples is not None:
+        sys.exit(_estimate_samples(scenarios, fmt, output, method, check, samples, seed, taylor_ratio,
+                                   marginal_ratio, verbose))
+    if seed is not None:
+        raise click.BadParameter("only applies with --samples", param_hint="--seed")
     results, failed = [], False
     for path in scenarios:
         try:
-            scene = load_scenario(path)
+            uncertain = load_uncertain_scenario(path)
+            scene = uncertain.at_median()
+            if uncertain.ranges and fmt == "csv":
+                click.echo(f"note: {path}: {', '.join(d.field for d in uncertain.ranges.values())} given as "
+                           "ranges; estimated at their medians (add --samples 10000 for bands)", err=True)
             results.append(run_estimate(scene, method=method, check=check, taylor_ratio=taylor_ratio,
                                         marginal_ratio=marginal_ratio))
         except ScenarioError as error:
@@ -103,3 +118,150 @@ def _write(results, fmt, output, verbose):
         for result in results:
             for step in result.steps:
                 click.echo(f"{result.scenario}: step: {step}", err=True)
+
+
+# ------------------------------------------------------------------------ uncertainty
+def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, taylor_ratio, marginal_ratio,
+                      verbose) -> int:
+    """``estimate --samples``: Monte Carlo over each scenario's ranges. Returns the exit status."""
+    from .pipeline import EstimateError
+    from .scenario import ScenarioError, load_uncertain_scenario
+    from .uncertainty import run_uncertainty
+
+    if check:
+        raise click.BadParameter("cannot be combined with --samples", param_hint="--check")
+    if fmt == "csv" and len(scenarios) > 1:
+        raise click.BadParameter("with --format csv, --samples takes one scenario file (the CSV has one row "
+                                 "per quantity, not per scenario; use --format json for several)",
+                                 param_hint="--samples")
+    results, failed = [], False
+    for path in scenarios:
+        try:
+            uncertain = load_uncertain_scenario(path)
+            if not uncertain.ranges:
+                click.echo(f"note: {path}: no field is given as a range, so every sample is the same scene", err=True)
+            results.append(run_uncertainty(uncertain, samples, seed, method, taylor_ratio, marginal_ratio))
+        except ScenarioError as error:
+            _error(str(error))
+            failed = True
+        except EstimateError as error:
+            _error(f"{path}: {error}")
+            failed = True
+    for result in results:
+        if result.invalid == result.samples:
+            reasons = "; ".join(result.invalid_examples.values())
+            _error(f"{result.source}: none of the {result.samples} samples is valid ({reasons})")
+            failed = True
+        if verbose:
+            click.echo(f"{result.scenario}: seed {result.seed}", err=True)
+    if results:
+        from . import uncertainty
+
+        if fmt == "table":
+            from rich.console import Console
+
+            handle = open(output, "w", encoding="utf-8") if output else None
+            try:
+                console = Console(file=handle, width=110) if handle else Console()
+                for result in results:
+                    uncertainty.print_table(result, console)
+            finally:
+                if handle:
+                    handle.close()
+        else:
+            text = uncertainty.csv_text(results[0]) if fmt == "csv" else uncertainty.json_text(results)
+            if output:
+                with open(output, "w", encoding="utf-8", newline="") as handle:
+                    handle.write(text)
+            else:
+                click.echo(text, nl=False)
+    return EXIT_BAD_INPUT if failed else 0
+
+
+# ----------------------------------------------------------------------------- tables
+@main.group()
+def table():
+    """Reference tables from the closed forms.
+
+    \b
+    Examples:
+      granudisp table enhancement
+      granudisp table enhancement --alpha 1,1.5,2 --format csv
+    """
+
+
+@table.command("enhancement")
+@click.option("--alpha", "alpha_spec", default="0.5:3.5:0.25", show_default=True,
+              help="Exponents: start:stop:step (stop included), a list 1,1.5,2, or one value.")
+@click.option("--format", "fmt", type=click.Choice(["table", "csv"]), default="table", show_default=True,
+              help="table: readable; csv: alpha,enhancement_savage_dai,enhancement_constant,case.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), default=None,
+              help="Write to this file instead of standard output.")
+def table_enhancement(alpha_spec, fmt, output):
+    """The enhancement factor f(α) for D ∝ γ̇ and constant D (paper Eq. 17), 𝒟 = D̄ (1 + f Pe²).
+
+    The case column marks Couette (α = 1), Bagnold (3/2) and Poiseuille (2). For D ∝ γ̇,
+    f is infinite (inf) for α ≥ 4.
+    """
+    from .enhancement import AlphaSpecError, csv_text, enhancement_rows, parse_alpha_spec, print_table
+
+    try:
+        rows = enhancement_rows(parse_alpha_spec(alpha_spec))
+    except AlphaSpecError as error:
+        _error(f"--alpha: {error}")
+        sys.exit(EXIT_BAD_INPUT)
+    if fmt == "csv":
+        text = csv_text(rows)
+        if output:
+            with open(output, "w", encoding="utf-8", newline="") as handle:
+                handle.write(text)
+        else:
+            click.echo(text, nl=False)
+        return
+    from rich.console import Console
+
+    if output:
+        with open(output, "w", encoding="utf-8") as handle:
+            print_table(rows, Console(file=handle, width=110))
+    else:
+        print_table(rows, Console())
+
+
+# ------------------------------------------------------------------------------ plots
+@main.command()
+@click.argument("target", type=str)
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, writable=True),
+              help="Image file: .png or .svg (the format follows the extension).")
+@click.option("--dpi", type=click.IntRange(min=10, max=1200), default=150, show_default=True,
+              help="Resolution of a PNG (pixels = figure size in inches x dpi).")
+@method_option
+def plot(target, output, dpi, method):
+    """Draw TARGET: `enhancement` (the paper's Fig. 2) or a SCENARIO file (profiles and runout).
+
+    \b
+    Examples:
+      granudisp plot enhancement -o fig2.png
+      granudisp plot scenarios/landslide.toml -o landslide.svg
+
+    Needs matplotlib: pip install 'granudisp[plot]'.
+    """
+    from .plotting import PlotError, plot_enhancement, plot_scenario
+
+    try:
+        if target == "enhancement":
+            plot_enhancement(output, dpi=dpi)
+        else:
+            from .pipeline import EstimateError
+            from .scenario import ScenarioError
+
+            try:
+                plot_scenario(target, output, dpi=dpi, method=method)
+            except ScenarioError as error:
+                _error(str(error))
+                sys.exit(EXIT_BAD_INPUT)
+            except EstimateError as error:
+                _error(f"{target}: {error}")
+                sys.exit(EXIT_BAD_INPUT)
+    except PlotError as error:
+        _error(str(error))
+        sys.exit(EXIT_BAD_INPUT)

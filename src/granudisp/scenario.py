@@ -11,19 +11,23 @@ Every problem becomes a :class:`ScenarioError` whose text is one line:
 
 from __future__ import annotations
 
+import copy
 import csv
+import dataclasses
 import math
 import re
 import tomllib
+import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictFloat, StrictInt, ValidationError
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictFloat, StrictInt, TypeAdapter, ValidationError
 
 from . import units
 from .pipeline import NUMERIC_FIELDS, Scene, SceneColumns, row_errors
 from .physics.diffusivity import MODELS
 from .physics.profiles import NAMED_SHAPES, TableProfile
+from .uncertainty import Distribution, RangeError, UncertainScene, parse_range
 
 
 class ScenarioError(ValueError):
@@ -41,7 +45,8 @@ def _quantity(dimension: units.Dimension):
         except units.UnitError as error:
             raise ValueError(str(error)) from None
 
-    return Annotated[float, BeforeValidator(convert)]
+    # The dimension rides along as metadata (pydantic ignores it) so ranges can find it.
+    return Annotated[float, BeforeValidator(convert), dimension]
 
 
 def _finite(value):
@@ -151,7 +156,17 @@ def _describe(error: dict) -> tuple[str, str]:
 
 # ----------------------------------------------------------------------------- loading
 def load_scenario(path: str | Path) -> Scene:
-    """Read, check and convert a scenario file. Raises :class:`ScenarioError`."""
+    """Read, check and convert a scenario file. Raises :class:`ScenarioError`.
+
+    A field given as a range is set to the median of its range (with a note saying so); use
+    :func:`load_uncertain_scenario` for the ranges themselves.
+    """
+    return load_uncertain_scenario(path).at_median()
+
+
+def load_uncertain_scenario(path: str | Path) -> UncertainScene:
+    """Like :func:`load_scenario`, keeping the ranges: the central scene (every range at its
+    median) and the distributions. Raises :class:`ScenarioError`."""
     path = Path(path)
     source = str(path)
     try:
@@ -166,23 +181,90 @@ def load_scenario(path: str | Path) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(source, "TOML syntax", str(error)) from None
-    return scenario_from_dict(data, source=source, base_dir=path.parent, default_name=path.stem)
+    return uncertain_scenario_from_dict(data, source=source, base_dir=path.parent, default_name=path.stem)
 
 
 def scenario_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = ".",
                        default_name: str = "scenario") -> Scene:
     """Check and convert a scenario given as a dict (the parsed TOML). Raises :class:`ScenarioError`."""
+    return uncertain_scenario_from_dict(data, source, base_dir, default_name).at_median()
+
+
+def uncertain_scenario_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = ".",
+                                 default_name: str = "scenario") -> UncertainScene:
+    """Like :func:`scenario_from_dict`, keeping the ranges (see :func:`load_uncertain_scenario`)."""
+    data, ranges = _split_ranges(data, source)
     try:
         parsed = ScenarioFile.model_validate(data)
     except ValidationError as error:
         field, message = _describe(error.errors(include_url=False)[0])
         raise ScenarioError(source, field, message) from None
     scene = _to_scene(parsed, source, Path(base_dir), default_name)
+    if ranges:
+        if scene.table is not None:
+            for attribute in ("h", "mean_speed"):
+                if attribute in ranges:
+                    raise ScenarioError(source, NUMERIC_FIELDS[attribute], "a range is not allowed with a profile "
+                                        "table, which fixes it (expected a single value, or leave it out)")
+        scene = dataclasses.replace(scene, **{attribute: dist.median for attribute, dist in ranges.items()})
     problem = row_errors(SceneColumns.from_scenes([scene]))[0]
     if problem:
         field, _, message = problem.partition(": ")
+        if any(dist.field == field for dist in ranges.values()):
+            message += " (at the median of its range; expected a range centred on a valid value)"
         raise ScenarioError(source, field, message)
-    return scene
+    return UncertainScene(scene, ranges)
+
+
+# ------------------------------------------------------------------------------ ranges
+def _field_type(path: str):
+    """The pydantic type of the numeric field at ``path`` and its dimension (None if dimensionless)."""
+    loc = tuple(path.split("."))
+    info = _model_at(loc).model_fields[loc[-1]]
+    metadata = list(info.metadata)
+    if not metadata:  # `X | None`: the metadata sits on the Annotated member of the union
+        member = next(a for a in typing.get_args(info.annotation) if a is not type(None))
+        metadata = list(getattr(member, "__metadata__", ()))
+    dimension = next((m for m in metadata if isinstance(m, units.Dimension)), None)
+    return Annotated[float, *metadata], dimension
+
+
+def _split_ranges(data, source: str):
+    """Take the ranges (tables such as ``{ dist = "loguniform", low = "1 cm", high = "10 cm" }``)
+    out of the numeric fields of ``data``: returns a copy of ``data`` with each range replaced
+    by its median, and the distributions by Scene attribute. Raises :class:`ScenarioError`."""
+    if not isinstance(data, dict):
+        return data, {}
+    data = copy.deepcopy(data)
+    ranges: dict[str, Distribution] = {}
+    for attribute, path in NUMERIC_FIELDS.items():
+        *parents, key = path.split(".")
+        node = data
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if not isinstance(node, dict) or not isinstance(node.get(key), dict):
+            continue
+        annotated, dimension = _field_type(path)
+        adapter = TypeAdapter(annotated)
+
+        def convert(value, adapter=adapter):
+            try:
+                return adapter.validate_python(value)
+            except ValidationError as error:
+                detail = error.errors(include_url=False)[0]
+                raise ValueError(str(detail["ctx"]["error"]) if detail["type"] == "value_error"
+                                 else detail["msg"]) from None
+
+        try:
+            dist = parse_range(path, node[key], convert)
+        except RangeError as error:
+            raise ScenarioError(source, error.field, error.message) from None
+        # A placeholder of the right type for the schema; the exact median replaces it later.
+        if dimension is not None:
+            dist = dataclasses.replace(dist, unit=dimension.si_unit)
+        node[key] = f"{dist.median!r} {dist.unit}" if dimension is not None else dist.median
+        ranges[attribute] = dist
+    return data, ranges
 
 
 def _to_scene(parsed: ScenarioFile, source: str, base_dir: Path, default_name: str) -> Scene:
@@ -290,4 +372,5 @@ def read_profile_table(path: Path, source: str) -> TableProfile:
     return table
 
 
-__all__ = ["ScenarioError", "load_scenario", "scenario_from_dict", "read_profile_table", "NUMERIC_FIELDS", "MODELS"]
+__all__ = ["ScenarioError", "load_scenario", "scenario_from_dict", "load_uncertain_scenario",
+           "uncertain_scenario_from_dict", "read_profile_table", "NUMERIC_FIELDS", "MODELS"]

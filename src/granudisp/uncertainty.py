@@ -1,0 +1,555 @@
+"""Uncertain inputs: ranges in a scenario, Monte Carlo over the vectorised engine, bands and drivers.
+
+A numeric scenario field may be a distribution instead of a value (README, "Uncertain inputs")::
+
+    d   = { dist = "loguniform", low = "1 cm", high = "10 cm" }
+    chi = { dist = "uniform", low = 0.01, high = 0.05 }
+    h   = { dist = "normal", mean = "1 m", sd = "0.2 m" }
+    length = { dist = "lognormal", median = "20 km", gsd = 2 }
+
+=============  =================  ===============================================================
+dist           parameters         meaning
+=============  =================  ===============================================================
+uniform        low, high          every value in [low, high) equally likely
+loguniform     low, high          log x uniform: each factor of ten equally likely (0 < low)
+normal         mean, sd           Gaussian; its tails may leave the valid range (counted, below)
+lognormal      median, gsd        ln x ~ Normal(ln median, ln gsd); gsd is the geometric standard
+                                  deviation, a factor > 1: 68 % of the values lie within
+                                  median/gsd .. median*gsd, 90 % within median/gsd^1.645 ..
+=============  =================  ===============================================================
+
+Parameters carry the field's unit (plain numbers for dimensionless fields such as chi, phi,
+alpha); ``gsd`` is always a plain number. Inputs are sampled independently.
+
+Samples are drawn for all ranges at once and run through :func:`granudisp.pipeline.run` as
+columns (one row per sample; no Python loop over scenes). A sample that falls outside the valid
+range of its field (a normal depth below zero, an incline outside the steady range of the
+rheology, ...) is judged by :func:`granudisp.pipeline.row_errors` like any batch row: it is
+counted, its reasons are reported, it appears as ``invalid`` in the regime shares, and the
+median and 5-95 % band are taken over the valid samples only — never clipped or redrawn.
+
+Which inputs drive the spread: Spearman's rank correlation between each uncertain input and
+each output over the valid samples. It measures monotone association (1 or -1: the output
+rises or falls with the input alone), which fits these power-law outputs (D_eff goes as
+about v h^3/d^2 for Savage–Dai); rho^2 is close to the share of the (rank) variance that the
+input explains when the inputs are independent.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import zlib
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+DISTRIBUTIONS: dict[str, tuple[str, str]] = {
+    "uniform": ("low", "high"),
+    "loguniform": ("low", "high"),
+    "normal": ("mean", "sd"),
+    "lognormal": ("median", "gsd"),
+}
+#: Parameters that carry the field's unit (gsd is a plain factor).
+_DIMENSIONAL = {"low", "high", "mean", "sd", "median"}
+_ALL_KEYS = ("dist", "low", "high", "mean", "sd", "median", "gsd")
+_DIST_WORDS = " | ".join(DISTRIBUTIONS)
+
+#: The reported quantities, by :class:`granudisp.pipeline.Result` field name (CSV order).
+QUANTITIES = ("D_eff", "sigma_runout", "time_ratio")
+#: Regime shares, in CSV order; ``invalid`` counts samples outside the valid range.
+SHARES = ("taylor", "marginal", "pre-asymptotic", "invalid")
+#: CSV header of ``granudisp estimate --samples`` (the contract).
+CSV_COLUMNS = ("quantity", "unit", "median", "p05", "p95")
+#: Band quantiles.
+LOW_Q, HIGH_Q = 0.05, 0.95
+#: An output whose relative spread over the samples is below this does not vary (its
+#: differences are rounding), so no input drives it.
+CONSTANT_SPREAD = 1e-12
+
+
+class RangeError(ValueError):
+    """A malformed range; ``field`` is its schema path (with the key), ``message`` says why."""
+
+    def __init__(self, field: str, message: str):
+        self.field, self.message = field, message
+        super().__init__(f"{field}: {message}")
+
+
+# -------------------------------------------------------------------------- distributions
+@dataclass(frozen=True)
+class Distribution:
+    """The distribution of one scene field, parameters in SI units.
+
+    ``first``/``second`` are (low, high), (mean, sd) or (median, gsd) as ``dist`` says;
+    ``given`` keeps the user's text for reports, e.g. ``(("low", "1 cm"), ("high", "10 cm"))``.
+    """
+
+    field: str  # schema path, e.g. "material.d"
+    dist: str
+    first: float
+    second: float
+    given: tuple[tuple[str, str], ...] = ()
+    unit: str = ""  # SI unit of the field ("" when dimensionless)
+
+    @property
+    def median(self) -> float:
+        """The median (the central value the single estimate uses), SI units."""
+        a, b = self.first, self.second
+        if self.dist == "uniform":
+            return 0.5 * (a + b)
+        if self.dist == "loguniform":
+            return math.exp(0.5 * (math.log(a) + math.log(b)))
+        return a  # normal: mean; lognormal: median
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` independent draws (SI units)."""
+        a, b = self.first, self.second
+        if self.dist == "uniform":
+            return rng.uniform(a, b, n)
+        if self.dist == "loguniform":
+            return np.exp(rng.uniform(math.log(a), math.log(b), n))
+        if self.dist == "normal":
+            return rng.normal(a, b, n)
+        return a * np.exp(math.log(b) * rng.standard_normal(n))
+
+    def median_text(self) -> str:
+        """The median with its SI unit (angles in degrees), e.g. ``0.03162 m``."""
+        from .report import DISPLAY_UNITS, readable
+
+        if self.unit == "rad":
+            return f"{math.degrees(self.median):.4g} deg"
+        if self.unit in DISPLAY_UNITS:
+            return readable(self.median, self.unit)
+        return f"{self.median:.4g} {self.unit}".rstrip()
+
+    def describe(self) -> str:
+        """``loguniform (low = 1 cm, high = 10 cm)``, in the user's words."""
+        return f"{self.dist} ({', '.join(f'{k} = {v}' for k, v in self.given)})"
+
+
+def _text(value) -> str:
+    return value if isinstance(value, str) else repr(value)
+
+
+def parse_range(path: str, spec: dict, convert) -> Distribution:
+    """Check a range table of the field at ``path`` and convert it to SI.
+
+    ``convert(value) -> float`` is the field's own converter (units checked, finite), raising
+    ValueError with a one-line reason. Raises :class:`RangeError`.
+    """
+    unknown = [key for key in spec if key not in _ALL_KEYS]
+    if unknown:
+        raise RangeError(f"{path}.{unknown[0]}", "unknown key in a range (expected dist with low, high "
+                         "(uniform, loguniform), mean, sd (normal) or median, gsd (lognormal))")
+    if "dist" not in spec:
+        raise RangeError(f"{path}.dist", f"missing (a range needs dist = {_DIST_WORDS}, e.g. "
+                         '{ dist = "loguniform", low = "1 cm", high = "10 cm" })')
+    dist = spec["dist"]
+    if dist not in DISTRIBUTIONS:
+        raise RangeError(f"{path}.dist", f"{dist!r} is not allowed (expected {_DIST_WORDS})")
+    needed = DISTRIBUTIONS[dist]
+    for key in spec:
+        if key != "dist" and key not in needed:
+            raise RangeError(f"{path}.{key}", f"not used by dist = {dist!r} (expected {needed[0]} and {needed[1]})")
+    values = {}
+    for key in needed:
+        if key not in spec:
+            raise RangeError(f"{path}.{key}", f"missing (dist = {dist!r} needs {needed[0]} and {needed[1]})")
+        raw = spec[key]
+        try:
+            if key in _DIMENSIONAL:
+                values[key] = convert(raw)
+            else:
+                if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw):
+                    raise ValueError(f"{raw!r} is not a finite number (expected a factor > 1, e.g. 2)")
+                values[key] = float(raw)
+        except ValueError as error:
+            raise RangeError(f"{path}.{key}", str(error)) from None
+    first, second = (values[k] for k in needed)
+    if dist in ("uniform", "loguniform") and not first < second:
+        raise RangeError(f"{path}.high", f"{_text(spec['high'])} is not above low = {_text(spec['low'])} "
+                         "(expected low < high)")
+    if dist == "loguniform" and not first > 0:
+        raise RangeError(f"{path}.low", f"{_text(spec['low'])} is not positive (expected low > 0 for "
+                         "loguniform; use uniform for a range that reaches zero)")
+    if dist == "normal" and not second > 0:
+        raise RangeError(f"{path}.sd", f"{_text(spec['sd'])} is not positive (expected sd > 0)")
+    if dist == "lognormal":
+        if not first > 0:
+            raise RangeError(f"{path}.median", f"{_text(spec['median'])} is not positive (expected median > 0)")
+        if not second > 1:
+            raise RangeError(f"{path}.gsd", f"{second!r} is not above 1 (expected the geometric standard "
+                             "deviation, a factor > 1, e.g. 2)")
+    given = tuple((k, _text(spec[k])) for k in needed)
+    return Distribution(path, dist, first, second, given)
+
+
+@dataclass(frozen=True)
+class UncertainScene:
+    """A scene with some fields uncertain.
+
+    ``scene`` is the central scene: every uncertain field at the median of its distribution;
+    ``ranges`` maps Scene attribute names (``d``, ``chi``, ...) to their distributions.
+    """
+
+    scene: object  # granudisp.pipeline.Scene
+    ranges: dict[str, Distribution] = field(default_factory=dict)
+
+    def at_median(self):
+        """The central scene, with a note per uncertain field saying the single estimate uses
+        its median (the plain ``granudisp estimate`` of a scenario with ranges)."""
+        if not self.ranges:
+            return self.scene
+        medians = ", ".join(f"{dist.field} = {dist.median_text()}" for dist in self.ranges.values())
+        note = (f"Some inputs are ranges; this single estimate takes each at its median ({medians}). "
+                "Add --samples 10000 for the median and 5–95 % band of the results.")
+        return replace(self.scene, notes=self.scene.notes + (note,))
+
+
+# ----------------------------------------------------------------------------- statistics
+def quantiles(x: np.ndarray, q) -> np.ndarray:
+    """Sample quantiles with linear interpolation (numpy's default rule), exact where values
+    are infinite: a quantile that falls among the infinite values is ``inf``, never nan."""
+    x = np.sort(np.asarray(x, dtype=float))
+    q = np.atleast_1d(np.asarray(q, dtype=float))
+    if x.size == 0:
+        return np.full(q.shape, np.nan)
+    position = q * (x.size - 1)
+    lo = np.floor(position).astype(int)
+    hi = np.minimum(lo + 1, x.size - 1)
+    frac = position - lo
+    a, b = x[lo], x[hi]
+    with np.errstate(invalid="ignore"):
+        mixed = a + (b - a) * frac
+    return np.where(np.isinf(a), a, np.where(np.isinf(b) & (frac > 0), b, mixed))
+
+
+def ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 0..n-1, ties sharing their mean rank (as scipy.stats.rankdata(...) - 1)."""
+    x = np.asarray(x, dtype=float)
+    order = np.argsort(x)  # ties are averaged below, so the sort need not be stable
+    xs = x[order]
+    new_group = np.r_[True, xs[1:] != xs[:-1]]
+    starts = np.flatnonzero(new_group)
+    ends = np.r_[starts[1:], x.size]
+    mean_rank = 0.5 * (starts + ends - 1)
+    out = np.empty(x.size)
+    out[order] = mean_rank[np.cumsum(new_group) - 1]
+    return out
+
+
+def spearman(x: np.ndarray, y: np.ndarray) -> float | None:
+    """Spearman's rank correlation of two samples; None when either does not vary."""
+    return _rank_correlation(ranks(x), ranks(y))
+
+
+def _rank_correlation(rx: np.ndarray, ry: np.ndarray) -> float | None:
+    """Pearson correlation of two rank vectors (Spearman's rho of the samples they rank)."""
+    rx = rx - rx.mean()
+    ry = ry - ry.mean()
+    norm = math.sqrt(float(np.dot(rx, rx)) * float(np.dot(ry, ry)))
+    if norm == 0.0:
+        return None
+    return float(np.dot(rx, ry) / norm)
+
+
+# -------------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class Band:
+    """Median and 5-95 % band of one output over the valid samples (SI units; None when not
+    computed, e.g. runout outputs without a length)."""
+
+    name: str
+    unit: str
+    symbol: str
+    label: str
+    median: float | None
+    p05: float | None
+    p95: float | None
+
+
+@dataclass(frozen=True)
+class UncertaintyResult:
+    """The Monte Carlo summary of one uncertain scene.
+
+    ``regime_shares`` are fractions of *all* samples (``invalid`` included, so they add up to
+    one; None for the regimes when there is no runout length); bands and ``sensitivity`` are
+    over the valid samples. ``sensitivity[quantity][field]`` is Spearman's rho (None where the
+    quantity does not vary). ``draws`` holds the sampled inputs (by schema path) and the
+    outputs of :func:`granudisp.pipeline.run`, for plots and further analysis.
+    """
+
+    scenario: str
+    kind: str
+    source: str
+    samples: int
+    seed: int
+    method: str
+    ranges: tuple[Distribution, ...]
+    bands: tuple[Band, ...]
+    regime_shares: dict
+    invalid: int
+    invalid_reasons: dict  # field path -> number of samples judged invalid by it
+    invalid_examples: dict  # field path -> the first such message
+    sensitivity: dict
+    warnings: tuple[str, ...] = ()
+    draws: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def band(self, name: str) -> Band:
+        return next(b for b in self.bands if b.name == name)
+
+    def drivers(self, quantity: str = "D_eff") -> list[tuple[str, float]]:
+        """Uncertain inputs by how strongly they drive ``quantity``: ``(field, rho)``, largest
+        ``|rho|`` first (inputs with no rank correlation left out)."""
+        rhos = [(f, r) for f, r in self.sensitivity.get(quantity, {}).items() if r is not None]
+        return sorted(rhos, key=lambda item: -abs(item[1]))
+
+
+def _result_metadata():
+    from .pipeline import Result
+
+    return {f.name: f.metadata for f in fields(Result)}
+
+
+def new_seed() -> int:
+    """A fresh 32-bit seed from the operating system's entropy (reported, so a run can be repeated)."""
+    return int(np.random.SeedSequence().generate_state(1)[0])
+
+
+def _generator(seed: int, path: str) -> np.random.Generator:
+    """One stream per field, keyed by its schema path: adding a range on another field leaves
+    this field's draws unchanged for the same seed."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(zlib.crc32(path.encode()),)))
+
+
+def sample_columns(uncertain: UncertainScene, samples: int, seed: int):
+    """The central scene repeated ``samples`` times as :class:`~granudisp.pipeline.SceneColumns`,
+    each uncertain field replaced by its draws."""
+    from .pipeline import SceneColumns
+
+    base = SceneColumns.from_scenes([uncertain.scene])
+    numeric = {name: np.full(samples, column[0]) for name, column in base.numeric.items()}
+    for attribute, dist in uncertain.ranges.items():
+        numeric[attribute] = dist.sample(_generator(seed, dist.field), samples)
+    return SceneColumns(profile=np.repeat(base.profile, samples), diffusivity=np.repeat(base.diffusivity, samples),
+                        numeric=numeric, table=base.table)
+
+
+def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = None, method: str = "auto",
+                    taylor_ratio: float | None = None, marginal_ratio: float | None = None) -> UncertaintyResult:
+    """Sample the ranges of ``uncertain`` and summarise the outputs (see the module docstring).
+
+    Raises :class:`~granudisp.pipeline.EstimateError` when the central scene cannot be
+    estimated with ``method`` (e.g. ``closed`` for Hwang–Hogg) or ``samples`` < 2.
+    """
+    from .physics import spreading
+    from .pipeline import EstimateError, NUMERIC_FIELDS, SceneColumns, row_errors, run
+
+    if samples < 2:
+        raise EstimateError(f"--samples {samples}: need at least 2 samples for a band")
+    taylor_ratio = spreading.TAYLOR_RATIO if taylor_ratio is None else taylor_ratio
+    marginal_ratio = spreading.MARGINAL_RATIO if marginal_ratio is None else marginal_ratio
+    scene = uncertain.scene
+    central_problem = row_errors(SceneColumns.from_scenes([scene]), method)[0]
+    if central_problem:
+        raise EstimateError(central_problem)
+    seed = new_seed() if seed is None else int(seed)
+
+    columns = sample_columns(uncertain, samples, seed)
+    errors = row_errors(columns, method)
+    out = run(columns, method, taylor_ratio, marginal_ratio, errors)
+    valid = errors == ""
+    n_valid = int(valid.sum())
+
+    # Invalid samples: counted by the field that judged them.
+    reasons: dict[str, int] = {}
+    examples: dict[str, str] = {}
+    if n_valid < samples:
+        bad = errors[~valid]
+        fields_of = np.array([message.partition(": ")[0] for message in bad], dtype=object)
+        names, first, counts = np.unique(fields_of, return_index=True, return_counts=True)
+        for name, index, count in sorted(zip(names, first, counts), key=lambda item: -item[2]):
+            reasons[str(name)] = int(count)
+            examples[str(name)] = str(bad[index])
+
+    meta = _result_metadata()
+    bands, sensitivity = [], {}
+    inputs = {dist.field: columns.numeric[attribute] for attribute, dist in uncertain.ranges.items()}
+    input_ranks = {path: ranks(x[valid]) for path, x in inputs.items()} if n_valid else {}
+    for name in QUANTITIES:
+        values = out[name][valid]
+        computed = values.size > 0 and not np.isnan(values).all()
+        low, mid, high = quantiles(values, (LOW_Q, 0.5, HIGH_Q)) if computed else (np.nan,) * 3
+        bands.append(Band(name, meta[name]["unit"], meta[name]["symbol"], meta[name]["label"],
+                          *(None if np.isnan(v) else float(v) for v in (mid, low, high))))
+        if not computed:
+            continue
+        finite = values[np.isfinite(values)]
+        varies = finite.size > 0 and (finite.size < values.size or float(finite.max() - finite.min())
+                                      > CONSTANT_SPREAD * float(np.max(np.abs(finite))))
+        output_ranks = ranks(values) if varies else None
+        sensitivity[name] = {path: (_rank_correlation(r, output_ranks) if varies else None)
+                             for path, r in input_ranks.items()}
+
+    with_runout = bool(np.any(out["regime"][valid] != ""))
+    shares: dict[str, float | None] = {}
+    for regime in SHARES[:-1]:
+        shares[regime] = float(np.count_nonzero(out["regime"][valid] == regime)) / samples if with_runout else None
+    shares["invalid"] = (samples - n_valid) / samples
+
+    warnings = list(_warnings(uncertain, columns, out, valid, samples, reasons))
+    draws = {"inputs": inputs, "outputs": out, "valid": valid}
+    return UncertaintyResult(
+        scenario=scene.name, kind=scene.kind, source=scene.source, samples=samples, seed=seed, method=method,
+        ranges=tuple(uncertain.ranges[a] for a in NUMERIC_FIELDS if a in uncertain.ranges),
+        bands=tuple(bands), regime_shares=shares, invalid=samples - n_valid, invalid_reasons=reasons,
+        invalid_examples=examples, sensitivity=sensitivity, warnings=tuple(warnings), draws=draws)
+
+
+def _percent(count, total) -> str:
+    return f"{100.0 * count / total:.3g} %"
+
+
+def _warnings(uncertain, columns, out, valid, samples, reasons):
+    from .pipeline import MAX_ASPECT_RATIO, MIN_GRAINS_DEEP
+
+    yield from uncertain.scene.notes
+    n_invalid = samples - int(valid.sum())
+    if n_invalid:
+        detail = ", ".join(f"{name}: {count}" for name, count in reasons.items())
+        yield (f"{n_invalid} of {samples} samples ({_percent(n_invalid, samples)}) fall outside the valid range "
+               f"and are left out of the median and band ({detail}); they are the 'invalid' share.")
+    if not valid.any():
+        return
+    infinite = int(np.count_nonzero(np.isinf(out["D_eff"][valid])))
+    if infinite:
+        yield (f"{infinite} valid samples ({_percent(infinite, samples)}) have an infinite 𝒟 (D ∝ |dv/dz| with "
+               "α ≥ 4): Taylor–Aris dispersion does not apply to them, and the band includes ∞.")
+    h, d, length = out["h"][valid], columns.numeric["d"][valid], columns.numeric["length"][valid]
+    with np.errstate(invalid="ignore"):
+        shallow = int(np.count_nonzero(h / d < MIN_GRAINS_DEEP))
+        thick = int(np.count_nonzero(h / length > MAX_ASPECT_RATIO))
+    if shallow:
+        yield (f"{shallow} samples ({_percent(shallow, samples)}) have a layer fewer than {MIN_GRAINS_DEEP:g} grains "
+               "deep, where the continuum description is doubtful.")
+    if thick:
+        yield (f"{thick} samples ({_percent(thick, samples)}) have h/ℓ above {MAX_ASPECT_RATIO:g}: the layer is "
+               "not thin compared with the runout, which Taylor's theory needs.")
+    rate = out["inertial_number"][valid]
+    if not np.isnan(rate).all():
+        from .physics.rheology import DENSE_INERTIAL_RANGE
+
+        low, high = DENSE_INERTIAL_RANGE
+        outside = int(np.count_nonzero((rate < low) | (rate > high)))
+        if outside:
+            yield (f"{outside} samples ({_percent(outside, samples)}) have an inertial number outside the "
+                   f"dense-flow range ({low:g} to {high:g}) of the μ(I) law; their speed is doubtful.")
+
+
+# -------------------------------------------------------------------------------- writers
+def csv_text(result: UncertaintyResult) -> str:
+    """CSV with the columns :data:`CSV_COLUMNS`: one row per quantity (SI units, ``1`` for a
+    dimensionless one), then one row per regime share, ``share:<regime>`` with the fraction of
+    all samples in ``median`` and ``p05``/``p95`` empty; ``share:invalid`` is the fraction
+    outside the valid range. Numbers in full precision (repr), ``inf`` where infinite, empty
+    where not computed."""
+    from .report import format_number
+
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(CSV_COLUMNS)
+    for band in result.bands:
+        writer.writerow([band.name, band.unit or "1", format_number(band.median), format_number(band.p05),
+                         format_number(band.p95)])
+    for regime in SHARES:
+        writer.writerow([f"share:{regime}", "1", format_number(result.regime_shares[regime]), "", ""])
+    return buffer.getvalue()
+
+
+def _json_number(value):
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return None
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return value
+
+
+def as_dict(result: UncertaintyResult) -> dict:
+    """Plain-data form (JSON-ready)."""
+    return {
+        "scenario": result.scenario, "kind": result.kind, "samples": result.samples, "seed": result.seed,
+        "method": result.method,
+        "inputs": {d.field: {"dist": d.dist, **dict(d.given), "median_si": d.median} for d in result.ranges},
+        "quantities": {b.name: {"unit": b.unit or "1", "symbol": b.symbol, "label": b.label,
+                                "median": _json_number(b.median), "p05": _json_number(b.p05),
+                                "p95": _json_number(b.p95)} for b in result.bands},
+        "regime_shares": {k: _json_number(v) for k, v in result.regime_shares.items()},
+        "invalid": {"count": result.invalid, "by_field": result.invalid_reasons,
+                    "examples": result.invalid_examples},
+        "sensitivity": {"method": "spearman rank correlation",
+                        **{q: {f: _json_number(r) for f, r in rho.items()} for q, rho in result.sensitivity.items()}},
+        "warnings": list(result.warnings),
+    }
+
+
+def json_text(results: list[UncertaintyResult]) -> str:
+    data = [as_dict(r) for r in results]
+    return json.dumps(data[0] if len(data) == 1 else data, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+def print_table(result: UncertaintyResult, console) -> None:
+    """Inputs, bands, regime shares and drivers as rich tables, then the warnings in words."""
+    from rich.table import Table
+
+    from .report import readable
+
+    title = f"{result.scenario}" + (f"  ({result.kind})" if result.kind else "")
+    title += f": {result.samples} samples, seed {result.seed}"
+    inputs = Table(title=title, title_justify="left", header_style="bold")
+    inputs.add_column("uncertain input")
+    inputs.add_column("distribution")
+    inputs.add_column("median", justify="right")
+    for dist in result.ranges:
+        inputs.add_row(dist.field, dist.describe(), dist.median_text())
+    console.print(inputs)
+
+    bands = Table(header_style="bold")
+    for name, justify in (("quantity", "left"), ("symbol", "center"), ("median", "right"), ("5 %", "right"),
+                          ("95 %", "right")):
+        bands.add_column(name, justify=justify)
+    for band in result.bands:
+        if band.median is None:
+            bands.add_row(band.label, band.symbol, "—", "—", "—")
+            continue
+        bands.add_row(band.label, band.symbol, *(readable(v, band.unit) for v in (band.median, band.p05, band.p95)))
+    console.print(bands)
+
+    shares = result.regime_shares
+    if shares["taylor"] is None:
+        console.print("No runout length given (flow.length): no regime shares.")
+    else:
+        text = ", ".join(f"{regime} {100 * shares[regime]:.1f} %" for regime in SHARES[:-1])
+        console.print(f"[bold]Regime of the samples:[/bold] {text}"
+                      + (f", invalid {100 * shares['invalid']:.1f} %" if result.invalid else ""))
+
+    if result.sensitivity and result.ranges:
+        drivers = Table(title="What drives the spread (Spearman rank correlation, −1 to 1)", title_justify="left",
+                        header_style="bold")
+        drivers.add_column("uncertain input")
+        meta = {b.name: b for b in result.bands}
+        names = [q for q in QUANTITIES if q in result.sensitivity]
+        for name in names:
+            drivers.add_column(meta[name].symbol, justify="right")
+        order = [f for f, _ in result.drivers(names[0])] + [d.field for d in result.ranges]
+        for path in dict.fromkeys(order):
+            cells = []
+            for name in names:
+                rho = result.sensitivity[name].get(path)
+                cells.append("—" if rho is None else f"{rho:+.2f}")
+            drivers.add_row(path, *cells)
+        console.print(drivers)
+    for warning in result.warnings:
+        console.print(f"[yellow]warning:[/yellow] {warning}")

@@ -1,0 +1,403 @@
+"""Ranges in scenarios, Monte Carlo over the vectorised engine, bands, shares and drivers."""
+
+import copy
+import csv
+import dataclasses
+import io
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import granudisp.pipeline as pipeline
+from granudisp import estimate, scenario_from_dict
+from granudisp.cli import main
+from granudisp.scenario import ScenarioError, load_scenario, load_uncertain_scenario, uncertain_scenario_from_dict
+from granudisp.uncertainty import (CSV_COLUMNS, Distribution, quantiles, ranks, run_uncertainty, sample_columns,
+                                   spearman)
+
+ROOT = Path(__file__).resolve().parents[1]
+UNCERTAIN_LANDSLIDE = ROOT / "scenarios" / "uncertain" / "landslide.toml"
+
+BASE = {
+    "name": "test slide",
+    "material": {"d": "10 cm", "chi": 0.04},
+    "flow": {"h": "1 m", "mean_speed": "10 m/s", "length": "20 km", "profile": {"shape": "bagnold"}},
+    "diffusivity": {"model": "savage-dai"},
+}
+Z05 = -1.6448536269514722  # standard normal 5 % quantile
+
+
+def with_fields(**paths):
+    """BASE with fields replaced, by dotted path: with_fields(**{"material.d": {...}})."""
+    data = copy.deepcopy(BASE)
+    for path, value in paths.items():
+        *parents, key = path.split(".")
+        node = data
+        for part in parents:
+            node = node.setdefault(part, {})
+        if value is None:
+            node.pop(key, None)
+        else:
+            node[key] = value
+    return data
+
+
+def uncertain(**paths):
+    return uncertain_scenario_from_dict(with_fields(**paths))
+
+
+LOG_D = {"dist": "loguniform", "low": "1 cm", "high": "10 cm"}
+
+
+# ------------------------------------------------------------------------------ schema
+def test_each_distribution_gives_its_median_as_the_central_value():
+    cases = {
+        "material.d": (LOG_D, math.sqrt(0.01 * 0.1)),
+        "material.chi": ({"dist": "uniform", "low": 0.02, "high": 0.06}, 0.04),
+        "flow.h": ({"dist": "normal", "mean": "2 ft", "sd": "1 in"}, 0.6096),
+        "flow.length": ({"dist": "lognormal", "median": "20 km", "gsd": 2}, 20000.0),
+    }
+    u = uncertain(**{path: spec for path, (spec, _) in cases.items()})
+    assert set(u.ranges) == {"d", "chi", "h", "length"}
+    for (path, (_, median)), attribute in zip(cases.items(), ("d", "chi", "h", "length")):
+        # medians in closed form; sqrt and unit factors cost an ulp or two
+        assert getattr(u.scene, attribute) == pytest.approx(median, rel=1e-15)
+        assert u.ranges[attribute].field == path
+
+
+def test_plain_load_uses_the_median_and_says_so():
+    scene = scenario_from_dict(with_fields(**{"material.d": LOG_D}))
+    assert scene.d == pytest.approx(math.sqrt(1e-3), rel=1e-15)
+    assert any("ranges" in note and "median" in note and "material.d = 3.162 cm" in note for note in scene.notes)
+    # the estimate is exactly the estimate of the same scene with the value at the median
+    fixed = scenario_from_dict(with_fields(**{"material.d": f"{scene.d!r} m"}))
+    assert estimate(scene).D_eff == estimate(fixed).D_eff
+    assert load_scenario(UNCERTAIN_LANDSLIDE).notes
+
+
+def test_scenario_without_ranges_is_unchanged():
+    u = uncertain()
+    assert u.ranges == {} and u.at_median() is u.scene
+    assert u.scene == scenario_from_dict(BASE)
+
+
+def test_ranges_for_dimensionless_and_angle_fields():
+    data = with_fields(**{
+        "flow.mean_speed": None, "flow.incline": {"dist": "normal", "mean": "24 deg", "sd": "0.5 deg"},
+        "material.phi": {"dist": "uniform", "low": 0.55, "high": 0.62}, "material.d": "0.5 mm",
+        "flow.h": "1 cm", "flow.length": "1 m",
+        "rheology": {"I0": {"dist": "lognormal", "median": 0.279, "gsd": 1.2}, "theta0": "20.9 deg",
+                     "theta2": "32.76 deg"}})
+    u = uncertain_scenario_from_dict(data)
+    assert set(u.ranges) == {"incline", "phi", "I0"}
+    assert u.scene.incline == pytest.approx(math.radians(24), rel=1e-15)
+    assert u.ranges["incline"].median_text() == "24 deg"
+    result = run_uncertainty(u, 2000, seed=3)
+    # 24 deg ± 0.5 deg stays inside (20.9, 32.76) deg for all but ~1e-9 of the samples
+    assert result.invalid == 0
+    assert result.band("D_eff").p05 < result.band("D_eff").median < result.band("D_eff").p95
+
+
+@pytest.mark.parametrize("spec, field, words", [
+    ({"low": "1 cm", "high": "2 cm"}, "material.d.dist", "missing"),
+    ({"dist": "beta", "low": "1 cm"}, "material.d.dist", "'beta' is not allowed"),
+    ({"dist": "uniform", "low": "1 cm", "hihg": "2 cm"}, "material.d.hihg", "unknown key"),
+    ({"dist": "uniform", "low": "1 cm"}, "material.d.high", "missing"),
+    ({"dist": "uniform", "low": "1 cm", "high": "2 cm", "sd": "1 cm"}, "material.d.sd", "not used by dist"),
+    ({"dist": "uniform", "low": "1", "high": "2 cm"}, "material.d.low", "has no unit"),
+    ({"dist": "uniform", "low": "1 cm", "high": "2 s"}, "material.d.high", "expected a length"),
+    ({"dist": "uniform", "low": "3 cm", "high": "2 cm"}, "material.d.high", "expected low < high"),
+    ({"dist": "loguniform", "low": "0 cm", "high": "2 cm"}, "material.d.low", "not positive"),
+    ({"dist": "normal", "mean": "1 cm", "sd": "-1 cm"}, "material.d.sd", "not positive"),
+    ({"dist": "lognormal", "median": "1 cm", "gsd": 1}, "material.d.gsd", "not above 1"),
+    ({"dist": "lognormal", "median": "1 cm", "gsd": "2"}, "material.d.gsd", "not a finite number"),
+    ({"dist": "uniform", "low": "-3 cm", "high": "1 cm"}, "material.d", "at the median of its range"),
+])
+def test_bad_ranges_are_one_line_naming_the_key(spec, field, words):
+    with pytest.raises(ScenarioError) as info:
+        uncertain(**{"material.d": spec})
+    assert info.value.field == field and words in info.value.message, str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_dimensionless_range_refuses_a_unit_string():
+    with pytest.raises(ScenarioError) as info:
+        uncertain(**{"material.chi": {"dist": "uniform", "low": "0.01", "high": 0.05}})
+    assert info.value.field == "material.chi.low" and "not a number" in info.value.message
+
+
+def test_range_on_a_table_profile_depth_is_refused():
+    data = {"material": {"d": "1 mm"}, "flow": {"h": {"dist": "uniform", "low": "1 cm", "high": "3 cm"},
+                                                "length": "2 m",
+                                                "profile": {"shape": "table", "file": "profiles/dem_bagnold.csv"}},
+            "diffusivity": {"model": "table"}}
+    with pytest.raises(ScenarioError) as info:
+        uncertain_scenario_from_dict(data, base_dir=ROOT / "scenarios")
+    assert info.value.field == "flow.h" and "profile table" in info.value.message
+
+
+def test_alpha_range_needs_shape_power():
+    with pytest.raises(ScenarioError) as info:
+        uncertain(**{"flow.profile.alpha": {"dist": "uniform", "low": 1.0, "high": 2.0}})
+    assert info.value.field == "flow.profile.alpha"
+    u = uncertain(**{"flow.profile": {"shape": "power", "alpha": {"dist": "uniform", "low": 1.0, "high": 2.0}}})
+    assert u.scene.alpha == 1.5
+
+
+def test_the_callers_dict_is_not_modified():
+    data = with_fields(**{"material.d": LOG_D})
+    before = copy.deepcopy(data)
+    uncertain_scenario_from_dict(data)
+    assert data == before
+
+
+# ----------------------------------------------------------------------- distributions
+@pytest.mark.parametrize("dist, quantile", [
+    (Distribution("x", "uniform", 2.0, 5.0), lambda q: 2.0 + 3.0 * q),
+    (Distribution("x", "loguniform", 1e-3, 1e1), lambda q: 1e-3 * 1e4**q),
+    (Distribution("x", "normal", 3.0, 0.5), lambda q: 3.0 + 0.5 * {0.05: Z05, 0.5: 0.0, 0.95: -Z05}[q]),
+    (Distribution("x", "lognormal", 2.0, 3.0), lambda q: 2.0 * 3.0 ** {0.05: Z05, 0.5: 0.0, 0.95: -Z05}[q]),
+])
+def test_samples_follow_their_distribution(dist, quantile):
+    n = 40_000
+    x = dist.sample(np.random.default_rng(12), n)
+    for q in (0.05, 0.5, 0.95):
+        # The empirical CDF at the exact quantile is binomial(n, q)/n: 5 standard deviations
+        # (a false alarm about once in 3 million runs; fixed seed, so deterministic anyway).
+        assert abs(np.mean(x <= quantile(q)) - q) < 5 * math.sqrt(q * (1 - q) / n)
+    assert dist.median == pytest.approx(quantile(0.5), rel=1e-15)
+
+
+def test_quantiles_match_numpy_and_handle_infinity():
+    x = np.random.default_rng(0).lognormal(size=1000)  # positions 49.95, 499.5, 949.05: interpolated
+    # same interpolation rule as numpy's default; numpy's lerp differs in the last bit at most
+    assert quantiles(x, (0.05, 0.5, 0.95)) == pytest.approx(np.quantile(x, (0.05, 0.5, 0.95)), rel=1e-15)
+    y = np.r_[np.arange(10.0), np.full(10, np.inf)]
+    low, mid, high = quantiles(y, (0.05, 0.5, 0.95))
+    assert low == pytest.approx(0.95, rel=1e-15)  # position 0.05 * 19 = 0.95 between 0 and 1
+    assert mid == high == math.inf  # positions 9.5 and 18.05 reach the infinite values: inf, not nan
+    assert np.isnan(quantiles(np.array([]), 0.5)).all()
+
+
+def test_ranks_and_spearman_match_scipy():
+    from scipy import stats
+
+    rng = np.random.default_rng(5)
+    x = rng.integers(0, 20, 500).astype(float)  # many ties
+    y = x**2 + rng.normal(size=500) * 30
+    assert ranks(x) + 1 == pytest.approx(stats.rankdata(x), abs=0)
+    # both are a Pearson correlation of the same ranks: equal to rounding
+    assert spearman(x, y) == pytest.approx(stats.spearmanr(x, y).statistic, abs=1e-13)
+    assert spearman(x, np.ones(500)) is None
+
+
+# -------------------------------------------------------------------------- monte carlo
+def test_a_single_monotone_input_gives_its_order_statistics_exactly():
+    # D_eff = D_mean (1 + f Pe^2) falls with d here (Pe^2 f >> 1). With n = 10001 the 5, 50 and 95 %
+    # positions (500, 5000, 9500) are whole, so the bands are order statistics: exactly the
+    # estimate at the matching d (the columns are the same arithmetic as a single scene).
+    u = uncertain(**{"material.d": LOG_D})
+    result = run_uncertainty(u, 10_001, seed=7)
+    d = np.sort(result.draws["inputs"]["material.d"])
+    for band_value, d_value in ((result.band("D_eff").median, d[5000]), (result.band("D_eff").p05, d[9500]),
+                                (result.band("D_eff").p95, d[500])):
+        scene = dataclasses.replace(u.scene, d=float(d_value))
+        assert band_value == estimate(scene).D_eff
+    assert result.sensitivity["D_eff"]["material.d"] == pytest.approx(-1.0, abs=1e-12)
+    assert result.sensitivity["time_ratio"]["material.d"] == pytest.approx(1.0, abs=1e-12)
+    assert result.drivers("D_eff") == [("material.d", result.sensitivity["D_eff"]["material.d"])]
+
+
+def test_same_seed_same_numbers_and_each_field_has_its_own_stream():
+    u = uncertain(**{"material.d": LOG_D})
+    a, b = run_uncertainty(u, 500, seed=11), run_uncertainty(u, 500, seed=11)
+    assert a.bands == b.bands and a.regime_shares == b.regime_shares
+    assert run_uncertainty(u, 500, seed=12).bands != a.bands
+    both = uncertain(**{"material.d": LOG_D, "material.chi": {"dist": "uniform", "low": 0.01, "high": 0.05}})
+    c = run_uncertainty(both, 500, seed=11)
+    assert np.array_equal(c.draws["inputs"]["material.d"], a.draws["inputs"]["material.d"])
+
+
+def test_the_input_that_spreads_most_drives_most():
+    # d over a decade enters D_eff as ~d^-2; chi over +-10 % as ~chi^-1: d must lead.
+    u = uncertain(**{"material.d": LOG_D, "material.chi": {"dist": "uniform", "low": 0.036, "high": 0.044}})
+    result = run_uncertainty(u, 4000, seed=2)
+    drivers = result.drivers("D_eff")
+    assert [f for f, _ in drivers] == ["material.d", "material.chi"]
+    assert drivers[0][1] < -0.95 and -0.3 < drivers[1][1] < 0
+
+
+def test_regime_shares_add_up_and_match_the_draws():
+    u = uncertain(**{"material.d": {"dist": "loguniform", "low": "1 cm", "high": "1 m"}})
+    result = run_uncertainty(u, 3000, seed=4)
+    shares = result.regime_shares
+    assert sum(shares.values()) == pytest.approx(1.0, abs=1e-15)
+    regime = result.draws["outputs"]["regime"]
+    for name in ("taylor", "marginal", "pre-asymptotic"):
+        assert shares[name] == np.count_nonzero(regime == name) / 3000
+    assert all(shares[name] > 0 for name in ("taylor", "marginal", "pre-asymptotic"))
+
+
+def test_invalid_samples_are_counted_not_dropped_silently_or_clipped():
+    u = uncertain(**{"flow.h": {"dist": "normal", "mean": "0.3 m", "sd": "0.2 m"}})
+    n = 5000
+    result = run_uncertainty(u, n, seed=9)
+    h = result.draws["inputs"]["flow.h"]
+    negative = int(np.count_nonzero(h <= 0))
+    # P(h <= 0) = Phi(-1.5) = 6.7 %: a few hundred of 5000
+    assert 200 < negative < 470
+    assert result.invalid == negative and result.invalid_reasons == {"flow.h": negative}
+    assert "not positive" in result.invalid_examples["flow.h"]
+    assert result.regime_shares["invalid"] == negative / n
+    assert any(f"{negative} of {n} samples" in w for w in result.warnings)
+    # the band is over the valid samples only, and the draws are kept as drawn (no clipping)
+    valid = result.draws["valid"]
+    assert np.array_equal(valid, h > 0)
+    assert result.band("D_eff").median == quantiles(result.draws["outputs"]["D_eff"][valid], 0.5)[0]
+    assert h.min() < 0
+
+
+def test_infinite_dispersivity_samples_stay_infinite():
+    u = uncertain(**{"flow.profile": {"shape": "power", "alpha": {"dist": "uniform", "low": 3.0, "high": 5.0}}})
+    result = run_uncertainty(u, 2000, seed=1)
+    infinite = np.count_nonzero(result.draws["inputs"]["flow.profile.alpha"] >= 4)
+    assert 800 < infinite < 1200  # half of the alphas, binomial sd 22
+    assert result.band("D_eff").p95 == math.inf and math.isfinite(result.band("D_eff").p05)
+    assert any("infinite" in w for w in result.warnings)
+    assert result.sensitivity["D_eff"]["flow.profile.alpha"] > 0.9
+
+
+def test_without_a_length_there_are_no_runout_bands_or_shares():
+    u = uncertain(**{"flow.length": None, "material.d": LOG_D})
+    result = run_uncertainty(u, 200, seed=1)
+    assert result.band("sigma_runout").median is None and result.band("time_ratio").p95 is None
+    assert result.regime_shares == {"taylor": None, "marginal": None, "pre-asymptotic": None, "invalid": 0.0}
+    assert "sigma_runout" not in result.sensitivity
+
+
+def test_method_errors_are_raised_before_sampling():
+    u = uncertain(**{"diffusivity": {"model": "hwang-hogg", "base": "1e-6 m^2/s",
+                                     "K": {"dist": "uniform", "low": "1 ms", "high": "5 ms"}}})
+    with pytest.raises(pipeline.EstimateError):
+        run_uncertainty(u, 100, seed=1, method="closed")
+    result = run_uncertainty(u, 100, seed=1)  # quadrature rows, vectorised too
+    assert result.invalid == 0 and result.band("D_eff").median > 0
+
+
+def test_one_vectorised_run_not_a_loop_over_scenes(monkeypatch):
+    calls = []
+    real_run = pipeline.run
+    monkeypatch.setattr(pipeline, "run", lambda columns, *a, **k: calls.append(len(columns)) or real_run(columns, *a, **k))
+    monkeypatch.setattr(pipeline, "estimate", lambda *a, **k: pytest.fail("estimate() called per sample"))
+    run_uncertainty(uncertain(**{"material.d": LOG_D}), 3000, seed=1)
+    assert calls == [3000]
+
+
+def test_sample_columns_repeat_the_central_scene():
+    u = uncertain(**{"material.d": LOG_D})
+    columns = sample_columns(u, 10, seed=0)
+    assert len(columns) == 10 and (columns.numeric["h"] == 1.0).all() and (columns.profile == "bagnold").all()
+    assert len(np.unique(columns.numeric["d"])) == 10
+
+
+# --------------------------------------------------------------------------------- CLI
+def invoke(*args):
+    return CliRunner().invoke(main, list(args), catch_exceptions=False)
+
+
+def test_cli_csv_layout():
+    result = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "2000", "--seed", "1", "--format", "csv")
+    assert result.exit_code == 0, result.output
+    rows = list(csv.reader(io.StringIO(result.stdout)))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    assert [r[0] for r in rows[1:]] == ["D_eff", "sigma_runout", "time_ratio", "share:taylor", "share:marginal",
+                                        "share:pre-asymptotic", "share:invalid"]
+    assert [r[1] for r in rows[1:4]] == ["m^2/s", "m", "1"]
+    for r in rows[1:4]:
+        assert float(r[3]) < float(r[2]) < float(r[4])
+    shares = [float(r[2]) for r in rows[4:]]
+    assert sum(shares) == pytest.approx(1.0, abs=1e-12) and all(r[3] == r[4] == "" for r in rows[4:])
+    again = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "2000", "--seed", "1", "--format", "csv")
+    assert again.stdout == result.stdout
+
+
+def test_cli_json_and_table():
+    result = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "1000", "--seed", "3", "--format", "json")
+    data = json.loads(result.stdout)
+    assert data["samples"] == 1000 and data["seed"] == 3
+    assert set(data["quantities"]) == {"D_eff", "sigma_runout", "time_ratio"}
+    assert data["inputs"]["material.d"] == {"dist": "loguniform", "low": "1 cm", "high": "30 cm",
+                                            "median_si": pytest.approx(math.sqrt(0.01 * 0.3), rel=1e-15)}
+    assert data["sensitivity"]["D_eff"]["material.d"] < -0.8
+    table = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "1000", "--seed", "3")
+    assert table.exit_code == 0
+    for words in ("1000 samples, seed 3", "Regime of the samples", "What drives the spread", "material.d"):
+        assert words in table.stdout
+
+
+def test_cli_plain_estimate_of_ranges_uses_medians_and_notes_it():
+    result = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--format", "csv")
+    assert result.exit_code == 0
+    assert "estimated at their medians" in result.stderr and "--samples" in result.stderr
+    assert len(result.stdout.splitlines()) == 2
+
+
+def test_cli_seed_is_reported_when_not_given():
+    result = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "100", "--format", "json")
+    seed = json.loads(result.stdout)["seed"]
+    again = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "100", "--format", "json", "--seed", str(seed))
+    assert json.loads(again.stdout)["quantities"] == json.loads(result.stdout)["quantities"]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--seed", "1"], "--samples"),
+    (["--samples", "100", "--check"], "--check"),
+    (["--samples", "1"], "--samples"),
+    (["--samples", "100", "--format", "csv", str(UNCERTAIN_LANDSLIDE)], "one scenario file"),
+])
+def test_cli_option_errors_exit_2(args, words):
+    result = invoke("estimate", str(UNCERTAIN_LANDSLIDE), *args)
+    assert result.exit_code == 2 and words in result.output
+
+
+def test_cli_bad_range_is_one_line(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(UNCERTAIN_LANDSLIDE.read_text().replace('dist = "loguniform", low = "1 cm"',
+                                                            'dist = "loguniform", low = "1"'))
+    result = invoke("estimate", str(path), "--samples", "100")
+    assert result.exit_code == 2 and result.stdout == ""
+    assert result.stderr.strip() == f"error: {path}: material.d.low: '1' has no unit (expected a length, e.g. \"1 m\")"
+
+
+def test_cli_no_valid_sample_is_an_error(tmp_path):
+    # h ~ Normal(-1 m, 0.1 m) has its median invalid: refused at loading, before any sampling.
+    path = tmp_path / "neg.toml"
+    path.write_text(UNCERTAIN_LANDSLIDE.read_text().replace('h = { dist = "uniform", low = "0.5 m", high = "1 m" }',
+                                                            'h = { dist = "normal", mean = "-1 m", sd = "0.1 m" }'))
+    result = invoke("estimate", str(path), "--samples", "100")
+    assert result.exit_code == 2 and "flow.h" in result.stderr and "median of its range" in result.stderr
+    # a valid median whose samples all fail: few samples, a wide normal, a seed where both fail
+    path.write_text(UNCERTAIN_LANDSLIDE.read_text().replace('h = { dist = "uniform", low = "0.5 m", high = "1 m" }',
+                                                            'h = { dist = "normal", mean = "0.01 m", sd = "10 m" }'))
+    u = load_uncertain_scenario(path)
+    seed = next(s for s in range(1000) if (sample_columns(u, 2, s).numeric["h"] <= 0).all())
+    result = invoke("estimate", str(path), "--samples", "2", "--seed", str(seed), "--format", "csv")
+    assert result.exit_code == 2 and "none of the 2 samples is valid" in result.stderr
+
+
+def test_sampling_a_closed_form_scene_imports_no_scipy_numerics_or_matplotlib():
+    code = ("import sys\n"
+            "from granudisp.cli import main\n"
+            f"try:\n    main(['estimate', {str(UNCERTAIN_LANDSLIDE)!r}, '--samples', '500', '--seed', '1'])\n"
+            "except SystemExit as stop:\n    assert stop.code == 0, stop.code\n"
+            "heavy = ('scipy.integrate', 'scipy.special', 'scipy.interpolate', 'scipy.linalg', 'scipy.stats',\n"
+            "         'matplotlib')\n"
+            "print('IMPORTED', sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib' or m in heavy))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == "IMPORTED []"
