@@ -334,6 +334,7 @@ def test_cli_json_and_table():
     assert set(data["quantities"]) == {"D_eff", "sigma_runout", "time_ratio"}
     assert data["inputs"]["material.d"] == {"dist": "loguniform", "low": "1 cm", "high": "30 cm",
                                             "median_si": pytest.approx(math.sqrt(0.01 * 0.3), rel=1e-15)}
+    assert data["inputs"]["material.chi"]["low"] == 0.01  # a dimensionless parameter stays a number
     assert data["sensitivity"]["D_eff"]["material.d"] < -0.8
     table = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "1000", "--seed", "3")
     assert table.exit_code == 0

@@ -218,7 +218,8 @@ def _title(scene, result, uncertain: bool) -> str:
         parts.append(rf"$\sigma$ at the runout = {_readable(result.sigma_runout, 'm')}")
         parts.append(rf"$t_{{adv}}/t_{{diff}}$ = {result.time_ratio:.3g} ({result.regime})")
     shape = "measured profile" if result.alpha is None else f"{result.profile}, α = {result.alpha:g}"
-    head = f"{result.scenario} ({shape}, {result.diffusivity})" + ("; ranges at their medians" if uncertain else "")
+    name = result.scenario.replace("$", r"\$")  # a user's $ must not start mathtext
+    head = f"{name} ({shape}, {result.diffusivity})" + ("; ranges at their medians" if uncertain else "")
     return head + "\n" + ",  ".join(parts)
 
 

@@ -84,14 +84,14 @@ class Distribution:
     """The distribution of one scene field, parameters in SI units.
 
     ``first``/``second`` are (low, high), (mean, sd) or (median, gsd) as ``dist`` says;
-    ``given`` keeps the user's text for reports, e.g. ``(("low", "1 cm"), ("high", "10 cm"))``.
+    ``given`` keeps the user's values for reports, e.g. ``(("low", "1 cm"), ("high", "10 cm"))``.
     """
 
     field: str  # schema path, e.g. "material.d"
     dist: str
     first: float
     second: float
-    given: tuple[tuple[str, str], ...] = ()
+    given: tuple[tuple[str, object], ...] = ()
     unit: str = ""  # SI unit of the field ("" when dimensionless)
 
     @property
@@ -127,7 +127,7 @@ class Distribution:
 
     def describe(self) -> str:
         """``loguniform (low = 1 cm, high = 10 cm)``, in the user's words."""
-        return f"{self.dist} ({', '.join(f'{k} = {v}' for k, v in self.given)})"
+        return f"{self.dist} ({', '.join(f'{k} = {_text(v)}' for k, v in self.given)})"
 
 
 def _text(value) -> str:
@@ -183,7 +183,7 @@ def parse_range(path: str, spec: dict, convert) -> Distribution:
         if not second > 1:
             raise RangeError(f"{path}.gsd", f"{second!r} is not above 1 (expected the geometric standard "
                              "deviation, a factor > 1, e.g. 2)")
-    given = tuple((k, _text(spec[k])) for k in needed)
+    given = tuple((k, spec[k]) for k in needed)
     return Distribution(path, dist, first, second, given)
 
 
