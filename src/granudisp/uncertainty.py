@@ -514,7 +514,10 @@ def print_table(result: UncertaintyResult, console) -> None:
     inputs.add_column("median", justify="right")
     for dist in result.ranges:
         inputs.add_row(dist.field, dist.describe(), dist.median_text())
-    console.print(inputs)
+    if result.ranges:
+        console.print(inputs)
+    else:
+        console.print(f"[bold]{title}[/bold]\nNo input is given as a range: every sample is the same scene.")
 
     bands = Table(header_style="bold")
     for name, justify in (("quantity", "left"), ("symbol", "center"), ("median", "right"), ("5 %", "right"),
