@@ -18,16 +18,33 @@ Closed forms, paper Eq. (17) [``eq:d_eff_gen_shear``], power family:
     D ∝ |dv/dz| (Savage–Dai):  D_mean = D0/alpha,  f = alpha / (2 (4 - alpha)(4 + alpha))
     D constant:                D_mean = D0,        f = 2 / (3 (9 + 9 alpha + 2 alpha^2))
 
-Quadrature (power family, any of the affine models, ``Dt = c + b s**(alpha-1)``): near the
-free surface ``Vt ~ -s/alpha`` and ``Dt ~ s**m`` with ``m = alpha - 1`` when ``c = 0`` (D
-vanishes there), ``m = min(alpha - 1, 0)`` otherwise. So the integrand is ``s**p g(s)`` with
-``p = 2 - m`` and ``g`` regular at ``s = 0``. The leading term ``g(0) s**p`` is integrated
-exactly, ``g(0)/(p + 1)``, and the remainder ``s**p (g(s) - g(0))``, which vanishes faster, by
-tanh-sinh (double-exponential) quadrature, which converges exponentially for the remaining
-algebraic endpoint behaviour whatever its exponent. This keeps the relative error near 1e-15
-over ``0 < alpha < 4`` (tests/test_dispersion.py), including alpha -> 4 where J diverges like
-``1/(4 - alpha)`` and the exact leading term carries it. For ``c = 0`` and ``alpha >= 4``
-the integral diverges (``p <= -1``) and ``inf`` is returned.
+Quadrature (power family, any of the affine models, ``Dt = c + b s**(alpha-1)``): with
+``Vt = -s (1 - s**alpha)/alpha`` the integrand is
+
+    Vt^2/Dt = s^2 e^2 / (alpha^2 (c + b s**(alpha-1))),   e = expm1(alpha log s),
+
+evaluated from ``log s`` so that nothing cancels at the bed (s -> 1) or for alpha -> 0. It is
+integrated by the tanh-sinh (double-exponential) rule, which converges exponentially for
+algebraic endpoint behaviour whatever its exponent. Where D vanishes at the surface (``c = 0``)
+the integrand is ``s**(3-alpha) (1 - s**alpha)^2 / (alpha^2 b)``; for alpha > 3 it is singular
+there and tends to ``1/s`` as alpha -> 4, so its leading term ``s**(3-alpha)/(alpha^2 b)`` is
+integrated exactly, ``1/((4-alpha) alpha^2 b)``, and the rule sees only the rest,
+``-s^3 (2 - s**alpha)/(alpha^2 b)``, which has no cancellation. J then grows like
+``1/(4 - alpha)`` without losing digits; for ``c = 0`` and ``alpha >= 4`` it diverges and
+``inf`` is returned. The depth mean is exact, ``mean(Dt) = c + b/alpha``.
+
+The step adapts to the diffusivity. When both terms of Dt are present (Hwang–Hogg) and D
+changes from one to the other inside the layer, ``c + b s**(alpha-1)`` has complex zeros at
+``log s = (ln(c/b) ± i pi)/(alpha - 1)``. The tanh-sinh variable t (``log s ~ -pi sinh t``
+near the surface) sees them at a distance ``d = pi / hypot(pi (alpha-1), ln(b/c))`` from the
+real axis, and the rule's error is about ``exp(-2 pi d / step)``; each row therefore takes the
+coarsest step of a fixed ladder (1/8 to 1/256) with ``step <= 0.13 d`` (calibrated against
+the 30-digit reference of benchmarks/data: the largest step that reaches 2e-15 is 0.148 d or
+more on every row). Rows without such zeros (Savage–Dai, constant D, or a knee outside the
+layer with alpha < 2) take the base step 1/8: 53 nodes. Measured against the closed forms and
+the reference (benchmarks/bench_accuracy.py, tests/test_dispersion.py and
+tests/test_stability.py): relative error below 2e-15 for alpha in (0, 4) and
+``q = b/c`` up to 1e8 and alpha up to 10.
 
 Tables are piecewise linear (see :class:`~granudisp.physics.profiles.TableProfile`), so V is
 piecewise quadratic and each interval is integrated by 8-point Gauss–Legendre.
@@ -35,11 +52,11 @@ piecewise quadratic and each interval is integrated by 8-point Gauss–Legendre.
 
 from __future__ import annotations
 
+import bisect
+import math
 from functools import cache
 
 import numpy as np
-
-from .profiles import one_minus_power
 
 
 # ---------------------------------------------------------------------------- closed forms
@@ -77,15 +94,22 @@ CLOSED_ENHANCEMENT = {"savage-dai": enhancement_savage_dai, "constant": enhancem
 
 
 # ------------------------------------------------------------------------------ quadrature
-#: Default tanh-sinh rule on [0, 1]: step and truncation in the DE variable t (121 nodes).
-#: t = -4.2 reaches s ~ 1e-48 at the surface, where what is left of the integrand (after the
-#: exact leading term) is below s**2; t = 3.2 reaches 1 - s ~ 1e-17 at the bed, needed
-#: because the subtracted remainder does not vanish there. Step 1/16 rather than 1/8: the
-#: Hwang–Hogg denominator c + b s**(alpha-1) has complex zeros near [0, 1] when D varies
-#: strongly over the depth, and 1/8 gives only 1e-8 at K*shear = 1e3 (measured against
-#: scipy quad at 1e-13: max error 2.5e-13 up to K*shear = 1e3, 1.1e-15 for the closed models).
-DEFAULT_STEP = 1.0 / 16.0
-DEFAULT_T_RANGE = (-4.2, 3.2)
+#: Base tanh-sinh rule on [0, 1]: step and truncation in the DE variable t. t = -3.2 reaches
+#: s ~ 2e-17 at the surface, below which the integrand (s^p with p >= 0, or after the exact
+#: leading term, O(s^3)) carries less than 1e-16 of J; t = 3.2 reaches 1 - s ~ 2e-17 at the
+#: bed, needed by the subtracted remainder of the c = 0, alpha > 3 case, which does not vanish
+#: there. Step 1/8 (53 nodes) gives 1e-15 for both closed models over 0 < alpha < 4.
+DEFAULT_STEP = 1.0 / 8.0
+DEFAULT_T_RANGE = (-3.2, 3.2)
+#: Finer steps (as 1/step) for rows whose diffusivity has a knee inside the layer.
+STEP_LADDER = (8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
+#: step <= STEP_PER_DISTANCE * d (module docstring); 2e-15 needs 0.148 d on the reference.
+STEP_PER_DISTANCE = 0.13
+#: Nodes with log s below this are dropped from a rule: their weights are below 1e-260 and
+#: keeping them would only let s**alpha underflow.
+_LOG_S_FLOOR = -200.0
+#: Rows per block times nodes: keeps each temporary array near 2 MB however many rows.
+_BLOCK_ELEMENTS = 1 << 18
 
 
 @cache
@@ -94,8 +118,9 @@ def tanh_sinh_nodes(step: float = DEFAULT_STEP, t_min: float = DEFAULT_T_RANGE[0
     """Nodes and weights of the tanh-sinh rule on [0, 1], all in log form.
 
     ``s(t) = 1 / (1 + exp(-pi sinh t))``; returns ``(log_s, log_w)`` where ``w = ds/dt * step``.
-    Working with logs keeps nodes down to s ~ 1e-304 usable: ``s**p`` for p near -1 and
-    ``s**3`` both stay representable when formed as ``exp(log_w + p log_s)``.
+    ``log_s = -log(1 + exp(-u))`` keeps full relative precision at both ends: near the bed,
+    where ``s`` itself rounds to 1 and ``s**alpha`` would lose ``1 - s**alpha``, and near the
+    surface, where ``s`` is tiny.
     """
     k = np.arange(np.floor(t_min / step), np.ceil(t_max / step) + 1.0)
     t = k * step
@@ -109,33 +134,82 @@ def tanh_sinh_nodes(step: float = DEFAULT_STEP, t_min: float = DEFAULT_T_RANGE[0
     return log_s, log_w
 
 
-def surface_power_integral(p, g_nodes, g_surface, nodes=None):
-    """``int_0^1 s**p g(s) ds`` for ``p > -1`` and g regular at the surface s = 0.
+def _prepare(log_s, log_w):
+    """The arrays the integrand needs at the nodes: ``(log s, s, w s^2, w s^3)``."""
+    keep = log_s >= _LOG_S_FLOOR
+    log_s, log_w = log_s[keep], log_w[keep]
+    return log_s, np.exp(log_s), np.exp(log_w + 2.0 * log_s), np.exp(log_w + 3.0 * log_s)
 
-    Parameters
-    ----------
-    p : array (n, 1)          exponent of the leading surface behaviour
-    g_nodes : array (n, N)    g at the tanh-sinh nodes
-    g_surface : array (n, 1)  g(0)
-    nodes : (log_s, log_w)    the rule; the default :func:`tanh_sinh_nodes`
 
-    Where the weight is singular (``p < 0``) the leading term is integrated exactly,
-    ``g(0)/(p+1)``, and the rule sees only the remainder ``s**p (g - g(0))``: as ``p -> -1``
-    the integral grows like ``1/(p+1)`` and that part is carried without error. Where
-    ``p >= 0`` the rule integrates ``s**p g`` directly: subtracting there would cancel
-    digits when ``g(0)/(p+1)`` is much larger than the integral (small alpha).
+@cache
+def _ladder_rule(index: int):
+    return _prepare(*tanh_sinh_nodes(1.0 / STEP_LADDER[index], *DEFAULT_T_RANGE))
+
+
+def _ladder_index(alpha, c, b):
+    """Index into :data:`STEP_LADDER` of the coarsest step with ``step <= 0.13 d``, per row.
+
+    ``d = pi / hypot(pi (alpha - 1), ln(b/c))`` (module docstring). Only a knee inside the
+    layer counts, ``(alpha - 1) ln(b/c) > 0``; otherwise the zeros of ``c + b s**(alpha-1)``
+    lie beyond the bed (``|s| > 1``) and ``ln(b/c)`` is taken as 0, a bound on their distance.
+    Rows with ``c = 0`` or ``b = 0`` have no zeros: index 0, the base step.
     """
-    log_s, log_w = nodes if nodes is not None else tanh_sinh_nodes()
-    weights = np.exp(log_w + p * log_s)
-    subtract = p < 0.0
-    leading = np.where(subtract, g_surface, 0.0)
-    exact_part = np.where(subtract, g_surface / (p + 1.0), 0.0)[..., 0]
-    return exact_part + np.sum(weights * (g_nodes - leading), axis=-1)
+    alpha, c, b = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (alpha, c, b)))
+    both = (c > 0.0) & (b > 0.0)
+    log_ratio = np.log(np.where(both, b, 1.0)) - np.log(np.where(both, c, 1.0))
+    inside = (alpha - 1.0) * log_ratio > 0.0
+    spread = np.hypot(np.pi * (alpha - 1.0), np.where(inside, log_ratio, 0.0))
+    wanted = np.where(both, spread / (STEP_PER_DISTANCE * np.pi), 0.0)  # 1/step needed
+    index = np.searchsorted(np.asarray(STEP_LADDER, dtype=float), wanted, side="left")
+    return np.minimum(index, len(STEP_LADDER) - 1)
 
 
-def _power(log_s, exponent):
-    """``s**exponent`` at nodes given by ``log s`` (finite), as exp(exponent log s)."""
-    return np.exp(exponent * log_s)
+def _ladder_index_one(alpha: float, c: float, b: float) -> int:
+    """:func:`_ladder_index` for one row in plain floats (a single scene: no array overhead).
+    The same formula; math and numpy may differ in the last bit of log or hypot, which can
+    change the step only for a row within an ulp of a ladder boundary (either step is then
+    accurate to 1e-15)."""
+    if not (c > 0.0 and b > 0.0):
+        return 0
+    log_ratio = math.log(b) - math.log(c)
+    spread = math.hypot(math.pi * (alpha - 1.0), log_ratio if (alpha - 1.0) * log_ratio > 0.0 else 0.0)
+    wanted = spread / (STEP_PER_DISTANCE * math.pi)
+    return min(bisect.bisect_left(STEP_LADDER, wanted), len(STEP_LADDER) - 1)
+
+
+def _J_block(a, c, b, rule):
+    """``J`` of a block of rows, given as column arrays ``(m, 1)``, by the rule
+    ``(log s, s, w s^2, w s^3)``; no subtraction. One scene and a batch of a million rows go
+    through exactly these operations, so a row's result does not depend on the batch."""
+    log_s, s, w2, _ = rule
+    u = a * log_s
+    den = np.exp(u)
+    e = np.expm1(u, out=u)
+    den /= s  # s**(alpha - 1) >= s**3 > 0 with s > 1e-87 and alpha < 4 (or c > 0)
+    den *= b
+    den += c
+    e *= e
+    e *= w2
+    e /= den
+    return e.sum(axis=-1) / (a[:, 0] * a[:, 0])
+
+
+def _J_regular(alpha, c, b, rule):
+    """:func:`_J_block` over rows (1-D arrays), in blocks of about 2 MB per temporary."""
+    out = np.empty(alpha.shape)
+    block = max(1, _BLOCK_ELEMENTS // rule[0].size)
+    for start in range(0, alpha.size, block):
+        rows = slice(start, start + block)
+        out[rows] = _J_block(alpha[rows, None], c[rows, None], b[rows, None], rule)
+    return out
+
+
+def _J_vanishing_at_surface(alpha, b, rule):
+    """``J`` of rows with ``c = 0`` and ``3 < alpha < 4``: exact leading surface term plus the
+    rule on the rest, ``-s^3 (2 - s**alpha)``."""
+    log_s, _, _, w3 = rule
+    rest = np.sum(w3 * (2.0 - np.exp(alpha[:, None] * log_s)), axis=-1)
+    return (1.0 / (4.0 - alpha) - rest) / (alpha * alpha * b)
 
 
 def power_family_integrals(alpha, c, b, nodes=None):
@@ -144,28 +218,41 @@ def power_family_integrals(alpha, c, b, nodes=None):
     Parameters are arrays broadcastable to one shape (one entry per scene): ``alpha > 0``,
     ``c >= 0``, ``b >= 0``, ``c + b = 1``. Returns ``(mean_ratio, J)`` as arrays of that shape;
     ``J`` is ``inf`` where the integral diverges (``c == 0`` and ``alpha >= 4``).
+
+    ``nodes=(log_s, log_w)`` (from :func:`tanh_sinh_nodes`) forces one rule for every row, as
+    the accuracy benchmark does; by default each row gets the step its diffusivity needs
+    (module docstring).
     """
     alpha, c, b = (np.asarray(x, dtype=float) for x in np.broadcast_arrays(alpha, c, b))
     shape = alpha.shape
-    alpha, c, b = (x.reshape(-1, 1) for x in (alpha, c, b))
-    log_s = (nodes if nodes is not None else tanh_sinh_nodes())[0]
-
-    # Surface exponent of Dt and its regular part Dt1 = s**(-m) Dt = c s**(-m) + b s**(alpha-1-m).
-    m = np.where(c == 0.0, alpha - 1.0, np.where(b == 0.0, 0.0, np.minimum(alpha - 1.0, 0.0)))
-    diffusive_exponent = np.where(b == 0.0, 0.0, alpha - 1.0 - m)  # >= 0; absent when b == 0
-    base_exponent = np.where(c == 0.0, 0.0, -m)  # >= 0; the term is absent when c == 0
-    Dt1 = c * _power(log_s, base_exponent) + b * _power(log_s, diffusive_exponent)
-    Dt1_surface = c * (base_exponent == 0.0) + b * (diffusive_exponent == 0.0)
-
-    mean_ratio = surface_power_integral(m, Dt1, Dt1_surface, nodes)
-
-    # Vt = -s Vt1 with Vt1 = (1 - s**alpha)/alpha -> 1/alpha at the surface.
-    p = 2.0 - m
-    converges = p > -1.0
-    p_safe = np.where(converges, p, 0.0)
-    Vt1 = one_minus_power(log_s, alpha)
-    J = surface_power_integral(p_safe, Vt1**2 / Dt1, 1.0 / (alpha**2 * Dt1_surface), nodes)
-    J = np.where(converges[:, 0], J, np.inf)
+    if alpha.size == 1 and nodes is None:  # one scene: plain floats, no grouping
+        a, cc, bb = float(alpha.flat[0]), float(c.flat[0]), float(b.flat[0])
+        if cc == 0.0 and a >= 4.0:
+            J1 = math.inf
+        elif cc == 0.0 and a > 3.0:
+            J1 = float(_J_vanishing_at_surface(alpha.ravel(), b.ravel(), _ladder_rule(0))[0])
+        else:
+            J1 = float(_J_block(alpha.reshape(1, 1), c.reshape(1, 1), b.reshape(1, 1),
+                                _ladder_rule(_ladder_index_one(a, cc, bb)))[0])
+        return np.full(shape, cc + bb / a), np.full(shape, J1)
+    alpha, c, b = alpha.ravel(), c.ravel(), b.ravel()
+    mean_ratio = c + b / alpha
+    J = np.empty(alpha.shape)
+    diverges = (c == 0.0) & (alpha >= 4.0)
+    subtract = (c == 0.0) & (alpha > 3.0) & ~diverges
+    regular = ~(diverges | subtract)
+    J[diverges] = np.inf
+    if nodes is not None:
+        rules = [(_prepare(*nodes), regular, subtract)]
+    else:
+        index = np.where(regular, _ladder_index(alpha, c, b), 0)
+        # rows that subtract (c = 0) have no knee: they go with the base rule, index 0
+        rules = [(_ladder_rule(int(k)), regular & (index == k), subtract & (k == 0)) for k in np.unique(index)]
+    for rule, rows, rows_subtract in rules:
+        if rows.any():
+            J[rows] = _J_regular(alpha[rows], c[rows], b[rows], rule)
+        if rows_subtract.any():
+            J[rows_subtract] = _J_vanishing_at_surface(alpha[rows_subtract], b[rows_subtract], rule)
     return mean_ratio.reshape(shape), J.reshape(shape)
 
 
