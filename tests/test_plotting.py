@@ -16,7 +16,8 @@ from granudisp import estimate, load_scenario, scenario_from_dict
 from granudisp.cli import main
 from granudisp.physics.dispersion import enhancement_constant, enhancement_savage_dai
 from granudisp.plotting import (ENHANCEMENT_SIZE, SCENARIO_SIZE, PlotError, depth_profiles, enhancement_curves,
-                                finite_time_overlays, image_format, runout_concentration)
+                                finite_time_overlays, image_format, runout_concentration,
+                                three_moment_density)
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
@@ -208,4 +209,29 @@ def test_finite_time_overlay_appears_when_the_result_has_moments():
     with_moments = SimpleNamespace(**{**result.__dict__, "sigma_moments": 0.5, "skewness": 0.8})
     overlays = finite_time_overlays(None, with_moments)
     assert len(overlays) == 1 and "skewness 0.8" in overlays[0].label
-    assert np.trapezoid(overlays[0].c, overlays[0].x) == pytest.approx(math.erf(4 / math.sqrt(2)), rel=1e-6)
+    x, c = overlays[0].x, overlays[0].c
+    # a skewness of 0.8 leaves 1 - P(gamma(6.25) <= 6.25 + 4 * 2.5) ≈ 3e-3 of the mass beyond +4 sigma
+    assert 0.99 < np.trapezoid(c, x) < 1.0
+    assert x[np.argmax(c)] < result.length  # positive skew: the mode lags the mean
+    no_skew = SimpleNamespace(**{**result.__dict__, "sigma_moments": 0.5, "mean_shift_moments": 0.25})
+    (overlay,) = finite_time_overlays(None, no_skew)
+    assert overlay.x[np.argmax(overlay.c)] == pytest.approx(result.length + 0.25, abs=0.01)  # grid step 5e-3
+
+
+@pytest.mark.parametrize("skewness", [-1.5, -0.3, 0.0, 5e-4, 0.3, 1.5])
+def test_three_moment_density_has_the_three_moments(skewness):
+    mean, sigma = 2.0, 0.5
+    x = np.linspace(mean - 30 * sigma, mean + 30 * sigma, 600_001)
+    c = three_moment_density(x, mean, sigma, skewness)
+    mass = np.trapezoid(c, x)
+    m1 = np.trapezoid(x * c, x)
+    var = np.trapezoid((x - m1) ** 2 * c, x)
+    third = np.trapezoid((x - m1) ** 3 * c, x)
+    # a fine trapezoid rule on a smooth density (the gamma cusp at the support edge is of order
+    # y^(k-1), k >= 1.8 here): errors far below the 1e-6 asked
+    assert mass == pytest.approx(1.0, abs=1e-6)
+    assert m1 == pytest.approx(mean, abs=1e-6)
+    assert math.sqrt(var) == pytest.approx(sigma, rel=1e-6)
+    expected = 0.0 if abs(skewness) < 1e-3 else skewness  # below 1e-3 it is drawn as the Gaussian
+    assert third / var**1.5 == pytest.approx(expected, abs=1e-5)
+    assert (c >= 0).all()

@@ -172,23 +172,56 @@ class Overlay:
     style: str = "--"
 
 
+#: Below this |skewness| the three-moment curve is drawn as the Gaussian it tends to.
+GAUSSIAN_SKEWNESS = 1e-3
+
+
+def three_moment_density(x, mean, sigma, skewness):
+    """The Pearson type III (shifted gamma) density with the given mean, standard deviation
+    and skewness [1/m]: the simplest unimodal curve with exactly the first three moments of
+    the depth-averaged concentration. Shape ``k = 4/skewness^2``, scale ``sigma |skewness|/2``;
+    zero outside its support; the Gaussian when ``|skewness| < GAUSSIAN_SKEWNESS``.
+    It shows the asymmetry the moments imply; it is not the exact concentration profile.
+    """
+    x = np.asarray(x, dtype=float)
+    if abs(skewness) < GAUSSIAN_SKEWNESS:
+        return gaussian(x, mean, sigma)
+    k = 4.0 / skewness**2
+    theta = 0.5 * sigma * abs(skewness)
+    y = (x - mean) / theta * math.copysign(1.0, skewness) + k  # gamma variable, support y > 0
+    out = np.zeros_like(x)
+    inside = y > 0
+    out[inside] = np.exp((k - 1.0) * np.log(y[inside]) - y[inside] - math.lgamma(k)) / theta
+    return out
+
+
 def finite_time_overlays(scene, result) -> list[Overlay]:
     """Curves beyond Taylor's limit, where the engine provides them (issue 5).
 
-    - finite-time moments (Aris): when the result carries ``sigma_moments`` (the exact σ at the
-      runout from the moment equations), a Gaussian of that width, with the ``skewness`` in the
-      label when given. A Gaussian is what two moments determine; the skewness is stated, not drawn.
-    - particle tracking: not drawn here; ``granudisp verify`` runs it (it takes seconds).
+    Finite-time moments (Aris): when the result carries ``sigma_moments`` (the exact σ at the
+    runout from the moment equations), the curve with that σ and, when the result carries it,
+    its ``skewness`` (:func:`three_moment_density`), centred on the runout shifted by
+    ``mean_shift_moments`` when given (a release that is not uniform over the depth drifts
+    ahead of or behind the mean speed; for a uniform release the shift is zero). Checked with
+    ``hasattr``-style lookups so the figure works with or without issue 5's columns.
+
+    Particle tracking is not drawn: ``granudisp verify`` runs it (seconds to tens of seconds),
+    too slow for a plot command; its σ is printed beside the moments' by that command.
     """
     overlays = []
     sigma = getattr(result, "sigma_moments", None)
-    if sigma is not None and math.isfinite(sigma) and sigma > 0 and result.length is not None:
-        x = np.linspace(result.length - 4.0 * sigma, result.length + 4.0 * sigma, 601)
-        label = rf"finite-time moments: $\sigma$ = {_readable(sigma, 'm')}"
-        skewness = getattr(result, "skewness", None)
-        if skewness is not None and math.isfinite(skewness):
-            label += f", skewness {skewness:.2g}"
-        overlays.append(Overlay(label, x, gaussian(x, result.length, sigma), "--"))
+    if sigma is None or not math.isfinite(sigma) or sigma <= 0 or result.length is None:
+        return overlays
+    shift = getattr(result, "mean_shift_moments", None)
+    centre = result.length + (shift if shift is not None and math.isfinite(shift) else 0.0)
+    skewness = getattr(result, "skewness", None)
+    label = rf"finite-time moments (3-moment curve): $\sigma$ = {_readable(sigma, 'm')}"
+    if skewness is not None and math.isfinite(skewness):
+        label += f", skewness {skewness:.2g}"
+    else:
+        skewness = 0.0
+    x = np.linspace(centre - 4.0 * sigma, centre + 4.0 * sigma, 801)
+    overlays.append(Overlay(label, x, three_moment_density(x, centre, sigma, skewness), "--"))
     return overlays
 
 
@@ -284,7 +317,7 @@ def _runout_panel(ax, scene, result):
              "marginal": ("marginal: the real patch may still be skewed", "darkorange")}
     if result.regime in notes:
         text, colour = notes[result.regime]
-        ax.text(0.98, 0.80, text, transform=ax.transAxes, ha="right", va="top", fontsize=8, color=colour)
+        ax.text(0.98, 0.74, text, transform=ax.transAxes, ha="right", va="top", fontsize=8, color=colour)
 
 
 def plot_scenario(source, path, dpi: int = DEFAULT_DPI, method: str = "auto") -> Path:
