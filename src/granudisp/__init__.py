@@ -20,6 +20,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "estimate": "pipeline", "Result": "pipeline", "Scene": "pipeline", "EstimateError": "pipeline",
     "load_scenario": "scenario", "scenario_from_dict": "scenario", "ScenarioError": "scenario",
+    "load_uncertain_scenario": "scenario", "run_uncertainty": "uncertainty",
 }
 __all__ = sorted(_EXPORTS)
 
