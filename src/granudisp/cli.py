@@ -6,6 +6,9 @@ Library errors (:class:`~granudisp.scenario.ScenarioError`, ...) become one line
 
 from __future__ import annotations
 
+import atexit
+import functools
+import gc
 import sys
 
 import click
@@ -15,6 +18,31 @@ EXIT_BAD_INPUT = 2
 
 def _error(message: str) -> None:
     click.echo(f"error: {message}", err=True)
+
+
+def _collector_paused(command):
+    """Run ``command`` with Python's cyclic garbage collector paused, then resume it.
+
+    A short command spends most of its time importing numpy, pint, pydantic and rich: about a
+    million long-lived objects and next to no garbage, which the collector scans again and
+    again while they load, and once more at exit only to find them all alive (together about a
+    sixth of ``granudisp estimate``'s CPU time; benchmarks/bench_startup.py). So the collector
+    is paused while the command runs (reference counting still frees everything that is not in
+    a reference cycle), and at exit what is left is frozen out of its sight (``gc.freeze``)
+    before Python's last collection.
+    """
+
+    @functools.wraps(command)
+    def run(*args, **kwargs):
+        gc.disable()
+        try:
+            return command(*args, **kwargs)
+        finally:
+            gc.enable()
+            atexit.unregister(gc.freeze)  # once, however often the command runs in one process
+            atexit.register(gc.freeze)
+
+    return run
 
 
 method_option = click.option(
@@ -53,6 +81,7 @@ def main():
               help="Sample the scenario's ranges this many times: median, 5–95 % band, regime shares, drivers.")
 @click.option("--seed", type=click.IntRange(min=0), default=None,
               help="Seed for --samples (default: fresh, and reported so the run can be repeated).")
+@_collector_paused
 def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio, verbose, samples, seed):
     """Estimate the effective dispersivity of each SCENARIO file (TOML).
 
@@ -98,13 +127,15 @@ def _write(results, fmt, output, verbose):
     if fmt == "table":
         from rich.console import Console
 
+        # highlight=False: rich's automatic highlighting of numbers in the verdict and warnings
+        # compiles a large regex on first use (~5 ms of a 0.3 s run) and adds nothing here
         if output:
             with open(output, "w", encoding="utf-8") as handle:
-                console = Console(file=handle, width=110)
+                console = Console(file=handle, width=110, highlight=False)
                 for result in results:
                     report.print_table(result, console, verbose)
         else:
-            console = Console()
+            console = Console(highlight=False)
             for result in results:
                 report.print_table(result, console, verbose)
         return

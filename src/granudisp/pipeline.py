@@ -439,7 +439,7 @@ def estimate(scene: Scene, method: Method = "auto", check: bool = False,
         inertial_number=value["inertial_number"],
         grains_deep=None if d is None else h / d,
         aspect_ratio=None if length is None else h / length,
-        steps=tuple(_steps(scene, value, method)),
+        steps=tuple(_steps(scene, value, method, check)),
     )
     result = _with_warnings(result, scene)
     if check:
@@ -447,18 +447,29 @@ def estimate(scene: Scene, method: Method = "auto", check: bool = False,
     return result
 
 
-def _steps(scene: Scene, value: dict, method: Method):
+def _steps(scene: Scene, value: dict, method: Method, check: bool = False):
+    """One line per step for ``--verbose``: what ran, how, and what was skipped and why."""
     if scene.table is not None:
-        yield f"mean speed and depth: from the profile table {scene.table.source}"
+        yield f"mean speed and depth: from the profile table {scene.table.source} (μ(I) rheology skipped)"
     elif scene.mean_speed is not None:
-        yield "mean speed: given (μ(I) rheology skipped)"
+        yield "mean speed: given in the scenario (μ(I) rheology skipped)"
     else:
-        yield "mean speed: from the μ(I) rheology (paper Eq. 7, 9)"
+        inertial = value.get("inertial_number")
+        yield ("mean speed: from the μ(I) rheology (paper Eq. 7, 9)"
+               + (f", inertial number I = {inertial:.3g}" if inertial is not None else ""))
+    where = f"{scene.diffusivity} on the {scene.profile} profile" if scene.table is None else "a measured profile"
     if value["method"] == "closed":
-        yield "effective dispersivity: closed form (paper Eq. 17); quadrature skipped"
+        yield (f"effective dispersivity: closed form (paper Eq. 17) for {where}; "
+               + ("quadrature run too, for --check" if check else "quadrature skipped (--method quadrature runs it)"))
     else:
-        why = "asked for" if method == "quadrature" else "no closed form for this profile and model"
-        yield f"effective dispersivity: quadrature of the single integral ({why})"
+        rule = "Gauss–Legendre on each interval of the table" if scene.table is not None else "tanh-sinh rule"
+        closed_exists = scene.table is None and MODELS[scene.diffusivity].has_closed_form
+        if method == "quadrature":
+            why = "as asked (--method quadrature)" + (
+                "" if not closed_exists else "; closed form run too, for --check" if check else "; closed form skipped")
+        else:
+            why = f"no closed form for {where}"
+        yield f"effective dispersivity: quadrature of the single integral ({rule}), {why}"
     if scene.length is None:
         yield "time scales and runout width: skipped (no flow.length)"
     else:
