@@ -61,6 +61,7 @@ def main():
       granudisp estimate scenarios/*.toml --format csv -o out.csv
       granudisp estimate scenarios/chute.toml --format json
       granudisp estimate s.toml --check
+      granudisp batch scenarios/landslide.toml sweep.csv -o results.csv
     """
 
 
@@ -149,6 +150,59 @@ def _write(results, fmt, output, verbose):
         for result in results:
             for step in result.steps:
                 click.echo(f"{result.scenario}: step: {step}", err=True)
+
+
+# ------------------------------------------------------------------------------ batch
+EXIT_ROWS_FAILED = 1
+
+
+@main.command()
+@click.argument("base", type=click.Path(dir_okay=False, path_type=str))
+@click.argument("rows", type=click.Path(dir_okay=False, path_type=str))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, allow_dash=True),
+              help="Results CSV (written beside the target and renamed at the end); - for standard output.")
+@method_option
+@click.option("--taylor-ratio", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
+              help="Regime 'taylor' when t_adv/t_diff is at least this.")
+@click.option("--marginal-ratio", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+              help="Regime 'marginal' from this ratio up to --taylor-ratio; 'pre-asymptotic' below.")
+def batch(base, rows, output, method, taylor_ratio, marginal_ratio):
+    """Run the BASE scenario (TOML) once per row of ROWS (CSV), each row replacing some fields.
+
+    \b
+    The header names fields by their path in the scenario, with a unit in brackets:
+      scenario,material.d [mm],material.chi,flow.h [m],flow.mean_speed [km/h],flow.profile.alpha
+    A cell may carry its own unit ("3 cm"); an empty cell keeps the base value.
+    The output has the input columns, the columns of `estimate --format csv`, and `error`.
+    Exit status: 0 all rows ran, 1 some rows failed (see `error`), 2 bad command line or header.
+
+    \b
+    Example:
+      granudisp batch scenarios/landslide.toml sweep.csv -o results.csv
+    """
+    from .batch import run_batch
+    from .scenario import ScenarioError
+
+    if marginal_ratio > taylor_ratio:
+        raise click.BadParameter("must not exceed --taylor-ratio", param_hint="--marginal-ratio")
+    progress = sys.stderr.isatty()
+    target = sys.stdout.buffer if output == "-" else output
+    try:
+        summary = run_batch(base, rows, target, method=method, taylor_ratio=taylor_ratio,
+                            marginal_ratio=marginal_ratio, progress=progress)
+        if output == "-":
+            target.flush()
+    except ScenarioError as error:
+        _error(str(error))
+        sys.exit(EXIT_BAD_INPUT)
+    except BrokenPipeError:  # `-o - | head`: the reader has all it wants
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(141)  # as a shell reports a process ended by SIGPIPE
+    if summary.failed:
+        _error(f"{rows}: {summary.failed} of {summary.rows} rows failed (their reason is in the error column)")
+        sys.exit(EXIT_ROWS_FAILED)
 
 
 # ------------------------------------------------------------------------ uncertainty

@@ -155,9 +155,12 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
     is_table = profile == "table"
     power = ~is_table
 
+    failed = np.zeros(n, dtype=bool)  # errors != "", kept as a mask: cheap for a million rows
+
     def fail(mask, message):
         """Record ``message`` (a str, or a function of the row index) for new failures."""
-        new = np.flatnonzero(mask & (errors == ""))
+        new = np.flatnonzero(mask & ~failed)
+        failed[new] = True
         for i in new:
             errors[i] = message(i) if callable(message) else message
 
@@ -198,6 +201,13 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
     both = _given(col["mean_speed"]) & _given(col["incline"])
     fail(both, "flow.incline: give either mean_speed or incline, not both")
     fail(is_table & _given(col["incline"]), "flow.incline: not used with a profile table, which gives the speed")
+    if columns.table is not None:  # a depth or speed given beside a table must agree with it (batch rows)
+        for name, from_table in (("h", columns.table.h), ("mean_speed", columns.table.v_mean)):
+            x = col[name]
+            fail(is_table & _given(x) & ~(np.abs(x - from_table) <= 0.01 * abs(from_table)),
+                 lambda i, x=x, from_table=from_table, name=name: f"{NUMERIC_FIELDS[name]}: {float(x[i])!r} (SI) "
+                 f"disagrees with the profile table's {from_table!r} by more than 1 % (expected the table's value, "
+                 "or leave the field out)")
     from_rheology = power & ~_given(col["mean_speed"]) & _given(col["incline"])
     for name, what in (("I0", "I0"), ("theta0", "theta0"), ("theta2", "theta2")):
         fail(from_rheology & ~_given(col[name]),
