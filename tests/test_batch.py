@@ -467,3 +467,10 @@ def test_the_library_call_returns_a_summary(tmp_path):
     summary = batch.run_batch(load_scenario(LANDSLIDE), rows, buffer)
     assert summary == batch.BatchSummary(rows=2, failed=1)
     assert buffer.getvalue().decode().count("\n") == 3
+
+
+def test_a_name_column_labels_the_rows_and_is_echoed(tmp_path):
+    result, rows = run(tmp_path, LANDSLIDE, "name,flow.h [m]\n  first run ,1\n,2\n")
+    assert result.exit_code == 0
+    assert [r["name"] for r in rows] == ["  first run ", ""]  # as given
+    assert [r["scenario"] for r in rows] == ["first run", "Debris avalanche, fine debris"]  # empty: the base's
