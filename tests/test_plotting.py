@@ -235,3 +235,57 @@ def test_three_moment_density_has_the_three_moments(skewness):
     expected = 0.0 if abs(skewness) < 1e-3 else skewness  # below 1e-3 it is drawn as the Gaussian
     assert third / var**1.5 == pytest.approx(expected, abs=1e-5)
     assert (c >= 0).all()
+
+
+# ------------------------------------------------------------------- particle overlay
+def test_particle_overlay_in_the_pre_asymptotic_chute_is_the_sheared_streak():
+    pytest.importorskip("granudisp.physics.particles")  # issue 5's tracker
+    from granudisp.plotting import particle_overlay
+
+    scene = load_scenario(SCENARIOS / "chute.toml")
+    result = estimate(scene)
+    overlay, reason = particle_overlay(scene, result, 2000, seed=3)
+    assert reason == "" and overlay.histogram
+    edges, density = overlay.x, overlay.c
+    assert np.sum(density * np.diff(edges)) == pytest.approx(1.0, rel=1e-12)  # a density histogram
+    # Long before mixing (t_adv/t_diff = 0.025) tracers are carried at their own speed: between
+    # the bed (x = 0) and the Bagnold surface speed 5/3 v_mean (x = 5/3 l), widened only by the
+    # axial diffusion sqrt(2 D0 t) ≈ 1 mm. 1 cm of slack covers many such widths.
+    assert edges[0] > -0.01 and edges[-1] < 5 / 3 * result.length + 0.01
+    # and its spread is far below the Taylor estimate (1.7 m), which does not apply yet: the
+    # streak of length 5/3 l - 0 has sigma about 0.5 m
+    centres, weights = 0.5 * (edges[1:] + edges[:-1]), density * np.diff(edges)
+    spread = math.sqrt(np.sum(weights * (centres - np.sum(weights * centres)) ** 2))
+    assert 0.3 < spread < 0.5 * result.sigma_runout
+    assert "particle tracking (2000 tracers)" in overlay.label
+
+
+def test_particle_overlay_gaps_are_stated():
+    pytest.importorskip("granudisp.physics.particles")  # issue 5's tracker
+    from granudisp.plotting import particle_overlay, tracer_model
+
+    dem = load_scenario(SCENARIOS / "dem_profile.toml")
+    import dataclasses
+
+    affine = dataclasses.replace(dem, diffusivity="savage-dai", chi=0.04)
+    model, reason = tracer_model(affine, estimate(affine))
+    assert model is None and "not supported" in reason
+    steep = scenario_from_dict({"material": {"d": "1 cm", "chi": 0.04},
+                                "flow": {"h": "1 m", "mean_speed": "1 m/s", "length": "100 m",
+                                         "profile": {"shape": "power", "alpha": 3.5}},
+                                "diffusivity": {"model": "savage-dai"}})
+    overlay, reason = particle_overlay(steep, estimate(steep), 500)
+    assert overlay is None and "alpha >= 3" in reason
+    no_length = scenario_from_dict({"material": {"d": "1 cm", "chi": 0.04},
+                                    "flow": {"h": "1 m", "mean_speed": "1 m/s", "profile": {"shape": "bagnold"}},
+                                    "diffusivity": {"model": "savage-dai"}})
+    assert particle_overlay(no_length, estimate(no_length), 500) == (None, "no runout length")
+
+
+def test_cli_particles(tmp_path):
+    pytest.importorskip("granudisp.physics.particles")  # issue 5's tracker
+    target = tmp_path / "p.png"
+    result = invoke(SCENARIOS / "chute.toml", "-o", target, "--dpi", DPI, "--particles", 1000)
+    assert result.exit_code == 0, result.output
+    assert png_size(target) == pixels(SCENARIO_SIZE, DPI)
+    assert invoke("enhancement", "-o", target, "--particles", 1000).exit_code == 2

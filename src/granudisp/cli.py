@@ -320,13 +320,17 @@ def table_enhancement(alpha_spec, fmt, output):
 @click.option("--dpi", type=click.IntRange(min=10, max=1200), default=150, show_default=True,
               help="Resolution of a PNG (pixels = figure size in inches x dpi).")
 @method_option
-def plot(target, output, dpi, method):
+@click.option("--particles", type=click.IntRange(min=100), default=None,
+              help="Also track this many tracer particles to the runout and overlay their histogram (seconds).")
+@click.option("--seed", type=click.IntRange(min=0), default=1, show_default=True, help="Seed for --particles.")
+def plot(target, output, dpi, method, particles, seed):
     """Draw TARGET: `enhancement` (the paper's Fig. 2) or a SCENARIO file (profiles and runout).
 
     \b
     Examples:
       granudisp plot enhancement -o fig2.png
       granudisp plot scenarios/landslide.toml -o landslide.svg
+      granudisp plot scenarios/chute.toml -o chute.png --particles 20000
 
     Needs matplotlib: pip install 'granudisp[plot]'.
     """
@@ -334,13 +338,18 @@ def plot(target, output, dpi, method):
 
     try:
         if target == "enhancement":
+            if particles:
+                raise click.BadParameter("only applies to a scenario plot", param_hint="--particles")
             plot_enhancement(output, dpi=dpi)
         else:
             from .pipeline import EstimateError
             from .scenario import ScenarioError
 
             try:
-                plot_scenario(target, output, dpi=dpi, method=method)
+                notes = []
+                plot_scenario(target, output, dpi=dpi, method=method, particles=particles, seed=seed, notes=notes)
+                for note in notes:
+                    click.echo(f"note: {target}: {note}", err=True)
             except ScenarioError as error:
                 _error(str(error))
                 sys.exit(EXIT_BAD_INPUT)

@@ -167,9 +167,10 @@ class Overlay:
     """A curve drawn over the Taylor Gaussian in the runout panel."""
 
     label: str
-    x: np.ndarray  # [m]
-    c: np.ndarray  # [1/m]
+    x: np.ndarray  # [m]; for a histogram, the bin edges
+    c: np.ndarray  # [1/m]; for a histogram, the density in each bin
     style: str = "--"
+    histogram: bool = False
 
 
 #: Below this |skewness| the three-moment curve is drawn as the Gaussian it tends to.
@@ -225,6 +226,63 @@ def finite_time_overlays(scene, result) -> list[Overlay]:
     return overlays
 
 
+#: Steps over the advection time for the tracers: at least this many, and dtau <= 0.05 (in units
+#: of h^2/D0) where that needs at most PARTICLE_MAX_STEPS. Measured on the landslide (Taylor
+#: regime, tau = 20, 2e4 tracers): 200, 500 and 2000 steps all give sigma within its 95 % interval
+#: of the Taylor value; the chute (tau = 0.025) is resolved far finer than its mixing.
+PARTICLE_MIN_STEPS, PARTICLE_MAX_STEPS, PARTICLE_MAX_DTAU = 400, 2000, 0.05
+
+
+def tracer_model(scene, result):
+    """The :class:`granudisp.physics.particles.TracerModel` of a scene and its diffusivity scale
+    D0, or ``(None, reason)`` where the tracker cannot run it."""
+    from .physics import particles
+    from .physics.diffusivity import MODELS, power_family_scale
+
+    if scene.table is None:
+        D_c, beta = MODELS[scene.diffusivity].affine_coefficients(
+            chi=_value(scene.chi), d=_value(scene.d), value=_value(scene.D_value), base=_value(scene.D_base),
+            K=_value(scene.K))
+        D0, c, b = power_family_scale(D_c, beta, result.h, result.v_mean, result.alpha)
+        try:
+            return particles.TracerModel.power_family(result.alpha, float(c), float(b)), float(D0)
+        except ValueError as error:
+            return None, str(error)
+    if scene.diffusivity != "table":
+        return None, ("a profile table with an affine diffusivity model (D constant on each interval) is not "
+                      "supported by the tracker, which takes D linear between the table heights")
+    table = scene.table
+    s_nodes = (1.0 - table.z / table.h)[::-1]
+    w_nodes = (table.v / table.v_mean - 1.0)[::-1]
+    return particles.TracerModel.table(s_nodes, w_nodes, (table.D / result.D0)[::-1]), result.D0
+
+
+def particle_overlay(scene, result, n_particles: int, seed: int = 1) -> tuple[Overlay | None, str]:
+    """Track ``n_particles`` tracers released uniformly over the depth (physics/particles.py,
+    issue 5) to the runout and return their histogram along the flow, with the measured σ and
+    its 95 % interval in the label; ``(None, reason)`` where that is not possible."""
+    try:
+        from .physics import particles
+    except ImportError:
+        return None, "particle tracking is not available in this version"
+    if result.length is None or result.t_advection is None:
+        return None, "no runout length"
+    model, D0 = tracer_model(scene, result)
+    if model is None:
+        return None, D0
+    h = result.h
+    tau = result.t_advection * D0 / h**2
+    steps = int(min(PARTICLE_MAX_STEPS, max(PARTICLE_MIN_STEPS, math.ceil(tau / PARTICLE_MAX_DTAU))))
+    X, _ = particles.track(model, result.Pe, int(n_particles), [tau], tau / steps, seed)
+    x = result.length + h * X[:, 0]
+    sigma, _ = particles.spread(X[:, 0])
+    density, edges = np.histogram(x, bins=min(80, max(10, int(round(math.sqrt(n_particles) / 2)))), density=True)
+    half = 0.5 * (sigma.high - sigma.low) * h
+    label = (rf"particle tracking ({n_particles} tracers): $\sigma$ = {_readable(sigma.value * h, 'm')}"
+             f" ± {_readable(half, 'm')}")
+    return Overlay(label, edges, density, "-", histogram=True), ""
+
+
 def _readable(value, unit):
     from .report import readable
 
@@ -256,7 +314,7 @@ def _title(scene, result, uncertain: bool) -> str:
     return head + "\n" + ",  ".join(parts)
 
 
-def scenario_figure(scene, result, dpi: int = DEFAULT_DPI, uncertain: bool = False):
+def scenario_figure(scene, result, dpi: int = DEFAULT_DPI, uncertain: bool = False, extra_overlays=()):
     """v(z), D(z) and the concentration along the flow at the runout, numbers in the title."""
     figure = _new_figure(SCENARIO_SIZE, dpi)
     ax_v, ax_D, ax_c = figure.subplots(1, 3, gridspec_kw={"width_ratios": [1, 1, 1.6]})
@@ -283,12 +341,12 @@ def scenario_figure(scene, result, dpi: int = DEFAULT_DPI, uncertain: bool = Fal
     ax_D.legend(frameon=False, loc="upper right")
     ax_D.set_title(f"tracer diffusivity ({result.diffusivity})", fontsize=9)
 
-    _runout_panel(ax_c, scene, result)
+    _runout_panel(ax_c, scene, result, list(extra_overlays))
     figure.suptitle(_title(scene, result, uncertain), fontsize=9)
     return figure
 
 
-def _runout_panel(ax, scene, result):
+def _runout_panel(ax, scene, result, extra_overlays=()):
     ax.set_title("depth-averaged concentration at the runout", fontsize=9)
     curve = runout_concentration(result)
     if curve is None:
@@ -300,12 +358,16 @@ def _runout_panel(ax, scene, result):
         ax.set_yticks([])
         return
     x, c = curve
-    overlays = finite_time_overlays(scene, result)
+    overlays = finite_time_overlays(scene, result) + list(extra_overlays)
     x_name, x_factor = _axis_unit(np.r_[x, *(o.x for o in overlays)], "m")
     ax.plot(x / x_factor, c * x_factor, "k-", lw=1.6,
             label=rf"Taylor: Gaussian from $\mathcal{{D}}$, $\sigma = \sqrt{{2\mathcal{{D}}t}}$")
     for overlay in overlays:
-        ax.plot(overlay.x / x_factor, overlay.c * x_factor, overlay.style, lw=1.4, label=overlay.label)
+        if overlay.histogram:
+            ax.stairs(overlay.c * x_factor, overlay.x / x_factor, color="tab:orange", alpha=0.8, lw=1.2,
+                      label=overlay.label)
+        else:
+            ax.plot(overlay.x / x_factor, overlay.c * x_factor, overlay.style, lw=1.4, label=overlay.label)
     ax.axvline(result.length / x_factor, color="0.5", ls=":", lw=1, label=r"runout $\ell = \bar v\,t$")
     ax.set_xlabel(f"distance along the flow x [{x_name}]")
     ax.set_ylabel(f"concentration per unit release [1/{x_name}]")
@@ -320,9 +382,12 @@ def _runout_panel(ax, scene, result):
         ax.text(0.98, 0.74, text, transform=ax.transAxes, ha="right", va="top", fontsize=8, color=colour)
 
 
-def plot_scenario(source, path, dpi: int = DEFAULT_DPI, method: str = "auto") -> Path:
+def plot_scenario(source, path, dpi: int = DEFAULT_DPI, method: str = "auto", particles: int | None = None,
+                  seed: int = 1, notes: list | None = None) -> Path:
     """Load the scenario file ``source`` (ranges at their medians), estimate it and draw
-    :func:`scenario_figure` to ``path``. Raises ScenarioError, EstimateError or PlotError."""
+    :func:`scenario_figure` to ``path``; with ``particles``, overlay that many tracked tracers
+    (a note is appended to ``notes`` where they cannot be tracked). Raises ScenarioError,
+    EstimateError or PlotError."""
     from .pipeline import estimate
     from .scenario import load_uncertain_scenario
 
@@ -331,4 +396,13 @@ def plot_scenario(source, path, dpi: int = DEFAULT_DPI, method: str = "auto") ->
     uncertain = load_uncertain_scenario(source)
     scene = uncertain.at_median()
     result = estimate(scene, method=method)
-    return save(scenario_figure(scene, result, dpi, uncertain=bool(uncertain.ranges)), path, dpi)
+    extra = []
+    if particles:
+        overlay, reason = particle_overlay(scene, result, particles, seed)
+        if overlay is None:
+            if notes is not None:
+                notes.append(f"no particle overlay: {reason}")
+        else:
+            extra.append(overlay)
+    return save(scenario_figure(scene, result, dpi, uncertain=bool(uncertain.ranges), extra_overlays=extra),
+                path, dpi)
