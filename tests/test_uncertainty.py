@@ -234,7 +234,9 @@ def test_the_input_that_spreads_most_drives_most():
 
 
 def test_regime_shares_add_up_and_match_the_draws():
-    u = uncertain(**{"material.d": {"dist": "loguniform", "low": "1 cm", "high": "1 m"}})
+    # t_adv/t_diff goes as d^2: from ~2e-3 (d = 1 mm) to ~2e3 (d = 1 m), so all three regimes
+    # appear whether the regime is judged on h^2/D0 or on the true mixing time (a few times shorter)
+    u = uncertain(**{"material.d": {"dist": "loguniform", "low": "1 mm", "high": "1 m"}})
     result = run_uncertainty(u, 3000, seed=4)
     shares = result.regime_shares
     assert sum(shares.values()) == pytest.approx(1.0, abs=1e-15)
