@@ -353,12 +353,12 @@ def markdown(rows, default, hh, grid, triple_grid, ratios, quick):
     lines += ["", "Targets (issue 4), measured in the same run:", "",
               "| target | measured | met |", "|---|---|---|"]
     for target, measured, met in ratios:
-        lines.append(f"| {target} | {measured} | {'yes' if met else 'no'} |")
+        lines.append(f"| {target} | {measured} | {'—' if met is None else 'yes' if met else 'no'} |")
     lines += ["", "![error against cost](accuracy.png)", ""]
     return "\n".join(lines)
 
 
-def targets(rows, default):
+def targets(rows, default, hh):
     triple = [r for r in rows if r.method.startswith("scipy.integrate.tplquad")]
     quad = [r for r in rows if r.method.startswith("scipy.integrate.quad")]
     models = ("savage-dai", "constant", "hwang-hogg")
@@ -371,19 +371,23 @@ def targets(rows, default):
         ("default: ≤ 100 µs per evaluation (one call)", f"{us(default.one_call)} µs", default.one_call <= 100e-6),
         ("default: ≤ 5 µs per evaluation vectorised", f"{us(default.vectorised)} µs", default.vectorised <= 5e-6),
     ]
-    # the most accurate nested setting: granudisp must be at least as accurate, and 1000x faster
-    best = min(triple, key=lambda r: max(r.worst(m) for m in models))
-    best_error = max(best.worst(m) for m in models)
-    ratio_one, ratio_vec = best.one_call / default.one_call, best.one_call / default.vectorised
-    out.append((f"≥ 1000× faster than tplquad on Eq. (5) at equal or better accuracy (tplquad {best.setting}: "
-                f"worst error {err(best_error)}, {us(best.one_call)} µs; granudisp worst {err(worst_all)})",
-                f"{ratio_one:,.0f}× (one call), {ratio_vec:,.0f}× (vectorised)",
-                ratio_one >= 1000 and worst_all <= best_error))
+    # the nested form at each tolerance: granudisp must be at least as accurate as it, and 1000x faster
+    for r in triple:
+        r_error = max(r.worst(m) for m in models)
+        ratio_one, ratio_vec = r.one_call / default.one_call, r.one_call / default.vectorised
+        out.append((f"≥ 1000× faster than tplquad on Eq. (5), {r.setting} (worst error {err(r_error)}, "
+                    f"{us(r.one_call)} µs per α), at equal or better accuracy (granudisp worst {err(worst_all)})",
+                    f"{ratio_one:,.0f}× (one call), {ratio_vec:,.0f}× (vectorised)",
+                    ratio_one >= 1000 and worst_all <= r_error))
+    hardest = max(hh, key=lambda e: e["default_cost"])
+    out.append((f"for information: the default's vectorised cost for Hwang–Hogg rises with q, where the step "
+                f"is refined (worst error over all q {err(max(e['default'] for e in hh))})",
+                f"{us(hardest['default_cost'])} µs per α at q = {hardest['q']:g}", None))
     best_quad = min(quad, key=lambda r: max(r.worst(m) for m in models))
     out.append((f"for comparison: scipy quad on the single integral ({best_quad.setting}: worst error "
                 f"{err(max(best_quad.worst(m) for m in models))}, {us(best_quad.one_call)} µs)",
                 f"{best_quad.one_call / default.one_call:,.1f}× (one call), "
-                f"{best_quad.one_call / default.vectorised:,.0f}× (vectorised)", True))
+                f"{best_quad.one_call / default.vectorised:,.0f}× (vectorised)", None))
     return out
 
 
@@ -393,17 +397,16 @@ def plot(rows, default, hh, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 4, figsize=(18, 4.6))
+    fig, axes = plt.subplots(1, 4, figsize=(18, 5.0))
     models = ("savage-dai", "constant", "hwang-hogg")
     for ax, model in zip(axes, models):
         fixed = [r for r in rows if r.setting.startswith("fixed")]
         ax.plot([r.vectorised * 1e6 for r in fixed], [max(r.worst(model), FLOOR) for r in fixed], "o-", color="C0",
                 label="granudisp, fixed rules (vectorised)")
         for r in fixed:
-            ax.annotate(str(r.nodes), (r.vectorised * 1e6, max(r.worst(model), FLOOR)), fontsize=7,
-                        textcoords="offset points", xytext=(3, 3))
-        ax.plot([r.one_call * 1e6 for r in fixed], [max(r.worst(model), FLOOR) for r in fixed], "o:", color="C0",
-                alpha=0.5, label="granudisp, fixed rules (one call)")
+            if r.worst(model) > 1e-14:  # below, the points crowd at the rounding floor
+                ax.annotate(f"{r.nodes} nodes", (r.vectorised * 1e6, r.worst(model)), fontsize=7,
+                            textcoords="offset points", xytext=(4, 0))
         ax.plot([default.vectorised * 1e6, default.one_call * 1e6], [max(default.worst(model), FLOOR)] * 2, "*",
                 color="C3", markersize=13, label="granudisp default (vectorised, one call)")
         closed = rows[0]
@@ -421,8 +424,9 @@ def plot(rows, default, hh, path):
         ax.set_xlabel("cost per evaluation [µs]")
         ax.set_title(MODEL_LABELS[model])
         ax.grid(True, which="major", alpha=0.3)
-    axes[0].set_ylabel("max relative error in f, α in [0.05, 3.95] and edges")
-    axes[0].legend(fontsize=7, loc="upper right")
+    axes[0].set_ylabel("max relative error in f\n(α in [0.05, 3.95], 1e-3 and 4 − 1e-3)")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=5, fontsize=8, frameon=False)
     ax = axes[3]
     qs = [e["q"] for e in hh]
     ax.plot(qs, [max(e["default"], FLOOR) for e in hh], "*-", color="C3", label="granudisp default")
@@ -436,7 +440,7 @@ def plot(rows, default, hh, path):
     ax.set_title("Hwang–Hogg: max error over α in [1e-3, 10]")
     ax.legend(fontsize=7)
     ax.grid(True, which="major", alpha=0.3)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path, dpi=110)
 
 
@@ -446,7 +450,7 @@ def main():
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG (no matplotlib needed)")
     args = parser.parse_args()
     rows, default, hh, grid, triple_grid = measure(args.quick)
-    ratios = targets(rows, default)
+    ratios = targets(rows, default, hh)
     RESULTS.mkdir(exist_ok=True)
     text = markdown(rows, default, hh, grid, triple_grid, ratios, args.quick)
     (RESULTS / "accuracy.md").write_text(text, encoding="utf-8")

@@ -399,3 +399,19 @@ def test_rheology_speed_in_other_units():
     check_sane(si)
     for name in NUMBERS + ("inertial_number",):
         assert getattr(other, name) == pytest.approx(getattr(si, name), rel=UNIT_TOL), name
+
+
+@pytest.mark.parametrize("incline", ["20.900000001 deg", "21 deg", "32.7 deg", "32.759999999 deg"])
+def test_rheology_at_the_edges_of_the_steady_range(incline):
+    """Just inside (theta0, theta2) the inertial number tends to 0 or to infinity (paper Eq. 7:
+    tan(theta) - tan(theta0) -> 0, or tan(theta2) - tan(theta) -> 0): the speed stays finite and
+    positive, and a speed outside the dense range is flagged in words, never as NaN."""
+    data = {"material": {"d": "0.5 mm", "chi": 0.04, "phi": 0.55},
+            "flow": {"h": "1 cm", "incline": incline, "length": "1 m", "profile": {"shape": "bagnold"}},
+            "diffusivity": {"model": "savage-dai"},
+            "rheology": {"I0": 0.279, "theta0": "20.9 deg", "theta2": "32.76 deg"}}
+    result = estimate(scenario_from_dict(data))
+    check_sane(result)
+    assert math.isfinite(result.inertial_number) and result.inertial_number > 0
+    if not 1e-3 <= result.inertial_number <= 1e-1:
+        assert any("dense-flow range" in w for w in result.warnings)

@@ -41,10 +41,16 @@ real axis, and the rule's error is about ``exp(-2 pi d / step)``; each row there
 coarsest step of a fixed ladder (1/8 to 1/256) with ``step <= 0.13 d`` (calibrated against
 the 30-digit reference of benchmarks/data: the largest step that reaches 2e-15 is 0.148 d or
 more on every row). Rows without such zeros (Savage–Dai, constant D, or a knee outside the
-layer with alpha < 2) take the base step 1/8: 53 nodes. Measured against the closed forms and
-the reference (benchmarks/bench_accuracy.py, tests/test_dispersion.py and
-tests/test_stability.py): relative error below 2e-15 for alpha in (0, 4) and
-``q = b/c`` up to 1e8 and alpha up to 10.
+layer with alpha < 2) take the base step 1/8: 53 nodes; a knee outside the layer is bounded
+by taking ``ln(b/c) = 0``, which is safe but refines more than needed for alpha > 2, q < 1.
+Measured against the closed forms and the reference (benchmarks/bench_accuracy.py,
+tests/test_stability.py): relative error below 1e-15 for alpha from 1e-3 to 4 - 1e-6 (and to
+10 for Hwang–Hogg) with ``q = b/c`` from 1e-9 to 1e28. The cost per row is 53 nodes (two
+exponentials each) for the closed models and q near 1, 300 to 400 nodes at q = 1e8 and 1231
+at q = 1e28.
+
+A single scene (arrays of size one) goes through the same arithmetic as a row of a batch, so
+``estimate`` and a batch give the same float for the same scene.
 
 Tables are piecewise linear (see :class:`~granudisp.physics.profiles.TableProfile`), so V is
 piecewise quadratic and each interval is integrated by 8-point Gauss–Legendre.
