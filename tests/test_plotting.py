@@ -213,7 +213,8 @@ def test_finite_time_overlay_appears_when_the_result_has_moments():
     # a skewness of 0.8 leaves 1 - P(gamma(6.25) <= 6.25 + 4 * 2.5) ≈ 3e-3 of the mass beyond +4 sigma
     assert 0.99 < np.trapezoid(c, x) < 1.0
     assert x[np.argmax(c)] < result.length  # positive skew: the mode lags the mean
-    no_skew = SimpleNamespace(**{**result.__dict__, "sigma_moments": 0.5, "mean_shift_moments": 0.25})
+    no_skew = SimpleNamespace(**{**result.__dict__, "sigma_moments": 0.5, "skewness": None,
+                                 "mean_shift_moments": 0.25})
     (overlay,) = finite_time_overlays(None, no_skew)
     assert overlay.x[np.argmax(overlay.c)] == pytest.approx(result.length + 0.25, abs=0.01)  # grid step 5e-3
 
@@ -289,3 +290,21 @@ def test_cli_particles(tmp_path):
     assert result.exit_code == 0, result.output
     assert png_size(target) == pixels(SCENARIO_SIZE, DPI)
     assert invoke("enhancement", "-o", target, "--particles", 1000).exit_code == 2
+
+
+def test_particle_overlay_follows_the_release_height():
+    pytest.importorskip("granudisp.physics.particles")
+    import dataclasses
+
+    scene = load_scenario(SCENARIOS / "chute.toml")
+    if "release_z" not in {f.name for f in dataclasses.fields(scene)}:
+        pytest.skip("no release height in this version (issue 5)")
+    from granudisp.plotting import particle_overlay
+
+    surface = dataclasses.replace(scene, release_z=0.01)  # at the free surface, z0 = h = 1 cm
+    result = estimate(surface)
+    overlay, _ = particle_overlay(surface, result, 2000, seed=2)
+    centres, weights = 0.5 * (overlay.x[1:] + overlay.x[:-1]), overlay.c * np.diff(overlay.x)
+    # released where the speed is 5/3 v_mean and barely mixed by the runout (t_adv/t_diff = 0.025):
+    # the centre runs well ahead of v_mean t_adv = l
+    assert np.sum(weights * centres) > 1.2 * result.length

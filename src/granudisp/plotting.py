@@ -258,9 +258,10 @@ def tracer_model(scene, result):
 
 
 def particle_overlay(scene, result, n_particles: int, seed: int = 1) -> tuple[Overlay | None, str]:
-    """Track ``n_particles`` tracers released uniformly over the depth (physics/particles.py,
-    issue 5) to the runout and return their histogram along the flow, with the measured σ and
-    its 95 % interval in the label; ``(None, reason)`` where that is not possible."""
+    """Track ``n_particles`` tracers (physics/particles.py, issue 5) from the scene's release
+    (``release_z``: uniform over the depth when absent) to the runout and return their histogram
+    along the flow, with the measured σ and its 95 % interval in the label; ``(None, reason)``
+    where that is not possible."""
     try:
         from .physics import particles
     except ImportError:
@@ -273,7 +274,9 @@ def particle_overlay(scene, result, n_particles: int, seed: int = 1) -> tuple[Ov
     h = result.h
     tau = result.t_advection * D0 / h**2
     steps = int(min(PARTICLE_MAX_STEPS, max(PARTICLE_MIN_STEPS, math.ceil(tau / PARTICLE_MAX_DTAU))))
-    X, _ = particles.track(model, result.Pe, int(n_particles), [tau], tau / steps, seed)
+    release_z = getattr(scene, "release_z", None)
+    release_s = None if release_z is None else min(1.0, max(0.0, 1.0 - release_z / h))
+    X, _ = particles.track(model, result.Pe, int(n_particles), [tau], tau / steps, seed, release_s=release_s)
     x = result.length + h * X[:, 0]
     sigma, _ = particles.spread(X[:, 0])
     density, edges = np.histogram(x, bins=min(80, max(10, int(round(math.sqrt(n_particles) / 2)))), density=True)
@@ -307,7 +310,11 @@ def _title(scene, result, uncertain: bool) -> str:
     parts = [rf"$\mathcal{{D}}$ = {_readable(result.D_eff, 'm^2/s')}", f"Pe = {result.Pe:.4g}"]
     if result.sigma_runout is not None:
         parts.append(rf"$\sigma$ at the runout = {_readable(result.sigma_runout, 'm')}")
-        parts.append(rf"$t_{{adv}}/t_{{diff}}$ = {result.time_ratio:.3g} ({result.regime})")
+        mixing_ratio = getattr(result, "mixing_ratio", None)  # issue 5: the regime follows t_adv/t_mix
+        if mixing_ratio is not None and math.isfinite(mixing_ratio):
+            parts.append(rf"$t_{{adv}}/t_{{mix}}$ = {mixing_ratio:.3g} ({result.regime})")
+        else:
+            parts.append(rf"$t_{{adv}}/t_{{diff}}$ = {result.time_ratio:.3g} ({result.regime})")
     shape = "measured profile" if result.alpha is None else f"{result.profile}, α = {result.alpha:g}"
     name = result.scenario.replace("$", r"\$")  # a user's $ must not start mathtext
     head = f"{name} ({shape}, {result.diffusivity})" + ("; ranges at their medians" if uncertain else "")
