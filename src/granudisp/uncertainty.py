@@ -58,6 +58,8 @@ _ALL_KEYS = ("dist", "low", "high", "mean", "sd", "median", "gsd")
 _DIST_WORDS = " | ".join(DISTRIBUTIONS)
 
 #: The reported quantities, by :class:`granudisp.pipeline.Result` field name (CSV order).
+#: (The finite-time moments are not sampled: they cost ~5 ms per distinct profile shape, and a
+#: range on alpha or on the Hwang–Hogg coefficients makes every sample a distinct shape.)
 QUANTITIES = ("D_eff", "sigma_runout", "time_ratio")
 #: Regime shares, in CSV order; ``invalid`` counts samples outside the valid range.
 SHARES = ("taylor", "marginal", "pre-asymptotic", "invalid")
@@ -379,9 +381,18 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
     bands, sensitivity = [], {}
     inputs = {dist.field: columns.numeric[attribute] for attribute, dist in uncertain.ranges.items()}
     input_ranks = {path: ranks(x[valid]) for path, x in inputs.items()} if n_valid else {}
+    undefined: dict[str, int] = {}
     for name in QUANTITIES:
+        if name not in out or name not in meta:
+            continue  # not computed by this engine
         values = out[name][valid]
-        computed = values.size > 0 and not np.isnan(values).all()
+        defined = ~np.isnan(values)
+        computed = bool(defined.any())
+        if computed and not defined.all():
+            # e.g. sigma_moments without a finite mixing time: the band is over the samples
+            # that have the quantity, and the others are counted in the warnings
+            undefined[name] = int(np.count_nonzero(~defined))
+            values = values[defined]
         low, mid, high = quantiles(values, (LOW_Q, 0.5, HIGH_Q)) if computed else (np.nan,) * 3
         bands.append(Band(name, meta[name]["unit"], meta[name]["symbol"], meta[name]["label"],
                           *(None if np.isnan(v) else float(v) for v in (mid, low, high))))
@@ -391,8 +402,10 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
         varies = finite.size > 0 and (finite.size < values.size or float(finite.max() - finite.min())
                                       > CONSTANT_SPREAD * float(np.max(np.abs(finite))))
         output_ranks = ranks(values) if varies else None
+        rank_of = input_ranks if name not in undefined else {
+            path: ranks(x[valid][defined]) for path, x in inputs.items()}
         sensitivity[name] = {path: (_rank_correlation(r, output_ranks) if varies else None)
-                             for path, r in input_ranks.items()}
+                             for path, r in rank_of.items()}
 
     with_runout = bool(np.any(out["regime"][valid] != ""))
     shares: dict[str, float | None] = {}
@@ -401,6 +414,9 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
     shares["invalid"] = (samples - n_valid) / samples
 
     warnings = list(_warnings(uncertain, columns, out, valid, samples, reasons))
+    for name, count in undefined.items():
+        warnings.append(f"{meta[name]['label']} ({name}) is not defined for {count} valid samples "
+                        f"({_percent(count, samples)}); its band is over the others.")
     draws = {"inputs": inputs, "outputs": out, "valid": valid}
     return UncertaintyResult(
         scenario=scene.name, kind=scene.kind, source=scene.source, samples=samples, seed=seed, method=method,
