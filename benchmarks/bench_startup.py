@@ -180,9 +180,12 @@ def main():
     ratio_median, ratio_min = median["estimate"] / median[floor], low["estimate"] / low[floor]
     ratio_cpu = cpu_median["estimate"] / cpu_median[floor]
     load = os.getloadavg()[0]
+    commit = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT, capture_output=True,
+                            text=True).stdout.strip() or "unknown"
 
     lines = [f"# Start-up: `granudisp estimate {SCENARIO}` against its floor", "",
-             f"Measured by `benchmarks/bench_startup.py --runs {args.runs}` (Python {sys.version.split()[0]}, "
+             f"Measured by `benchmarks/bench_startup.py --runs {args.runs}` at commit {commit} "
+             f"(Python {sys.version.split()[0]}, "
              f"{os.cpu_count()} cores, load average {load:.2f} at the end); commands interleaved run by run. "
              "On a shared machine the CPU column (user + system time of the process) is the steadier one.", "",
              "| command | wall, median [ms] | wall, min [ms] | CPU, median [ms] |", "|---|--:|--:|--:|"]
