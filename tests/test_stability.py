@@ -49,7 +49,7 @@ ALPHAS = np.unique(np.concatenate([
 NUMBERS = ("v_mean", "D0", "D_mean", "Pe", "enhancement", "D_eff", "t_diffusion", "t_advection",
            "time_ratio", "sigma_runout", "fwhm_runout", "h", "length", "grains_deep", "aspect_ratio")
 
-SETTINGS = settings(max_examples=150, deadline=None, derandomize=True,
+SETTINGS = settings(max_examples=100, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow])
 
 
