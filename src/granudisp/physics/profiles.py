@@ -41,14 +41,19 @@ def one_minus_power(log_s, alpha):
     return -np.expm1(alpha * np.asarray(log_s, dtype=float)) / alpha
 
 
+def _log_s(z, h):
+    """``log(1 - z/h)``, accurate near the bed (log1p) and ``-inf`` at the surface."""
+    with np.errstate(divide="ignore"):
+        return np.log1p(-np.asarray(z, dtype=float) / h)
+
+
 def power_velocity(z, h, v_mean, alpha):
-    """Velocity ``v(z)`` of the power family [m/s], paper Eq. (16).
+    """Velocity ``v(z)`` of the power family [m/s], paper Eq. (16), exact as alpha -> 0.
 
     Parameters: ``z`` height above the bed [m], ``h`` depth [m], ``v_mean`` depth-averaged
     speed [m/s], ``alpha`` exponent [-] (> 0).
     """
-    s = 1.0 - np.asarray(z, dtype=float) / h
-    return (1.0 + alpha) / alpha * v_mean * (1.0 - s**alpha)
+    return (1.0 + alpha) * v_mean * one_minus_power(_log_s(z, h), alpha)
 
 
 def power_shear_rate(z, h, v_mean, alpha):
@@ -63,8 +68,8 @@ def power_shear_rate(z, h, v_mean, alpha):
 
 def power_flux_deviation(z, h, v_mean, alpha):
     """``V(z) = -(v_mean h / alpha) s (1 - s**alpha)`` [m^2/s], exact for the power family."""
-    s = 1.0 - np.asarray(z, dtype=float) / h
-    return -v_mean * h / alpha * s * (1.0 - s**alpha)
+    log_s = _log_s(z, h)
+    return -v_mean * h * np.exp(log_s) * one_minus_power(log_s, alpha)
 
 
 class TableProfile:
