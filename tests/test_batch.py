@@ -53,7 +53,7 @@ def run(tmp_path, base, text, *options, name="rows.csv"):
     """Batch ``text`` (a rows file) over ``base``; returns (CliRunner result, output rows)."""
     rows = write(tmp_path / name, text)
     out = tmp_path / "out.csv"
-    result = invoke("batch", base, rows, "-o", out, *options)
+    result = invoke("batch", base, rows, "-o", out, "--moments", *options)  # moments are opt-in in batch
     return result, (table(out.read_text(encoding="utf-8")) if out.exists() else None)
 
 

@@ -119,8 +119,8 @@ def test_divergent_alpha_prints_inf_and_a_reason(tmp_path):
 
 def test_regime_thresholds_are_settable():
     default = rows(invoke("estimate", LANDSLIDE, "--format", "csv").stdout)[0]
-    assert default["regime"] == "taylor"  # time ratio 20
-    stricter = rows(invoke("estimate", LANDSLIDE, "--format", "csv", "--taylor-ratio", "100").stdout)[0]
+    assert default["regime"] == "taylor"  # t_adv/t_mix = 128 (the regime follows t_mix since issue 5)
+    stricter = rows(invoke("estimate", LANDSLIDE, "--format", "csv", "--taylor-ratio", "200").stdout)[0]
     assert stricter["regime"] == "marginal"
 
 

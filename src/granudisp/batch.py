@@ -683,7 +683,7 @@ def _stdlib_chunks(path: Path, width: int, skip: int, source: str, state: dict,
 # ---------------------------------------------------------------------------------- run
 def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | BinaryIO, method: str = "auto",
               taylor_ratio: float = spreading.TAYLOR_RATIO, marginal_ratio: float = spreading.MARGINAL_RATIO,
-              progress: bool = False) -> BatchSummary:
+              progress: bool = False, moments: bool = False) -> BatchSummary:
     """Run every row of ``rows`` (CSV) as the ``base`` scenario with the row's fields replaced.
 
     ``output`` is a path (written to a temporary file beside it and renamed over it at the
@@ -691,6 +691,9 @@ def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | B
     as ``sys.stdout.buffer``. Before any row runs, raises :class:`BatchError` for an unusable
     rows file or header, and :class:`~granudisp.scenario.ScenarioError` for the base file.
     ``progress`` shows a progress bar on stderr once the run is projected to be long.
+    ``moments`` fills ``sigma_moments`` and ``skewness`` (Aris's moments at the runout, issue 5):
+    about 5-10 ms per distinct profile shape and release plus ~0.5 ms per row, so it is off by
+    default and those columns are then empty.
 
     >>> import tempfile, pathlib
     >>> folder = pathlib.Path(tempfile.mkdtemp())
@@ -705,11 +708,11 @@ def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | B
     header = parse_header(header_cells, source)
     if not isinstance(output, (str, Path)):
         return _run(scene, rows_path, source, header_cells, header, output, method, taylor_ratio, marginal_ratio,
-                    progress)
+                    progress, moments)
     try:
         with _AtomicFile(Path(output)) as handle:
             return _run(scene, rows_path, source, header_cells, header, handle, method, taylor_ratio,
-                        marginal_ratio, progress)
+                        marginal_ratio, progress, moments)
     except OSError as error:  # no such folder, no permission, disk full: the target is untouched
         if error.filename is not None and Path(error.filename) == rows_path:
             raise
@@ -718,7 +721,7 @@ def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | B
 
 
 def _run(scene, rows_path, source, header_cells, header, handle, method, taylor_ratio, marginal_ratio,
-         progress) -> BatchSummary:
+         progress, moments=False) -> BatchSummary:
     """Read, compute and write chunk by chunk. The physics of one chunk runs while a writer
     thread formats and writes the one before (pyarrow releases the GIL); at most
     ``_IN_FLIGHT`` chunks wait, so memory stays flat."""
@@ -740,7 +743,7 @@ def _run(scene, rows_path, source, header_cells, header, handle, method, taylor_
             errors = row_errors(rows.columns, method)
             fill = (rows.errors == "") & (errors != "")
             rows.errors[fill] = errors[fill]
-            out = run(rows.columns, method, taylor_ratio, marginal_ratio, rows.errors)
+            out = run(rows.columns, method, taylor_ratio, marginal_ratio, rows.errors, moments=moments)
             waiting.append(writer.submit(write, cells, rows, out))
             while len(waiting) > _IN_FLIGHT:
                 waiting.popleft().result()

@@ -62,6 +62,7 @@ def main():
       granudisp estimate scenarios/chute.toml --format json
       granudisp estimate s.toml --check
       granudisp batch scenarios/landslide.toml sweep.csv -o results.csv
+      granudisp verify scenarios/chute.toml
     """
 
 
@@ -74,7 +75,7 @@ def main():
 @method_option
 @click.option("--check", is_flag=True, help="Compute 𝒟 by closed form and by quadrature, side by side.")
 @click.option("--taylor-ratio", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
-              help="Regime 'taylor' when t_adv/t_diff is at least this.")
+              help="Regime 'taylor' when t_adv/t_mix (runout over true mixing time) is at least this.")
 @click.option("--marginal-ratio", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
               help="Regime 'marginal' from this ratio up to --taylor-ratio; 'pre-asymptotic' below.")
 @click.option("-v", "--verbose", is_flag=True, help="Say which steps ran and which were skipped.")
@@ -163,10 +164,13 @@ EXIT_ROWS_FAILED = 1
               help="Results CSV (written beside the target and renamed at the end); - for standard output.")
 @method_option
 @click.option("--taylor-ratio", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
-              help="Regime 'taylor' when t_adv/t_diff is at least this.")
+              help="Regime 'taylor' when t_adv/t_mix (runout over true mixing time) is at least this.")
 @click.option("--marginal-ratio", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
               help="Regime 'marginal' from this ratio up to --taylor-ratio; 'pre-asymptotic' below.")
-def batch(base, rows, output, method, taylor_ratio, marginal_ratio):
+@click.option("--moments", is_flag=True,
+              help="Fill sigma_moments and skewness (Aris's moments at the runout): ~5-10 ms per distinct "
+                   "profile shape and release, ~0.5 ms per row. Without it those columns are empty.")
+def batch(base, rows, output, method, taylor_ratio, marginal_ratio, moments):
     """Run the BASE scenario (TOML) once per row of ROWS (CSV), each row replacing some fields.
 
     \b
@@ -189,7 +193,7 @@ def batch(base, rows, output, method, taylor_ratio, marginal_ratio):
     target = sys.stdout.buffer if output == "-" else output
     try:
         summary = run_batch(base, rows, target, method=method, taylor_ratio=taylor_ratio,
-                            marginal_ratio=marginal_ratio, progress=progress)
+                            marginal_ratio=marginal_ratio, progress=progress, moments=moments)
         if output == "-":
             target.flush()
     except ScenarioError as error:
@@ -359,3 +363,64 @@ def plot(target, output, dpi, method, particles, seed):
     except PlotError as error:
         _error(str(error))
         sys.exit(EXIT_BAD_INPUT)
+
+
+# ------------------------------------------------------------------------------ verify
+EXIT_DISAGREES = 1
+
+
+@main.command()
+@click.argument("scenario", type=click.Path(dir_okay=False, path_type=str))
+@click.option("-n", "--particles", type=click.IntRange(min=200), default=None,
+              help="Number of tracer particles (default: as many as fit a budget of about 10-15 s, 4096-40960).")
+@click.option("--seed", type=click.IntRange(min=0), default=20140601, show_default=True,
+              help="Seed of the random numbers: the same seed gives the same particles.")
+@click.option("--time-step", "time_step", type=str, default=None,
+              help='Time step with its unit, e.g. "0.05 s" (default: t_mix/25 where the depth is stepped exactly, '
+                   "t_mix/100 otherwise).")
+@click.option("--threads", type=click.IntRange(min=1, max=64), default=2, show_default=True,
+              help="Threads tracking particles (the result does not depend on it).")
+def verify(scenario, particles, seed, time_step, threads):
+    """Check SCENARIO independently by tracking tracer particles (a stochastic form of paper Eq. 1).
+
+    Prints the measured effective dispersivity 𝒟 and the spread at the runout, each with a 95 %
+    confidence interval, beside the engine's 𝒟 and the moment method's σ(t_adv). Exit status 0
+    when every engine value lies inside its interval, 1 when one does not, 2 for bad input.
+
+    \b
+    Examples:
+      granudisp verify scenarios/landslide.toml
+      granudisp verify scenarios/chute.toml --particles 40000 --seed 7
+    """
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from . import finite_time, report
+    from .pipeline import EstimateError
+    from .scenario import ScenarioError, load_scenario
+    from .units import TIME, UnitError, to_si
+
+    try:
+        step = None if time_step is None else to_si(time_step, TIME)
+        if step is not None and not step > 0.0:
+            raise UnitError(f"{time_step!r} is not positive")
+    except UnitError as error:
+        raise click.BadParameter(str(error), param_hint="--time-step") from None
+    try:
+        scene = load_scenario(scenario)
+        console = Console(stderr=True)
+        with Progress(TextColumn("tracking"), BarColumn(), TextColumn("{task.percentage:>3.0f} %"),
+                      TimeRemainingColumn(), console=console, transient=True) as bar:
+            task = bar.add_task("tracking", total=1)
+            result = finite_time.verify(
+                scene, n_particles=particles, seed=seed, time_step=step, threads=threads,
+                on_start=lambda total: bar.update(task, total=total),
+                progress=lambda done: bar.advance(task, done))
+    except ScenarioError as error:
+        _error(str(error))
+        sys.exit(EXIT_BAD_INPUT)
+    except (EstimateError, NotImplementedError) as error:
+        _error(f"{scenario}: {error}")
+        sys.exit(EXIT_BAD_INPUT)
+    agree = report.print_verify(result, Console())
+    sys.exit(0 if agree else EXIT_DISAGREES)

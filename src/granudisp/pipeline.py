@@ -33,6 +33,8 @@ PROFILE_SHAPES = ("bagnold", "couette", "poiseuille", "power", "table")
 MIN_GRAINS_DEEP = 10.0
 #: Above this depth-to-runout ratio the layer is not thin (Taylor needs h << length).
 MAX_ASPECT_RATIO = 0.05
+#: Above this estimated relative error of the moment method's sigma, a warning says so.
+MOMENT_WARN_ERROR = 1e-6
 
 #: Numeric scene fields: attribute name -> path in the scenario schema.
 NUMERIC_FIELDS: dict[str, str] = {
@@ -104,6 +106,7 @@ class Scene:
     theta0: float | None = None
     theta2: float | None = None
     g: float | None = None
+    release_z: float | None = None  # release height above the bed [m]; None: uniform over the depth
     notes: tuple[str, ...] = ()  # warnings found while loading (unused fields, ...)
 
 
@@ -129,6 +132,8 @@ class SceneColumns:
             name: np.array([np.nan if getattr(s, name) is None else getattr(s, name) for s in scenes], dtype=float)
             for name in NUMERIC_FIELDS
         }
+        # Release height (flow.release): kept beside the schema fields, absent means uniform.
+        numeric["release_z"] = np.array([np.nan if s.release_z is None else s.release_z for s in scenes], dtype=float)
         return cls(
             profile=np.array([s.profile for s in scenes], dtype=object),
             diffusivity=np.array([s.diffusivity for s in scenes], dtype=object),
@@ -244,6 +249,14 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
                    f"({np.degrees(theta0[i]):.6g} deg, {np.degrees(theta2[i]):.6g} deg) of the mu(I) law "
                    "(expected theta0 < incline < theta2: below, the layer stops; above, it accelerates)")
 
+    # Release height (flow.release): inside the layer, 0 <= z0 <= h.
+    if "release_z" in col:
+        z0 = col["release_z"]
+        depth = np.where(is_table, columns.table.h if columns.table is not None else np.nan, col["h"])
+        fail(_given(z0) & ~((z0 >= 0.0) & (z0 <= depth * (1.0 + 1e-12))),
+             lambda i: f"flow.release: z0 = {float(z0[i])!r} m is outside the layer (expected a height above the "
+                       f"bed from 0 m to h = {float(depth[i])!r} m, or \"uniform\", \"surface\", \"bed\")")
+
     if method == "closed":
         closed = power & np.isin(model, [m for m, e in MODELS.items() if e.has_closed_form])
         fail(~closed, lambda i: f"diffusivity.model: no closed form for {model[i]} with a "
@@ -257,15 +270,24 @@ RESULT_ARRAYS = (
     "v_mean", "D0", "D_mean", "Pe", "enhancement", "D_eff",
     "t_diffusion", "t_advection", "time_ratio", "sigma_runout", "fwhm_runout",
 )
+#: Finite-time results (issue 5, :mod:`~granudisp.finite_time`): the CSV columns after the
+#: existing ones, then quantities shown in the table and the JSON only. ``t_mix`` is computed
+#: for every good row; the moments only with ``run(..., moments=True)``.
+FINITE_TIME_ARRAYS = ("t_mix", "sigma_moments", "skewness", "mixing_ratio", "sigma_ratio", "mean_shift_moments",
+                      "moment_error")
 
 
 def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = spreading.TAYLOR_RATIO,
-        marginal_ratio: float = spreading.MARGINAL_RATIO, errors: np.ndarray | None = None) -> dict:
+        marginal_ratio: float = spreading.MARGINAL_RATIO, errors: np.ndarray | None = None,
+        moments: bool = False) -> dict:
     """Estimate every valid row of ``columns``; rows with an error get nan results.
 
-    Returns a dict of arrays: :data:`RESULT_ARRAYS` (SI floats), ``alpha``, ``method``,
-    ``regime`` (str, "" where there is no runout), ``inertial_number`` (nan unless the speed
-    came from the rheology) and ``error`` (str, "" for good rows).
+    Returns a dict of arrays: :data:`RESULT_ARRAYS` and :data:`FINITE_TIME_ARRAYS` (SI floats),
+    ``alpha``, ``method``, ``regime`` (str, "" where there is no runout; from t_adv/t_mix),
+    ``inertial_number`` (nan unless the speed came from the rheology) and ``error`` (str, ""
+    for good rows). ``t_mix`` is nan where no finite mixing time exists. The moments at the
+    runout (``sigma_moments``, ``skewness``, ...) are computed only with ``moments=True``
+    (about 5 ms per unique profile shape and release, then O(n) per row): nan otherwise.
     """
     if method not in METHODS:
         raise EstimateError(f"method {method!r} is not one of {', '.join(METHODS)}")
@@ -274,7 +296,7 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
     if errors is None:
         errors = row_errors(columns, method)
     good = errors == ""
-    out = {name: np.full(n, np.nan) for name in RESULT_ARRAYS}
+    out = {name: np.full(n, np.nan) for name in RESULT_ARRAYS + FINITE_TIME_ARRAYS}
     out["inertial_number"] = np.full(n, np.nan)
     out["alpha"] = np.where(columns.profile == "table", np.nan, col["alpha"])
     out["method"] = np.full(n, "", dtype=object)
@@ -310,7 +332,13 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
             else:
                 _dispersion_on_power_family(out, rows, name, model, col, h, v_mean, use_closed)
 
-    # 3. spreading at the runout
+    # 3. the true mixing time 1/lambda_1 (nan: none), then spreading at the runout
+    if good.any():
+        from . import finite_time
+
+        mu = finite_time.mixing_rates(out, columns, good, h)
+        with np.errstate(divide="ignore"):
+            out["t_mix"] = np.where(good & (mu > 0.0), h**2 / (out["D0"] * mu), np.nan)
     with_runout = good & _given(col["length"])
     if with_runout.any():
         D0, L, v = out["D0"][with_runout], col["length"][with_runout], out["v_mean"][with_runout]
@@ -319,9 +347,16 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
         out["t_diffusion"][with_runout] = t_diff
         out["t_advection"][with_runout] = t_adv
         out["time_ratio"][with_runout] = t_adv / t_diff
-        out["regime"][with_runout] = spreading.regime(t_adv / t_diff, taylor_ratio, marginal_ratio)
+        t_mix = out["t_mix"][with_runout]
+        mixing_ratio = np.where(np.isnan(t_mix), 0.0, t_adv / t_mix)  # no mixing time: never mixed
+        out["mixing_ratio"][with_runout] = np.where(np.isnan(t_mix), np.nan, mixing_ratio)
+        out["regime"][with_runout] = spreading.regime(mixing_ratio, taylor_ratio, marginal_ratio)
         sigma, fwhm = spreading.gaussian_width(out["D_eff"][with_runout], t_adv)
         out["sigma_runout"][with_runout], out["fwhm_runout"][with_runout] = sigma, fwhm
+        with_moments = with_runout & _given(out["t_mix"]) & np.isfinite(out["D_eff"])
+        if moments and with_moments.any():
+            release_z = col.get("release_z", np.full(n, np.nan))
+            finite_time.runout_moments(out, columns, with_moments, h, release_z)
     out["h"] = h
     return out
 
@@ -396,12 +431,21 @@ class Result:
     t_advection: float | None = _q("s", "ℓ/v̄", "advection time to the runout", "t_advection [s]")
     time_ratio: float | None = _q("", "t_adv/t_diff", "time-scale ratio", "time_ratio")
     regime: str = _text("regime", "regime")
-    sigma_runout: float | None = _q("m", "σ", "spread (std. dev.) at the runout", "sigma_runout [m]")
-    fwhm_runout: float | None = _q("m", "FWHM", "full width at half maximum at the runout", "fwhm_runout [m]")
+    sigma_runout: float | None = _q("m", "√(2𝒟t_adv)", "spread at the runout, Taylor", "sigma_runout [m]")
+    fwhm_runout: float | None = _q("m", "FWHM", "full width at half maximum (Taylor)", "fwhm_runout [m]")
+    # finite time (issue 5): CSV columns after the original contract
+    t_mix: float | None = _q("s", "1/λ₁", "true transverse mixing time", "t_mix [s]")
+    sigma_moments: float | None = _q("m", "σ(t_adv)", "spread at the runout, moments", "sigma_moments [m]")
+    skewness: float | None = _q("", "γ₁", "skewness at the runout (moments)", "skewness")
     # not in the CSV contract
     inertial_number: float | None = _q("", "I", "inertial number")
     grains_deep: float | None = _q("", "h/d", "grains across the depth")
     aspect_ratio: float | None = _q("", "h/ℓ", "depth over runout")
+    mixing_ratio: float | None = _q("", "t_adv/t_mix", "mixing ratio (sets the regime)")
+    sigma_ratio: float | None = _q("", "σ/√(2𝒟t)", "moments over Taylor")
+    mean_shift_moments: float | None = _q("m", "Δx̄", "centre ahead of v̄ t_adv (moments)")
+    moment_error: float | None = _q("", "ε_σ", "estimated relative error of σ(t_adv)")
+    release: str = _text("release across the depth")
     warnings: tuple[str, ...] = ()
     steps: tuple[str, ...] = ()
     check: dict | None = None  # closed form and quadrature side by side (estimate(check=True))
@@ -438,7 +482,7 @@ def estimate(scene: Scene, method: Method = "auto", check: bool = False,
     errors = row_errors(columns, method)
     if errors[0]:
         raise EstimateError(errors[0])
-    out = run(columns, method, taylor_ratio, marginal_ratio, errors)
+    out = run(columns, method, taylor_ratio, marginal_ratio, errors, moments=True)
     value = {k: (v[0] if v.dtype == object else _none_if_nan(v[0])) for k, v in out.items()}
 
     d, length, h = scene.d, scene.length, value["h"]
@@ -446,6 +490,7 @@ def estimate(scene: Scene, method: Method = "auto", check: bool = False,
         scenario=scene.name, kind=scene.kind, profile=scene.profile, alpha=value["alpha"],
         diffusivity=scene.diffusivity, method=value["method"], h=h, length=length,
         **{k: value[k] for k in RESULT_ARRAYS}, regime=value["regime"],
+        **{k: value[k] for k in FINITE_TIME_ARRAYS}, release=_release_words(scene, h),
         inertial_number=value["inertial_number"],
         grains_deep=None if d is None else h / d,
         aspect_ratio=None if length is None else h / length,
@@ -480,10 +525,19 @@ def _steps(scene: Scene, value: dict, method: Method, check: bool = False):
         else:
             why = f"no closed form for {where}"
         yield f"effective dispersivity: quadrature of the single integral ({rule}), {why}"
-    if scene.length is None:
-        yield "time scales and runout width: skipped (no flow.length)"
+    if value.get("t_mix") is None:
+        yield "mixing time: none (no spectral gap: see the warning)"
     else:
-        yield "time scales, regime and runout width: from flow.length"
+        yield "mixing time 1/λ₁: " + ("closed form π²" if scene.diffusivity == "constant" and scene.table is None
+                                      else "first eigenvalue of -d/dz(D d/dz), Ritz method in flux form")
+    if scene.length is None:
+        yield "time scales, regime, runout width and moments: skipped (no flow.length)"
+    else:
+        yield "time scales, regime (t_adv/t_mix) and Taylor's runout width: from flow.length"
+        if value.get("sigma_moments") is None:
+            yield "moments at the runout: skipped (no finite mixing time or infinite 𝒟)"
+        else:
+            yield "moments at the runout: Aris's method, exact E-function sums (σ) and a Talbot contour (skewness)"
 
 
 def _with_warnings(result: Result, scene: Scene) -> Result:
@@ -519,7 +573,36 @@ def _with_warnings(result: Result, scene: Scene) -> Result:
             f"V²/D grows like s^(3−α), which cannot be integrated for α ≥ 4 (here α = {result.alpha:g}). "
             "Tracer near the surface barely mixes across the depth, and Taylor–Aris dispersion does not apply."
         )
+    notes += _finite_time_warnings(result)
     return dataclasses.replace(result, warnings=tuple(notes))
+
+
+def _release_words(scene: Scene, h) -> str:
+    if scene.release_z is None:
+        return "uniform over the depth"
+    if h is not None and scene.release_z >= h:
+        return "at the free surface"
+    if scene.release_z == 0.0:
+        return "at the bed"
+    return f"at z₀ = {scene.release_z:.4g} m above the bed"
+
+
+def _finite_time_warnings(result: Result) -> list[str]:
+    notes = []
+    if result.t_mix is None and result.D0 is not None:
+        notes.append(
+            f"No finite mixing time. With D ∝ |dv/dz| and α = {result.alpha:g} > 3 the diffusivity vanishes at "
+            "the free surface faster than the square of the distance to it, so in diffusion time the surface "
+            "is infinitely far away: the spectrum of transverse mixing has no gap and depth differences decay "
+            "slower than any exponential. The regime is reported as pre-asymptotic, and the moment method "
+            "(which needs the gap) is not run: t_mix and σ(t_adv) are left empty."
+        )
+    if result.moment_error is not None and result.moment_error > MOMENT_WARN_ERROR:
+        notes.append(
+            f"The moment method has converged only to about {result.moment_error:.1g} (relative) for this "
+            f"release ({result.release}); read σ(t_adv) and the skewness to that accuracy."
+        )
+    return notes
 
 
 def _with_check(result: Result, columns: SceneColumns) -> Result:

@@ -16,13 +16,15 @@ from dataclasses import fields
 from .pipeline import Result
 
 REGIME_WORDS = {
-    "taylor": "Taylor regime: the layer mixes across its depth many times before the runout, so the "
-              "patch spreads as a Gaussian with the effective dispersivity 𝒟.",
-    "marginal": "Marginal: the layer mixes across its depth only a few times before the runout. The "
-                "Gaussian width is an estimate; the real patch may still be skewed.",
+    "taylor": "Taylor regime: the runout comes after many mixing times t_mix, so the layer has mixed "
+              "across its depth and the patch spreads as a Gaussian with the effective dispersivity 𝒟.",
+    "marginal": "Marginal: the runout comes after only a few mixing times t_mix. Taylor's Gaussian width "
+                "is an estimate; the moment method's σ(t_adv) is the spread at the runout, and the patch "
+                "may still be skewed.",
     "pre-asymptotic": "Pre-asymptotic: the material reaches the runout before it has mixed across the "
-                      "depth. Taylor's 𝒟 does not apply yet; the patch is stretched by the shear "
-                      "(wider and more skewed than the Gaussian width suggests).",
+                      "depth (t_adv is short of the mixing time t_mix, or there is none). Taylor's 𝒟 does "
+                      "not apply yet: the patch is stretched by the shear, and the moment method's "
+                      "σ(t_adv) and skewness describe it, not Taylor's width.",
 }
 
 
@@ -122,8 +124,11 @@ def print_table(result: Result, console, verbose: bool = False) -> None:
     table.add_row("velocity profile", "", f"{result.profile} ({alpha})")
     table.add_row("diffusivity model", "", result.diffusivity)
     table.add_row("method for 𝒟", "", result.method)
+    if result.length is not None and result.release:
+        table.add_row("release across the depth", "", result.release)
     shown = ("h", "length", "v_mean", "inertial_number", "D0", "D_mean", "Pe", "enhancement", "D_eff",
-             "t_diffusion", "t_advection", "time_ratio", "sigma_runout", "fwhm_runout", "grains_deep", "aspect_ratio")
+             "t_diffusion", "t_mix", "t_advection", "time_ratio", "mixing_ratio", "sigma_runout", "fwhm_runout",
+             "sigma_moments", "sigma_ratio", "skewness", "mean_shift_moments", "grains_deep", "aspect_ratio")
     meta = {f.name: f.metadata for f in fields(result)}
     for name in shown:
         value = getattr(result, name)
@@ -148,3 +153,51 @@ def print_table(result: Result, console, verbose: bool = False) -> None:
     if verbose:
         for step in result.steps:
             console.print(f"[dim]step: {step}[/dim]")
+
+
+# ------------------------------------------------------------------------------- verify
+def print_verify(report, console) -> bool:
+    """Print a :class:`~granudisp.finite_time.VerifyReport` as a rich table; return whether every
+    engine value lies inside the particles' 95 % confidence interval."""
+    from rich.table import Table
+
+    table = Table(title=f"{report.scenario}: particle check", title_justify="left", header_style="bold")
+    table.add_column("quantity")
+    table.add_column("engine", justify="right")
+    table.add_column("particles (95 % interval)", justify="right")
+    table.add_column("agree", justify="center")
+    verdicts = []
+
+    def compare(label, engine, measured, unit, note=""):
+        if engine is None or measured is None:
+            return
+        inside = measured.contains(engine)
+        verdicts.append(inside)
+        shown = (f"{readable(measured.value, unit)} [{readable(measured.low, unit)}, "
+                 f"{readable(measured.high, unit)}]") if unit else (
+                 f"{measured.value:.4g} [{measured.low:.4g}, {measured.high:.4g}]")
+        table.add_row(label + note, readable(engine, unit) if unit else f"{engine:.4g}", shown,
+                      "yes" if inside else "[red]no[/red]")
+
+    compare("effective dispersivity 𝒟", report.D_eff, report.D_measured, "m^2/s")
+    compare("spread at the runout σ(t_adv)", report.sigma_moments, report.sigma_measured, "m", " (moments)")
+    if report.sigma_taylor is not None and report.sigma_measured is not None:
+        table.add_row("  Taylor's √(2𝒟t_adv), for reference", readable(report.sigma_taylor, "m"), "", "")
+    compare("skewness at the runout", report.skewness_moments, report.skewness_measured, "", " (moments)")
+    console.print(table)
+    console.print(
+        f"{report.particles} particles, seed {report.seed}, time step {readable(report.time_step, 's')} "
+        f"({report.steps} steps; {report.scheme}), t_mix = {readable(report.t_mix, 's')}, "
+        f"{report.seconds:.1f} s."
+    )
+    console.print(
+        "𝒟 is measured from the mean squared displacement of the tracers once they are mixed over the depth "
+        "(after 6 t_mix): the growth between lags of 6 and 12 t_mix, averaged over all windows along each "
+        "path. Each interval is the spread of 20 independent batches of particles (batch means, Student's t "
+        "with 19 degrees of freedom); it covers the statistical error only, not the bias of the time step."
+    )
+    agree = all(verdicts)
+    console.print("[bold]The particles agree with the engine.[/bold]" if agree else
+                  "[bold red]An engine value lies outside the particles' 95 % interval.[/bold red] "
+                  "(Expected about once in 20 comparisons by chance; try another --seed or more --particles.)")
+    return agree

@@ -83,12 +83,33 @@ class ProfileSection(_Strict):
     file: str | None = Field(None, description='profile table, e.g. "profile.csv"')
 
 
+#: Named releases across the depth (flow.release); a length is a release height z0 above the bed.
+RELEASES = ("uniform", "surface", "bed")
+
+
+def _release(value):
+    if isinstance(value, str) and value.strip() in RELEASES:
+        return value.strip()
+    if isinstance(value, str):
+        try:
+            return units.to_si(value, units.LENGTH)
+        except units.UnitError as error:
+            raise ValueError(f"{error}; or one of \"uniform\", \"surface\", \"bed\"") from None
+    raise ValueError(f"{value!r} is not a release (expected \"uniform\", \"surface\", \"bed\" or a height above "
+                     "the bed with its unit, e.g. \"0.3 m\")")
+
+
+Release = Annotated[str | float, BeforeValidator(_release)]
+
+
 class FlowSection(_Strict):
     h: Length | None = Field(None, description='depth of the flowing layer, e.g. "1 m"')
     mean_speed: Speed | None = Field(None, description='mean speed, e.g. "10 m/s"')
     incline: Angle | None = Field(None, description='incline angle, e.g. "28 deg"')
     length: Length | None = Field(None, description='runout length, e.g. "10 km"')
     profile: ProfileSection = Field(description='a [flow.profile] table with shape = "bagnold" (or another)')
+    release: Release = Field("uniform", description='"uniform", "surface", "bed" or a height z0 above the bed, '
+                                                    'e.g. "0.3 m"')
 
 
 class DiffusivitySection(_Strict):
@@ -314,7 +335,19 @@ def _to_scene(parsed: ScenarioFile, source: str, base_dir: Path, default_name: s
         phi=parsed.material.phi, D_value=model.value, D_base=model.base, K=model.K,
         I0=rheo.I0 if rheo else None, theta0=rheo.theta0 if rheo else None,
         theta2=rheo.theta2 if rheo else None, g=rheo.g if rheo else None, notes=tuple(notes),
+        release_z=_release_height(flow.release, h),
     )
+
+
+def _release_height(release, h):
+    """flow.release as a height above the bed [m] (None: uniform over the depth)."""
+    if release == "uniform":
+        return None
+    if release == "bed":
+        return 0.0
+    if release == "surface":
+        return h  # None when h is missing: row_errors reports flow.h first
+    return float(release)
 
 
 _HEADER = re.compile(r"^\s*(?P<name>[A-Za-z_]+)\s*(\[(?P<unit>[^\]]*)\])?\s*$")

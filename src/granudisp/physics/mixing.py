@@ -1,0 +1,587 @@
+"""Transverse mixing: the slowest decay rate of depth variations, and the spectrum behind it.
+
+Depth variations of a tracer in the layer relax under (paper Eq. 1 without the streamwise terms)
+
+    dc/dt = d/dz (D(z) dc/dz),       D dc/dz = 0 at the bed z = 0 and the surface z = h,
+
+whose decay rates are the eigenvalues ``0 = lambda_0 < lambda_1 < lambda_2 < ...`` of
+``-d/dz(D d/dz)`` with no-flux ends. The slowest non-zero one sets the true transverse mixing
+time ``t_mix = 1/lambda_1``; the paper's ``h^2/D0`` (Sect. 2) is its order of magnitude only.
+In units of the scale D0 and with ``s = 1 - z/h`` (0 at the surface, 1 at the bed),
+``lambda_1 = mu_1 D0/h^2`` where ``mu_1`` depends on the shape ``D/D0`` alone; on the power
+family (see :mod:`~granudisp.physics.diffusivity`) ``D/D0 = c + b s**(alpha - 1)``, so
+``mu_1 = mu_1(alpha, c, b)``.
+
+Closed forms and limits
+-----------------------
+* D constant: ``mu_1 = pi^2`` (cosine modes).
+* D = D0 s^(alpha-1) (Savage–Dai on the power family), alpha < 3: with ``nu = 1/(3 - alpha)``
+  the eigenfunctions are ``s^((2-alpha)/2) J_(nu-1)(k s^((3-alpha)/2))`` and the flux condition
+  at the bed gives ``J_nu(k) = 0``, so ``mu_1 = ((3 - alpha)/2)^2 j_(nu,1)^2`` (j the first zero
+  of the Bessel function; tests/test_mixing.py checks the solver against scipy's J). As
+  alpha -> 3, ``mu_1 -> 1/4``.
+* D = D0 s^(alpha-1), alpha > 3: **no finite mixing time.** In the travel-time variable
+  ``int ds/sqrt(D)`` the free surface lies infinitely far away once D vanishes faster than s^2;
+  the spectrum above 0 is then continuous down to 0 (no gap), and any discretisation's
+  ``mu_1`` goes to 0 as it resolves the surface better (``mu_1 ~ (surface resolution)^(alpha-3)``;
+  :func:`refinement_sequence` shows it). Depth variations then decay slower than any
+  exponential. At alpha = 3 exactly the continuous spectrum starts at 1/4, the limit from below.
+  Every other case here has a gap: D bounded below (constant, Hwang–Hogg, the affine models on a
+  table), or vanishing at most linearly at an end (a measured table).
+
+Method (the flux form)
+----------------------
+The flux ``Q = D dphi/ds`` of an eigenfunction obeys ``-Q'' = mu Q/D`` with ``Q(0) = Q(1) = 0``:
+the singular D appears only as the weight 1/D, and ``mu_1`` is the minimum of the Rayleigh
+quotient ``int Q'^2 ds / int Q^2/D ds`` over ``Q`` in H^1_0. The Ritz method on a subspace gives
+upper bounds that decrease monotonically to ``mu_1``; the eigenfunctions are recovered as
+``phi_k = -Q_k'/sqrt(mu_k)``, orthonormal in ``int_0^1 . ds``, which the moment method needs
+(:mod:`~granudisp.physics.moments`).
+
+*Power family.* The basis lives in ``x`` with ``s = x**k``: ``Q_n = x^k (1 - x) P_(n-1)^(1,k)(2x-1)``
+with derivative ``dQ_n/ds`` proportional to the Jacobi polynomial ``P_n^(0,k-1)(2x-1)``, which
+makes the stiffness matrix exactly the identity (Rodrigues' formula), so only the mass matrix
+``int Q_a Q_b / D ds`` is computed, by composite Gauss–Legendre on geometric panels towards the
+surface, and ``eigh`` of one symmetric matrix gives everything. For Savage–Dai the eigenfunctions
+are analytic in ``s^(3-alpha)``, so ``k = n/(3 - alpha)`` (n integer) makes them analytic in x:
+the error falls exponentially with the basis size N (1e-15 at N = 16-32 for alpha in
+[0.05, 2.999]). For c > 0, ``k = 2``. :func:`power_family_mixing` raises N until two successive
+values agree to ``rtol`` (1e-11 by default), far inside the 1e-8 the issue asks for.
+
+*Tables.* A measured D is linear between the table heights (an affine model on a table is
+constant there), so the eigenfunctions are analytic inside each interval but not across: the
+basis is continuous piecewise polynomials of degree p on the table's own intervals (hats and
+integrated-Legendre bubbles), and p is raised until two values agree.
+
+Everything is dimensionless (s, ``D/D0``, ``mu`` in units of ``D0/h^2``) and pure numpy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache, lru_cache
+
+import numpy as np
+
+#: Relative agreement of two successive refinements at which mu_1 is accepted.
+DEFAULT_RTOL = 1e-11
+#: Basis sizes tried, in order, on the power family.
+POWER_SIZES = (12, 16, 24, 32, 48, 64)
+#: Polynomial degrees tried per interval on a table.
+TABLE_DEGREES = (3, 5, 7, 9, 12)
+#: Below this distance from alpha = 3 (Savage–Dai) mu_1 comes from the large-order expansion of
+#: the Bessel zero (order nu = 1/(3 - alpha) > 100), accurate there to 2e-10 (tests/test_mixing.py).
+ASYMPTOTIC_BELOW = 1e-2
+
+PI2 = math.pi**2
+
+
+class NoMixingTime(ValueError):
+    """The operator has no spectral gap: depth variations decay slower than any exponential."""
+
+
+# --------------------------------------------------------------------------- quadrature
+@cache
+def _gauss_legendre(n: int):
+    x, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+@cache
+def geometric_rule(n_points: int, panels: int = 20, ratio: float = 0.25):
+    """Composite Gauss–Legendre on [0, 1] with panels shrinking geometrically towards x = 0.
+
+    Edges ``0, ratio**panels, ..., ratio, 1``; ``n_points`` per panel. Integrands with an
+    algebraic end point behaviour at x = 0 (``x**gamma``, gamma > -1) converge exponentially in
+    the number of panels, and polynomials of degree < 2 n_points are integrated exactly on each
+    panel. Returns ``(x, w, log_x)`` (read-only arrays).
+    """
+    xg, wg = _gauss_legendre(n_points)
+    edges = np.concatenate([[0.0], ratio ** np.arange(panels, 0, -1, dtype=float), [1.0]])
+    a, b = edges[:-1, None], edges[1:, None]
+    x = (a + (b - a) * xg).ravel()
+    w = ((b - a) * wg).ravel()
+    log_x = np.log(x)
+    for array in (x, w, log_x):
+        array.setflags(write=False)
+    return x, w, log_x
+
+
+def jacobi(n_max: int, a: float, b: float, y) -> np.ndarray:
+    """Jacobi polynomials ``P_n^(a,b)(y)`` for n = 0..n_max, shape ``(len(y), n_max + 1)``.
+
+    Three-term recurrence (stable for y in [-1, 1]); a, b > -1.
+    """
+    y = np.asarray(y, dtype=float)
+    P = np.empty((y.size, n_max + 1))
+    P[:, 0] = 1.0
+    if n_max >= 1:
+        P[:, 1] = (a + 1.0) + (a + b + 2.0) * (y - 1.0) / 2.0
+    for n in range(2, n_max + 1):
+        t = 2.0 * n + a + b
+        c1 = 2.0 * n * (n + a + b) * (t - 2.0)
+        c2 = (t - 1.0) * (t * (t - 2.0) * y + a * a - b * b)
+        c3 = 2.0 * (n + a - 1.0) * (n + b - 1.0) * t
+        P[:, n] = (c2 * P[:, n - 1] - c3 * P[:, n - 2]) / c1
+    return P
+
+
+# ----------------------------------------------------------------------------- spectrum
+@dataclass(frozen=True)
+class Spectrum:
+    """Discrete spectrum of ``-d/ds(D/D0 d/ds)`` with no-flux ends, in units of D0/h^2.
+
+    ``mu`` (n,) ascending, the non-zero eigenvalues (the zero mode, phi_0 = 1, is implicit);
+    ``s``, ``weights`` (m,) quadrature nodes and weights for ``int_0^1 . ds``; ``phi`` (m, n)
+    the eigenfunctions at the nodes, orthonormal under that rule; ``Dt`` (m,) D/D0 at the nodes.
+    :meth:`values_at` evaluates the eigenfunctions anywhere in [0, 1].
+    """
+
+    mu: np.ndarray
+    s: np.ndarray
+    weights: np.ndarray
+    phi: np.ndarray
+    Dt: np.ndarray
+    _evaluate: object  # callable s0 (array) -> (len(s0), n)
+
+    def values_at(self, s0) -> np.ndarray:
+        """``phi_k(s0)`` for each k, shape ``(len(s0), n)`` (s0 in [0, 1])."""
+        return self._evaluate(np.atleast_1d(np.asarray(s0, dtype=float)))
+
+
+def _log_shape(log_s, alpha, c, b):
+    """``log(D/D0) = log(c + b s**(alpha - 1))`` from log s, without overflow or underflow."""
+    if b == 0.0:
+        return np.full_like(log_s, math.log(c))
+    shear = math.log(b) + (alpha - 1.0) * log_s
+    if c == 0.0:
+        return shear
+    return np.logaddexp(math.log(c), shear)
+
+
+def mixing_map_exponent(alpha: float, c: float) -> float:
+    """Exponent k of the map ``s = x**k`` used for mu_1 on the power family.
+
+    Savage–Dai (c = 0, alpha < 3): ``k = n/(3 - alpha)`` with the smallest integer n giving
+    k >= 1, so the eigenfunctions (series in s^(3-alpha)) are analytic in x. Otherwise k = 2.
+    """
+    if c == 0.0 and alpha < 3.0:
+        n = max(1, math.ceil(3.0 - alpha - 1e-12))
+        return n / (3.0 - alpha)
+    return 2.0
+
+
+def moment_map_exponent(alpha: float, c: float) -> float:
+    """Exponent k of ``s = x**k`` for the moment method, which also needs the speed profile
+    ``s**alpha`` to be smooth in x (``k alpha >= 3``) while keeping the Savage–Dai eigenfunctions
+    analytic (k a multiple of ``1/(3 - alpha)``) and k moderate (<= 16 where possible)."""
+    if c == 0.0 and alpha < 3.0:
+        gap = 3.0 - alpha
+        n_min = max(1, math.ceil(gap - 1e-12))
+        n_smooth = math.ceil(3.0 * gap / alpha - 1e-12)
+        n = max(n_min, min(n_smooth, math.floor(16.0 * gap)))
+        return n / gap
+    return float(max(2, min(8, math.ceil(3.0 / alpha - 1e-12))))
+
+
+#: Ritz values theta = 1/mu below this fraction of the largest are rounding noise (they can
+#: even come out negative); those modes (mu > 1e12 mu_1) are dropped. Their weight in any
+#: moment is of order mu_1/mu, below 1e-12.
+RESOLVED_FRACTION = 1e-12
+
+
+def _resolved(theta, vectors):
+    keep = theta > RESOLVED_FRACTION * theta[0]
+    return theta[keep], vectors[:, keep]
+
+
+def power_family_spectrum(alpha: float, c: float, b: float, N: int, k: float | None = None) -> Spectrum:
+    """Ritz spectrum of the flux form on the power family with an N-function Jacobi basis.
+
+    Parameters: ``alpha > 0`` profile exponent; ``c, b >= 0`` with ``D/D0 = c + b s**(alpha-1)``;
+    ``N`` basis size; ``k`` map exponent (default :func:`mixing_map_exponent`). The integrals
+    use :func:`geometric_rule` with ``N + k/2 + 20`` points per panel. (A Gauss–Jacobi rule for the
+    weight x^(k-1) would be exact for Savage–Dai, but its weights lose accuracy for large k.)
+    """
+    alpha, c, b = float(alpha), float(c), float(b)
+    if k is None:
+        k = mixing_map_exponent(alpha, c)
+    n_points = int(N + math.ceil(k / 2.0) + 20)
+    x, wx, log_x = geometric_rule(n_points)
+    log_ds = np.log(wx * k) + (k - 1.0) * log_x
+    log_s = k * log_x
+    log_D = _log_shape(log_s, alpha, c, b)
+    n = np.arange(1, N + 1, dtype=float)
+    y = 2.0 * x - 1.0
+    norm = np.sqrt((2.0 * n + k) / k)
+    f = norm * jacobi(N, 0.0, k - 1.0, y)[:, 1:]  # dQ_n/ds: orthonormal in int . ds
+    Q_over_xk = -(norm * k / n) * (1.0 - x)[:, None] * jacobi(N - 1, 1.0, k, y)  # Q_n / x^k
+    mass_weight = np.exp(log_ds + 2.0 * log_s - log_D)
+    A = (Q_over_xk * mass_weight[:, None]).T @ Q_over_xk  # int Q_a Q_b / D ds; stiffness = I
+    theta, Y = np.linalg.eigh(A)  # theta = 1/mu, ascending
+    theta, Y = _resolved(theta[::-1], Y[:, ::-1])
+    mu = 1.0 / theta
+    phi = -(f @ Y)  # phi_k = -Q_k' (unit norm: the stiffness is the identity)
+
+    def evaluate(s0, N=N, k=k, Y=Y, norm=norm):
+        x0 = np.power(np.clip(s0, 0.0, 1.0), 1.0 / k)
+        return -(norm * jacobi(N, 0.0, k - 1.0, 2.0 * x0 - 1.0)[:, 1:]) @ Y
+
+    s = np.exp(log_s)
+    return Spectrum(mu=mu, s=s, weights=np.exp(log_ds), phi=phi, Dt=np.exp(log_D), _evaluate=evaluate)
+
+
+# ------------------------------------------------------------------------------ tables
+def _lobatto(p: int, xi):
+    """Shape functions on [-1, 1]: hats (1-xi)/2, (1+xi)/2, then bubbles j = 2..p, scaled so
+    that their derivatives (Legendre polynomials) are orthonormal. Values and d/dxi."""
+    xi = np.asarray(xi, dtype=float)
+    P = np.polynomial.legendre.legvander(xi, p)  # P_0..P_p
+    values = [0.5 * (1.0 - xi), 0.5 * (1.0 + xi)]
+    slopes = [np.full_like(xi, -0.5), np.full_like(xi, 0.5)]
+    for j in range(2, p + 1):
+        scale = math.sqrt((2.0 * j - 1.0) / 2.0)
+        values.append(scale * (P[:, j] - P[:, j - 2]) / (2.0 * j - 1.0))
+        slopes.append(scale * P[:, j - 1])
+    return np.array(values).T, np.array(slopes).T
+
+
+def table_spectrum(s_edges, Dt_left, Dt_right, p: int) -> Spectrum:
+    """Ritz spectrum of the flux form for a piecewise-linear D/D0 on the intervals of a table.
+
+    Parameters: ``s_edges`` (K+1,) increasing from 0 (surface) to 1 (bed); ``Dt_left``,
+    ``Dt_right`` (K,) D/D0 at the two ends of each interval (equal for a piecewise-constant D;
+    zero allowed only at s = 0 or s = 1); ``p`` polynomial degree per interval (>= 2).
+    """
+    s_edges = np.asarray(s_edges, dtype=float)
+    Dl, Dr = np.asarray(Dt_left, dtype=float), np.asarray(Dt_right, dtype=float)
+    K = s_edges.size - 1
+    n_g = p + 8
+    xg, wg = np.polynomial.legendre.leggauss(n_g)
+    values, slopes = _lobatto(p, xg)  # (n_g, p+1)
+    n_dof = (K - 1) + K * (p - 1)
+
+    def dofs(e):
+        """Global index of each local shape function of element e (-1: removed, Q = 0 there)."""
+        left = e - 1 if e > 0 else -1
+        right = e if e < K - 1 else -1
+        bubbles = list(range(K - 1 + e * (p - 1), K - 1 + (e + 1) * (p - 1)))
+        return [left, right, *bubbles]
+
+    width = np.diff(s_edges)
+    B = np.zeros((n_dof, n_dof))
+    A = np.zeros((n_dof, n_dof))
+    nodes_s, nodes_w, nodes_D, element_of_node = [], [], [], []
+    for e in range(K):
+        h_e = width[e]
+        s_e = s_edges[e] + 0.5 * h_e * (xg + 1.0)
+        D_e = Dl[e] + (Dr[e] - Dl[e]) * 0.5 * (xg + 1.0)
+        w_e = 0.5 * h_e * wg
+        d_e = slopes * (2.0 / h_e)  # d/ds
+        index = dofs(e)
+        keep = [i for i, g in enumerate(index) if g >= 0]
+        g = [index[i] for i in keep]
+        B[np.ix_(g, g)] += (d_e[:, keep] * w_e[:, None]).T @ d_e[:, keep]
+        A[np.ix_(g, g)] += (values[:, keep] * (w_e / D_e)[:, None]).T @ values[:, keep]
+        nodes_s.append(s_e)
+        nodes_w.append(w_e)
+        nodes_D.append(D_e)
+        element_of_node.append(np.full(n_g, e))
+    L = np.linalg.cholesky(B)
+    Linv = np.linalg.inv(L)
+    theta, Z = np.linalg.eigh(Linv @ A @ Linv.T)
+    theta, Z = _resolved(theta[::-1], Z[:, ::-1])
+    Y = Linv.T @ Z  # B-orthonormal coefficients
+    mu = 1.0 / theta
+
+    def derivative_rows(s0):
+        """d/ds of every global basis function at the points s0, shape (len(s0), n_dof)."""
+        e = np.clip(np.searchsorted(s_edges, s0, side="right") - 1, 0, K - 1)
+        xi = 2.0 * (s0 - s_edges[e]) / width[e] - 1.0
+        _, sl = _lobatto(p, xi)
+        rows = np.zeros((s0.size, n_dof))
+        for j in range(s0.size):
+            index = dofs(int(e[j]))
+            for i, gi in enumerate(index):
+                if gi >= 0:
+                    rows[j, gi] += sl[j, i] * 2.0 / width[e[j]]
+        return rows
+
+    s = np.concatenate(nodes_s)
+    phi = np.zeros((s.size, n_dof))
+    start = 0
+    for e in range(K):
+        index = dofs(e)
+        block = np.zeros((n_g, n_dof))
+        for i, gi in enumerate(index):
+            if gi >= 0:
+                block[:, gi] = slopes[:, i] * 2.0 / width[e]
+        phi[start:start + n_g] = -(block @ Y)
+        start += n_g
+
+    def evaluate(s0, Y=Y):
+        return -(derivative_rows(np.clip(s0, 0.0, 1.0)) @ Y)
+
+    return Spectrum(mu=mu, s=s, weights=np.concatenate(nodes_w), phi=phi, Dt=np.concatenate(nodes_D),
+                    _evaluate=evaluate)
+
+
+# ------------------------------------------------------------------------ mixing rates
+@dataclass(frozen=True)
+class MixingRate:
+    """``mu_1`` in units of D0/h^2 (0.0 when there is no finite mixing time), the estimated
+    error of the accepted value (difference of the last two refinements), and the size used."""
+
+    mu: float
+    error: float
+    size: int
+    method: str
+
+    @property
+    def finite(self) -> bool:
+        return self.mu > 0.0
+
+
+#: ``a = -a_1 / 2^(1/3)`` with a_1 the first zero of the Airy function Ai.
+_AIRY = 2.338107410459767038489197 / 2.0 ** (1.0 / 3.0)
+
+
+def bessel_zero_large_order(nu):
+    """First positive zero of J_nu for large nu: Olver's expansion (DLMF 10.21.40; the numbers in
+    Abramowitz & Stegun 9.5.14) with its coefficients from the Airy zero, ``t = nu^(-2/3)``::
+
+        j/nu = 1 + a t + (3/10) a^2 t^2 + ((5 - a^3)/350) t^3 - ((479 a^4 + 20 a)/63000) t^4 + 0.043 t^5
+
+    Relative error below 1e-12 for nu >= 1000 (tests/test_mixing.py, against scipy).
+    """
+    nu = np.asarray(nu, dtype=float)
+    t = nu ** (-2.0 / 3.0)
+    a = _AIRY
+    series = (1.0 + a * t + 0.3 * a**2 * t**2 + (5.0 - a**3) / 350.0 * t**3
+              - (479.0 * a**4 + 20.0 * a) / 63000.0 * t**4 + 0.043 * t**5)
+    return nu * series
+
+
+def savage_dai_closed(alpha):
+    """``mu_1`` for D = D0 s^(alpha-1) near alpha = 3 from the large-order Bessel zero:
+    ``((3 - alpha)/2)^2 j_(nu,1)^2 = (j_(nu,1)/(2 nu))^2``, nu = 1/(3 - alpha)."""
+    nu = 1.0 / (3.0 - np.asarray(alpha, dtype=float))
+    return (bessel_zero_large_order(nu) / (2.0 * nu)) ** 2
+
+
+def power_family_mixing(alpha: float, c: float, b: float, rtol: float = DEFAULT_RTOL) -> MixingRate:
+    """``mu_1(alpha, c, b)``, with ``lambda_1 = mu_1 D0/h^2``, for D/D0 = c + b s^(alpha-1).
+
+    Closed forms where they exist (constant D: pi^2; Savage–Dai at alpha = 3: 1/4 and just
+    below it the Bessel expansion), no finite mixing time for Savage–Dai with alpha > 3
+    (``mu = 0``), otherwise the Ritz solver with the basis grown until two sizes agree to rtol.
+    """
+    alpha, c, b = float(alpha), float(c), float(b)
+    if b == 0.0:
+        return MixingRate(PI2, 0.0, 0, "closed: constant D")
+    if c == 0.0:
+        if alpha > 3.0:
+            return MixingRate(0.0, 0.0, 0, "none: D vanishes faster than s^2 at the surface")
+        if alpha == 3.0:
+            return MixingRate(0.25, 0.0, 0, "closed: bottom of the continuous spectrum")
+        if 3.0 - alpha < ASYMPTOTIC_BELOW:
+            return MixingRate(float(savage_dai_closed(alpha)), 1e-12, 0, "closed: Bessel zero, large order")
+    return _ritz_mixing(alpha, c, b, rtol)
+
+
+@lru_cache(maxsize=65536)
+def _ritz_mixing(alpha: float, c: float, b: float, rtol: float) -> MixingRate:
+    previous = None
+    for N in POWER_SIZES:
+        mu = float(power_family_spectrum(alpha, c, b, N).mu[0])
+        if previous is not None and abs(mu - previous) <= rtol * mu:
+            return MixingRate(mu, abs(mu - previous), N, "ritz")
+        previous = mu
+    return MixingRate(mu, abs(mu - previous), N, "ritz (not converged)")
+
+
+#: Sizes and rule of the vectorised solver for many shapes with c > 0 (k = 2): the mass weight
+#: carries x^5, so panels below x ~ 1e-3 add less than 1e-15 and are left out.
+MANY_SIZES = (24, 40)
+MANY_PANELS = 5
+#: A vectorised value is accepted when the last four coefficients of its eigenvector (in the
+#: orthonormal Jacobi basis) are below this: on 20,000 random Hwang–Hogg shapes (alpha 0.3-3.9,
+#: K shear 0.01-200) the accepted values at size 24 (99 %) were within 1e-11 of size 40.
+MANY_TAIL = 1e-5
+#: Power iterations for the largest Ritz value theta = 1/mu (convergence (mu_1/mu_2)^2 per step).
+MANY_ITERATIONS = 80
+#: Above this many unique shapes, :func:`mixing_rates` uses the vectorised solver (results
+#: equal the one-at-a-time solver's to ~1e-11, not always to the last digit).
+VECTORISE_ABOVE = 64
+
+
+@cache
+def _many_basis(N: int):
+    x, wx, log_x = geometric_rule(N + 21, panels=MANY_PANELS)
+    k = 2.0
+    n = np.arange(1, N + 1, dtype=float)
+    norm = np.sqrt((2.0 * n + k) / k)
+    Qt = -(norm * k / n) * (1.0 - x)[:, None] * jacobi(N - 1, 1.0, k, 2.0 * x - 1.0)
+    upper = np.triu_indices(N)
+    products = Qt[:, upper[0]] * Qt[:, upper[1]]  # (nodes, N(N+1)/2)
+    base_weight = wx * k * x ** (k - 1.0) * x ** (2.0 * k)  # ds and Q = x^k Qt
+    return products, upper, base_weight, k * log_x
+
+
+def _ritz_many(alpha, c, b, N: int, chunk: int = 4096):
+    """Smallest Ritz value mu for many shapes with c > 0 at once (k = 2, basis size N), by power
+    iteration on the mass matrix (its largest eigenvalue is 1/mu), started from the first basis
+    function, which is close to the eigenvector. Returns ``(mu, accepted)``: settled, and the
+    eigenvector's tail below :data:`MANY_TAIL`."""
+    products, upper, base_weight, log_s = _many_basis(N)
+    mu = np.empty(alpha.size)
+    accepted = np.empty(alpha.size, dtype=bool)
+    for start in range(0, alpha.size, chunk):
+        a, cc, bb = (v[start:start + chunk, None] for v in (alpha, c, b))
+        D = cc + bb * np.exp((a - 1.0) * log_s[None, :])
+        packed = (base_weight[None, :] / D) @ products  # (m, N(N+1)/2)
+        A = np.zeros((packed.shape[0], N, N))
+        A[:, upper[0], upper[1]] = packed
+        A[:, upper[1], upper[0]] = packed
+        y = np.zeros((packed.shape[0], N))
+        y[:, 0] = 1.0
+        theta = np.zeros(packed.shape[0])
+        for _ in range(MANY_ITERATIONS):
+            z = np.einsum("mij,mj->mi", A, y)
+            previous, theta = theta, np.einsum("mi,mi->m", z, y)  # Rayleigh quotient (|y| = 1)
+            y = z / np.sqrt(np.einsum("mi,mi->m", z, z))[:, None]
+            settled = np.abs(theta - previous) <= 1e-15 * theta
+            if settled.all():
+                break
+        mu[start:start + chunk] = 1.0 / theta
+        accepted[start:start + chunk] = settled & (np.max(np.abs(y[:, -4:]), axis=1) < MANY_TAIL)
+    return mu, accepted
+
+
+def power_family_mixing_many(alpha, c, b, rtol: float = DEFAULT_RTOL):
+    """``mu_1`` for many power-family shapes with c > 0 (1-d arrays): the vectorised Ritz solver
+    at size 24, again at 40 where its eigenvector's tail is not small, and the one-at-a-time
+    adaptive solver for whatever is left."""
+    alpha, c, b = (np.asarray(v, dtype=float) for v in (alpha, c, b))
+    out, accepted = _ritz_many(alpha, c, b, MANY_SIZES[0])
+    rest = np.flatnonzero(~accepted)
+    if rest.size:
+        again, ok = _ritz_many(alpha[rest], c[rest], b[rest], MANY_SIZES[1])
+        out[rest[ok]] = again[ok]
+        for i in rest[~ok]:
+            out[i] = power_family_mixing(alpha[i], c[i], b[i], rtol).mu
+    return out
+
+
+def refinement_sequence(alpha: float, c: float, b: float, sizes=(8, 16, 32, 64, 128), k: float = 2.0):
+    """``mu_1`` of the Ritz method for growing basis sizes with a fixed map ``s = x**k``.
+
+    Where a gap exists the values settle; where it does not (Savage–Dai, alpha > 3) they fall
+    towards 0 without bound (roughly like a power of the size). Used by the tests to check the
+    analytic verdict of :func:`power_family_mixing`.
+    """
+    return np.array([power_family_spectrum(alpha, c, b, N, k=k).mu[0] for N in sizes])
+
+
+# ------------------------------------------------------ Savage–Dai, many alphas at once
+#: Chebyshev interpolant of mu_1 in w = (3 - alpha)^(2/3) on [W_LOW, W_HIGH], i.e. alpha from
+#: 3 - ASYMPTOTIC_BELOW down to 0. The variable w makes the alpha -> 3 behaviour (a series in
+#: nu^(-2/3)) smooth: degree 24 already meets the solver to 4e-14 on a 300-point grid.
+W_LOW, W_HIGH = ASYMPTOTIC_BELOW ** (2.0 / 3.0), 3.0 ** (2.0 / 3.0)
+CHEBYSHEV_DEGREE = 28
+
+
+def _w_to_u(w):
+    return (2.0 * w - (W_HIGH + W_LOW)) / (W_HIGH - W_LOW)
+
+
+#: Chebyshev coefficients of mu_1(alpha) for Savage–Dai in u = (2w - W_HIGH - W_LOW)/(W_HIGH - W_LOW),
+#: as :func:`build_savage_dai_interpolant` makes them from the Ritz solver (stored, so a
+#: closed-form scene pays no start-up cost; tests/test_mixing.py rebuilds them and checks both
+#: the coefficients and the interpolant against the solver and against scipy's Bessel zeros).
+SAVAGE_DAI_CHEBYSHEV = np.array([
+    6.879837455734701, 8.979097970447878, 2.7417611412613203, 0.35181165942118586,
+    0.004446615192361322, -0.0008179882541609071, 0.00015090719934348292, -2.5208718931628517e-05,
+    3.199724691847053e-06, -7.630715176968251e-08, -1.2425377009958467e-07, 5.029415563012298e-08,
+    -1.1892662603741766e-08, 1.423592473493996e-09, 2.525234253082934e-10, -2.0607840376840138e-10,
+    6.405321241463635e-11, -9.05302651398202e-12, -2.0543492855759165e-12, 1.821025938219509e-12,
+    -6.184195722147126e-13, 8.175213288799553e-14, 2.9915698361281973e-14, -2.614930084794288e-14,
+    7.119405684240602e-15, -4.096886181539856e-15, 5.230026127282381e-16, -4.563662784512644e-15,
+    -8.693989467083219e-16,
+])
+SAVAGE_DAI_CHEBYSHEV.setflags(write=False)
+
+
+def build_savage_dai_interpolant(degree: int = CHEBYSHEV_DEGREE):
+    """Chebyshev coefficients of ``mu_1(alpha)`` for Savage–Dai from the Ritz solver at the
+    Chebyshev points of the first kind (about 0.05 s), validated: at every fifth point halfway
+    between nodes it must agree with the solver to 1e-11, or this raises."""
+    j = np.arange(degree + 1)
+    u = np.cos(np.pi * (j + 0.5) / (degree + 1))
+    w = 0.5 * (u * (W_HIGH - W_LOW) + W_HIGH + W_LOW)
+    alpha = 3.0 - w**1.5
+    values = np.array([_ritz_mixing(float(a), 0.0, 1.0, DEFAULT_RTOL).mu for a in alpha])
+    coef = np.polynomial.chebyshev.chebfit(u, values, degree)
+    check_u = np.cos(np.pi * (np.arange(degree) + 1.0) / (degree + 1))[::5]
+    check_alpha = 3.0 - (0.5 * (check_u * (W_HIGH - W_LOW) + W_HIGH + W_LOW)) ** 1.5
+    exact = np.array([_ritz_mixing(float(a), 0.0, 1.0, DEFAULT_RTOL).mu for a in check_alpha])
+    error = np.max(np.abs(np.polynomial.chebyshev.chebval(check_u, coef) / exact - 1.0))
+    if not error < 1e-11:
+        raise RuntimeError(f"Savage–Dai mixing interpolant misses the solver by {error:.2e}")
+    return coef
+
+
+def savage_dai_mixing(alpha):
+    """``mu_1`` for D = D0 s^(alpha-1), vectorised over alpha > 0: the Chebyshev interpolant on
+    (0, 3 - ASYMPTOTIC_BELOW], the Bessel expansion above, 1/4 at 3 and 0 (no finite mixing
+    time) beyond. The same arithmetic serves one scene and a million rows."""
+    alpha = np.asarray(alpha, dtype=float)
+    out = np.zeros(alpha.shape)
+    gap = 3.0 - alpha
+    middle = gap >= ASYMPTOTIC_BELOW
+    near = (gap > 0.0) & ~middle
+    if middle.any():
+        u = _w_to_u(gap[middle] ** (2.0 / 3.0))
+        out[middle] = np.polynomial.chebyshev.chebval(u, SAVAGE_DAI_CHEBYSHEV)
+    if near.any():
+        out[near] = savage_dai_closed(alpha[near])
+    out[gap == 0.0] = 0.25
+    out[~np.isfinite(alpha)] = np.nan
+    return out
+
+
+def mixing_rates(alpha, c, b):
+    """``mu_1`` for each entry of the power family (arrays broadcast together); 0.0 where there
+    is no finite mixing time. Constant D and Savage–Dai are vectorised (closed form, interpolant);
+    other shapes are solved once per unique (alpha, c, b): one at a time for a few, by the
+    vectorised solver for many (:func:`power_family_mixing_many`)."""
+    alpha, c, b = (np.asarray(v, dtype=float) for v in np.broadcast_arrays(alpha, c, b))
+    out = np.full(alpha.shape, np.nan)
+    constant = b == 0.0
+    out[constant] = PI2
+    savage_dai = (c == 0.0) & ~constant
+    if savage_dai.any():
+        out[savage_dai] = savage_dai_mixing(alpha[savage_dai])
+    rest = ~constant & ~savage_dai & np.isfinite(alpha) & np.isfinite(c)
+    if rest.any():
+        keys = np.stack([alpha[rest], c[rest], b[rest]], axis=1)
+        unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+        if len(unique) > VECTORISE_ABOVE:
+            values = power_family_mixing_many(unique[:, 0], unique[:, 1], unique[:, 2])
+        else:
+            values = np.array([power_family_mixing(*row).mu for row in unique])
+        out[rest] = values[inverse.ravel()]
+    return out
+
+
+def table_mixing(s_edges, Dt_left, Dt_right, rtol: float = DEFAULT_RTOL) -> MixingRate:
+    """``mu_1`` for a piecewise-linear D/D0 on a table's intervals (see :func:`table_spectrum`),
+    the degree per interval raised until two values agree to rtol."""
+    previous = None
+    for p in TABLE_DEGREES:
+        mu = float(table_spectrum(s_edges, Dt_left, Dt_right, p).mu[0])
+        if previous is not None and abs(mu - previous) <= rtol * mu:
+            return MixingRate(mu, abs(mu - previous), p, "ritz (table)")
+        previous = mu
+    return MixingRate(mu, abs(mu - previous), p, "ritz (table, not converged)")

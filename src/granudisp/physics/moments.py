@@ -1,0 +1,213 @@
+"""Aris's method of moments: the spread of the depth-averaged concentration at any time.
+
+Taylor's 𝒟 holds only after transverse mixing (t >> t_mix). For all times, take moments of
+paper Eq. (1) along the flow, ``c_p(z, t) = int x^p c dx`` in the frame moving with the mean
+speed (``v' = v - v_mean``)::
+
+    dc_p/dt = d/dz(D dc_p/dz) + p v' c_(p-1) + p (p - 1) D c_(p-2),   no flux at z = 0, h
+
+(the last term is the axial diffusion of Eq. 1), with ``c_0(z, 0)`` the release profile and
+``c_p(z, 0) = 0`` for p >= 1 (a line release at x = 0). The depth averages ``M_p = mean(c_p)``
+give the mean, variance ``sigma^2 = M2 - M1^2`` and third central moment of the
+depth-averaged concentration (Aris 1956, Proc. R. Soc. A 235:67).
+
+Dimensionless form: ``s = 1 - z/h``, time ``tau = t D0/h^2``, ``x = h X``, ``w = v'/v_mean``,
+``Dt = D/D0``, ``Pe = v_mean h/D0``; then ``dc_p/dtau = L c_p + p Pe w c_(p-1) + p(p-1) Dt c_(p-2)``
+with ``L = d/ds(Dt d/ds)``. In the eigenbasis of L (:mod:`~granudisp.physics.mixing`:
+``phi_0 = 1``, ``L phi_k = -mu_k phi_k``) the hierarchy is lower triangular and solves exactly
+in terms of exponential divided differences ``E_n(l_0..l_n; tau) = tau^n int_simplex
+exp(-tau sum l_i u_i) du`` (the n-fold convolutions of ``exp(-l_i tau)``)::
+
+    M1 = Pe sum_k W_0k g_k E1(0, l_k)
+    M2 = 2 Pe^2 sum_jk W_0j W_jk g_k E2(0, l_j, l_k) + 2 sum_k D_0k g_k E1(0, l_k)
+
+with ``W_jk = <phi_j, w phi_k>``, ``D_jk = <phi_j, Dt phi_k>``, ``g_k = <phi_k, c_0(., 0)>``
+(``g = e_0`` for a uniform release, ``phi_k(s0)`` for a release at ``s0``). These sums are what
+:meth:`MomentModel.variance` evaluates, exactly (up to rounding) for every tau, with
+:func:`exp_divided_difference` (series where the nodes are close, the divided-difference
+recursion where they are not). The third moment, a triple sum, comes from the Laplace
+transform instead: there the hierarchy is a chain of diagonal solves and matrix products
+(``O(n^2)`` per point), inverted on a Talbot contour (Trefethen, Weideman & Schmelzer 2006,
+BIT 46:653) to ~1e-13.
+
+Checks (tests/test_moments.py): at long times ``sigma^2 -> 2 𝒟 t + const`` with 𝒟 from the
+dispersion engine to 1e-8 and better; at short times a uniform release follows pure shear plus
+axial diffusion, ``sigma^2 = 2 mean(D) t + var(v) t^2 + O(t^3)``, and a point release pure
+diffusion, ``2 D(z0) t``; with no shear ``sigma^2 = 2 mean(D) t`` exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mixing import Spectrum
+
+#: Terms of the series for the divided differences when the scaled nodes lie within 1.
+_SERIES_TERMS = 26
+_FACTORIALS = np.array([math.factorial(j) for j in range(_SERIES_TERMS + 4)], dtype=float)
+
+#: Points on the Talbot contour (half of them are used, by symmetry).
+TALBOT_POINTS = 32
+
+
+# ----------------------------------------------------------- exponential divided differences
+def _simplex_integral(Z):
+    """``I_n(Z) = int_simplex exp(-sum_i Z_i u_i) du`` for rows of Z (shape (M, n+1)), Z >= 0.
+
+    Rows are sorted first; with ``z_min`` taken out (``exp(-z_min)`` factor), rows whose spread
+    is at most 1 use the series ``sum_j (-1)^j h_j(Z)/(j + n)!`` (h_j: complete homogeneous
+    symmetric polynomials), the others the divided-difference recursion on the two extreme
+    nodes, ``I_n = (I_(n-1)(without max) - I_(n-1)(without min)) / spread``, which cancels at
+    most a digit once the spread exceeds 1.
+    """
+    Z = np.sort(Z, axis=1)
+    low = Z[:, 0]
+    Z = Z - low[:, None]
+    n = Z.shape[1] - 1
+    if n == 0:
+        return np.exp(-low)
+    spread = Z[:, -1]
+    out = np.empty(Z.shape[0])
+    small = spread <= 1.0
+    if small.any():
+        Zs = Z[small]
+        H = np.zeros((Zs.shape[0], _SERIES_TERMS))
+        H[:, 0] = 1.0
+        for r in range(n + 1):  # add the variables one by one: h_j += z_r h_(j-1)
+            z = Zs[:, r:r + 1]
+            for j in range(1, _SERIES_TERMS):
+                H[:, j] = H[:, j] + z[:, 0] * H[:, j - 1]
+        signs = (-1.0) ** np.arange(_SERIES_TERMS)
+        out[small] = np.sum(H * (signs / _FACTORIALS[n:n + _SERIES_TERMS])[None, :], axis=1)  # row by row
+    big = ~small
+    if big.any():
+        Zb = Z[big]
+        out[big] = (_simplex_integral(Zb[:, :-1]) - _simplex_integral(Zb[:, 1:])) / spread[big]
+    return np.exp(-low) * out
+
+
+def exp_divided_difference(rates, tau):
+    """``E_n(l_0, ..., l_n; tau) = tau^n int_simplex exp(-tau sum_i l_i u_i) du``.
+
+    The n-fold time convolution of ``exp(-l_i tau)``; e.g. ``E_1(a, b) = (e^{-b tau} -
+    e^{-a tau})/(a - b)`` and ``E_1(a, a) = tau e^{-a tau}``. ``rates``: array (..., n+1) of
+    rates >= 0 (repeated values allowed); ``tau`` >= 0 broadcast against ``rates[..., 0]``.
+    """
+    rates = np.asarray(rates, dtype=float)
+    tau = np.asarray(tau, dtype=float)
+    shape = np.broadcast_shapes(rates.shape[:-1], tau.shape)
+    n = rates.shape[-1] - 1
+    R = np.broadcast_to(rates, shape + rates.shape[-1:]).reshape(-1, n + 1)
+    T = np.broadcast_to(tau, shape).reshape(-1)
+    return (T**n * _simplex_integral(R * T[:, None])).reshape(shape)
+
+
+# ------------------------------------------------------------------------- the model
+@dataclass(frozen=True)
+class MomentModel:
+    """The moment hierarchy of one profile shape and one release, in the eigenbasis of L.
+
+    Index 0 is the depth-uniform mode (rate 0). ``rates`` (n+1,); ``W`` (n+1, n+1) speed
+    deviation ``w = v'/v_mean`` between modes (``W[0, 0] = 0``: comoving frame); ``Dm`` the
+    same for ``D/D0``; ``g`` (n+1,) the release in the modes (``g[0] = 1``).
+    """
+
+    rates: np.ndarray
+    W: np.ndarray
+    Dm: np.ndarray
+    g: np.ndarray
+
+    @property
+    def uniform(self) -> bool:
+        return bool(np.all(self.g[1:] == 0.0))
+
+    @classmethod
+    def from_spectrum(cls, spectrum: Spectrum, w, release_s=None) -> "MomentModel":
+        """Build from a :class:`~granudisp.physics.mixing.Spectrum`, the speed deviation ``w``
+        (``v/v_mean - 1``) at its nodes, and the release: ``None`` uniform over the depth, or
+        ``s0 = 1 - z0/h`` in [0, 1] for a release at one height (0 surface, 1 bed)."""
+        n = spectrum.mu.size
+        basis = np.column_stack([np.ones(spectrum.s.size), spectrum.phi])  # phi_0 = 1, then phi_k
+        weighted = basis * spectrum.weights[:, None]
+        W = weighted.T @ (basis * np.asarray(w, dtype=float)[:, None])
+        W = 0.5 * (W + W.T)
+        W[0, 0] = 0.0  # mean(w) = 0 exactly: the frame moves with the mean speed
+        Dm = weighted.T @ (basis * spectrum.Dt[:, None])
+        Dm = 0.5 * (Dm + Dm.T)
+        g = np.zeros(n + 1)
+        g[0] = 1.0
+        if release_s is not None:
+            g[1:] = spectrum.values_at(float(release_s))[0]
+        return cls(rates=np.concatenate([[0.0], spectrum.mu]), W=W, Dm=Dm, g=g)
+
+    # --------------------------------------------------------------- exact E-function sums
+    def parts(self, tau):
+        """The Pe-free pieces of the first two moments at times ``tau`` (array):
+        ``(m1, S2, Sd)`` with ``M1 = Pe m1``, ``M2 = Pe^2 S2 + Sd``."""
+        tau = np.atleast_1d(np.asarray(tau, dtype=float))
+        lam, W, Dm, g = self.rates, self.W, self.Dm, self.g
+        zero = np.zeros_like(lam)
+        # Sums along the last axis (numpy's pairwise summation, row by row) rather than BLAS
+        # products, so a row's value does not depend on how many times are evaluated with it.
+        E1 = exp_divided_difference(np.stack([zero, lam], axis=-1)[None, :, :], tau[:, None])  # (t, n+1)
+        Sd = 2.0 * np.sum(E1 * (Dm[0] * g)[None, :], axis=1)
+        if self.uniform:
+            # M1 = 0; S2 = 2 sum_j W_0j^2 E2(0, l_j, 0)
+            E2 = exp_divided_difference(np.stack([zero, lam, zero], axis=-1)[None, :, :], tau[:, None])
+            return np.zeros_like(tau), 2.0 * np.sum(E2 * (W[0] ** 2)[None, :], axis=1), Sd
+        m1 = np.sum(E1 * (W[0] * g)[None, :], axis=1)
+        nodes = np.stack(np.broadcast_arrays(0.0, lam[:, None], lam[None, :]), axis=-1)  # (n+1, n+1, 3)
+        coefficient = W[0][:, None] * W * g[None, :]
+        S2 = np.empty_like(tau)
+        for i, t in enumerate(tau):
+            S2[i] = 2.0 * np.sum(coefficient * exp_divided_difference(nodes, t))
+        return m1, S2, Sd
+
+    def variance(self, tau, Pe):
+        """``sigma_X^2`` (in units of h^2) at times ``tau`` for Péclet number ``Pe``."""
+        m1, S2, Sd = self.parts(tau)
+        Pe = np.asarray(Pe, dtype=float)
+        return Pe**2 * (S2 - m1**2) + Sd
+
+    # -------------------------------------------------------------- Laplace and Talbot
+    def laplace(self, z, Pe):
+        """Laplace transforms ``(M1, M2, M3)(z)`` at complex points ``z`` (1-d array)."""
+        z = np.asarray(z, dtype=complex)
+        R = 1.0 / (z[None, :] + self.rates[:, None])  # (n+1, m): the resolvent, diagonal
+        W, Dm = self.W, self.Dm
+        a0 = R * self.g[:, None]
+        a1 = R * (Pe * (W @ a0))
+        a2 = R * (2.0 * Pe * (W @ a1) + 2.0 * (Dm @ a0))
+        a3 = R * (3.0 * Pe * (W @ a2) + 6.0 * (Dm @ a1))
+        return a1[0], a2[0], a3[0]
+
+    def raw_moments(self, tau, Pe, points: int = TALBOT_POINTS):
+        """``(M1, M2, M3)`` at times ``tau`` (array, > 0) by the Talbot contour."""
+        tau = np.atleast_1d(np.asarray(tau, dtype=float))
+        k = np.arange(points // 2)
+        theta = -np.pi + (k + 0.5) * 2.0 * np.pi / points  # the half with theta < 0
+        theta = -theta  # use theta in (0, pi)
+        cot = 1.0 / np.tan(0.6407 * theta)
+        out = np.empty((3, tau.size))
+        for i, t in enumerate(tau):
+            scale = points / t
+            z = scale * (-0.6122 + 0.5017 * theta * cot + 0.2645j * theta)
+            dz = scale * (0.5017 * cot - 0.5017 * 0.6407 * theta / np.sin(0.6407 * theta) ** 2 + 0.2645j)
+            for p, F in enumerate(self.laplace(z, Pe)):
+                out[p, i] = (2.0 / points) * np.sum(np.imag(np.exp(z * t) * F * dz))
+        return out
+
+    def central_moments(self, tau, Pe):
+        """Mean, variance and third central moment of X (units of h, h^2, h^3) at ``tau``."""
+        M1, M2, M3 = self.raw_moments(tau, Pe)
+        variance = M2 - M1**2
+        third = M3 - 3.0 * M1 * M2 + 2.0 * M1**3
+        return M1, variance, third
+
+    def skewness(self, tau, Pe):
+        """Skewness of the depth-averaged concentration along the flow at ``tau``."""
+        _, variance, third = self.central_moments(tau, Pe)
+        return third / variance**1.5

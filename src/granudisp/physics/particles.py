@@ -1,0 +1,364 @@
+"""Lagrangian tracer particles: an independent check of 𝒟 and of the spread at the runout.
+
+Each tracer moves by the stochastic form of paper Eq. (1) (Itô), in the frame moving with the
+mean speed::
+
+    dx = v'(z) dt + sqrt(2 D(z)) dW_x,        dz = D'(z) dt + sqrt(2 D(z)) dW_z,
+
+reflected at the bed and the surface. The drift ``D'`` is what keeps a well-mixed tracer well
+mixed; a random walk without it gathers particles where D is small (the surface, for
+Savage–Dai). Dimensionless as in :mod:`~granudisp.physics.moments`: ``s = 1 - z/h``,
+``tau = t D0/h^2``, ``X = x/h``, so ``dX = Pe w(s) dtau + sqrt(2 Dt) dW`` and ``ds`` has the
+generator ``d/ds(Dt d/ds)``.
+
+The depth coordinate is moved in the Lamperti variable ``rho = int_0^s ds'/sqrt(2 Dt)``, where
+the noise is additive: ``drho = b(rho) dtau + dW`` with ``b = Dt'(s)/(2 sqrt(2 Dt))``.
+
+* Savage–Dai on the power family, ``Dt = s^(alpha-1)`` (alpha < 3): rho is exactly a Bessel
+  process of dimension ``delta = 2/(3 - alpha)``, with the surface at rho = 0 (hit and left
+  again for delta < 2) and the bed at ``rho_b = 1/(q sqrt 2)``, ``q = (3 - alpha)/2``. Its
+  square has an exact transition law, a scaled noncentral chi-square with delta degrees of
+  freedom, so the surface, where D vanishes, is stepped exactly whatever the time step; the
+  bed, where D is regular, reflects by :func:`reflect` (exact for a Brownian motion with
+  constant drift; folding the step back instead leaves a bias of order drift * sqrt(dtau)).
+* Any other shape (Hwang–Hogg, constant D, tables): ``rho(s)`` and the drift are tabulated. Where D
+  vanishes at an end like ``s^m`` the drift has a Bessel part ``(delta - 1)/(2 rho)``, taken
+  drift-implicitly (``rho' = (a + sqrt(a^2 + 2 (delta - 1) dtau))/2``, which stays positive:
+  Alfonsi 2005); the bounded rest is taken explicitly (Euler–Maruyama, the drift step capped at
+  three noise widths where D' is singular but integrable) and the ends reflect
+  (:func:`reflect`). For constant D this is a reflected Gaussian walk, exact up to double
+  reflections.
+* Along the flow: ``X += Pe (w(s_n) + w(s_(n+1)))/2 dtau + sqrt((Dt_n + Dt_(n+1)) dtau) xi``
+  (trapezoid: second order in dtau for the shear part).
+
+Vectorised over particles; chunks of particles have their own seeds spawned from one
+``numpy.random.SeedSequence``, so a run is reproducible for a given seed whatever the number of
+threads (two by default; numpy releases the GIL in the heavy array work).
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Batches of particles for the confidence intervals (independent groups), and the 97.5 %
+#: quantile of Student's t with BATCHES - 1 degrees of freedom.
+BATCHES = 20
+T_975 = 2.0930240544082634  # t_{0.975, 19}
+#: Particles per independently seeded chunk (the unit of work of a thread).
+CHUNK = 4096
+
+
+# ------------------------------------------------------------------------------ models
+@dataclass(frozen=True)
+class TracerModel:
+    """Dimensionless tracer dynamics in one layer: the speed deviation ``w(s)``, the
+    diffusivity shape ``Dt(s)``, and how the depth coordinate is stepped."""
+
+    kind: str  # "bessel" or "lamperti"
+    w: object  # callable s -> w
+    Dt: object  # callable s -> D/D0
+    alpha: float = float("nan")  # bessel
+    rho_grid: np.ndarray | None = None  # lamperti: rho at s_grid, increasing
+    s_grid: np.ndarray | None = None  # lamperti: the grid in s
+    drift_grid: np.ndarray | None = None  # lamperti: the regular part of the drift at rho_grid
+    beta_surface: float = 0.0  # delta - 1 of the Bessel part at the surface (0: regular end)
+    beta_bed: float = 0.0
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def power_family(cls, alpha: float, c: float, b: float) -> "TracerModel":
+        """Power-family profile with ``D/D0 = c + b s^(alpha-1)`` (exact Bessel stepping for
+        Savage–Dai, c = 0, alpha < 3)."""
+        alpha, c, b = float(alpha), float(c), float(b)
+
+        def w(s):
+            return 1.0 / alpha - (1.0 + alpha) / alpha * np.power(s, alpha)
+
+        if c == 0.0:
+            if not alpha < 3.0:
+                raise ValueError("no finite mixing time for Savage–Dai with alpha >= 3: nothing to track to")
+
+            def Dt(s):
+                with np.errstate(divide="ignore"):
+                    return b * np.power(s, alpha - 1.0)
+
+            return cls("bessel", w, Dt, alpha=alpha)
+
+        def Dt(s):
+            with np.errstate(divide="ignore"):
+                return c + b * np.power(s, alpha - 1.0)
+
+        def dDt(s):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return b * (alpha - 1.0) * np.power(s, alpha - 2.0)
+
+        m_surface = min(alpha - 1.0, 0.0) if b > 0.0 else 0.0  # D ~ s^m at the surface
+        return cls._lamperti(w, Dt, dDt, m_surface, 0.0)
+
+    @classmethod
+    def table(cls, s_nodes, w_nodes, Dt_nodes) -> "TracerModel":
+        """Piecewise-linear ``w`` and ``Dt`` on table nodes ``s_nodes`` (increasing from 0 to 1).
+        D may vanish at the surface or the bed (linearly: a Bessel part of dimension 2)."""
+        s_nodes = np.asarray(s_nodes, dtype=float)
+        w_nodes = np.asarray(w_nodes, dtype=float)
+        Dt_nodes = np.asarray(Dt_nodes, dtype=float)
+        slopes = np.diff(Dt_nodes) / np.diff(s_nodes)
+
+        def w(s):
+            return np.interp(s, s_nodes, w_nodes)
+
+        def Dt(s):
+            return np.interp(s, s_nodes, Dt_nodes)
+
+        def dDt(s):
+            i = np.clip(np.searchsorted(s_nodes, s, side="right") - 1, 0, slopes.size - 1)
+            return slopes[i]
+
+        m_surface = 1.0 if Dt_nodes[0] == 0.0 else 0.0
+        m_bed = 1.0 if Dt_nodes[-1] == 0.0 else 0.0
+        return cls._lamperti(w, Dt, dDt, m_surface, m_bed, breaks=s_nodes)
+
+    @classmethod
+    def _lamperti(cls, w, Dt, dDt, m_surface, m_bed, breaks=None, n_grid: int = 6000):
+        # A grid in s, graded towards both ends, through the table's nodes.
+        u = np.linspace(0.0, 1.0, n_grid)
+        graded = 0.5 * (1.0 - np.cos(np.pi * u))  # Chebyshev-like clustering at 0 and 1
+        fine = np.concatenate([10.0 ** np.linspace(-14, -3, 200), 1.0 - 10.0 ** np.linspace(-3, -14, 200)])
+        s = np.unique(np.concatenate([graded, fine] + ([np.asarray(breaks)] if breaks is not None else [])))
+        s = s[(s >= 0.0) & (s <= 1.0)]
+        # rho = int ds / sqrt(2 Dt): Gauss-Legendre on each grid interval (the first and last
+        # intervals, where Dt may vanish like s^m, by the exact power-law integral).
+        xg, wg = np.polynomial.legendre.leggauss(6)
+        a, b = s[:-1], s[1:]
+        mid = 0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * xg[None, :]
+        increments = 0.5 * (b - a) * np.sum(wg[None, :] / np.sqrt(2.0 * Dt(mid)), axis=1)
+        for end, m in ((0, m_surface), (-1, m_bed)):
+            if m > 0.0:
+                length = b[end] - a[end]
+                tip = b[end] if end == 0 else a[end]
+                coefficient = Dt(np.array([tip]))[0] / length**m  # Dt ~ coefficient * distance^m
+                increments[end] = length ** (1.0 - m / 2.0) / ((1.0 - m / 2.0) * math.sqrt(2.0 * coefficient))
+        rho = np.concatenate([[0.0], np.cumsum(increments)])
+        rho_bed = rho[-1]
+        beta_s = m_surface / (2.0 - m_surface) if m_surface > 0.0 else 0.0
+        beta_b = m_bed / (2.0 - m_bed) if m_bed > 0.0 else 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            drift = dDt(s) / (2.0 * np.sqrt(2.0 * Dt(s)))
+            drift = drift - beta_s / (2.0 * rho) + beta_b / (2.0 * (rho_bed - rho))
+        drift[~np.isfinite(drift)] = 0.0
+        for array in (rho, s, drift):
+            array.setflags(write=False)
+        return cls("lamperti", w, Dt, rho_grid=rho, s_grid=s, drift_grid=drift,
+                   beta_surface=beta_s, beta_bed=beta_b)
+
+    @property
+    def exact_depth(self) -> bool:
+        """Whether the depth steps are exact in law whatever the time step (up to the bed's
+        reflection): the Bessel process of Savage–Dai, or no drift at all (constant D)."""
+        if self.kind == "bessel":
+            return True
+        return self.beta_surface == 0.0 and self.beta_bed == 0.0 and not np.any(self.drift_grid)
+
+    # ------------------------------------------------------------------- stepping
+    def initial(self, n: int, release_s, rng) -> np.ndarray:
+        """Depths s of n tracers: uniform over the depth (``release_s`` None) or all at s0."""
+        if release_s is None:
+            return rng.random(n)
+        return np.full(n, float(release_s))
+
+    def step(self, s, dtau: float, rng) -> np.ndarray:
+        """Advance the depths s by dtau."""
+        if self.kind == "bessel":
+            return self._bessel_step(s, dtau, rng)
+        return self._lamperti_step(s, dtau, rng)
+
+    def _bessel_step(self, s, dtau, rng):
+        q = (3.0 - self.alpha) / 2.0
+        delta = 2.0 / (3.0 - self.alpha)
+        scale = q * math.sqrt(2.0)
+        rho = np.power(s, q) / scale
+        bed = 1.0 / scale
+        moved = np.sqrt(dtau * rng.noncentral_chisquare(delta, rho * rho / dtau))
+        distance = reflect(bed - rho, bed - moved, dtau, rng)
+        return np.clip(np.power(scale * (bed - distance), 1.0 / q), 0.0, 1.0)
+
+    def _lamperti_step(self, s, dtau, rng):
+        rho = np.interp(s, self.s_grid, self.rho_grid)
+        bed = self.rho_grid[-1]
+        drift = np.interp(rho, self.rho_grid, self.drift_grid)
+        root = math.sqrt(dtau)
+        drift = np.clip(drift * dtau, -3.0 * root, 3.0 * root)  # a singular (integrable) drift
+        upper = rho <= 0.5 * bed  # the half next to the surface
+        # Each half takes the Bessel part of the far end explicitly (bounded there).
+        if self.beta_bed > 0.0 or self.beta_surface > 0.0:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                far = np.where(upper, -self.beta_bed / (2.0 * (bed - rho)), self.beta_surface / (2.0 * rho))
+            drift = drift + np.where(np.isfinite(far), far, 0.0) * dtau
+        new = np.empty_like(rho)
+        # Next to an end where D vanishes like s^m the Bessel part is stepped exactly: the
+        # regular drift shifts the start, then a squared-Bessel transition of dimension
+        # delta = 1 + beta adds the noise (exact where the regular drift is zero, as on a
+        # table's end interval where D is linear). Elsewhere an Euler step and a reflection.
+        for side, beta, distance in ((upper, self.beta_surface, rho + drift),
+                                     (~upper, self.beta_bed, bed - rho - drift)):
+            if not side.any():
+                continue
+            d = distance[side]
+            if beta > 0.0:
+                d = np.abs(d)
+                d = np.sqrt(dtau * rng.noncentral_chisquare(1.0 + beta, d * d / dtau))
+            else:
+                start = (rho if side is upper else bed - rho)[side]
+                d = reflect(start, d + root * rng.standard_normal(d.size), dtau, rng)
+            new[side] = d if side is upper else bed - d
+        # the far end of each half: reflect there too (rarely reached in one step)
+        rho = np.where(upper, bed - np.abs(bed - new), np.abs(new))
+        return np.interp(np.clip(rho, 0.0, bed), self.rho_grid, self.s_grid)
+
+
+def reflect(start, end, dtau, rng):
+    """Distances to a reflecting wall after a step, from the distance at the start and the
+    unreflected end (which may be negative): the Skorokhod reflection ``end - min(0, m)`` with
+    m the minimum of the Brownian bridge between them, sampled exactly
+    (``m = (a + b - sqrt((a - b)^2 - 2 dtau ln U))/2``). Exact for a Brownian motion with a
+    constant drift (a bridge does not depend on the drift), where folding ``|end|`` is exact
+    only without drift; near a wall the drift of these processes varies little over a step.
+    """
+    start = np.maximum(start, 0.0)
+    minimum = 0.5 * (start + end - np.sqrt((start - end) ** 2 - 2.0 * dtau * np.log1p(-rng.random(end.size))))
+    return end - np.minimum(minimum, 0.0)
+
+
+# ------------------------------------------------------------------------- tracking
+def time_grid(record_times, max_step: float, fine_until: float = 0.0, fine_step: float | None = None):
+    """Step boundaries through every record time with steps no longer than ``max_step``
+    (``fine_step`` up to ``fine_until``). Returns ``(steps, records)``, both starting after 0."""
+    record_times = np.unique(np.concatenate([[0.0], np.asarray(record_times, dtype=float)]))
+    pieces = []
+    for a, b in zip(record_times[:-1], record_times[1:]):
+        step = fine_step if (fine_step is not None and b <= fine_until) else max_step
+        n = max(1, int(math.ceil((b - a) / step - 1e-9)))
+        piece = a + (b - a) * np.arange(1, n + 1) / n
+        piece[-1] = b
+        pieces.append(piece)
+    return np.concatenate([[0.0]] + pieces), record_times[1:]
+
+
+def track(model: TracerModel, Pe: float, n_particles: int, record_times, max_step: float, seed: int,
+          release_s=None, threads: int = 2, progress=None, fine_until: float = 0.0, fine_step=None):
+    """Track n_particles tracers and return their positions X (units of h) at ``record_times``.
+
+    Returns ``(X, times)`` with X of shape (n_particles, len(times)); particles are in
+    independently seeded chunks of :data:`CHUNK` (reproducible for a seed whatever ``threads``).
+    Steps are at most ``max_step`` (``fine_step`` up to ``fine_until``). ``progress``, if given,
+    is called with the number of particle steps done since its last call.
+    """
+    steps, records = time_grid(record_times, max_step, fine_until, fine_step)
+    record_at = set(np.searchsorted(steps, records).tolist())
+    sizes = [min(CHUNK, n_particles - i) for i in range(0, n_particles, CHUNK)]
+    seeds = np.random.SeedSequence(seed).spawn(len(sizes))
+    out = np.empty((n_particles, records.size))
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+
+    def run(chunk: int):
+        rng = np.random.Generator(np.random.PCG64(seeds[chunk]))
+        n = sizes[chunk]
+        s = model.initial(n, release_s, rng)
+        X = np.zeros(n)
+        w_old, D_old = model.w(s), model.Dt(s)
+        column = 0
+        for i in range(1, steps.size):
+            dtau = steps[i] - steps[i - 1]
+            s = model.step(s, dtau, rng)
+            w_new, D_new = model.w(s), model.Dt(s)
+            X += Pe * 0.5 * (w_old + w_new) * dtau + np.sqrt((D_old + D_new) * dtau) * rng.standard_normal(n)
+            w_old, D_old = w_new, D_new
+            if i in record_at:
+                out[offsets[chunk]:offsets[chunk + 1], column] = X
+                column += 1
+            if progress is not None and i % 64 == 0:
+                progress(64 * n)
+        if progress is not None:
+            progress(((steps.size - 1) % 64) * n)
+
+    if threads > 1 and len(sizes) > 1:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            list(pool.map(run, range(len(sizes))))
+    else:
+        for chunk in range(len(sizes)):
+            run(chunk)
+    return out, records
+
+
+# ------------------------------------------------------------------------- estimates
+@dataclass(frozen=True)
+class Estimate:
+    """A measured quantity: the value from all particles and its 95 % confidence interval from
+    :data:`BATCHES` independent batches of particles (batch means, Student's t)."""
+
+    value: float
+    low: float
+    high: float
+    batches: np.ndarray
+
+    def contains(self, x: float) -> bool:
+        return self.low <= x <= self.high
+
+
+def _batch_interval(per_batch, value):
+    per_batch = np.asarray(per_batch, dtype=float)
+    half = T_975 * np.std(per_batch, ddof=1) / math.sqrt(per_batch.size)
+    return Estimate(float(value), float(value - half), float(value + half), per_batch)
+
+
+def _batches(n: int):
+    return np.array_split(np.arange(n), BATCHES)
+
+
+def dispersivity(X, times, start: float, lag: float) -> Estimate:
+    """``𝒟/D0`` from the mean squared displacement of the tracers after ``start`` (when they are
+    mixed over the depth): with ``m(l)`` the squared increment over a lag l, averaged over
+    particles and over all windows in ``[start, end]``, ``𝒟/D0 = (m(2 lag) - m(lag)) / (2 lag)``.
+
+    The difference of two lags removes the constant of the long-time law ``m = 2 𝒟 l + B`` (B
+    is the offset of a depth-uniform release); averaging over windows along each trajectory
+    uses every particle several times. The windows of one particle are correlated, the particles
+    are not, so the interval comes from independent batches of particles.
+    """
+    times = np.asarray(times, dtype=float)
+    first = int(np.searchsorted(times, start - 1e-12 * times[-1]))
+    dt = times[1] - times[0]
+    k1 = int(round(lag / dt))
+    if not np.allclose(np.diff(times[first:]), dt, rtol=1e-9):
+        raise ValueError("the record times after start must be evenly spaced")
+    if first + 2 * k1 >= times.size:
+        raise ValueError("the run is too short for two lags after the start")
+    Y = X[:, first:]
+    lag = k1 * dt
+
+    def estimate(rows):
+        d1 = Y[rows, k1:] - Y[rows, :-k1]
+        d2 = Y[rows, 2 * k1:] - Y[rows, :-2 * k1]
+        return (np.mean(d2 * d2) - np.mean(d1 * d1)) / (2.0 * lag)
+
+    per_batch = [estimate(rows) for rows in _batches(X.shape[0])]
+    return _batch_interval(per_batch, float(np.mean(per_batch)))
+
+
+def spread(X_at_time) -> tuple[Estimate, Estimate]:
+    """Standard deviation and skewness of the tracer positions at one time, with 95 % intervals
+    from independent batches (the value itself from all particles)."""
+    x = np.asarray(X_at_time, dtype=float)
+
+    def moments(v):
+        c = v - v.mean()
+        var = np.mean(c * c)
+        return math.sqrt(var), np.mean(c**3) / var**1.5
+
+    sigma, skew = moments(x)
+    per = np.array([moments(x[rows]) for rows in _batches(x.size)])
+    return _batch_interval(per[:, 0], sigma), _batch_interval(per[:, 1], skew)

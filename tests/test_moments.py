@@ -1,0 +1,243 @@
+"""Aris's moments: the exact spread of the depth-averaged concentration at any time, its long-
+and short-time limits, the skewness, and how the pipeline and the scenario files use them."""
+
+import copy
+import math
+from pathlib import Path
+
+import mpmath
+import numpy as np
+import pytest
+
+from granudisp import ScenarioError, estimate, load_scenario, scenario_from_dict
+from granudisp import finite_time
+from granudisp.physics import dispersion, mixing
+from granudisp.physics.moments import exp_divided_difference
+from granudisp.pipeline import Result, SceneColumns
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+SHAPES = [(0.5, 0.0, 1.0), (1.0, 0.0, 1.0), (1.5, 0.0, 1.0), (2.5, 0.0, 1.0), (1.0, 1.0, 0.0), (2.0, 1.0, 0.0),
+          (1.5, 0.5, 0.5), (0.7, 0.2, 0.8)]
+
+
+def model(shape, release=None, size=48):
+    return finite_time.power_moment_model(*shape, release, size)
+
+
+def power_w_moments(alpha):
+    """Variance and third moment of w = v/v_mean - 1 over a uniform depth (closed form):
+    w = 1/alpha - ((1 + alpha)/alpha) Y, Y = s^alpha, E[Y^k] = 1/(k alpha + 1)."""
+    b = (1 + alpha) / alpha
+    EY = [1 / (k * alpha + 1) for k in range(4)]
+    var_Y = EY[2] - EY[1] ** 2
+    third_Y = EY[3] - 3 * EY[1] * EY[2] + 2 * EY[1] ** 3
+    return b**2 * var_Y, -(b**3) * third_Y
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+@pytest.mark.parametrize("release", [None, 0.0, 1.0, 0.37])
+def test_long_times_grow_as_two_D_eff_t_with_the_engines_D_eff(shape, release):
+    """sigma^2 -> 2 𝒟 t + const: the slope between 40 and 80 mixing times (transients e^-40)
+    against 𝒟/D0 = mean(D/D0) + Pe^2 J from the dispersion engine (tanh-sinh quadrature, an
+    independent rule), to 1e-10: the issue asks 1e-8; the slope is exact in the discrete
+    spectrum up to its quadrature, which is exact to rounding for these shapes."""
+    Pe = 100.0
+    mean_ratio, J = dispersion.power_family_integrals(*shape)
+    t_mix = 1.0 / mixing.power_family_mixing(*shape).mu
+    tau = np.array([40.0, 80.0]) * t_mix
+    m = model(shape, release, 56 if release is not None else 48)
+    variance = m.variance(tau, Pe)
+    slope = (variance[1] - variance[0]) / (2.0 * (tau[1] - tau[0]))
+    assert slope == pytest.approx(float(mean_ratio + Pe**2 * J), rel=1e-10)
+
+
+def test_long_times_on_the_measured_table():
+    """The same on the DEM table (piecewise linear v and D), against the table quadrature."""
+    scene = load_scenario(SCENARIOS / "dem_profile.toml")
+    result = estimate(scene)
+    shape = finite_time.table_shapes(SceneColumns.from_scenes([scene]), np.array([True]), np.array([result.D0]))[0]
+    t_mix = result.t_mix * result.D0 / result.h**2
+    tau = np.array([40.0, 80.0]) * t_mix
+    for release in (None, 0.0, 0.6):
+        m = finite_time.table_moment_model(shape, release, 7)
+        variance = m.variance(tau, result.Pe)
+        slope = (variance[1] - variance[0]) / (2.0 * (tau[1] - tau[0]))
+        assert slope * result.D0 == pytest.approx(result.D_eff, rel=1e-10)
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_short_times_pure_shear_plus_axial_diffusion(shape):
+    """A uniform release: sigma^2 = 2 mean(D) t + var(v) t^2 + O(t^3) (each layer moves at its
+    own speed, nothing has mixed yet). At tau = 1e-5 the t^3 term is a relative correction of
+    about tau <D w'^2>/(3 var w) < 1e-3 (the bound used); var(w) in closed form."""
+    Pe, tau = 100.0, 1e-5
+    alpha, c, b = shape
+    var_w, _ = power_w_moments(alpha)
+    mean_D = c + b / alpha
+    m = model(shape)
+    shear = (m.variance([tau], Pe)[0] - 2 * mean_D * tau) / (Pe**2 * var_w * tau**2)
+    assert shear == pytest.approx(1.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_pure_diffusion_without_shear_is_exactly_two_mean_D_t(shape):
+    """Pe = 0 and a uniform release: only axial diffusion, sigma^2 = 2 mean(D) t at every t (1e-13)."""
+    alpha, c, b = shape
+    tau = np.array([1e-6, 1e-2, 1.0, 100.0])
+    np.testing.assert_allclose(model(shape).variance(tau, 0.0), 2 * (c + b / alpha) * tau, rtol=1e-13)
+
+
+def test_a_point_release_starts_with_the_local_diffusivity_and_shear():
+    """Released at one height s0 (Bagnold, Savage–Dai): sigma^2 = 2 D(s0) t + (2/3) v'(s0)^2 D(s0)
+    t^3 + O(t^2, Pe^2 t^4) (the classical shear-flow result, Pe = 1e3, tau = 1e-3, where the
+    neglected terms are ~1e-3 of the total: tolerance 1e-2); and with no shear 2 D(s0) t."""
+    alpha, s0, tau, Pe = 1.5, 0.37, 1e-3, 1e3
+    shape = (alpha, 0.0, 1.0)
+    D = s0 ** (alpha - 1)
+    dw = -(1 + alpha) * s0 ** (alpha - 1)  # dw/ds
+    m = model(shape, s0, 56)
+    expected = 2 * D * tau + (2 / 3) * Pe**2 * dw**2 * D * tau**3
+    assert m.variance([tau], Pe)[0] == pytest.approx(expected, rel=1e-2)
+    assert m.variance([tau], 0.0)[0] == pytest.approx(2 * D * tau, rel=1e-2)
+
+
+@pytest.mark.parametrize("shape", SHAPES[:4] + SHAPES[6:7])
+@pytest.mark.parametrize("release", [None, 0.0, 0.37])
+def test_the_talbot_inversion_agrees_with_the_exact_sums(shape, release):
+    """Two independent evaluations of the same discrete hierarchy: exponential divided
+    differences in time, and the Laplace transform inverted on a Talbot contour. The raw
+    moments agree to 1e-11 (the contour's error is ~1e-13); sigma^2 = M2 - M1^2 to 1e-11 of M2:
+    just after a release at the surface the mean shift dominates and the difference cancels
+    digits in either evaluation."""
+    m = model(shape, release)
+    tau = np.array([0.01, 0.1, 1.0, 10.0])
+    Pe = 300.0
+    M1, M2, _ = m.raw_moments(tau, Pe)
+    m1, S2, Sd = m.parts(tau)
+    np.testing.assert_allclose(M2, Pe**2 * S2 + Sd, rtol=1e-11)
+    np.testing.assert_allclose(M1, Pe * m1, rtol=1e-11, atol=1e-11 * np.sqrt(M2).max())
+    _, variance, _ = m.central_moments(tau, Pe)
+    assert np.all(np.abs(variance - m.variance(tau, Pe)) <= 1e-11 * M2)
+
+
+@pytest.mark.parametrize("alpha", [1.0, 1.5, 2.0])
+def test_skewness_starts_as_the_skewness_of_the_speed_and_decays_as_one_over_root_t(alpha):
+    """Uniform release: at first the patch is the distribution of speeds over the depth
+    (skewness of w in closed form). At tau = 1e-4, Pe = 1e5 the corrections are the onset of
+    mixing, O(tau) (measured 3e-4 to 5e-4), and axial diffusion, 2 mean(D)/(Pe^2 var(w) tau)
+    ~ 5e-6: tolerance 2e-3. At long times the skewness decays like t^(-1/2): ratio 1/2 over a
+    factor 4 in time, from 2000 mixing times on, within 1 % (the next term is O(t_mix/t): 1.7 %
+    at 200 t_mix, measured)."""
+    shape = (alpha, 0.0, 1.0)
+    var_w, third_w = power_w_moments(alpha)
+    m = model(shape)
+    assert m.skewness([1e-4], 1e5)[0] == pytest.approx(third_w / var_w**1.5, abs=2e-3)
+    t_mix = 1 / mixing.power_family_mixing(*shape).mu
+    late = m.skewness(np.array([2000.0, 8000.0]) * t_mix, 1e3)
+    assert late[1] / late[0] == pytest.approx(0.5, rel=1e-2)
+
+
+def test_exponential_divided_differences_against_mpmath():
+    """E_n for n = 1, 2, 3 with nodes far apart, close together, repeated and zero, against
+    divided differences in 100-digit arithmetic (1e-13)."""
+    rng = np.random.default_rng(4)
+    cases = [[0, 0], [0, 5], [3, 3.0000001], [0, 0, 0], [0, 2, 2], [1, 1 + 1e-9, 50], [0, 7, 300], [0, 0, 9, 9],
+             [0, 1, 2, 3], [0, 4, 4 + 1e-7, 1000], [10, 10, 10, 10]]
+    cases += [list(rng.uniform(0, 30, n)) for n in (2, 3, 4) for _ in range(5)]
+    for nodes in cases:
+        for tau in (1e-3, 0.1, 2.0):
+            got = float(exp_divided_difference(np.array(nodes, dtype=float), tau))
+            assert got == pytest.approx(_mp_divided_difference(nodes, tau), rel=1e-13, abs=1e-300), (nodes, tau)
+
+
+def _mp_divided_difference(nodes, tau):
+    """tau^n int_simplex exp(-tau sum l_i u_i) = (-1)^n f[l_0..l_n] with f(l) = exp(-tau l)
+    (Hermite–Genocchi), by divided differences in 100 digits with coincident nodes moved apart
+    by 1e-25 (the confluent limit is smooth, so this changes the value by ~1e-25; third
+    differences cancel 75 digits)."""
+    with mpmath.workdps(100):
+        pts = [mpmath.mpf(x) * (1 + mpmath.mpf(i) * mpmath.mpf("1e-25")) + mpmath.mpf(i) * mpmath.mpf("1e-25")
+               for i, x in enumerate(nodes)]
+        n = len(pts) - 1
+        f = lambda x: mpmath.exp(-tau * x)  # noqa: E731
+        table = [f(x) for x in pts]
+        for level in range(1, n + 1):
+            table = [(table[i + 1] - table[i]) / (pts[i + level] - pts[i]) for i in range(len(table) - 1)]
+        return float((-1) ** n * table[0])
+
+
+# ------------------------------------------------------------------------ pipeline
+BASE = {"material": {"d": "10 cm", "chi": 0.04},
+        "flow": {"h": "1 m", "mean_speed": "10 m/s", "length": "2 km", "profile": {"shape": "bagnold"}},
+        "diffusivity": {"model": "savage-dai"}}
+
+
+def test_the_csv_contract_gains_three_columns_at_the_end_and_nothing_else_changes():
+    original = ("scenario,kind,profile,alpha,diffusivity,method,h [m],length [m],v_mean [m/s],D0 [m^2/s],"
+                "D_mean [m^2/s],Pe,enhancement,D_eff [m^2/s],t_diffusion [s],t_advection [s],time_ratio,regime,"
+                "sigma_runout [m],fwhm_runout [m]").split(",")
+    assert Result.columns() == original + ["t_mix [s]", "sigma_moments [m]", "skewness"]
+
+
+def test_taylor_regime_moments_approach_taylor_and_the_chute_does_not():
+    """Landslide (t_adv = 128 t_mix): sigma from the moments within 1 % of Taylor's (the offset
+    B/(2 𝒟 t) is -0.4 %). Chute (t_adv = 0.16 t_mix): far below Taylor's, close to the pure
+    shear estimate std(v) t_adv (within 10 %: some mixing has happened)."""
+    landslide = estimate(load_scenario(SCENARIOS / "landslide.toml"))
+    assert landslide.sigma_ratio == pytest.approx(1.0, abs=1e-2) and landslide.sigma_ratio < 1.0
+    chute = estimate(load_scenario(SCENARIOS / "chute.toml"))
+    var_w, _ = power_w_moments(1.5)
+    shear_only = math.sqrt(var_w) * chute.v_mean * chute.t_advection
+    assert chute.sigma_moments < 0.5 * chute.sigma_runout
+    assert chute.sigma_moments == pytest.approx(shear_only, rel=0.1)
+    assert chute.moment_error < 1e-9 and landslide.moment_error < 1e-9
+
+
+@pytest.mark.parametrize("release, words, sign", [("surface", "at the free surface", 1), ("bed", "at the bed", -1),
+                                                   ("0.2 m", "at z₀ = 0.2 m above the bed", -1),
+                                                   ("20 cm", "at z₀ = 0.2 m above the bed", -1)])
+def test_a_release_at_one_height_moves_the_centre_with_its_layer(release, words, sign):
+    """Released at the surface the patch runs ahead of v_mean t (the surface is fastest), at the
+    bed it lags; its spread still tends to Taylor's. Units are read as for any length."""
+    data = copy.deepcopy(BASE)
+    data["flow"]["release"] = release
+    result = estimate(scenario_from_dict(data))
+    assert result.release == words
+    assert np.sign(result.mean_shift_moments) == sign
+    assert result.sigma_moments == pytest.approx(result.sigma_runout, rel=0.1)
+
+
+@pytest.mark.parametrize("release, message", [
+    ("2 m", "flow.release: z0 = 2.0 m is outside the layer"),
+    ("-1 cm", "flow.release: z0 = -0.01 m is outside the layer"),
+    (0.3, "flow.release: 0.3 is not a release"),
+    ("top", "flow.release: cannot read 'top'"),
+    ("3 kg", "flow.release: '3 kg' has dimension"),
+])
+def test_bad_releases_name_the_field(release, message):
+    data = copy.deepcopy(BASE)
+    data["flow"]["release"] = release
+    with pytest.raises(ScenarioError) as error:
+        scenario_from_dict(data)
+    assert message in str(error.value)
+
+
+def test_uniform_is_the_default_and_rows_agree_with_single_scenes():
+    """No release given: uniform. Columns of several scenes with moments give exactly (to the
+    last digit) what each scene gives alone."""
+    scenes = []
+    for i, release in enumerate(["uniform", "surface", "0.5 m", "uniform"]):
+        data = copy.deepcopy(BASE)
+        data["flow"]["release"] = release
+        data["flow"]["length"] = f"{1 + i} km"
+        scenes.append(scenario_from_dict(data))
+    assert scenario_from_dict(BASE).release_z is None
+    from granudisp.pipeline import run
+
+    out = run(SceneColumns.from_scenes(scenes), moments=True)
+    for i, scene in enumerate(scenes):
+        single = estimate(scene)
+        for name in ("t_mix", "sigma_moments", "skewness", "sigma_ratio"):
+            assert out[name][i] == getattr(single, name), (i, name)
+    assert np.all(np.isnan(run(SceneColumns.from_scenes(scenes))["sigma_moments"]))  # opt-in in run

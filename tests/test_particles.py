@@ -1,0 +1,177 @@
+"""Lagrangian tracers: a well-mixed tracer stays mixed (where a naive walk does not), walls
+reflect, runs are reproducible, and the measured spread and 𝒟 agree with the moments and
+the engine within their statistical errors. Small particle numbers; every tolerance is a
+number of standard errors."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granudisp import estimate, load_scenario
+from granudisp import finite_time
+from granudisp.physics import mixing, particles
+from granudisp.pipeline import SceneColumns
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+#: 99.9 % quantile of chi-square with 9 degrees of freedom (10 bins): a correct scheme fails
+#: the uniformity test once in a thousand seeds; the seeds here are fixed.
+CHI2_9_999 = 27.877
+#: Standard errors allowed between a measurement and the exact value: 4 (two-sided 6e-5).
+SIGMAS = 4.0
+
+
+def dem_model():
+    scene = load_scenario(SCENARIOS / "dem_profile.toml")
+    result = estimate(scene)
+    model, _ = finite_time.tracer_model_for(scene, result)
+    return model, result
+
+
+def models():
+    yield "savage-dai 0.5", particles.TracerModel.power_family(0.5, 0.0, 1.0), mixing.power_family_mixing(0.5, 0, 1).mu
+    yield "savage-dai 1.5", particles.TracerModel.power_family(1.5, 0.0, 1.0), mixing.power_family_mixing(1.5, 0, 1).mu
+    yield "savage-dai 2.5", particles.TracerModel.power_family(2.5, 0.0, 1.0), mixing.power_family_mixing(2.5, 0, 1).mu
+    yield "hwang-hogg", particles.TracerModel.power_family(1.5, 0.5, 0.5), mixing.power_family_mixing(1.5, .5, .5).mu
+    yield "constant", particles.TracerModel.power_family(2.0, 1.0, 0.0), math.pi**2
+    model, result = dem_model()
+    yield "table", model, result.h**2 / (result.D0 * result.t_mix)
+
+
+def chi_square_uniform(s, bins=10):
+    counts, _ = np.histogram(s, bins=bins, range=(0.0, 1.0))
+    expected = s.size / bins
+    return float(np.sum((counts - expected) ** 2 / expected))
+
+
+@pytest.mark.parametrize("name, model, mu", list(models()), ids=lambda x: x if isinstance(x, str) else "")
+def test_a_well_mixed_tracer_stays_well_mixed(name, model, mu):
+    """20,000 tracers uniform over the depth, one mixing time of the default verify steps:
+    still uniform (chi-square, 10 bins, below its 99.9 % quantile); all inside the layer."""
+    rng = np.random.default_rng(5)
+    steps = 25 if model.exact_depth else 100
+    dtau = 1.0 / mu / steps
+    s = model.initial(20_000, None, rng)
+    for _ in range(steps):
+        s = model.step(s, dtau, rng)
+        assert s.min() >= 0.0 and s.max() <= 1.0
+    assert chi_square_uniform(s) < CHI2_9_999
+
+
+def test_the_uniformity_test_catches_a_naive_random_walk():
+    """The same test on the walk the issue warns about (ds = sqrt(2 D) dW, no drift term) for
+    Savage–Dai: tracers pile up at the surface, where D vanishes, and the test fails by far."""
+    rng = np.random.default_rng(5)
+    alpha = 1.5
+    dtau = 1.0 / mixing.power_family_mixing(alpha, 0, 1).mu / 100
+    s = rng.random(20_000)
+    for _ in range(100):
+        s = np.abs(s + np.sqrt(2.0 * s ** (alpha - 1) * dtau) * rng.standard_normal(s.size))
+        s = np.where(s > 1.0, 2.0 - s, s)
+    assert chi_square_uniform(s) > 10 * CHI2_9_999
+
+
+def test_runs_are_reproducible_whatever_the_threads():
+    model = particles.TracerModel.power_family(1.5, 0.0, 1.0)
+    args = (model, 100.0, 5000, [0.05, 0.1], 0.005)
+    a, times = particles.track(*args, seed=3, threads=1)
+    b, _ = particles.track(*args, seed=3, threads=2)
+    c, _ = particles.track(*args, seed=4, threads=2)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert np.allclose(times, [0.05, 0.1], rtol=0, atol=0)
+
+
+def _within(measured, exact, standard_error):
+    return abs(measured - exact) <= SIGMAS * standard_error
+
+
+@pytest.mark.parametrize("shape, release, tau_over_tmix", [((1.5, 0.0, 1.0), None, 0.3), ((1.5, 0.0, 1.0), None, 3.0),
+                                                           ((1.5, 0.0, 1.0), 0.3, 0.5), ((1.5, 0.0, 1.0), 0.0, 1.0),
+                                                           ((2.0, 1.0, 0.0), 1.0, 1.0), ((1.5, 0.5, 0.5), None, 1.0)])
+def test_the_spread_of_the_tracers_is_the_moment_methods(shape, release, tau_over_tmix):
+    """8,192 tracers to one time: their variance against the exact moment variance within 4
+    standard errors of a variance, sqrt((m4 - m2^2)/N) from the sample's own fourth moment."""
+    Pe = 200.0
+    mu = mixing.power_family_mixing(*shape).mu
+    tau = tau_over_tmix / mu
+    model = particles.TracerModel.power_family(*shape)
+    steps = 25 if model.exact_depth else 100
+    X, _ = particles.track(model, Pe, 8192, [tau], min(1 / mu / steps, tau / 50), seed=11, release_s=release)
+    x = X[:, 0] - X[:, 0].mean()
+    m2, m4 = np.mean(x**2), np.mean(x**4)
+    exact = finite_time.power_moment_model(*shape, release, 48).variance([tau], Pe)[0]
+    assert _within(m2, exact, math.sqrt((m4 - m2**2) / x.size))
+
+
+def test_the_spread_on_the_measured_table():
+    """The DEM table (Lamperti steps with the exact Bessel end at the surface, where D -> 0)
+    after one mixing time, against its moments (4 standard errors)."""
+    model, result = dem_model()
+    tau = result.t_mix * result.D0 / result.h**2
+    X, _ = particles.track(model, result.Pe, 8192, [tau], tau / 100, seed=2)
+    x = X[:, 0] - X[:, 0].mean()
+    m2, m4 = np.mean(x**2), np.mean(x**4)
+    scene = load_scenario(SCENARIOS / "dem_profile.toml")
+    shape = finite_time.table_shapes(SceneColumns.from_scenes([scene]), np.array([True]), np.array([result.D0]))[0]
+    exact = finite_time.table_moment_model(shape, None, 6).variance([tau], result.Pe)[0]
+    assert _within(m2, exact, math.sqrt((m4 - m2**2) / x.size))
+
+
+def test_the_dispersivity_estimate_and_its_interval_on_brownian_paths():
+    """On exact Brownian paths with known D the estimator (difference of two lags, windows
+    along each path, batches of particles) is unbiased and its 95 % interval holds D (seeded)
+    and is about as wide as theory says: the batch spread of 20 batches, t_19 = 2.093."""
+    rng = np.random.default_rng(9)
+    D, dt, n, steps = 0.7, 0.1, 4000, 200
+    X = np.cumsum(math.sqrt(2 * D * dt) * rng.standard_normal((n, steps)), axis=1)
+    times = dt * np.arange(1, steps + 1)
+    estimate_ = particles.dispersivity(X, times, start=1.0, lag=2.0)
+    assert estimate_.contains(D)
+    assert (estimate_.high - estimate_.low) / 2 < 0.05 * D
+    for x in (estimate_.low, estimate_.value, estimate_.high):
+        assert math.isfinite(x)
+
+
+def test_reflection_is_exact_for_a_driftless_walk():
+    """Reflecting a Gaussian step at a wall (bridge minimum) gives the law of |x + W|, whose
+    mean is sigma sqrt(2/pi) e^(-x^2/2 sigma^2) + x (1 - 2 Phi(-x/sigma)); 4 standard errors."""
+    rng = np.random.default_rng(1)
+    start, dtau, n = 0.05, 0.01, 200_000
+    end = start + math.sqrt(dtau) * rng.standard_normal(n)
+    z = particles.reflect(np.full(n, start), end, dtau, rng)
+    sigma = math.sqrt(dtau)
+    phi = 0.5 * math.erfc(start / sigma / math.sqrt(2))
+    mean = sigma * math.sqrt(2 / math.pi) * math.exp(-start**2 / (2 * sigma**2)) + start * (1 - 2 * phi)
+    assert z.min() >= 0.0
+    assert _within(z.mean(), mean, z.std() / math.sqrt(n))
+
+
+def test_verify_agrees_with_the_engine_on_the_chute_with_few_particles():
+    """The whole check with 4,096 particles (~1 s): the engine's 𝒟 and the moments' sigma and
+    skewness inside twice the particles' 95 % half-widths (about 4 standard errors)."""
+    scene = load_scenario(SCENARIOS / "chute.toml")
+    report = finite_time.verify(scene, n_particles=4096, seed=5, threads=2)
+
+    def inside(engine, measured):
+        half = measured.high - measured.value
+        return abs(measured.value - engine) <= 2 * half
+
+    assert inside(report.D_eff, report.D_measured)
+    assert inside(report.sigma_moments, report.sigma_measured)
+    assert inside(report.skewness_moments, report.skewness_measured)
+    assert report.particles == 4096 and report.steps > 1000
+
+
+def test_verify_refuses_a_layer_without_mixing_time():
+    import copy
+
+    from granudisp import EstimateError, scenario_from_dict
+
+    data = {"material": {"d": "10 cm", "chi": 0.04},
+            "flow": {"h": "1 m", "mean_speed": "10 m/s", "length": "2 km",
+                     "profile": {"shape": "power", "alpha": 3.5}},
+            "diffusivity": {"model": "savage-dai"}}
+    with pytest.raises(EstimateError, match="no finite mixing time"):
+        finite_time.verify(scenario_from_dict(copy.deepcopy(data)), n_particles=256)
