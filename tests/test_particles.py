@@ -175,3 +175,22 @@ def test_verify_refuses_a_layer_without_mixing_time():
             "diffusivity": {"model": "savage-dai"}}
     with pytest.raises(EstimateError, match="no finite mixing time"):
         finite_time.verify(scenario_from_dict(copy.deepcopy(data)), n_particles=256)
+
+
+def test_the_verify_command(tmp_path):
+    """`granudisp verify`: the table and the agreement line, exit 0 (fixed seed, small N); a
+    bad --time-step is a usage error (2); a layer without mixing time is one error line (2)."""
+    from click.testing import CliRunner
+
+    from granudisp.cli import main
+
+    runner = CliRunner()
+    done = runner.invoke(main, ["verify", str(SCENARIOS / "chute.toml"), "-n", "4096", "--seed", "5"])
+    assert done.exit_code == 0, done.output
+    assert "particles (95 % interval)" in done.stdout and "agree with the engine" in done.stdout
+    bad = runner.invoke(main, ["verify", str(SCENARIOS / "chute.toml"), "--time-step", "3 kg"])
+    assert bad.exit_code == 2 and "--time-step" in bad.output
+    text = (SCENARIOS / "landslide.toml").read_text().replace('shape = "bagnold"', 'shape = "power"\nalpha = 3.5')
+    (tmp_path / "s.toml").write_text(text)
+    none = runner.invoke(main, ["verify", str(tmp_path / "s.toml"), "-n", "256"])
+    assert none.exit_code == 2 and "no finite mixing time" in none.output

@@ -25,7 +25,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .physics import mixing, moments as moment_method, particles
+from .physics import mixing, moments as moment_method
 from .physics.diffusivity import MODELS, power_family_scale
 
 #: Basis sizes of the moment method on the power family, for a uniform release and for a
@@ -33,8 +33,8 @@ from .physics.diffusivity import MODELS, power_family_scale
 #: error estimate (tests/test_moments.py: ~1e-12 at alpha >= 1 once tau >= 0.01).
 MOMENT_SIZES = {"uniform": (32, 48), "point": (40, 56)}
 #: Polynomial degrees per table interval for the moments, likewise (the DEM table: 3e-12 for a
-#: uniform release at degree 4, 1e-10 for a release at one height at degree 9).
-MOMENT_TABLE_DEGREES = {"uniform": (4, 6), "point": (7, 9)}
+#: uniform release at degree 4, ~1e-10 for a release at one height at degree 8).
+MOMENT_TABLE_DEGREES = {"uniform": (4, 5), "point": (7, 8)}
 
 
 # ------------------------------------------------------------------------------- shapes
@@ -213,12 +213,12 @@ class VerifyReport:
     steps: int
     scheme: str
     D_eff: float  # engine
-    D_measured: particles.Estimate  # m^2/s
+    D_measured: object  # particles.Estimate, m^2/s
     sigma_moments: float | None  # m, engine (moments) at the runout
     sigma_taylor: float | None
-    sigma_measured: particles.Estimate | None
+    sigma_measured: object  # particles.Estimate or None
     skewness_moments: float | None
-    skewness_measured: particles.Estimate | None
+    skewness_measured: object
     t_mix: float
     t_advection: float | None
     regime: str
@@ -227,6 +227,7 @@ class VerifyReport:
 
 def tracer_model_for(scene, result):
     """The particle model of a scene (power family or table), in the units of its D0."""
+    from .physics import particles
     from .pipeline import SceneColumns
 
     columns = SceneColumns.from_scenes([scene])
@@ -255,6 +256,7 @@ def verify(scene, n_particles: int | None = None, seed: int = 20140601, time_ste
     """
     import time
 
+    from .physics import particles
     from .pipeline import EstimateError, estimate
 
     result = estimate(scene)
