@@ -85,8 +85,8 @@ def measure(command: list[str]) -> dict:
     return {"seconds": float(seconds), "peak_mb": int(peak_kb) / 1024, "status": int(status), "stderr": done.stderr}
 
 
-def batch(base: Path, rows: Path, out: Path) -> dict:
-    return measure([sys.executable, "-m", "granudisp", "batch", str(base), str(rows), "-o", str(out)])
+def batch(base: Path, rows: Path, out: Path, *options: str) -> dict:
+    return measure([sys.executable, "-m", "granudisp", "batch", str(base), str(rows), "-o", str(out), *options])
 
 
 LOOP = r'''
@@ -189,7 +189,13 @@ def main():
         tenth = batch(LANDSLIDE, small, folder / "tenth_out.csv")
         quadrature = batch(HWANG_HOGG, quad, folder / "hh_out.csv")
         python_loop = loop(LANDSLIDE, big, args.loop_rows, folder / "loop_out.csv")
-        identical = same_digits(folder / "loop_out.csv", folder / "closed_out.csv", args.loop_rows)
+        # estimate fills the finite-time moment columns; batch does so only with --moments
+        # (5-10 ms per distinct profile shape), so the digits are compared on a --moments run
+        # over the loop's rows, and its speed is reported beside the loop's.
+        first = folder / "first.csv"
+        write_rows(first, CLOSED_HEADER, [c[: args.loop_rows] for c in columns])
+        with_moments = batch(LANDSLIDE, first, folder / "first_out.csv", "--moments")
+        identical = same_digits(folder / "loop_out.csv", folder / "first_out.csv", args.loop_rows)
         spent = stages(LANDSLIDE, big)
         load_after = os.getloadavg()
 
@@ -229,10 +235,13 @@ def main():
         f"| Python loop over `granudisp.estimate`, {args.loop_rows:,} rows | {per_row_loop * 1e6:.0f} µs/row "
         f"(batch: {per_row_batch * 1e6:.2f} µs/row) | | |",
         f"| batch speed-up per row | {figures['speedup']:.0f}× | ≥ {TARGETS['speedup']:.0f}× | {mark[ok['speedup']]} |",
+        f"| batch `--moments`, the loop's {args.loop_rows:,} rows (each a distinct shape) | "
+        f"{with_moments['seconds'] / args.loop_rows * 1e6:.0f} µs/row, "
+        f"{per_row_loop / (with_moments['seconds'] / args.loop_rows):.1f}× the loop (start-up included) | | |",
         f"| {args.quadrature_rows:,} Hwang–Hogg rows (quadrature) | {figures['quadrature_rows_per_s']:,.0f} rows/s "
         f"({quadrature['seconds']:.2f} s, {quadrature['peak_mb']:.0f} MB) | ≥ "
         f"{TARGETS['quadrature_rows_per_s']:,} rows/s | {mark[ok['quadrature_rows_per_s']]} |",
-        f"| loop and batch print the same digits ({args.loop_rows:,} rows) | {'yes' if identical else 'NO'} | "
+        f"| loop and batch `--moments` print the same digits, every column ({args.loop_rows:,} rows) | {'yes' if identical else 'NO'} | "
         "identical | " + mark[identical] + " |",
         "",
         f"Where the time goes for the {args.rows:,} closed-form rows in one process, serially (the command "
