@@ -20,6 +20,25 @@ def _error(message: str) -> None:
     click.echo(f"error: {message}", err=True)
 
 
+def _each_scenario(paths, work):
+    """``work(path)`` for every scenario file; each failure becomes one error line and the
+    others still run. Returns the results and whether any file failed."""
+    from .pipeline import EstimateError
+    from .scenario import ScenarioError
+
+    results, failed = [], False
+    for path in paths:
+        try:
+            results.append(work(path))
+        except ScenarioError as error:
+            _error(str(error))
+            failed = True
+        except EstimateError as error:
+            _error(f"{path}: {error}")
+            failed = True
+    return results, failed
+
+
 def _collector_paused(command):
     """Run ``command`` with Python's cyclic garbage collector paused, then resume it.
 
@@ -92,8 +111,8 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
     d = { dist = "loguniform", low = "1 cm", high = "10 cm" }, is estimated at its median
     unless --samples is given.
     """
-    from .pipeline import EstimateError, estimate as run_estimate
-    from .scenario import ScenarioError, load_uncertain_scenario
+    from .pipeline import estimate as run_estimate
+    from .scenario import load_uncertain_scenario
 
     if marginal_ratio > taylor_ratio:
         raise click.BadParameter("must not exceed --taylor-ratio", param_hint="--marginal-ratio")
@@ -102,22 +121,15 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
                                    marginal_ratio, verbose))
     if seed is not None:
         raise click.BadParameter("only applies with --samples", param_hint="--seed")
-    results, failed = [], False
-    for path in scenarios:
-        try:
-            uncertain = load_uncertain_scenario(path)
-            scene = uncertain.at_median()
-            if uncertain.ranges and fmt == "csv":
-                click.echo(f"note: {path}: {', '.join(d.field for d in uncertain.ranges.values())} given as "
-                           "ranges; estimated at their medians (add --samples 10000 for bands)", err=True)
-            results.append(run_estimate(scene, method=method, check=check, taylor_ratio=taylor_ratio,
-                                        marginal_ratio=marginal_ratio))
-        except ScenarioError as error:
-            _error(str(error))
-            failed = True
-        except EstimateError as error:
-            _error(f"{path}: {error}")
-            failed = True
+    def estimate_one(path):
+        uncertain = load_uncertain_scenario(path)
+        if uncertain.ranges and fmt == "csv":
+            click.echo(f"note: {path}: {', '.join(d.field for d in uncertain.ranges.values())} given as "
+                       "ranges; estimated at their medians (add --samples 10000 for bands)", err=True)
+        return run_estimate(uncertain.at_median(), method=method, check=check, taylor_ratio=taylor_ratio,
+                            marginal_ratio=marginal_ratio)
+
+    results, failed = _each_scenario(scenarios, estimate_one)
     if results:
         _write(results, fmt, output, verbose)
     sys.exit(EXIT_BAD_INPUT if failed else 0)
@@ -213,8 +225,7 @@ def batch(base, rows, output, method, taylor_ratio, marginal_ratio, moments):
 def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, taylor_ratio, marginal_ratio,
                       verbose) -> int:
     """``estimate --samples``: Monte Carlo over each scenario's ranges. Returns the exit status."""
-    from .pipeline import EstimateError
-    from .scenario import ScenarioError, load_uncertain_scenario
+    from .scenario import load_uncertain_scenario
     from .uncertainty import run_uncertainty
 
     if check:
@@ -223,19 +234,14 @@ def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, tayl
         raise click.BadParameter("with --format csv, --samples takes one scenario file (the CSV has one row "
                                  "per quantity, not per scenario; use --format json for several)",
                                  param_hint="--samples")
-    results, failed = [], False
-    for path in scenarios:
-        try:
-            uncertain = load_uncertain_scenario(path)
-            if not uncertain.ranges:
-                click.echo(f"note: {path}: no field is given as a range, so every sample is the same scene", err=True)
-            results.append(run_uncertainty(uncertain, samples, seed, method, taylor_ratio, marginal_ratio))
-        except ScenarioError as error:
-            _error(str(error))
-            failed = True
-        except EstimateError as error:
-            _error(f"{path}: {error}")
-            failed = True
+
+    def sample_one(path):
+        uncertain = load_uncertain_scenario(path)
+        if not uncertain.ranges:
+            click.echo(f"note: {path}: no field is given as a range, so every sample is the same scene", err=True)
+        return run_uncertainty(uncertain, samples, seed, method, taylor_ratio, marginal_ratio)
+
+    results, failed = _each_scenario(scenarios, sample_one)
     for result in results:
         if result.invalid == result.samples:
             reasons = "; ".join(result.invalid_examples.values())
