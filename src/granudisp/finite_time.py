@@ -19,7 +19,6 @@ so :func:`granudisp.pipeline.run` computes them only when asked (``moments=True`
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from .physics import dispersion, rheology, spreading
 from .physics.diffusivity import MODELS, power_family_mean_ratio, power_family_scale
-from .physics.profiles import NAMED_SHAPES, TableProfile
+from .physics.profiles import TableProfile
 
 Method = Literal["auto", "closed", "quadrature"]
 METHODS = ("auto", "closed", "quadrature")
