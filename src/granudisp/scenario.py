@@ -234,6 +234,8 @@ def uncertain_scenario_from_dict(data: dict, source: str = "<dict>", base_dir: s
         if any(dist.field == field for dist in ranges.values()):
             message += " (at the median of its range; expected a range centred on a valid value)"
         raise ScenarioError(source, field, message)
+    if scene.table is not None:
+        scene = dataclasses.replace(scene, h=scene.table.h, mean_speed=scene.table.v_mean)
     return UncertainScene(scene, ranges)
 
 
@@ -312,11 +314,8 @@ def _to_scene(parsed: ScenarioFile, source: str, base_dir: Path, default_name: s
         if profile.file is None:
             raise error("flow.profile.file", 'missing (shape = "table" needs a file, e.g. "profile.csv")')
         table = read_profile_table(base_dir / profile.file, source)
-        for field, given, from_table in (("flow.h", h, table.h), ("flow.mean_speed", mean_speed, table.v_mean)):
-            if given is not None and abs(given - from_table) > 0.01 * abs(from_table):
-                raise error(field, f"{given!r} (SI) disagrees with the profile table's {from_table!r} by more "
-                            "than 1 % (expected the table's value, or leave the field out)")
-        h, mean_speed = table.h, table.v_mean
+        # h and mean_speed stay as given: row_errors checks them against the table (1 %), and
+        # the loader then takes the table's values.
         if model.model != "table" and table.D is not None:
             notes.append(f"The profile table's D column is not used: diffusivity.model is '{model.model}'.")
 
