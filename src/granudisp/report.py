@@ -52,7 +52,8 @@ def csv_text(results: list[Result], header: bool = True) -> str:
     return buffer.getvalue()
 
 
-def _json_value(value):
+def json_value(value):
+    """A number for JSON: None for absent or nan, "inf"/"-inf" for infinities (JSON has neither)."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return None
     if isinstance(value, float) and math.isinf(value):
@@ -71,12 +72,12 @@ def as_dict(result: Result) -> dict:
         if meta["unit"] is None:
             labels[f.name] = value
         else:
-            quantities[f.name] = {"value": _json_value(value), "unit": meta["unit"] or "1",
+            quantities[f.name] = {"value": json_value(value), "unit": meta["unit"] or "1",
                                   "symbol": meta["symbol"], "label": meta["label"]}
     data = {**labels, "quantities": quantities, "warnings": list(result.warnings), "steps": list(result.steps)}
     if result.check is not None:
-        data["check"] = {key: ({k: _json_value(v) for k, v in entry.items()} if isinstance(entry, dict)
-                               else _json_value(entry)) for key, entry in result.check.items()}
+        data["check"] = {key: ({k: json_value(v) for k, v in entry.items()} if isinstance(entry, dict)
+                               else json_value(entry)) for key, entry in result.check.items()}
     return data
 
 

@@ -485,28 +485,22 @@ def csv_text(result: UncertaintyResult) -> str:
     return buffer.getvalue()
 
 
-def _json_number(value):
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return None
-    if isinstance(value, float) and math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    return value
-
-
 def as_dict(result: UncertaintyResult) -> dict:
     """Plain-data form (JSON-ready)."""
+    from .report import json_value
+
     return {
         "scenario": result.scenario, "kind": result.kind, "samples": result.samples, "seed": result.seed,
         "method": result.method,
         "inputs": {d.field: {"dist": d.dist, **dict(d.given), "median_si": d.median} for d in result.ranges},
         "quantities": {b.name: {"unit": b.unit or "1", "symbol": b.symbol, "label": b.label,
-                                "median": _json_number(b.median), "p05": _json_number(b.p05),
-                                "p95": _json_number(b.p95)} for b in result.bands},
-        "regime_shares": {k: _json_number(v) for k, v in result.regime_shares.items()},
+                                "median": json_value(b.median), "p05": json_value(b.p05),
+                                "p95": json_value(b.p95)} for b in result.bands},
+        "regime_shares": {k: json_value(v) for k, v in result.regime_shares.items()},
         "invalid": {"count": result.invalid, "by_field": result.invalid_reasons,
                     "examples": result.invalid_examples},
         "sensitivity": {"method": "spearman rank correlation",
-                        **{q: {f: _json_number(r) for f, r in rho.items()} for q, rho in result.sensitivity.items()}},
+                        **{q: {f: json_value(r) for f, r in rho.items()} for q, rho in result.sensitivity.items()}},
         "warnings": list(result.warnings),
     }
 
