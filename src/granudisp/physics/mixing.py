@@ -390,15 +390,23 @@ def power_family_mixing(alpha: float, c: float, b: float, rtol: float = DEFAULT_
     return _ritz_mixing(alpha, c, b, rtol)
 
 
+def _refined(levels, first_eigenvalue, rtol: float, converged: str, not_converged: str) -> MixingRate:
+    """Raise the basis through ``levels`` until two successive ``mu_1`` agree to ``rtol``
+    (the Ritz values are upper bounds that fall towards the limit; the last difference is the
+    error estimate reported)."""
+    previous = None
+    for level in levels:
+        mu = float(first_eigenvalue(level))
+        if previous is not None and abs(mu - previous) <= rtol * mu:
+            return MixingRate(mu, abs(mu - previous), level, converged)
+        previous = mu
+    return MixingRate(mu, abs(mu - previous), level, not_converged)
+
+
 @lru_cache(maxsize=65536)
 def _ritz_mixing(alpha: float, c: float, b: float, rtol: float) -> MixingRate:
-    previous = None
-    for N in POWER_SIZES:
-        mu = float(power_family_spectrum(alpha, c, b, N).mu[0])
-        if previous is not None and abs(mu - previous) <= rtol * mu:
-            return MixingRate(mu, abs(mu - previous), N, "ritz")
-        previous = mu
-    return MixingRate(mu, abs(mu - previous), N, "ritz (not converged)")
+    return _refined(POWER_SIZES, lambda N: power_family_spectrum(alpha, c, b, N).mu[0], rtol,
+                    "ritz", "ritz (not converged)")
 
 
 #: Sizes and rule of the vectorised solver for many shapes with c > 0 (k = 2): the mass weight
@@ -578,10 +586,5 @@ def mixing_rates(alpha, c, b):
 def table_mixing(s_edges, Dt_left, Dt_right, rtol: float = DEFAULT_RTOL) -> MixingRate:
     """``mu_1`` for a piecewise-linear D/D0 on a table's intervals (see :func:`table_spectrum`),
     the degree per interval raised until two values agree to rtol."""
-    previous = None
-    for p in TABLE_DEGREES:
-        mu = float(table_spectrum(s_edges, Dt_left, Dt_right, p).mu[0])
-        if previous is not None and abs(mu - previous) <= rtol * mu:
-            return MixingRate(mu, abs(mu - previous), p, "ritz (table)")
-        previous = mu
-    return MixingRate(mu, abs(mu - previous), p, "ritz (table, not converged)")
+    return _refined(TABLE_DEGREES, lambda p: table_spectrum(s_edges, Dt_left, Dt_right, p).mu[0], rtol,
+                    "ritz (table)", "ritz (table, not converged)")
