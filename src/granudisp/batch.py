@@ -56,17 +56,9 @@ from . import units
 from .physics import spreading
 from .physics.diffusivity import MODELS
 from .physics.profiles import NAMED_SHAPES
-from .pipeline import NUMERIC_FIELDS, PROFILE_SHAPES, Result, Scene, SceneColumns, row_errors, run
+from .pipeline import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, Result, Scene, SceneColumns, row_errors,
+                       run)
 from .scenario import ScenarioError, load_scenario
-
-#: Unit of each numeric field (None: a plain number). tests/test_batch.py checks this table
-#: against the scenario schema, which refuses a bare number exactly for the fields with a unit.
-FIELD_DIMENSIONS: dict[str, units.Dimension | None] = {
-    "d": units.LENGTH, "chi": None, "phi": None, "h": units.LENGTH, "mean_speed": units.SPEED,
-    "incline": units.ANGLE, "length": units.LENGTH, "alpha": None, "D_value": units.DIFFUSIVITY,
-    "D_base": units.DIFFUSIVITY, "K": units.TIME, "I0": None, "theta0": units.ANGLE,
-    "theta2": units.ANGLE, "g": units.ACCELERATION,
-}
 
 #: Text columns besides the choices: ``scenario`` (or ``name``) labels the rows, ``kind``.
 LABEL_COLUMNS = ("scenario", "name", "kind")

@@ -21,6 +21,7 @@ from typing import Literal
 
 import numpy as np
 
+from . import units
 from .physics import dispersion, rheology, spreading
 from .physics.diffusivity import MODELS, power_family_mean_ratio, power_family_scale
 from .physics.profiles import TableProfile
@@ -55,12 +56,17 @@ NUMERIC_FIELDS: dict[str, str] = {
     "g": "rheology.g",
 }
 
-#: SI unit of each numeric field, for messages ("" for dimensionless, "rad" shown in degrees).
-SI_UNITS: dict[str, str] = {
-    "d": "m", "chi": "", "phi": "", "h": "m", "mean_speed": "m/s", "incline": "rad", "length": "m",
-    "alpha": "", "D_value": "m^2/s", "D_base": "m^2/s", "K": "s", "I0": "", "theta0": "rad",
-    "theta2": "rad", "g": "m/s^2",
+#: Dimension of each numeric field (None: a plain number), as the scenario schema enforces it
+#: (tests/test_batch.py pins the two together). Batch headers and messages read it here.
+FIELD_DIMENSIONS: dict[str, units.Dimension | None] = {
+    "d": units.LENGTH, "chi": None, "phi": None, "h": units.LENGTH, "mean_speed": units.SPEED,
+    "incline": units.ANGLE, "length": units.LENGTH, "alpha": None, "D_value": units.DIFFUSIVITY,
+    "D_base": units.DIFFUSIVITY, "K": units.TIME, "I0": None, "theta0": units.ANGLE,
+    "theta2": units.ANGLE, "g": units.ACCELERATION,
 }
+
+#: SI unit of each numeric field, for messages ("" for dimensionless).
+SI_UNITS: dict[str, str] = {name: "" if d is None else d.si_unit for name, d in FIELD_DIMENSIONS.items()}
 
 STANDARD_GRAVITY = 9.80665  # m/s^2
 
