@@ -56,9 +56,10 @@ from . import units
 from .physics import spreading
 from .physics.diffusivity import MODELS
 from .physics.profiles import NAMED_SHAPES
-from .pipeline import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, Result, Scene, SceneColumns, row_errors,
-                       run)
-from .scenario import ScenarioError, load_scenario
+from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, ColumnResults, Result, ScenarioError, Scene,
+                    SceneColumns)
+from .pipeline import row_errors, run
+from .scenario import load_scenario
 
 #: Text columns besides the choices: ``scenario`` (or ``name``) labels the rows, ``kind``.
 LABEL_COLUMNS = ("scenario", "name", "kind")
@@ -516,7 +517,7 @@ def output_header(header: list[Column]) -> list[str]:
     return [c.text for c in header if c.path not in result] + result + ["error"]
 
 
-def compose(cells: list[pa.Array], header: list[Column], rows: Rows, out: dict,
+def compose(cells: list[pa.Array], header: list[Column], rows: Rows, out: ColumnResults,
             executor: ThreadPoolExecutor | None = None) -> list[pa.Buffer | bytes]:
     """CSV text of one chunk (as buffers to write in order): the echoed input cells, the
     result columns (from ``out`` by field name, or from the scene columns), the error."""
@@ -550,12 +551,10 @@ def compose(cells: list[pa.Array], header: list[Column], rows: Rows, out: dict,
     return [_string_data(line)]
 
 
-def _from_run(out: dict, rows: Rows, name: str):
-    if name in out:
-        return out[name]
-    if name in rows.columns.numeric:
-        return rows.columns.numeric[name]
-    raise KeyError(f"result column {name!r} is neither in pipeline.run's output nor a scene field")
+def _from_run(out: ColumnResults, rows: Rows, name: str):
+    """A result column's values: every :class:`~granudisp.model.Result` column that is not a
+    label is a :class:`~granudisp.model.ColumnResults` field of the same name."""
+    return getattr(out, name)
 
 
 def _string_data(array: pa.Array) -> memoryview:

@@ -401,7 +401,8 @@ def verify(scenario, particles, seed, time_step, threads):
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from . import finite_time, report
+    from . import report
+    from .verify import verify as track_particles
     from .pipeline import EstimateError
     from .scenario import ScenarioError, load_scenario
     from .units import TIME, UnitError, to_si
@@ -418,7 +419,7 @@ def verify(scenario, particles, seed, time_step, threads):
         with Progress(TextColumn("tracking"), BarColumn(), TextColumn("{task.percentage:>3.0f} %"),
                       TimeRemainingColumn(), console=console, transient=True) as bar:
             task = bar.add_task("tracking", total=1)
-            result = finite_time.verify(
+            result = track_particles(
                 scene, n_particles=particles, seed=seed, time_step=step, threads=threads,
                 on_start=lambda total: bar.update(task, total=total),
                 progress=lambda done: bar.advance(task, done))

@@ -235,26 +235,15 @@ PARTICLE_MIN_STEPS, PARTICLE_MAX_STEPS, PARTICLE_MAX_DTAU = 400, 2000, 0.05
 
 def tracer_model(scene, result):
     """The :class:`granudisp.physics.particles.TracerModel` of a scene and its diffusivity scale
-    D0, or ``(None, reason)`` where the tracker cannot run it."""
-    from .physics import particles
-    from .physics.diffusivity import MODELS, power_family_scale
+    D0 (:func:`granudisp.transverse.tracer_model`), or ``(None, reason)`` where the tracker
+    cannot run it."""
+    from .transverse import TracerUnsupported, tracer_model as model_of
 
-    if scene.table is None:
-        D_c, beta = MODELS[scene.diffusivity].affine_coefficients(
-            chi=_value(scene.chi), d=_value(scene.d), value=_value(scene.D_value), base=_value(scene.D_base),
-            K=_value(scene.K))
-        D0, c, b = power_family_scale(D_c, beta, result.h, result.v_mean, result.alpha)
-        try:
-            return particles.TracerModel.power_family(result.alpha, float(c), float(b)), float(D0)
-        except ValueError as error:
-            return None, str(error)
-    if scene.diffusivity != "table":
-        return None, ("a profile table with an affine diffusivity model (D constant on each interval) is not "
-                      "supported by the tracker, which takes D linear between the table heights")
-    table = scene.table
-    s_nodes = (1.0 - table.z / table.h)[::-1]
-    w_nodes = (table.v / table.v_mean - 1.0)[::-1]
-    return particles.TracerModel.table(s_nodes, w_nodes, (table.D / result.D0)[::-1]), result.D0
+    try:
+        model, _ = model_of(scene, result)
+    except (TracerUnsupported, ValueError) as error:
+        return None, str(error)
+    return model, result.D0
 
 
 def particle_overlay(scene, result, n_particles: int, seed: int = 1) -> tuple[Overlay | None, str]:
@@ -262,10 +251,9 @@ def particle_overlay(scene, result, n_particles: int, seed: int = 1) -> tuple[Ov
     (``release_z``: uniform over the depth when absent) to the runout and return their histogram
     along the flow, with the measured σ and its 95 % interval in the label; ``(None, reason)``
     where that is not possible."""
-    try:
-        from .physics import particles
-    except ImportError:
-        return None, "particle tracking is not available in this version"
+    from .physics import particles
+    from .transverse import release_s
+
     if result.length is None or result.t_advection is None:
         return None, "no runout length"
     model, D0 = tracer_model(scene, result)
@@ -274,9 +262,8 @@ def particle_overlay(scene, result, n_particles: int, seed: int = 1) -> tuple[Ov
     h = result.h
     tau = result.t_advection * D0 / h**2
     steps = int(min(PARTICLE_MAX_STEPS, max(PARTICLE_MIN_STEPS, math.ceil(tau / PARTICLE_MAX_DTAU))))
-    release_z = getattr(scene, "release_z", None)
-    release_s = None if release_z is None else min(1.0, max(0.0, 1.0 - release_z / h))
-    X, _ = particles.track(model, result.Pe, int(n_particles), [tau], tau / steps, seed, release_s=release_s)
+    X, _ = particles.track(model, result.Pe, int(n_particles), [tau], tau / steps, seed,
+                           release_s=release_s(scene.release_z, h))
     x = result.length + h * X[:, 0]
     sigma, _ = particles.spread(X[:, 0])
     density, edges = np.histogram(x, bins=min(80, max(10, int(round(math.sqrt(n_particles) / 2)))), density=True)

@@ -1,9 +1,9 @@
-"""Scenario files (TOML) -> validated :class:`~granudisp.estimate.Scene` in SI floats.
+"""Scenario files (TOML) -> validated :class:`~granudisp.model.Scene` in SI floats.
 
 The schema is the contract of README.md ("Scenario reference"). pydantic checks structure,
 types and units (unknown keys are errors, so typos never pass silently); the values
 themselves (positive depth, incline inside the steady range, ...) are judged by
-:func:`granudisp.estimate.row_errors`, the same checks that judge batch rows.
+:func:`granudisp.pipeline.row_errors`, the same checks that judge batch rows.
 
 Every problem becomes a :class:`ScenarioError` whose text is one line:
 ``FILE: field: what is wrong (expected ...)``.
@@ -24,18 +24,11 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter, ValidationError
 
 from . import units
-from .pipeline import NUMERIC_FIELDS, Scene, SceneColumns, row_errors
+from .checks import row_errors
+from .model import NUMERIC_FIELDS, Scene, SceneColumns, ScenarioError
 from .physics.diffusivity import MODELS
 from .physics.profiles import NAMED_SHAPES, TableProfile
-from .uncertainty import Distribution, RangeError, UncertainScene, parse_range
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be used; ``str()`` is one line naming file, field and problem."""
-
-    def __init__(self, source: str, field: str | None, message: str):
-        self.source, self.field, self.message = source, field, message
-        super().__init__(f"{source}: {field}: {message}" if field else f"{source}: {message}")
+from .ranges import Distribution, RangeError, UncertainScene, parse_range
 
 
 def _quantity(dimension: units.Dimension):

@@ -1,0 +1,145 @@
+"""The value rules: what is wrong with each scene of a column, one message per row.
+
+These checks are the one place where values are judged: scenario files (one row, through
+:mod:`granudisp.scenario`), batch rows and uncertainty samples alike.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .model import NUMERIC_FIELDS, PROFILE_SHAPES, SI_UNITS, TABLE_AGREEMENT, Method, SceneColumns
+from .physics import rheology
+from .physics.diffusivity import MODELS
+
+__all__ = ["row_errors"]
+
+
+def _shown(name: str, value: float) -> str:
+    """A value as a message shows it: SI float with its unit."""
+    unit = SI_UNITS[name]
+    return f"{float(value)!r} {unit}".rstrip()
+
+
+def _given(x):
+    return ~np.isnan(x)
+
+
+def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
+    """What is wrong with each row, as ``"field: what is wrong (expected ...)"``, or ``""``.
+
+    These checks are the one place where values are judged: scenario files (one row) and
+    batch rows alike. Rows are judged by the first failing rule.
+    """
+    n = len(columns)
+    col = columns.numeric
+    errors = np.full(n, "", dtype=object)
+    profile, model = columns.profile, columns.diffusivity
+    is_table = profile == "table"
+    power = ~is_table
+
+    failed = np.zeros(n, dtype=bool)  # errors != "", kept as a mask: cheap for a million rows
+
+    def fail(mask, message):
+        """Record ``message`` (a str, or a function of the row index) for new failures."""
+        new = np.flatnonzero(mask & ~failed)
+        failed[new] = True
+        for i in new:
+            errors[i] = message(i) if callable(message) else message
+
+    def positive(name, what):
+        x = col[name]
+        fail(_given(x) & ~((x > 0) & np.isfinite(x)),
+             lambda i: f"{NUMERIC_FIELDS[name]}: {_shown(name, x[i])} is not positive (expected {what})")
+
+    fail(~np.isin(profile, PROFILE_SHAPES),
+         lambda i: f"flow.profile.shape: {profile[i]!r} is not one of {', '.join(PROFILE_SHAPES)}")
+    fail(~np.isin(model, list(MODELS)),
+         lambda i: f"diffusivity.model: {model[i]!r} is not one of {', '.join(MODELS)}")
+    fail(is_table & (columns.table is None), "flow.profile.file: shape = 'table' needs a profile table file")
+
+    positive("h", "a positive depth")
+    positive("mean_speed", "a positive speed")
+    positive("length", "a positive runout length")
+    positive("d", "a positive grain diameter")
+    positive("chi", "a positive Savage–Dai coefficient")
+    positive("alpha", "a positive profile exponent, e.g. 1.5")
+    positive("D_value", "a positive diffusivity")
+    positive("D_base", "a positive base diffusivity")
+    positive("I0", "a positive I0, e.g. 0.279")
+    positive("g", "a positive gravity")
+    K = col["K"]
+    fail(_given(K) & ~((K >= 0) & np.isfinite(K)),
+         lambda i: f"diffusivity.K: {_shown('K', K[i])} is negative (expected a time >= 0)")
+    phi = col["phi"]
+    fail(_given(phi) & ~((phi > 0) & (phi <= 1)),
+         lambda i: f"material.phi: {float(phi[i])!r} is not a solids fraction (expected 0 < phi <= 1, e.g. 0.55)")
+
+    # What each row needs.
+    fail(power & ~_given(col["h"]), "flow.h: missing (expected the depth of the flowing layer, e.g. \"1 m\")")
+    fail(power & ~_given(col["alpha"]), "flow.profile.alpha: missing (shape = 'power' needs alpha, e.g. 1.5)")
+    no_speed = ~_given(col["mean_speed"]) & ~_given(col["incline"])
+    fail(power & no_speed,
+         "flow.mean_speed: missing (expected mean_speed, or incline with a [rheology] table)")
+    both = _given(col["mean_speed"]) & _given(col["incline"])
+    fail(both, "flow.incline: give either mean_speed or incline, not both")
+    fail(is_table & _given(col["incline"]), "flow.incline: not used with a profile table, which gives the speed")
+    if columns.table is not None:  # a depth or speed given beside a table must agree with it (batch rows)
+        for name, from_table in (("h", columns.table.h), ("mean_speed", columns.table.v_mean)):
+            x = col[name]
+            fail(is_table & _given(x) & ~(np.abs(x - from_table) <= TABLE_AGREEMENT * abs(from_table)),
+                 lambda i, x=x, from_table=from_table, name=name: f"{NUMERIC_FIELDS[name]}: {float(x[i])!r} (SI) "
+                 f"disagrees with the profile table's {from_table!r} by more than {TABLE_AGREEMENT * 100:g} % (expected the table's value, "
+                 "or leave the field out)")
+    from_rheology = power & ~_given(col["mean_speed"]) & _given(col["incline"])
+    for name, what in (("I0", "I0"), ("theta0", "theta0"), ("theta2", "theta2")):
+        fail(from_rheology & ~_given(col[name]),
+             f"rheology.{name}: missing (the mean speed comes from the mu(I) rheology, which needs {what})")
+    fail(from_rheology & ~_given(col["phi"]), "material.phi: missing (the mu(I) rheology needs the solids fraction)")
+    fail(from_rheology & ~_given(col["d"]), "material.d: missing (the mu(I) rheology needs the grain diameter)")
+
+    for name, entry in MODELS.items():
+        rows = model == name
+        for path in entry.needs:
+            attribute = next(a for a, p in NUMERIC_FIELDS.items() if p == path)
+            fail(rows & ~_given(col[attribute]), f"{path}: missing (diffusivity model {name} needs it)")
+    if columns.table is not None:
+        unsheared = np.flatnonzero(columns.table.shear_rate == 0.0)
+        if unsheared.size:
+            i = int(unsheared[0])
+            fail(is_table & (model == "savage-dai"),
+                 f"flow.profile.file: v is the same on table rows {i + 2} and {i + 3}, so D = chi d^2 |dv/dz| "
+                 "vanishes inside the layer (expected a sheared profile, or another diffusivity model)")
+    has_D_column = columns.table is not None and columns.table.D is not None
+    fail((model == "table") & ~(is_table & has_D_column),
+         "diffusivity.model: 'table' needs a profile table (shape = 'table') with a D column")
+
+    # Angles: the steady-flow range of the mu(I) law.
+    theta0, theta2, incline = col["theta0"], col["theta2"], col["incline"]
+    right_angle = np.pi / 2
+    fail(_given(theta0) & ~((theta0 > 0) & (theta0 < right_angle)),
+         lambda i: f"rheology.theta0: {np.degrees(theta0[i]):.6g} deg is not between 0 and 90 deg")
+    fail(_given(theta2) & _given(theta0) & ~((theta2 > theta0) & (theta2 < right_angle)),
+         lambda i: f"rheology.theta2: {np.degrees(theta2[i]):.6g} deg must lie between theta0 "
+                   f"({np.degrees(theta0[i]):.6g} deg) and 90 deg")
+    fail(from_rheology & ~rheology.steady_flow_possible(incline, theta0, theta2),
+         lambda i: f"flow.incline: {np.degrees(incline[i]):.6g} deg is outside the steady-flow range "
+                   f"({np.degrees(theta0[i]):.6g} deg, {np.degrees(theta2[i]):.6g} deg) of the mu(I) law "
+                   "(expected theta0 < incline < theta2: below, the layer stops; above, it accelerates)")
+
+    # Release height (flow.release): inside the layer, 0 <= z0 <= h.
+    if "release_z" in col:
+        z0 = col["release_z"]
+        depth = np.where(is_table, columns.table.h if columns.table is not None else np.nan, col["h"])
+        fail(_given(z0) & ~((z0 >= 0.0) & (z0 <= depth * (1.0 + 1e-12))),
+             lambda i: f"flow.release: z0 = {float(z0[i])!r} m is outside the layer (expected a height above the "
+                       f"bed from 0 m to h = {float(depth[i])!r} m, or \"uniform\", \"surface\", \"bed\")")
+
+    if method == "closed":
+        closed = power & np.isin(model, [m for m, e in MODELS.items() if e.has_closed_form])
+        fail(~closed, lambda i: f"diffusivity.model: no closed form for {model[i]} with a "
+                                f"{profile[i]} profile (expected --method auto or quadrature)")
+    return errors
+
+
+# ---------------------------------------------------------------------------------- run

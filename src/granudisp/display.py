@@ -1,0 +1,53 @@
+"""How numbers are shown: full-precision CSV text, JSON values, and readable units for people.
+
+Domain-free (standard library only), so every layer may use it.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def format_number(value) -> str:
+    """CSV text of a number: full precision (repr), ``inf`` for infinity, empty when absent."""
+    if value is None:
+        return ""
+    value = float(value)
+    if math.isnan(value):
+        return ""
+    return repr(value)
+
+
+def json_value(value):
+    """A number for JSON: None for absent or nan, "inf"/"-inf" for infinities (JSON has neither)."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return None
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return value
+
+
+# ------------------------------------------------------------------------ readable units
+#: Display units per SI unit: (name, factor from SI), tried from the largest.
+DISPLAY_UNITS = {
+    "m": [("km", 1e3), ("m", 1.0), ("cm", 1e-2), ("mm", 1e-3), ("µm", 1e-6)],
+    "m/s": [("m/s", 1.0), ("cm/s", 1e-2), ("mm/s", 1e-3)],
+    "m^2/s": [("m²/s", 1.0), ("cm²/s", 1e-4), ("mm²/s", 1e-6)],
+    "s": [("yr", 3.15576e7), ("d", 86400.0), ("h", 3600.0), ("min", 60.0), ("s", 1.0), ("ms", 1e-3)],
+}
+
+
+def readable(value, si_unit: str) -> str:
+    """A number in the unit that keeps it near 1-1000, e.g. 12500 m -> '12.5 km'."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "—"
+    if math.isinf(value):
+        return "∞ (diverges)"
+    choices = DISPLAY_UNITS.get(si_unit)
+    if not choices:
+        return f"{value:.4g}"
+    for name, factor in choices:
+        if abs(value) >= factor:
+            return f"{value / factor:.4g} {name}"
+    name, factor = choices[-1]
+    return f"{value / factor:.4g} {name}"

@@ -1,0 +1,309 @@
+"""The types every layer above shares: scenes in, results out, the field tables and the errors.
+
+Nothing here computes physics. :class:`Scene` is one scenario in SI floats; :class:`SceneColumns`
+is many scenes as numpy columns (the engine's input); :class:`ColumnResults` is the engine's
+output, one array per quantity; :class:`Result` is one scene's result with the unit, symbol,
+label and CSV column of every field in its metadata (the fields with a column, in order, are the
+CSV contract). The field tables (:data:`NUMERIC_FIELDS`, :data:`FIELD_DIMENSIONS`,
+:data:`SI_UNITS`) say what a scene's numbers are called in the scenario schema and in which
+unit they come; the thresholds the engine's warnings and checks use live here with their reasons.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Literal
+
+import numpy as np
+
+from . import units
+from .physics.profiles import TableProfile
+
+Method = Literal["auto", "closed", "quadrature"]
+METHODS = ("auto", "closed", "quadrature")
+PROFILE_SHAPES = ("bagnold", "couette", "poiseuille", "power", "table")
+
+# ------------------------------------------------------------------------------ thresholds
+#: Below this many grains across the depth the continuum picture is doubtful (the mu(I) law and
+#: the Savage–Dai closure average over many grains); an order-of-magnitude choice, not a sharp
+#: limit, so it only warns.
+MIN_GRAINS_DEEP = 10.0
+#: Above this depth-to-runout ratio the layer is not thin: Taylor's theory needs h << length
+#: (paper Sect. 2); the paper gives no sharper bound, 1/20 is a conventional "thin", so it only warns.
+MAX_ASPECT_RATIO = 0.05
+#: Above this estimated relative error of the moment method's sigma, a warning says so (the
+#: method reaches ~1e-12 on the power family, tests/test_moments.py; 1e-6 is far below any
+#: use of sigma and far above its usual error, so the warning marks a real loss).
+MOMENT_WARN_ERROR = 1e-6
+#: A depth or mean speed given beside a profile table may differ from the table's by this
+#: relative amount (a value rounded to two or three digits in a scenario file still agrees).
+TABLE_AGREEMENT = 0.01
+
+#: Numeric scene fields: attribute name -> path in the scenario schema.
+NUMERIC_FIELDS: dict[str, str] = {
+    "d": "material.d",
+    "chi": "material.chi",
+    "phi": "material.phi",
+    "h": "flow.h",
+    "mean_speed": "flow.mean_speed",
+    "incline": "flow.incline",
+    "length": "flow.length",
+    "alpha": "flow.profile.alpha",
+    "D_value": "diffusivity.value",
+    "D_base": "diffusivity.base",
+    "K": "diffusivity.K",
+    "I0": "rheology.I0",
+    "theta0": "rheology.theta0",
+    "theta2": "rheology.theta2",
+    "g": "rheology.g",
+}
+
+#: Dimension of each numeric field (None: a plain number), as the scenario schema enforces it
+#: (tests/test_batch.py pins the two together). Batch headers and messages read it here.
+FIELD_DIMENSIONS: dict[str, units.Dimension | None] = {
+    "d": units.LENGTH, "chi": None, "phi": None, "h": units.LENGTH, "mean_speed": units.SPEED,
+    "incline": units.ANGLE, "length": units.LENGTH, "alpha": None, "D_value": units.DIFFUSIVITY,
+    "D_base": units.DIFFUSIVITY, "K": units.TIME, "I0": None, "theta0": units.ANGLE,
+    "theta2": units.ANGLE, "g": units.ACCELERATION,
+}
+
+#: SI unit of each numeric field, for messages ("" for dimensionless).
+SI_UNITS: dict[str, str] = {name: "" if d is None else d.si_unit for name, d in FIELD_DIMENSIONS.items()}
+
+STANDARD_GRAVITY = 9.80665  # m/s^2
+
+
+class EstimateError(ValueError):
+    """A scene the engine cannot estimate, e.g. ``--method closed`` without a closed form."""
+
+
+# ------------------------------------------------------------------------------- scenes
+@dataclass(frozen=True)
+class Scene:
+    """One scenario in plain SI floats (None where a field is not given).
+
+    Built by :func:`granudisp.scenario.load_scenario`; a table profile carries its
+    :class:`~granudisp.physics.profiles.TableProfile`, and then ``h`` and ``mean_speed``
+    come from it.
+    """
+
+    name: str
+    profile: str
+    diffusivity: str
+    kind: str = ""
+    source: str = "<scene>"
+    table: TableProfile | None = None
+    d: float | None = None
+    chi: float | None = None
+    phi: float | None = None
+    h: float | None = None
+    mean_speed: float | None = None
+    incline: float | None = None
+    length: float | None = None
+    alpha: float | None = None
+    D_value: float | None = None
+    D_base: float | None = None
+    K: float | None = None
+    I0: float | None = None
+    theta0: float | None = None
+    theta2: float | None = None
+    g: float | None = None
+    release_z: float | None = None  # release height above the bed [m]; None: uniform over the depth
+    notes: tuple[str, ...] = ()  # warnings found while loading (unused fields, ...)
+
+
+@dataclass
+class SceneColumns:
+    """Many scenes as columns: numeric fields as float arrays (nan = not given), the profile
+    shape and diffusivity model as str arrays. All rows with a table profile share ``table``."""
+
+    profile: np.ndarray
+    diffusivity: np.ndarray
+    numeric: dict[str, np.ndarray]
+    table: TableProfile | None = None
+
+    def __len__(self) -> int:
+        return len(self.profile)
+
+    @classmethod
+    def from_scenes(cls, scenes: list[Scene]) -> "SceneColumns":
+        tables = {id(s.table): s.table for s in scenes if s.table is not None}
+        if len(tables) > 1:
+            raise EstimateError("scenes with different profile tables cannot share one batch")
+        numeric = {
+            name: np.array([np.nan if getattr(s, name) is None else getattr(s, name) for s in scenes], dtype=float)
+            for name in NUMERIC_FIELDS
+        }
+        # Release height (flow.release): kept beside the schema fields, absent means uniform.
+        numeric["release_z"] = np.array([np.nan if s.release_z is None else s.release_z for s in scenes], dtype=float)
+        return cls(
+            profile=np.array([s.profile for s in scenes], dtype=object),
+            diffusivity=np.array([s.diffusivity for s in scenes], dtype=object),
+            numeric=numeric,
+            table=next(iter(tables.values()), None),
+        )
+
+
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; ``str()`` is one line naming file, field and problem."""
+
+    def __init__(self, source: str, field: str | None, message: str):
+        self.source, self.field, self.message = source, field, message
+        super().__init__(f"{source}: {field}: {message}" if field else f"{source}: {message}")
+
+
+#: Result arrays of :func:`~granudisp.pipeline.run`, in the order of the output contract (after the labels).
+RESULT_ARRAYS = (
+    "v_mean", "D0", "D_mean", "Pe", "enhancement", "D_eff",
+    "t_diffusion", "t_advection", "time_ratio", "sigma_runout", "fwhm_runout",
+)
+#: Finite-time results (:mod:`~granudisp.transverse`): the CSV columns after the Taylor
+#: ones, then quantities shown in the table and the JSON only. ``t_mix`` is computed
+#: for every good row; the moments only with ``run(..., moments=True)``.
+FINITE_TIME_ARRAYS = ("t_mix", "sigma_moments", "skewness", "mixing_ratio", "sigma_ratio", "mean_shift_moments",
+                      "moment_error")
+
+
+# ------------------------------------------------------------------------------- result
+def _q(unit: str, symbol: str, label: str, column: str | None = None):
+    """A result field that is a physical quantity: its unit, symbol, words and CSV column."""
+    return field(default=None, metadata={"unit": unit, "symbol": symbol, "label": label, "column": column})
+
+
+def _text(label: str, column: str | None = None):
+    return field(default="", metadata={"unit": None, "symbol": "", "label": label, "column": column})
+
+
+@dataclass(frozen=True)
+class Result:
+    """The estimate for one scene. Numeric fields are SI floats (None where not computed);
+    each field's metadata gives its ``unit``, ``symbol``, ``label`` and CSV ``column``.
+
+    The order of the fields with a ``column`` is the CSV output contract.
+    """
+
+    scenario: str = _text("scenario", "scenario")
+    kind: str = _text("kind", "kind")
+    profile: str = _text("velocity profile", "profile")
+    alpha: float | None = _q("", "α", "profile exponent", "alpha")
+    diffusivity: str = _text("diffusivity model", "diffusivity")
+    method: str = _text("method for 𝒟", "method")
+    h: float | None = _q("m", "h", "depth of the flowing layer", "h [m]")
+    length: float | None = _q("m", "ℓ", "runout length", "length [m]")
+    v_mean: float | None = _q("m/s", "v̄", "mean speed", "v_mean [m/s]")
+    D0: float | None = _q("m^2/s", "D₀", "diffusivity scale", "D0 [m^2/s]")
+    D_mean: float | None = _q("m^2/s", "D̄", "depth-averaged diffusivity", "D_mean [m^2/s]")
+    Pe: float | None = _q("", "Pe", "Péclet number v̄h/D₀", "Pe")
+    enhancement: float | None = _q("", "f", "enhancement factor, 𝒟 = D̄(1 + f Pe²)", "enhancement")
+    D_eff: float | None = _q("m^2/s", "𝒟", "effective dispersivity", "D_eff [m^2/s]")
+    t_diffusion: float | None = _q("s", "h²/D₀", "transverse diffusion time", "t_diffusion [s]")
+    t_advection: float | None = _q("s", "ℓ/v̄", "advection time to the runout", "t_advection [s]")
+    time_ratio: float | None = _q("", "t_adv/t_diff", "time-scale ratio", "time_ratio")
+    regime: str = _text("regime", "regime")
+    sigma_runout: float | None = _q("m", "√(2𝒟t_adv)", "spread at the runout, Taylor", "sigma_runout [m]")
+    fwhm_runout: float | None = _q("m", "FWHM", "full width at half maximum (Taylor)", "fwhm_runout [m]")
+    # finite time: CSV columns after the Taylor ones
+    t_mix: float | None = _q("s", "1/λ₁", "true transverse mixing time", "t_mix [s]")
+    sigma_moments: float | None = _q("m", "σ(t_adv)", "spread at the runout, moments", "sigma_moments [m]")
+    skewness: float | None = _q("", "γ₁", "skewness at the runout (moments)", "skewness")
+    # not in the CSV contract
+    inertial_number: float | None = _q("", "I", "inertial number")
+    grains_deep: float | None = _q("", "h/d", "grains across the depth")
+    aspect_ratio: float | None = _q("", "h/ℓ", "depth over runout")
+    mixing_ratio: float | None = _q("", "t_adv/t_mix", "mixing ratio (sets the regime)")
+    sigma_ratio: float | None = _q("", "σ/√(2𝒟t)", "moments over Taylor")
+    mean_shift_moments: float | None = _q("m", "Δx̄", "centre ahead of v̄ t_adv (moments)")
+    moment_error: float | None = _q("", "ε_σ", "estimated relative error of σ(t_adv)")
+    release: str = _text("release across the depth")
+    warnings: tuple[str, ...] = ()
+    steps: tuple[str, ...] = ()
+    check: dict | None = None  # closed form and quadrature side by side (estimate(check=True))
+
+    @classmethod
+    def columns(cls) -> list[str]:
+        """The CSV header of the output contract, in order."""
+        return [f.metadata["column"] for f in fields(cls) if f.metadata.get("column")]
+
+    def row(self) -> list:
+        """This result's values in the order of :meth:`columns`."""
+        return [getattr(self, f.name) for f in fields(self) if f.metadata.get("column")]
+
+    def quantity(self, name: str):
+        """The field ``name`` as a pint Quantity in its unit (dimensionless where it has none)."""
+        from .units import registry
+
+        unit = next(f.metadata["unit"] for f in fields(self) if f.name == name)
+        value = getattr(self, name)
+        return registry().Quantity(np.nan if value is None else value, unit or "dimensionless")
+
+
+#: Text arrays of :class:`ColumnResults` (object arrays of str).
+TEXT_ARRAYS = ("method", "regime", "error")
+
+
+@dataclass
+class ColumnResults:
+    """What :func:`~granudisp.pipeline.run` computed for every row: one array per quantity.
+
+    Float arrays (SI units, nan where not computed): :data:`RESULT_ARRAYS`,
+    :data:`FINITE_TIME_ARRAYS`, ``inertial_number`` (nan unless the speed came from the
+    rheology), ``alpha`` (nan for a table), ``h`` and ``length`` (as given). Text arrays: ``method`` (closed or
+    quadrature), ``regime`` ("" where there is no runout) and ``error`` ("" for a good row).
+    The float fields carry the same names as :class:`Result`'s, which is how one scene's
+    :class:`Result` and a batch row read the same numbers.
+    """
+
+    v_mean: np.ndarray
+    D0: np.ndarray
+    D_mean: np.ndarray
+    Pe: np.ndarray
+    enhancement: np.ndarray
+    D_eff: np.ndarray
+    t_diffusion: np.ndarray
+    t_advection: np.ndarray
+    time_ratio: np.ndarray
+    sigma_runout: np.ndarray
+    fwhm_runout: np.ndarray
+    t_mix: np.ndarray
+    sigma_moments: np.ndarray
+    skewness: np.ndarray
+    mixing_ratio: np.ndarray
+    sigma_ratio: np.ndarray
+    mean_shift_moments: np.ndarray
+    moment_error: np.ndarray
+    inertial_number: np.ndarray
+    alpha: np.ndarray
+    h: np.ndarray
+    length: np.ndarray
+    method: np.ndarray
+    regime: np.ndarray
+    error: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int, errors: np.ndarray) -> "ColumnResults":
+        """nan everywhere, "" for the text, ``errors`` as the error column."""
+        numbers = {f.name: np.full(n, np.nan) for f in fields(cls) if f.name not in TEXT_ARRAYS}
+        return cls(**numbers, method=np.full(n, "", dtype=object), regime=np.full(n, "", dtype=object),
+                   error=errors)
+
+    def __len__(self) -> int:
+        return len(self.error)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """The array of field ``name`` (``out["D_eff"]`` reads as ``out.D_eff``)."""
+        if name not in _COLUMN_RESULT_NAMES:
+            raise KeyError(name)
+        return getattr(self, name)
+
+    def value(self, name: str, i: int):
+        """Row ``i`` of array ``name`` as one :class:`Result` holds it: a float or None (nan), or a str."""
+        x = getattr(self, name)[i]
+        if isinstance(x, str):
+            return x
+        x = float(x)
+        return None if np.isnan(x) else x
+
+
+_COLUMN_RESULT_NAMES = frozenset(f.name for f in fields(ColumnResults))

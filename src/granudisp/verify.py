@@ -1,0 +1,120 @@
+"""``granudisp verify``: an independent check of a scene by tracking tracer particles.
+
+The particles follow a stochastic form of the advection-diffusion equation (paper Eq. 1) in the
+scene's layer (:func:`~granudisp.transverse.tracer_model`), and their spread measures the
+effective dispersivity and the width at the runout, each with a 95 % interval, beside the
+engine's numbers (:func:`~granudisp.pipeline.estimate`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import EstimateError
+from .pipeline import estimate
+from .transverse import TracerUnsupported, release_s, tracer_model
+
+__all__ = ["VerifyReport", "verify", "TracerUnsupported"]
+
+#: Defaults of the particle check, in units of the mixing time t_mix: burn-in before the
+#: dispersivity is measured (e^-6 of the initial depth profile left), the shorter of the two
+#: lags (the longer is twice it), and the measured window after the burn-in.
+VERIFY_BURN_IN = 6.0
+VERIFY_LAG = 6.0
+VERIFY_WINDOW = 36.0
+#: Default time steps per mixing time and work budgets (particle steps; about 10-15 s on the
+#: project's two cores under load), for depth steps exact in law (Savage–Dai, constant D) and
+#: for Euler steps (Hwang–Hogg, tables). Measured biases at these steps (benchmarks/bench_verify.py,
+#: several seeds): below 0.5 % of 𝒟, inside the statistical intervals of about 1-2 %.
+VERIFY_STEPS_PER_MIX = {"exact": 25.0, "euler": 100.0}
+VERIFY_BUDGET = {"exact": 1.2e8, "euler": 6.0e7}
+#: The range of the default particle number.
+VERIFY_PARTICLES = (4096, 40960)
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    """What ``granudisp verify`` measured, beside the engine's numbers (SI units)."""
+
+    scenario: str
+    particles: int
+    seed: int
+    time_step: float  # s
+    steps: int
+    scheme: str
+    D_eff: float  # engine
+    D_measured: object  # particles.Estimate, m^2/s
+    sigma_moments: float | None  # m, engine (moments) at the runout
+    sigma_taylor: float | None
+    sigma_measured: object  # particles.Estimate or None
+    skewness_moments: float | None
+    skewness_measured: object
+    t_mix: float
+    t_advection: float | None
+    regime: str
+    seconds: float = 0.0
+
+
+def verify(scene, n_particles: int | None = None, seed: int = 20140601, time_step: float | None = None,
+           threads: int = 2, progress=None, on_start=None) -> VerifyReport:
+    """Track tracer particles through the scene and measure 𝒟 and the spread at the runout.
+
+    ``time_step`` in seconds (default :data:`VERIFY_STEPS_PER_MIX`: t_mix/25 where the depth
+    steps are exact in law, t_mix/100 otherwise); ``n_particles`` default: as many as fit
+    :data:`VERIFY_BUDGET` particle steps, within :data:`VERIFY_PARTICLES`. ``on_start(total_work)`` and ``progress(work_done)`` drive a
+    progress bar. Raises :class:`~granudisp.model.EstimateError` where there is nothing to
+    verify (no finite mixing time, infinite 𝒟).
+    """
+    import time
+
+    from .physics import particles
+
+    result = estimate(scene)
+    if result.t_mix is None:
+        raise EstimateError("no finite mixing time: the tracers never mix over the depth, there is no 𝒟 to measure")
+    model, _ = tracer_model(scene, result)
+    h, D0 = result.h, result.D0
+    T = h * h / D0  # the time unit
+    Pe = result.v_mean * h / D0
+    t_mix = result.t_mix / T  # dimensionless
+    kind = "exact" if model.exact_depth else "euler"
+    dtau = (time_step / T) if time_step else t_mix / VERIFY_STEPS_PER_MIX[kind]
+    lag = VERIFY_LAG * t_mix
+    start = VERIFY_BURN_IN * t_mix
+    end = start + VERIFY_WINDOW * t_mix
+    spacing = lag / 6.0
+    grid = start + spacing * np.arange(int(round((end - start) / spacing)) + 1)
+    tau_adv = None if result.t_advection is None else result.t_advection / T
+    records = np.unique(np.concatenate([grid, [tau_adv] if tau_adv else []]))
+    early = dtau if tau_adv is None else min(dtau, tau_adv / 50.0)  # at least 50 steps to an early runout
+    n_steps = particles.time_grid(records, dtau, tau_adv or 0.0, early)[0].size - 1
+    if n_particles is None:
+        n_particles = int(np.clip(VERIFY_BUDGET[kind] / n_steps, *VERIFY_PARTICLES))
+        n_particles = particles.CHUNK * max(1, round(n_particles / particles.CHUNK))
+    release = release_s(scene.release_z, h)
+    if on_start is not None:
+        on_start(n_particles * n_steps)
+    began = time.perf_counter()
+    X, times = particles.track(model, Pe, n_particles, records, dtau, seed, release, threads, progress,
+                               fine_until=tau_adv or 0.0, fine_step=early)
+    seconds = time.perf_counter() - began
+
+    uniform_grid = np.isin(times, grid)
+    D_hat = particles.dispersivity(X[:, uniform_grid], times[uniform_grid], start, lag)
+    D_measured = particles.Estimate(D0 * D_hat.value, D0 * D_hat.low, D0 * D_hat.high, D0 * D_hat.batches)
+    sigma_measured = skew_measured = None
+    if tau_adv is not None:
+        column = int(np.flatnonzero(np.isclose(times, tau_adv, rtol=1e-12, atol=0.0))[0])
+        sigma_x, skew_measured = particles.spread(X[:, column])
+        sigma_measured = particles.Estimate(h * sigma_x.value, h * sigma_x.low, h * sigma_x.high, h * sigma_x.batches)
+    return VerifyReport(
+        scenario=scene.name, particles=n_particles, seed=seed, time_step=dtau * T, steps=n_steps,
+        scheme={"bessel": "exact squared-Bessel depth steps", "lamperti": "Lamperti depth steps, " + (
+            "exact (no drift)" if model.exact_depth else "Euler with exact Bessel ends")}[model.kind],
+        D_eff=result.D_eff, D_measured=D_measured, sigma_moments=result.sigma_moments,
+        sigma_taylor=result.sigma_runout, sigma_measured=sigma_measured, skewness_moments=result.skewness,
+        skewness_measured=skew_measured, t_mix=result.t_mix, t_advection=result.t_advection,
+        regime=result.regime, seconds=seconds,
+    )
