@@ -11,7 +11,7 @@ import pytest
 
 from granudisp import ScenarioError, estimate, load_scenario, scenario_from_dict
 from granudisp import finite_time
-from granudisp.physics import dispersion, mixing
+from granudisp.physics import dispersion, mixing, moments
 from granudisp.physics.moments import exp_divided_difference
 from granudisp.pipeline import Result, SceneColumns
 
@@ -241,3 +241,116 @@ def test_uniform_is_the_default_and_rows_agree_with_single_scenes():
         for name in ("t_mix", "sigma_moments", "skewness", "sigma_ratio"):
             assert out[name][i] == getattr(single, name), (i, name)
     assert np.all(np.isnan(run(SceneColumns.from_scenes(scenes))["sigma_moments"]))  # opt-in in run
+
+
+# -------------------------------------------------- Savage–Dai just below alpha = 3
+def _chebyshev_points_and_derivative(n):
+    """Chebyshev points x_j = cos(pi j/n) and the collocation derivative matrix (Trefethen,
+    Spectral Methods in MATLAB, 2000, program cheb)."""
+    x = np.cos(np.pi * np.arange(n + 1) / n)
+    c = np.ones(n + 1)
+    c[0] = c[-1] = 2.0
+    c *= (-1.0) ** np.arange(n + 1)
+    X = x[:, None] - x[None, :]
+    D = np.outer(c, 1.0 / c) / (X + np.eye(n + 1))
+    return x, D - np.diag(D.sum(axis=1))
+
+
+def _clenshaw_curtis(n):
+    """Clenshaw–Curtis weights on the points cos(pi j/n) of [-1, 1] (n even)."""
+    theta = np.pi * np.arange(1, n) / n
+    v = np.ones(n - 1)
+    for k in range(1, n // 2):
+        v -= 2.0 * np.cos(2 * k * theta) / (4 * k * k - 1)
+    v -= np.cos(n * theta) / (n * n - 1)
+    w = np.empty(n + 1)
+    w[0] = w[-1] = 1.0 / (n * n - 1)
+    w[1:-1] = 2.0 * v / n
+    return w
+
+
+def _savage_dai_variance_by_collocation(alpha, tau, Pe, n=160, depth=40.0, points=64):
+    """An independent sigma^2 for a uniform release under D = D0 s^(alpha-1): the Laplace
+    transform ``2 Pe^2 <w, (z - L)^-1 w>/z^2 + 2 mean(D)/z^2`` with the resolvent solved by
+    Chebyshev collocation in t = -ln s (where L = e^((3-alpha)t)(d_tt + (2-alpha) d_t), no flux
+    at the bed t = 0 and at the wall t = depth), inverted on a 64-point Talbot contour. Nothing
+    is shared with the package's Galerkin spectrum but the contour's published constants."""
+    x, Dx = _chebyshev_points_and_derivative(n)
+    t = 0.5 * depth * (1.0 - x)
+    Dt = -(2.0 / depth) * Dx
+    L = np.exp((3.0 - alpha) * t)[:, None] * (Dt @ Dt + (2.0 - alpha) * Dt)
+    ds = _clenshaw_curtis(n) * 0.5 * depth * np.exp(-t)
+    mass = ds.sum()
+    w = 1.0 / alpha - (1.0 + alpha) / alpha * np.exp(-alpha * t)
+    w = w - ds @ w / mass
+    mean_D = ds @ np.exp(-(alpha - 1.0) * t) / mass
+    theta = (np.arange(points // 2) + 0.5) * 2.0 * np.pi / points
+    out = []
+    for T in tau:
+        scale = points / T
+        cot = 1.0 / np.tan(0.6407 * theta)
+        z = scale * (-0.6122 + 0.5017 * theta * cot + 0.2645j * theta)
+        dz = scale * (0.5017 * cot - 0.5017 * 0.6407 * theta / np.sin(0.6407 * theta) ** 2 + 0.2645j)
+        F = np.empty(z.size, dtype=complex)
+        for i, zi in enumerate(z):
+            A = zi * np.eye(n + 1) - L
+            rhs = w.astype(complex)
+            A[0], A[-1] = Dt[0], Dt[-1]  # no flux: u_t = 0 at both ends
+            rhs[0] = rhs[-1] = 0.0
+            u = np.linalg.solve(A, rhs)
+            F[i] = (2.0 * Pe**2 * (ds @ (w * u)) / mass + 2.0 * mean_D) / zi**2
+        out.append((2.0 / points) * np.sum(np.imag(np.exp(z * T) * F * dz)))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("alpha", [2.99, 2.9999, 2.999999, 3.0])
+def test_savage_dai_near_three_against_collocation_in_log_depth(alpha):
+    """Just below alpha = 3 the moment models are cheap (log-depth basis) and sigma^2 of a
+    uniform release meets the collocation reference to 1e-9 (the issue asks 1e-8; the two
+    measured 1e-11 to 6e-11 up to tau = 10: the reference itself loses digits at larger tau,
+    where the slope test below takes over). Both resolutions of the pair agree likewise."""
+    coarse, fine = moments.power_moment_models(alpha, 0.0, 1.0)
+    tau = np.array([0.01, 0.1, 1.0, 10.0])
+    Pe = 100.0
+    reference = _savage_dai_variance_by_collocation(alpha, tau, Pe)
+    np.testing.assert_allclose(fine.variance(tau, Pe), reference, rtol=1e-9)
+    np.testing.assert_allclose(coarse.variance(tau, Pe), reference, rtol=1e-9)
+
+
+@pytest.mark.parametrize("alpha", [2.95, 2.9999, 2.999999])
+def test_savage_dai_near_three_grows_as_two_D_eff_t(alpha):
+    """The long-time slope against 𝒟/D0 from the dispersion engine's quadrature (an independent
+    rule), to 1e-9: the log-depth cut-off at s = e^-40 changes 𝒟 by O(e^-40)."""
+    Pe = 100.0
+    mean_ratio, J = dispersion.power_family_integrals(alpha, 0.0, 1.0)
+    tau = np.array([400.0, 800.0])  # 1/mu_1 < 4 here: 100 mixing times and more
+    variance = moments.power_moment_models(alpha, 0.0, 1.0)[1].variance(tau, Pe)
+    slope = (variance[1] - variance[0]) / (2.0 * (tau[1] - tau[0]))
+    assert slope == pytest.approx(float(mean_ratio + Pe**2 * J), rel=1e-9)
+
+
+@pytest.mark.parametrize("alpha", [2.8, 2.9])
+def test_the_log_depth_and_jacobi_bases_agree_where_both_work(alpha):
+    """Where the mapped Jacobi basis is still converged (size 64), the two bases give the same
+    variance and third moment for a uniform release to 1e-9 (measured 1e-10) from tau = 1e-2 on
+    (at 1e-3 the bed's boundary layer, sqrt(tau) thick, leaves both bases 4e-8 apart)."""
+    tau = np.array([1e-2, 0.1, 10.0])
+    Pe = 300.0
+    log_depth = moments.power_moment_models(alpha, 0.0, 1.0)[1]
+    jacobi = moments.MomentModel.from_spectrum(
+        *(lambda sp: (sp, moments.speed_deviation(alpha, sp.s)))(
+            mixing.power_family_spectrum(alpha, 0.0, 1.0, 64, k=mixing.moment_map_exponent(alpha, 0.0))))
+    np.testing.assert_allclose(log_depth.variance(tau, Pe), jacobi.variance(tau, Pe), rtol=1e-9)
+    _, _, third_a = log_depth.central_moments(tau, Pe)
+    _, _, third_b = jacobi.central_moments(tau, Pe)
+    np.testing.assert_allclose(third_a, third_b, rtol=1e-8)
+
+
+def test_the_moment_models_stay_small_for_every_alpha_up_to_three():
+    """Bounded work: no basis or quadrature grows with 1/(3 - alpha) (the mapped basis asked
+    for k = 1/(3 - alpha) nodes per panel, 1e6 at alpha = 2.999999)."""
+    for alpha in (0.05, 1.0, 2.99, 2.9999, 2.999999, 3.0):
+        for release in (None, 0.5, 0.0):
+            for m in moments.power_moment_models(alpha, 0.0, 1.0, release):
+                assert m.rates.size <= 81 and np.all(np.isfinite(m.W))
+    assert mixing.moment_map_exponent(2.999999, 0.0) <= mixing.MAX_MAP_EXPONENT

@@ -172,16 +172,24 @@ def mixing_map_exponent(alpha: float, c: float) -> float:
     return 2.0
 
 
+#: Largest map exponent the moment method uses. Savage–Dai just below alpha = 3 would ask for
+#: ``k = 1/(3 - alpha)`` (1e6 at alpha = 2.999999: a quadrature of ~1e7 nodes per basis
+#: function); there :func:`log_depth_spectrum` serves instead, and a capped k keeps any direct
+#: call bounded in memory (the coarse/fine difference then reports the lost accuracy).
+MAX_MAP_EXPONENT = 200.0
+
+
 def moment_map_exponent(alpha: float, c: float) -> float:
     """Exponent k of ``s = x**k`` for the moment method, which also needs the speed profile
     ``s**alpha`` to be smooth in x (``k alpha >= 3``) while keeping the Savage–Dai eigenfunctions
-    analytic (k a multiple of ``1/(3 - alpha)``) and k moderate (<= 16 where possible)."""
+    analytic (k a multiple of ``1/(3 - alpha)``) and k moderate (<= 16 where possible; never
+    above :data:`MAX_MAP_EXPONENT`)."""
     if c == 0.0 and alpha < 3.0:
         gap = 3.0 - alpha
         n_min = max(1, math.ceil(gap - 1e-12))
         n_smooth = math.ceil(3.0 * gap / alpha - 1e-12)
         n = max(n_min, min(n_smooth, math.floor(16.0 * gap)))
-        return n / gap
+        return min(n / gap, MAX_MAP_EXPONENT)
     return float(max(2, min(8, math.ceil(3.0 / alpha - 1e-12))))
 
 
@@ -230,6 +238,68 @@ def power_family_spectrum(alpha: float, c: float, b: float, N: int, k: float | N
 
     s = np.exp(log_s)
     return Spectrum(mu=mu, s=s, weights=np.exp(log_ds), phi=phi, Dt=np.exp(log_D), _evaluate=evaluate)
+
+
+# ------------------------------------------------- Savage–Dai near alpha = 3: log depth
+#: Depth of the log-depth domain, ``t = -ln s`` in [0, LOG_DEPTH]: the layer above
+#: ``s = e^-40`` is cut off by a no-flux wall. A uniformly mixed tracer has mass e^-40 there
+#: and, for alpha near 3, the drift in t (about -(alpha - 2) per unit time) pushes tracers away
+#: from it, so the moments change by a relative O(e^-40) (tests/test_moments.py: the moments at
+#: depths 30 and 40 agree to rounding).
+LOG_DEPTH = 40.0
+
+
+def log_depth_spectrum(alpha: float, b: float, N: int, depth: float = LOG_DEPTH) -> Spectrum:
+    """Galerkin spectrum of ``-d/ds(b s^(alpha-1) d/ds)`` (Savage–Dai) in the log depth ``t = -ln s``.
+
+    Near alpha = 3 the eigenfunctions grow like ``s^(-1/2)`` towards the surface (at alpha = 3
+    the spectrum is continuous, with generalised eigenfunctions ``s^(-1/2 +- i kappa)``) and
+    the mapped Jacobi basis of :func:`power_family_spectrum` needs ``k ~ 1/(3 - alpha)``. Here
+    ``phi = e^(t/2) psi(t)``, so ``int phi^2 ds = int psi^2 dt`` and the energy is
+    ``int D phi_s^2 ds = b int e^((3-alpha) t) (psi' + psi/2)^2 dt``: smooth, bounded
+    coefficients for alpha near 3 (valid for ``|3 - alpha| <~ 0.1``: the factor
+    ``e^((3-alpha) depth)`` must stay moderate). ``psi`` is a polynomial of degree N in
+    ``y = sqrt(t/depth)`` (which resolves the bed's boundary layer at short times), made
+    orthogonal to the exact zero mode ``psi_0 = e^(-t/2)`` (phi_0 = 1). Parameters: alpha
+    (near 3), b > 0 (D/D0 = b s^(alpha-1)), N basis degree, depth the cut-off in t.
+    """
+    alpha, b = float(alpha), float(b)
+    gap = 3.0 - alpha
+    xg, wg = _gauss_legendre(2 * N + 40)
+    u = 2.0 * xg - 1.0  # Legendre variable on [-1, 1]
+    t = depth * xg**2
+    wt = 2.0 * depth * xg * wg  # dt = 2 depth y dy
+    V = np.polynomial.legendre.legvander(u, N)
+    derivative = np.polynomial.legendre.legder(np.eye(N + 1))  # coefficients of P_n'(u)
+    dV = np.polynomial.legendre.legvander(u, N - 1) @ derivative * (1.0 / (depth * xg))[:, None]  # d/dt
+    psi0 = np.exp(-0.5 * t) / math.sqrt(-math.expm1(-depth))
+    overlap = (V * wt[:, None]).T @ psi0
+    P = V - np.outer(psi0, overlap)
+    dP = dV + np.outer(0.5 * psi0, overlap)
+    gram_values, gram_vectors = np.linalg.eigh((P * wt[:, None]).T @ P)
+    keep = gram_values > 1e-14 * gram_values[-1]  # drops the direction of psi_0 itself
+    to_orthonormal = gram_vectors[:, keep] / np.sqrt(gram_values[keep])
+    P, dP = P @ to_orthonormal, dP @ to_orthonormal
+    F = dP + 0.5 * P
+    K = b * (F * (wt * np.exp(gap * t))[:, None]).T @ F
+    mu, Y = np.linalg.eigh(0.5 * (K + K.T))
+    growth = np.exp(0.5 * t)
+    phi = growth[:, None] * (P @ Y)
+    coefficients = to_orthonormal @ Y
+    overlap_Y = overlap @ coefficients
+
+    def evaluate(s0, coefficients=coefficients, overlap_Y=overlap_Y):
+        with np.errstate(divide="ignore"):
+            t0 = -np.log(np.clip(s0, 0.0, 1.0))
+        if np.any(t0 > depth):
+            raise ValueError(f"a release above s = e^-{depth:g} lies outside the log-depth domain")
+        u0 = 2.0 * np.sqrt(t0 / depth) - 1.0
+        psi0_at = np.exp(-0.5 * t0) / math.sqrt(-math.expm1(-depth))
+        rows = np.polynomial.legendre.legvander(u0, N) @ coefficients - np.outer(psi0_at, overlap_Y)
+        return np.exp(0.5 * t0)[:, None] * rows
+
+    s = np.exp(-t)
+    return Spectrum(mu=mu, s=s, weights=s * wt, phi=phi, Dt=b * np.exp(-(alpha - 1.0) * t), _evaluate=evaluate)
 
 
 # ------------------------------------------------------------------------------ tables

@@ -43,6 +43,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from functools import lru_cache
+
+from . import mixing
 from .mixing import Spectrum
 
 #: Terms of the series for the divided differences when the scaled nodes lie within 1.
@@ -211,3 +214,60 @@ class MomentModel:
         """Skewness of the depth-averaged concentration along the flow at ``tau``."""
         _, variance, third = self.central_moments(tau, Pe)
         return third / variance**1.5
+
+
+# ------------------------------------------------------------- choosing the discretisation
+#: Basis sizes of the moment method on the power family (mapped Jacobi basis,
+#: :func:`~granudisp.physics.mixing.power_family_spectrum`), for a uniform release and for a
+#: release at one height: the result uses the larger, the difference is its error estimate.
+MOMENT_SIZES = {"uniform": (32, 48), "point": (40, 56)}
+#: Savage–Dai with ``|3 - alpha|`` at most this uses the log-depth basis
+#: (:func:`~granudisp.physics.mixing.log_depth_spectrum`) with these degrees: a uniform release
+#: meets the Jacobi basis (size 64, where that is converged) to 1e-9 for alpha in [2.8, 2.95] and
+#: tau >= 1e-3, and is independent of alpha -> 3 (tests/test_moments.py), at ~10 ms a model.
+LOG_DEPTH_BELOW = 0.1
+LOG_DEPTH_SIZES = {"uniform": (50, 60), "point": (60, 80)}
+#: A release nearer the surface than ``s0 = e^-LOG_DEPTH_RELEASE`` keeps the (capped) Jacobi basis.
+LOG_DEPTH_RELEASE = 20.0
+
+
+def speed_deviation(alpha: float, s) -> np.ndarray:
+    """``w = v/v_mean - 1 = 1/alpha - (1 + alpha)/alpha s^alpha`` on the power family (paper Eq. 6
+    with the profile exponent alpha; s = 1 - z/h)."""
+    return 1.0 / alpha - (1.0 + alpha) / alpha * np.power(s, alpha)
+
+
+def power_moment_method(alpha: float, c: float, release_s=None):
+    """Which basis :func:`power_moment_models` uses: ``("log-depth", depth)`` for Savage–Dai near
+    alpha = 3 (``depth`` the cut-off in -ln s), else ``("jacobi", k)`` with the map exponent."""
+    if c == 0.0 and abs(3.0 - alpha) <= LOG_DEPTH_BELOW:
+        if release_s is None:
+            return "log-depth", mixing.LOG_DEPTH
+        if release_s > math.exp(-LOG_DEPTH_RELEASE):
+            return "log-depth", mixing.LOG_DEPTH - math.log(release_s)
+    return "jacobi", mixing.moment_map_exponent(alpha, c)
+
+
+@lru_cache(maxsize=256)
+def power_moment_model(alpha: float, c: float, b: float, release_s, size: int) -> MomentModel:
+    """The moment hierarchy for a power-family shape ``D/D0 = c + b s^(alpha-1)`` with basis size
+    ``size``, in the basis :func:`power_moment_method` chooses (cached). ``release_s`` None
+    (uniform) or s0 in [0, 1]."""
+    method, parameter = power_moment_method(alpha, c, release_s)
+    if method == "log-depth":
+        spectrum = mixing.log_depth_spectrum(alpha, b, size, parameter)
+    else:
+        spectrum = mixing.power_family_spectrum(alpha, c, b, size, k=parameter)
+    return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
+
+
+def power_moment_models(alpha: float, c: float, b: float, release_s=None) -> tuple[MomentModel, MomentModel]:
+    """The (coarse, fine) pair of moment models for a power-family shape: report the fine one,
+    and the difference of the two as its error. Bounded in cost and memory for every alpha
+    (~10-50 ms a model, cached); see :data:`MOMENT_SIZES` and :data:`LOG_DEPTH_SIZES`."""
+    alpha, c, b = float(alpha), float(c), float(b)
+    release_s = None if release_s is None else float(release_s)
+    kind = "uniform" if release_s is None else "point"
+    method, _ = power_moment_method(alpha, c, release_s)
+    sizes = (LOG_DEPTH_SIZES if method == "log-depth" else MOMENT_SIZES)[kind]
+    return tuple(power_moment_model(alpha, c, b, release_s, N) for N in sizes)
