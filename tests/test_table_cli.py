@@ -8,7 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from granudisp.cli import main
-from granudisp.enhancement import AlphaSpecError, CSV_COLUMNS, enhancement_rows, parse_alpha_spec
+from granudisp.tables import AlphaSpecError, CSV_COLUMNS, enhancement_rows, parse_alpha_spec
 from granudisp.physics.dispersion import enhancement_constant, enhancement_savage_dai
 
 

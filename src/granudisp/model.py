@@ -17,10 +17,10 @@ from typing import Literal
 import numpy as np
 
 from . import units
+from .defaults import METHODS  # noqa: F401
 from .physics.profiles import TableProfile
 
 Method = Literal["auto", "closed", "quadrature"]
-METHODS = ("auto", "closed", "quadrature")
 PROFILE_SHAPES = ("bagnold", "couette", "poiseuille", "power", "table")
 
 # ------------------------------------------------------------------------------ thresholds

@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .defaults import DPI as DEFAULT_DPI, PLOT_SEED
 from .physics.dispersion import enhancement_constant, enhancement_savage_dai
 
 #: Figure sizes in inches (width, height).
 ENHANCEMENT_SIZE = (6.4, 4.4)
 SCENARIO_SIZE = (12.0, 4.4)
-DEFAULT_DPI = 150
 FORMATS = {".png": "png", ".svg": "svg"}
 MISSING_MATPLOTLIB = "plotting needs matplotlib, which is not installed (pip install 'granudisp[plot]')"
 
@@ -246,7 +246,7 @@ def tracer_model(scene, result):
     return model, result.D0
 
 
-def particle_overlay(scene, result, n_particles: int, seed: int = 1) -> tuple[Overlay | None, str]:
+def particle_overlay(scene, result, n_particles: int, seed: int = PLOT_SEED) -> tuple[Overlay | None, str]:
     """Track ``n_particles`` tracers (physics/particles.py, issue 5) from the scene's release
     (``release_z``: uniform over the depth when absent) to the runout and return their histogram
     along the flow, with the measured σ and its 95 % interval in the label; ``(None, reason)``
@@ -377,7 +377,7 @@ def _runout_panel(ax, scene, result, extra_overlays=()):
 
 
 def plot_scenario(source, path, dpi: int = DEFAULT_DPI, method: str = "auto", particles: int | None = None,
-                  seed: int = 1, notes: list | None = None) -> Path:
+                  seed: int = PLOT_SEED, notes: list | None = None) -> Path:
     """Load the scenario file ``source`` (ranges at their medians), estimate it and draw
     :func:`scenario_figure` to ``path``; with ``particles``, overlay that many tracked tracers
     (a note is appended to ``notes`` where they cannot be tracked). Raises ScenarioError,

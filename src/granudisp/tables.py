@@ -27,8 +27,6 @@ import numpy as np
 from .physics.dispersion import enhancement_constant, enhancement_savage_dai
 from .physics.profiles import NAMED_SHAPES
 
-#: The default ``--alpha`` range of ``granudisp table enhancement``.
-DEFAULT_ALPHA_SPEC = "0.5:3.5:0.25"
 #: More rows than this is almost certainly a typo in the step (and would flood the terminal).
 MAX_ROWS = 100_000
 #: CSV header of ``granudisp table enhancement --format csv`` (the contract).

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .defaults import VERIFY_SEED, VERIFY_THREADS
 from .model import EstimateError
 from .pipeline import estimate
 from .transverse import TracerUnsupported, release_s, tracer_model
@@ -57,8 +58,8 @@ class VerifyReport:
     seconds: float = 0.0
 
 
-def verify(scene, n_particles: int | None = None, seed: int = 20140601, time_step: float | None = None,
-           threads: int = 2, progress=None, on_start=None) -> VerifyReport:
+def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_step: float | None = None,
+           threads: int = VERIFY_THREADS, progress=None, on_start=None) -> VerifyReport:
     """Track tracer particles through the scene and measure 𝒟 and the spread at the runout.
 
     ``time_step`` in seconds (default :data:`VERIFY_STEPS_PER_MIX`: t_mix/25 where the depth

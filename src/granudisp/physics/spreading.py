@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Default regime thresholds on t_adv / t_mixing: taylor at or above 10, marginal from 1.
-TAYLOR_RATIO = 10.0
-MARGINAL_RATIO = 1.0
+# Default regime thresholds on t_adv/t_mix, with their reasons
+from ..defaults import MARGINAL_RATIO, TAYLOR_RATIO  # noqa: F401
+
 
 #: ``FWHM = 2 sqrt(2 ln 2) sigma`` for a Gaussian.
 FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))

@@ -1,0 +1,111 @@
+"""``granudisp estimate``: one estimate per scenario file, or Monte Carlo over its ranges."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from .options import (EXIT_BAD_INPUT, collector_paused, console_for, each_scenario, echo_error, method_option,
+                      output_option, ratio_options, write_text)
+
+
+@click.command()
+@click.argument("scenarios", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=str))
+@click.option("--format", "fmt", type=click.Choice(["table", "csv", "json"]), default="table", show_default=True,
+              help="table: readable units and words; csv: one row per scenario in SI; json: value and unit.")
+@output_option
+@method_option
+@click.option("--check", is_flag=True, help="Compute 𝒟 by closed form and by quadrature, side by side.")
+@ratio_options
+@click.option("-v", "--verbose", is_flag=True, help="Say which steps ran and which were skipped.")
+@click.option("--samples", type=click.IntRange(min=2), default=None,
+              help="Sample the scenario's ranges this many times: median, 5–95 % band, regime shares, drivers.")
+@click.option("--seed", type=click.IntRange(min=0), default=None,
+              help="Seed for --samples (default: fresh, and reported so the run can be repeated).")
+@collector_paused
+def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio, verbose, samples, seed):
+    """Estimate the effective dispersivity of each SCENARIO file (TOML).
+
+    Files that fail give one error line each; the others are still estimated, and the exit
+    status is 2 if any failed. A field given as a range, e.g.
+    d = { dist = "loguniform", low = "1 cm", high = "10 cm" }, is estimated at its median
+    unless --samples is given.
+    """
+    from ..pipeline import estimate as run_estimate
+    from ..scenario import load_uncertain_scenario
+
+    if samples is not None:
+        sys.exit(_estimate_samples(scenarios, fmt, output, method, check, samples, seed, taylor_ratio,
+                                   marginal_ratio, verbose))
+    if seed is not None:
+        raise click.BadParameter("only applies with --samples", param_hint="--seed")
+
+    def estimate_one(path):
+        uncertain = load_uncertain_scenario(path)
+        if uncertain.ranges and fmt == "csv":
+            click.echo(f"note: {path}: {', '.join(d.field for d in uncertain.ranges.values())} given as "
+                       "ranges; estimated at their medians (add --samples 10000 for bands)", err=True)
+        return run_estimate(uncertain.at_median(), method=method, check=check, taylor_ratio=taylor_ratio,
+                            marginal_ratio=marginal_ratio)
+
+    results, failed = each_scenario(scenarios, estimate_one)
+    if results:
+        _write(results, fmt, output, verbose)
+    sys.exit(EXIT_BAD_INPUT if failed else 0)
+
+
+def _write(results, fmt, output, verbose):
+    from .. import report
+
+    if fmt == "table":
+        # highlight=False: rich's automatic highlighting of numbers in the verdict and warnings
+        # compiles a large regex on first use (~5 ms of a 0.3 s run) and adds nothing here
+        with console_for(output, highlight=False) as console:
+            for result in results:
+                report.print_table(result, console, verbose)
+        return
+    write_text(output, report.csv_text(results) if fmt == "csv" else report.json_text(results))
+    if verbose:
+        for result in results:
+            for step in result.steps:
+                click.echo(f"{result.scenario}: step: {step}", err=True)
+
+
+def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, taylor_ratio, marginal_ratio,
+                      verbose) -> int:
+    """``estimate --samples``: Monte Carlo over each scenario's ranges. Returns the exit status."""
+    from ..scenario import load_uncertain_scenario
+    from ..uncertainty import run_uncertainty
+
+    if check:
+        raise click.BadParameter("cannot be combined with --samples", param_hint="--check")
+    if fmt == "csv" and len(scenarios) > 1:
+        raise click.BadParameter("with --format csv, --samples takes one scenario file (the CSV has one row "
+                                 "per quantity, not per scenario; use --format json for several)",
+                                 param_hint="--samples")
+
+    def sample_one(path):
+        uncertain = load_uncertain_scenario(path)
+        if not uncertain.ranges:
+            click.echo(f"note: {path}: no field is given as a range, so every sample is the same scene", err=True)
+        return run_uncertainty(uncertain, samples, seed, method, taylor_ratio, marginal_ratio)
+
+    results, failed = each_scenario(scenarios, sample_one)
+    for result in results:
+        if result.invalid == result.samples:
+            reasons = "; ".join(result.invalid_examples.values())
+            echo_error(f"{result.source}: none of the {result.samples} samples is valid ({reasons})")
+            failed = True
+        if verbose:
+            click.echo(f"{result.scenario}: seed {result.seed}", err=True)
+    if results:
+        from .. import uncertainty
+
+        if fmt == "table":
+            with console_for(output) as console:
+                for result in results:
+                    uncertainty.print_table(result, console)
+        else:
+            write_text(output, uncertainty.csv_text(results[0]) if fmt == "csv" else uncertainty.json_text(results))
+    return EXIT_BAD_INPUT if failed else 0

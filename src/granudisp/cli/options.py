@@ -1,0 +1,192 @@
+"""What every command shares: options and parameter types, the one error type, output helpers.
+
+Imports nothing numerical at module level (``granudisp --help`` stays light); library modules
+are imported inside the functions that need them.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import functools
+import gc
+
+import click
+
+from .. import defaults
+
+#: Exit status for bad input (a scenario, a rows header, an option value).
+EXIT_BAD_INPUT = 2
+
+
+class CommandError(click.ClickException):
+    """A library error as the CLI reports it: one ``error: ...`` line on stderr, exit status 2."""
+
+    exit_code = EXIT_BAD_INPUT
+
+    def show(self, file=None) -> None:
+        click.echo(f"error: {self.message}", err=True)
+
+
+def echo_error(message: str) -> None:
+    """One ``error: ...`` line on stderr (for a failure that does not end the command)."""
+    click.echo(f"error: {message}", err=True)
+
+
+def library_message(error: Exception, where: str | None = None) -> str | None:
+    """The one-line message of a library error, or None when ``error`` is not one.
+
+    A :class:`~granudisp.model.ScenarioError` names its file itself; the others are prefixed
+    with ``where`` (the file being run)."""
+    from ..model import EstimateError, ScenarioError
+    from ..transverse import TracerUnsupported
+
+    if isinstance(error, ScenarioError):
+        return str(error)
+    if isinstance(error, (EstimateError, TracerUnsupported)):
+        return f"{where}: {error}" if where else str(error)
+    return None
+
+
+@contextlib.contextmanager
+def library_errors(where: str | None = None):
+    """Turn a library error raised inside the block into :class:`CommandError`."""
+    try:
+        yield
+    except (ValueError, NotImplementedError) as error:
+        message = library_message(error, where)
+        if message is None:
+            raise
+        raise CommandError(message) from None
+
+
+def each_scenario(paths, work):
+    """``work(path)`` for every scenario file; each library failure becomes one error line and
+    the others still run. Returns the results and whether any file failed."""
+    results, failed = [], False
+    for path in paths:
+        try:
+            results.append(work(path))
+        except (ValueError, NotImplementedError) as error:
+            message = library_message(error, path)
+            if message is None:
+                raise
+            echo_error(message)
+            failed = True
+    return results, failed
+
+
+def collector_paused(command):
+    """Run ``command`` with Python's cyclic garbage collector paused, then resume it.
+
+    A short command spends most of its time importing numpy, pint, pydantic and rich: about a
+    million long-lived objects and next to no garbage, which the collector scans again and
+    again while they load, and once more at exit only to find them all alive (together about a
+    sixth of ``granudisp estimate``'s CPU time; benchmarks/bench_startup.py). So the collector
+    is paused while the command runs (reference counting still frees everything that is not in
+    a reference cycle), and at exit what is left is frozen out of its sight (``gc.freeze``)
+    before Python's last collection.
+    """
+
+    @functools.wraps(command)
+    def run(*args, **kwargs):
+        gc.disable()
+        try:
+            return command(*args, **kwargs)
+        finally:
+            gc.enable()
+            atexit.unregister(gc.freeze)  # once, however often the command runs in one process
+            atexit.register(gc.freeze)
+
+    return run
+
+
+# ----------------------------------------------------------------------------- options
+method_option = click.option(
+    "--method", type=click.Choice(list(defaults.METHODS)), default=defaults.METHODS[0], show_default=True,
+    help="How to compute 𝒟: closed form where one exists (auto), or force one.")
+
+
+def ratio_options(command):
+    """``--taylor-ratio`` and ``--marginal-ratio`` (the regime thresholds on t_adv/t_mix), checked
+    as a pair before the command runs: the marginal ratio must not exceed the Taylor ratio."""
+
+    @functools.wraps(command)
+    def checked(*args, **kwargs):
+        if kwargs["marginal_ratio"] > kwargs["taylor_ratio"]:
+            raise click.BadParameter("must not exceed --taylor-ratio", param_hint="--marginal-ratio")
+        return command(*args, **kwargs)
+
+    positive = click.FloatRange(min=0, min_open=True)
+    checked = click.option(
+        "--marginal-ratio", type=positive, default=defaults.MARGINAL_RATIO, show_default=True,
+        help="Regime 'marginal' from this ratio up to --taylor-ratio; 'pre-asymptotic' below.")(checked)
+    return click.option(
+        "--taylor-ratio", type=positive, default=defaults.TAYLOR_RATIO, show_default=True,
+        help="Regime 'taylor' when t_adv/t_mix (runout over true mixing time) is at least this.")(checked)
+
+
+output_option = click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), default=None,
+                             help="Write to this file instead of standard output.")
+
+
+class Quantity(click.ParamType):
+    """A value with its unit, e.g. ``"0.05 s"``, converted to SI (positive)."""
+
+    name = "quantity"
+
+    def __init__(self, dimension_name: str):
+        self.dimension_name = dimension_name
+
+    def convert(self, value, param, ctx):
+        if not isinstance(value, str):
+            return value
+        from .. import units
+
+        try:
+            si = units.to_si(value, getattr(units, self.dimension_name))
+        except units.UnitError as error:
+            raise click.BadParameter(str(error), ctx, param_hint=self._hint(param)) from None
+        if not si > 0.0:
+            raise click.BadParameter(f"{value!r} is not positive", ctx, param_hint=self._hint(param))
+        return si
+
+    @staticmethod
+    def _hint(param):
+        return param.opts[0] if param is not None and param.opts else None
+
+
+class AlphaSpec(click.ParamType):
+    """Profile exponents: ``start:stop:step`` (stop included), a list ``1,1.5,2``, or one value."""
+
+    name = "alpha"
+
+    def convert(self, value, param, ctx):
+        from ..tables import AlphaSpecError, parse_alpha_spec
+
+        try:
+            return parse_alpha_spec(value)
+        except AlphaSpecError as error:
+            raise CommandError(f"--alpha: {error}") from None
+
+
+# ------------------------------------------------------------------------------ output
+def write_text(output: str | None, text: str) -> None:
+    """``text`` to the file ``output`` (UTF-8), or to standard output."""
+    if output:
+        with click.open_file(output, "w", encoding="utf-8") as handle:
+            handle.write(text)
+    else:
+        click.echo(text, nl=False)
+
+
+@contextlib.contextmanager
+def console_for(output: str | None, **options):
+    """A rich console on the file ``output`` (110 columns wide) or on the terminal."""
+    from rich.console import Console
+
+    if output:
+        with click.open_file(output, "w", encoding="utf-8") as handle:
+            yield Console(file=handle, width=110, **options)
+    else:
+        yield Console(**options)
