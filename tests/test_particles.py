@@ -194,3 +194,12 @@ def test_the_verify_command(tmp_path):
     (tmp_path / "s.toml").write_text(text)
     none = runner.invoke(main, ["verify", str(tmp_path / "s.toml"), "-n", "256"])
     assert none.exit_code == 2 and "no finite mixing time" in none.output
+
+
+def test_batch_intervals_use_students_t_for_the_number_of_batches():
+    """The 95 % half-width is t_(0.975, n-1) sd/sqrt(n) for n batches: 2.776445 for 4 degrees
+    of freedom and 2.093024 for 19 (Abramowitz & Stegun, Table 26.10, to its 6 digits)."""
+    for per_batch, quantile in (([1.0, 2.0, 4.0, 3.0, 5.0], 2.776445), (np.arange(20.0), 2.093024)):
+        estimate = particles._batch_interval(per_batch, 0.0)
+        expected = quantile * np.std(per_batch, ddof=1) / math.sqrt(len(per_batch))
+        assert estimate.high == pytest.approx(expected, rel=1e-6)

@@ -77,10 +77,6 @@ ASYMPTOTIC_BELOW = 1e-2
 PI2 = math.pi**2
 
 
-class NoMixingTime(ValueError):
-    """The operator has no spectral gap: depth variations decay slower than any exponential."""
-
-
 # --------------------------------------------------------------------------- quadrature
 @cache
 def _gauss_legendre(n: int):

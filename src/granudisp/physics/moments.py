@@ -54,6 +54,23 @@ _FACTORIALS = np.array([math.factorial(j) for j in range(_SERIES_TERMS + 4)], dt
 
 #: Points on the Talbot contour (half of them are used, by symmetry).
 TALBOT_POINTS = 32
+#: The optimised Talbot contour of Trefethen, Weideman & Schmelzer (2006, BIT 46:653, Sect. 3,
+#: the "cot" contour with parameters from their Table 3.1 / Eq. 3.3): with N points and time t,
+#: ``z(theta) = (N/t)(SIGMA + MU theta cot(ALPHA theta) + NU i theta)``, error ~ 3.89^-N.
+TALBOT_SIGMA, TALBOT_MU, TALBOT_ALPHA, TALBOT_NU = -0.6122, 0.5017, 0.6407, 0.2645
+
+
+def talbot_contour(t: float, points: int = TALBOT_POINTS):
+    """Nodes ``z`` and derivatives ``dz/dtheta`` of the Talbot contour for time ``t`` > 0 at the
+    midpoints ``theta`` of the upper half (0, pi); the inverse Laplace transform of F is then
+    ``(2/points) sum Im(exp(z t) F(z) dz)`` (real F on the real axis)."""
+    theta = (np.arange(points // 2) + 0.5) * 2.0 * np.pi / points
+    scale = points / t
+    cot = 1.0 / np.tan(TALBOT_ALPHA * theta)
+    z = scale * (TALBOT_SIGMA + TALBOT_MU * theta * cot + TALBOT_NU * 1j * theta)
+    dz = scale * (TALBOT_MU * cot - TALBOT_MU * TALBOT_ALPHA * theta / np.sin(TALBOT_ALPHA * theta) ** 2
+                  + TALBOT_NU * 1j)
+    return z, dz
 
 
 # ----------------------------------------------------------- exponential divided differences
@@ -190,15 +207,9 @@ class MomentModel:
     def raw_moments(self, tau, Pe, points: int = TALBOT_POINTS):
         """``(M1, M2, M3)`` at times ``tau`` (array, > 0) by the Talbot contour."""
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
-        k = np.arange(points // 2)
-        theta = -np.pi + (k + 0.5) * 2.0 * np.pi / points  # the half with theta < 0
-        theta = -theta  # use theta in (0, pi)
-        cot = 1.0 / np.tan(0.6407 * theta)
         out = np.empty((3, tau.size))
         for i, t in enumerate(tau):
-            scale = points / t
-            z = scale * (-0.6122 + 0.5017 * theta * cot + 0.2645j * theta)
-            dz = scale * (0.5017 * cot - 0.5017 * 0.6407 * theta / np.sin(0.6407 * theta) ** 2 + 0.2645j)
+            z, dz = talbot_contour(t, points)
             for p, F in enumerate(self.laplace(z, Pe)):
                 out[p, i] = (2.0 / points) * np.sum(np.imag(np.exp(z * t) * F * dz))
         return out

@@ -44,10 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Batches of particles for the confidence intervals (independent groups), and the 97.5 %
-#: quantile of Student's t with BATCHES - 1 degrees of freedom.
+#: Batches of particles for the confidence intervals (independent groups).
 BATCHES = 20
-T_975 = 2.0930240544082634  # t_{0.975, 19}
 #: Particles per independently seeded chunk (the unit of work of a thread).
 CHUNK = 4096
 
@@ -311,7 +309,10 @@ class Estimate:
 
 def _batch_interval(per_batch, value):
     per_batch = np.asarray(per_batch, dtype=float)
-    half = T_975 * np.std(per_batch, ddof=1) / math.sqrt(per_batch.size)
+    from scipy.stats import t as student_t  # lazy: only a particle run pays for it
+
+    quantile = float(student_t.ppf(0.975, per_batch.size - 1))  # 95 % two-sided, batches - 1 dof
+    half = quantile * np.std(per_batch, ddof=1) / math.sqrt(per_batch.size)
     return Estimate(float(value), float(value - half), float(value + half), per_batch)
 
 
