@@ -18,8 +18,9 @@ from importlib import import_module
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "estimate": "pipeline", "Result": "pipeline", "Scene": "pipeline", "EstimateError": "pipeline",
-    "load_scenario": "scenario", "scenario_from_dict": "scenario", "ScenarioError": "scenario",
+    "estimate": "pipeline", "run": "pipeline", "Result": "model", "Scene": "model", "SceneColumns": "model",
+    "ColumnResults": "model", "EstimateError": "model", "ScenarioError": "model",
+    "load_scenario": "scenario", "scenario_from_dict": "scenario",
     "load_uncertain_scenario": "scenario", "run_uncertainty": "uncertainty",
 }
 __all__ = sorted(_EXPORTS)
