@@ -1,16 +1,38 @@
-"""The one pint registry, and the conversion of user quantities to SI floats.
+"""The one pint registry, and the one strict reader of user quantities (scenario fields, batch
+cells, CSV headers), turning them into SI floats.
 
-Units live only at the edges: a scenario field such as ``"36 km/h"`` or a CSV header such as
-``flow.h [ft]`` is parsed here once and turned into a float in SI units; nothing downstream
-imports pint. The registry takes a noticeable fraction of a second to build, so it is built
-lazily, on the first quantity that needs it, and cached on disk by pint's own cache.
+Units live only at the edges: ``"36 km/h"`` or a header ``flow.h [ft]`` is parsed here once
+and becomes a float in SI units; nothing downstream imports pint. The registry takes a
+noticeable fraction of a second to build, so it is built lazily, on the first unit that needs
+it, and cached on disk by pint's own cache.
+
+What a quantity is (the same for a scenario file and a batch cell)::
+
+    quantity = [spaces] number [spaces] [unit] [spaces]        at most MAX_LENGTH characters
+    number   = [+-] digits [. [digits]] [e [+-] digits]  |  [+-] . digits [e [+-] digits]
+             | [+-] inf | infinity | nan                        (then refused unless allowed)
+    unit     = any pint unit expression of names, * / ^ ** ( ) and exponents: "m^2/s", "km/h"
+
+Nothing else is read: no decimal comma (``"1,5 m"``), no arithmetic in the number (``"2^2 m"``,
+``"10**2 cm"``: write ``"4 m"``, ``"100 cm"``), no sums (``"1 m + 20 cm"``), no trailing
+garbage, no control or invisible characters, no unit without a number. A literal whose value
+overflows to infinity or underflows below the smallest normal float (in SI units) is refused
+too, since it cannot be represented as written. Every refusal is a :class:`UnitError` with a
+``kind`` (one of :data:`KINDS`) and a one-line message saying what was expected.
+
+:func:`to_si_many` reads a whole batch column at C speed (pyarrow regex and casts, each
+distinct unit text looked up once) and gives exactly the verdict of the scalar reader,
+:func:`parse_quantity`, for every cell.
 """
 
 from __future__ import annotations
 
 import math
+import re
+import sys
+import warnings
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 
 
 @dataclass(frozen=True)
@@ -20,7 +42,7 @@ class Dimension:
     name: str  # "a length"
     pint_dimensionality: str  # "[length]"
     si_unit: str  # "m"
-    example: str  # "1 m"
+    example: str  # '"1 m"'
 
 
 LENGTH = Dimension("a length", "[length]", "m", '"1 m"')
@@ -30,11 +52,32 @@ TIME = Dimension("a time", "[time]", "s", '"0.01 s"')
 ACCELERATION = Dimension("an acceleration", "[length] / [time] ** 2", "m/s^2", '"9.81 m/s^2"')
 ANGLE = Dimension("an angle", "", "rad", '"28 deg"')
 
-DIMENSIONS = {d.si_unit: d for d in (LENGTH, SPEED, DIFFUSIVITY, TIME, ACCELERATION, ANGLE)}
+#: The kinds of :class:`UnitError`, so callers never parse the message.
+KINDS = ("empty", "too-long", "syntax", "arithmetic", "no-number", "no-unit", "unknown-unit", "dimension",
+         "non-finite", "too-large", "too-small")
+
+#: The longest quantity text read (a real one is a few tens of characters; this bounds the work
+#: spent on garbage, e.g. a megabyte cell).
+MAX_LENGTH = 200
+
+#: Below this magnitude (in SI units) a float is subnormal and has lost digits.
+SMALLEST_NORMAL = sys.float_info.min
 
 
 class UnitError(ValueError):
-    """A quantity that cannot be read, or has the wrong dimension; the message says why."""
+    """A quantity that cannot be read exactly, or has the wrong dimension.
+
+    ``kind`` is one of :data:`KINDS`; ``str()`` is the one-line message.
+    """
+
+    def __init__(self, kind: str, message: str, text: str | None = None):
+        self.kind, self.message, self.text = kind, message, text
+        super().__init__(message)
+
+    def __eq__(self, other):  # two verdicts are the same when kind and message are
+        return isinstance(other, UnitError) and (self.kind, self.message) == (other.kind, other.message)
+
+    __hash__ = ValueError.__hash__
 
 
 @cache
@@ -48,56 +91,406 @@ def registry():
         return pint.UnitRegistry()
 
 
-def _parse(text: str):
+# ---------------------------------------------------------------------------- grammar
+_NUMBER = r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+_QUANTITY = re.compile(rf"(?P<number>{_NUMBER})[ \t]*(?P<unit>.*)")
+_NON_FINITE = re.compile(r"(?P<number>[+-]?(?:infinity|inf|nan))(?![A-Za-z0-9_])[ \t]*(?P<unit>.*)", re.IGNORECASE)
+_ARITHMETIC = re.compile(rf"(?P<op>\*\*|\^|\*|/|\+|-)[ \t]*(?P<other>{_NUMBER})(?![0-9A-Za-z_.])[ \t]*(?P<rest>.*)")
+_DECIMAL_COMMA = re.compile(r"(?P<sign>[+-]?)(?P<whole>[0-9]+),(?P<fraction>[0-9]+)(?P<rest>.*)")
+#: Unit tokens: a name, an exponent number, an operator, a parenthesis, spaces.
+_TOKEN = re.compile(r"(?P<name>[^\W\d]\w*)|(?P<number>[0-9]+(?:\.[0-9]+)?)|(?P<op>\*\*|\^|\*|/)|(?P<paren>[()])"
+                    r"|(?P<sign>[+-])|(?P<space>[ \t]+)")
+_MAX_NESTING = 8
+#: Spellings pint does not know, mapped to ones it does.
+_SPELLINGS = {"²": "^2", "³": "^3", "°": " degree "}
+
+
+def _shown(text: str) -> str:
+    """``repr(text)``, shortened for a long text so a message stays one readable line."""
+    if len(text) <= 60:
+        return repr(text)
+    return f"{text[:40]!r}… ({len(text)} characters)"
+
+
+def _example(dimension: Dimension | None) -> str:
+    return "a plain number, e.g. 0.5" if dimension is None else f"{dimension.name}, e.g. {dimension.example}"
+
+
+def _unprintable(text: str) -> str | None:
+    """The first control or invisible character of ``text`` (tabs and spaces are fine)."""
+    if text.replace("\t", " ").isprintable():
+        return None
+    return next(c for c in text if c != "\t" and not c.isprintable())
+
+
+def _check_unit_syntax(unit: str) -> str | None:
+    """Why ``unit`` is not a unit expression (None when it is one), without asking pint."""
+    tokens, position = [], 0
+    while position < len(unit):
+        match = _TOKEN.match(unit, position)
+        if not match:
+            return f"{unit[position]!r} is not allowed in a unit"
+        if match.lastgroup != "space":
+            tokens.append((match.lastgroup, match.group()))
+        position = match.end()
+    state = {"i": 0, "depth": 0}
+
+    def peek():
+        return tokens[state["i"]] if state["i"] < len(tokens) else (None, "")
+
+    def take():
+        state["i"] += 1
+        return tokens[state["i"] - 1]
+
+    def number() -> bool:
+        if peek()[0] != "number":
+            return False
+        take()
+        return True
+
+    def exponent() -> str | None:
+        if peek() == ("paren", "("):  # m^(1/2), m^(-1)
+            take()
+            if peek()[0] == "sign":
+                take()
+            if not number():
+                return "an exponent must be a number, e.g. m^2"
+            if peek() == ("op", "/"):
+                take()
+                if not number():
+                    return "an exponent must be a number, e.g. m^(1/2)"
+            if peek() != ("paren", ")"):
+                return "unbalanced parentheses"
+            take()
+            return None
+        if peek()[0] == "sign":
+            take()
+        return None if number() else "an exponent must be a number, e.g. m^2"
+
+    def term() -> str | None:
+        kind, text = peek()
+        if kind == "name":
+            take()
+        elif kind == "paren" and text == "(":
+            take()
+            state["depth"] += 1
+            if state["depth"] > _MAX_NESTING:
+                return "parentheses nested too deeply"
+            problem = expression()
+            if problem:
+                return problem
+            if peek() != ("paren", ")"):
+                return "unbalanced parentheses"
+            take()
+            state["depth"] -= 1
+        elif kind is None:
+            return "a unit is missing after an operator"
+        else:
+            return f"unexpected {text!r}" + (" (a number belongs before the unit)" if kind == "number" else "")
+        if peek()[0] == "op" and peek()[1] in ("^", "**"):
+            take()
+            return exponent()
+        return None
+
+    def expression() -> str | None:
+        problem = term()
+        while not problem:
+            kind, text = peek()
+            if kind is None or (kind, text) == ("paren", ")"):
+                return None
+            if kind == "op" and text in ("*", "/"):
+                take()
+            elif kind == "op":
+                return f"unexpected {text!r}"
+            problem = term()  # a space between two units multiplies them, as in "N m"
+        return problem
+
+    problem = expression()
+    if not problem and state["i"] < len(tokens):
+        problem = "unbalanced parentheses" if tokens[state["i"]] == ("paren", ")") else \
+            f"unexpected {tokens[state['i']][1]!r}"
+    return problem
+
+
+@lru_cache(maxsize=4096)
+def _unit_factor(unit: str, dimension: Dimension) -> float | tuple[str, str]:
+    """The factor from ``unit`` to ``dimension.si_unit``, or ``(kind, problem)`` when the unit
+    is not one of that dimension. Cached: a batch column looks each distinct unit up once."""
+    bad = _unprintable(unit)
+    if bad is not None:
+        return "syntax", f"contains the invisible character U+{ord(bad):04X}"
+    for spelling, meant in _SPELLINGS.items():
+        unit = unit.replace(spelling, meant)
+    unit = unit.strip(" \t")
+    problem = _check_unit_syntax(unit)
+    if problem:
+        return "syntax", problem
     import pint
 
-    if not text.strip():
-        raise UnitError("is empty (expected a number with its unit)")
     ureg = registry()
     try:
-        return ureg.Quantity(text.replace("²", "^2").replace("³", "^3"))
-    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError) as error:
-        raise UnitError(f"cannot read {text!r}: {error}") from None
-    except Exception as error:  # pint raises assorted errors for malformed strings
-        raise UnitError(f"cannot read {text!r} as a quantity ({type(error).__name__})") from None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            parsed = ureg.parse_units(unit)
+            if dimension is ANGLE:
+                root_factor, root = ureg.get_root_units(parsed)
+                if dict(root._units) != {"radian": 1}:
+                    return "dimension", "is not an angle"
+            elif parsed.dimensionality != ureg.get_dimensionality(dimension.pint_dimensionality):
+                return "dimension", f"has dimension {parsed.dimensionality}"
+            factor = float(ureg.Quantity(1.0, parsed).to(dimension.si_unit).magnitude)
+    except pint.errors.UndefinedUnitError as error:
+        names = getattr(error, "unit_names", None) or ()
+        names = [names] if isinstance(names, str) else list(names)
+        return "unknown-unit", f"unknown unit {names[0]!r}" if names else "unknown unit"
+    except (OverflowError, ZeroDivisionError):
+        return "too-large", "has a conversion factor too large for a float"
+    except Exception as error:  # pint's parser raises assorted errors for odd expressions
+        return "syntax", f"cannot be read as a unit ({type(error).__name__})"
+    if not math.isfinite(factor) or factor == 0.0:
+        return "too-large", "has a conversion factor too large for a float"
+    return factor
 
 
-def _check_dimension(quantity, text: str, dimension: Dimension):
-    if quantity.unitless:
-        raise UnitError(f"{text!r} has no unit (expected {dimension.name}, e.g. {dimension.example})")
-    if dimension is ANGLE:
-        if not quantity.dimensionless:
-            raise UnitError(f"{text!r} is not an angle (expected {dimension.name}, e.g. {dimension.example})")
-        return
-    if quantity.dimensionality != registry().get_dimensionality(dimension.pint_dimensionality):
-        raise UnitError(
-            f"{text!r} has dimension {quantity.dimensionality} (expected {dimension.name}, e.g. {dimension.example})"
-        )
+def _unit_error(kind: str, problem: str, text: str, dimension: Dimension, header: bool = False) -> UnitError:
+    expected = f"(expected {_example(dimension)})"
+    if kind == "dimension":
+        return UnitError(kind, f"{_shown(text)} {problem} {expected}", text)
+    what = f"unit {_shown(text)}" if header else _shown(text)
+    return UnitError(kind, f"cannot read {what}: {problem} {expected}", text)
 
 
-def to_si(value, dimension: Dimension) -> float:
-    """Convert a user quantity (a string with its unit) to a finite float in ``dimension.si_unit``.
+def _check_text(text: str, dimension: Dimension | None) -> str:
+    """Length and characters of a quantity or unit text; return it without surrounding spaces."""
+    if len(text) > MAX_LENGTH:
+        raise UnitError("too-long", f"{_shown(text)} is too long (expected {_example(dimension)}, at most "
+                        f"{MAX_LENGTH} characters)", text)
+    bad = _unprintable(text)
+    if bad is not None:
+        raise UnitError("syntax", f"{_shown(text)} contains the invisible character U+{ord(bad):04X} "
+                        f"(expected {_example(dimension)})", text)
+    stripped = text.strip(" \t")
+    if not stripped:
+        raise UnitError("empty", f"is empty (expected {_example(dimension)})", text)
+    return stripped
 
-    A bare number is refused: the user must say what unit they mean.
+
+# ------------------------------------------------------------------------- the reader
+def parse_quantity(text: str, dimension: Dimension | None, *, default_unit: str | None = None,
+                   finite: bool = True) -> float:
+    """Read ``text`` as a number with a unit of ``dimension`` and return it in SI units.
+
+    ``dimension`` None: a plain number (a unit is an error). ``default_unit``: the unit of a
+    bare number (a batch column's header unit); without it a bare number is an error, since
+    the user must say what unit they mean. ``finite``: refuse ``inf`` (``nan`` is always
+    refused). Raises :class:`UnitError`.
+
+    >>> parse_quantity("36 km/h", SPEED)
+    10.0
+    >>> parse_quantity("2^2 m", LENGTH)
+    Traceback (most recent call last):
+    ...
+    granudisp.units.UnitError: '2^2 m' has arithmetic in its number (expected one decimal number, e.g. "4 m")
+    """
+    stripped = _check_text(text, dimension)
+    match = _QUANTITY.fullmatch(stripped) or _NON_FINITE.fullmatch(stripped)
+    if not match:
+        raise _no_number(text, stripped, dimension)
+    number, unit = match["number"], match["unit"]
+    if unit[:1] == "," and unit[1:2].isdigit() and "," not in unit[1:]:
+        raise _decimal_comma(text, stripped, dimension)
+    arithmetic = _ARITHMETIC.fullmatch(unit)
+    if arithmetic:
+        raise _arithmetic(text, number, arithmetic, dimension)
+    value = float(number)
+    if math.isnan(value):
+        raise UnitError("non-finite", f"{_shown(text)} is not a finite number", text)
+    literal_infinity = math.isinf(value) and match.re is _NON_FINITE
+    if literal_infinity and finite:
+        raise UnitError("non-finite", f"{_shown(text)} is not a finite number", text)
+    if not unit:
+        if dimension is None:
+            factor = 1.0
+        elif default_unit is not None:
+            factor = si_factor(default_unit, dimension)
+        else:
+            raise UnitError("no-unit", f"{_shown(text)} has no unit (expected {_example(dimension)})", text)
+    elif dimension is None:
+        raise UnitError("dimension", f"{_shown(text)} has a unit, but the field is a plain number "
+                        f"(expected {_example(dimension)})", text)
+    else:
+        factor = _unit_factor(unit, dimension)
+        if isinstance(factor, tuple):
+            raise _unit_error(*factor, text, dimension)
+    si = value * factor
+    if literal_infinity:
+        return si
+    if math.isinf(si):
+        raise UnitError("too-large", f"{_shown(text)} is too large for a float (expected {_example(dimension)}, "
+                        f"below about 1.8e308 in SI units)", text)
+    if abs(si) < SMALLEST_NORMAL and _MANTISSA_NONZERO.match(number):
+        raise UnitError("too-small", f"{_shown(text)} is too small for a float to hold exactly (expected "
+                        f"{_example(dimension)}, zero or at least about 2.2e-308 in SI units)", text)
+    return si
+
+
+_MANTISSA_NONZERO = re.compile(r"[^eE]*[1-9]")
+
+
+def _no_number(text: str, stripped: str, dimension: Dimension | None) -> UnitError:
+    if _DECIMAL_COMMA.fullmatch(stripped):
+        return _decimal_comma(text, stripped, dimension)
+    if dimension is not None and isinstance(_unit_factor(stripped, dimension), float):
+        example = f'"1 {stripped}"'
+        return UnitError("no-number", f"{_shown(text)} has no number (expected a number before the unit, e.g. "
+                         f"{example})", text)
+    return UnitError("syntax", f"cannot read {_shown(text)} (expected {_example(dimension)})", text)
+
+
+def _decimal_comma(text: str, stripped: str, dimension: Dimension | None) -> UnitError:
+    match = _DECIMAL_COMMA.fullmatch(stripped)
+    example = f'"{match["sign"]}{match["whole"]}.{match["fraction"]}{match["rest"]}"' if match else \
+        (dimension.example if dimension else "0.5")
+    return UnitError("syntax", f"{_shown(text)} is not a number with a unit (expected a decimal point, "
+                     f"e.g. {example})", text)
+
+
+def _arithmetic(text: str, number: str, match: re.Match, dimension: Dimension | None) -> UnitError:
+    """``2^2 m``: say what single number was meant, when it can be computed."""
+    a, b, op = float(number), float(match["other"]), match["op"]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            value = {"^": lambda: a ** b, "**": lambda: a ** b, "*": lambda: a * b, "/": lambda: a / b,
+                     "+": lambda: a + b, "-": lambda: a - b}[op]()
+        ok = isinstance(value, float) and math.isfinite(value)
+    except (OverflowError, ZeroDivisionError, ValueError):
+        ok = False
+    rest = match["rest"]
+    if ok:
+        example = f'"{value:.15g}{" " + rest if rest else ""}"'
+    else:
+        example = dimension.example if dimension else "0.5"
+    return UnitError("arithmetic", f"{_shown(text)} has arithmetic in its number (expected one decimal number, "
+                     f"e.g. {example})", text)
+
+
+def to_si(value, dimension: Dimension, *, finite: bool = True) -> float:
+    """Convert a user quantity (a string with its unit) to a float in ``dimension.si_unit``.
+
+    A bare number (or a number that is not a string) is refused: the user must say what unit
+    they mean. See :func:`parse_quantity` for what is read.
 
     >>> to_si("36 km/h", SPEED)
     10.0
     """
     if isinstance(value, bool) or not isinstance(value, str):
-        raise UnitError(f"bare number {value!r} has no unit (expected {dimension.name}, e.g. {dimension.example})")
-    quantity = _parse(value)
-    _check_dimension(quantity, value, dimension)
-    magnitude = float(quantity.to(dimension.si_unit).magnitude)
-    if not math.isfinite(magnitude):
-        raise UnitError(f"{value!r} is not a finite number")
-    return magnitude
+        raise UnitError("no-unit", f"bare number {value!r} has no unit (expected {_example(dimension)})")
+    return parse_quantity(value, dimension, finite=finite)
 
 
 def si_factor(unit_text: str, dimension: Dimension) -> float:
     """Factor that converts numbers in ``unit_text`` to ``dimension.si_unit`` (e.g. "mm" -> 1e-3).
 
     Used for CSV headers, where one unit applies to a whole column and is parsed once.
+    Raises :class:`UnitError` (kinds syntax, unknown-unit, dimension, too-large, empty).
     """
-    quantity = _parse(f"1 {unit_text}")
-    _check_dimension(quantity, unit_text, dimension)
-    return float(quantity.to(dimension.si_unit).magnitude)
+    stripped = _check_text(unit_text, dimension)
+    factor = _unit_factor(stripped, dimension)
+    if isinstance(factor, tuple):
+        raise _unit_error(*factor, unit_text, dimension, header=True)
+    return factor
+
+
+# --------------------------------------------------------------------------- columns
+#: The number of a cell on the vectorised path (the whole first word must be one).
+_PLAIN_NUMBER = rf"^{_NUMBER}$"
+
+
+def to_si_many(cells, dimension: Dimension | None, header_unit: str | None = None, *,
+               finite: bool = True):
+    """Read a column of quantity texts: ``(values, errors)``.
+
+    ``values``: float64 array in SI units, nan where a cell is empty (not given) or wrong;
+    ``errors``: ``{index: UnitError}`` for the wrong cells. For every non-empty cell the verdict
+    (value, or error kind and message) is exactly that of
+    ``parse_quantity(cell, dimension, default_unit=header_unit, finite=finite)``.
+
+    ``cells``: a sequence of str (None counts as empty) or a pyarrow string array. Plain numbers
+    and ``number unit`` cells are read with pyarrow's regex and float cast; each distinct unit
+    text is looked up once; the rare cells outside that form (and every wrong cell, for its
+    message) go through :func:`parse_quantity`, once per distinct text. A header unit that
+    cannot be read raises its :class:`UnitError` (the whole column is wrong, not one cell).
+    """
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if dimension is None and header_unit is not None:
+        raise ValueError("a plain-number column has no header unit")
+    header_factor = None if header_unit is None else si_factor(header_unit, dimension)
+    array = cells if isinstance(cells, pa.Array) else pa.array(cells, type=pa.string())
+    if array.type != pa.string():
+        array = array.cast(pa.string())
+    n = len(array)
+    values = np.full(n, np.nan)
+    errors: dict[int, UnitError] = {}
+    if n == 0:
+        return values, errors
+
+    def to_numpy_bool(a):
+        return a.to_numpy(zero_copy_only=False).astype(bool, copy=False)
+
+    # The common cells, "number" or "number unit" (one space after the number), are read here
+    # with pyarrow; a cell is taken only when parse_quantity would give it the same value, and
+    # every other cell (empty, other layouts, every error) is left to parse_quantity below.
+    trimmed = pc.utf8_trim(array, " \t")
+    parts = pc.split_pattern(trimmed, " ", max_splits=1)
+    words = pc.list_flatten(parts)
+    starts = parts.offsets.to_numpy()[:-1]
+    counts = pc.fill_null(pc.list_value_length(parts), 0).to_numpy(zero_copy_only=False)
+    first = words.take(pa.array(np.minimum(starts, max(len(words) - 1, 0)))) if len(words) else \
+        pa.nulls(n, pa.string())
+    fast = to_numpy_bool(pc.fill_null(pc.match_substring_regex(first, _PLAIN_NUMBER), False))
+    fast &= to_numpy_bool(pc.fill_null(pc.less_equal(pc.utf8_length(array), MAX_LENGTH), False))
+    fast &= counts >= 1
+    done = np.zeros(n, dtype=bool)
+    if fast.any():
+        numbers = pc.cast(pc.if_else(pa.array(fast), first, "0"), pa.float64()).to_numpy(zero_copy_only=False)
+        second = words.take(pa.array(np.where(counts == 2, starts + 1, 0))) if len(words) else first
+        unit_text = pc.utf8_ltrim(pc.if_else(pa.array(counts == 2), second, ""), " \t")
+        encoded = pc.dictionary_encode(unit_text)
+        distinct = encoded.dictionary.to_pylist()
+        codes = encoded.indices.to_numpy(zero_copy_only=False)
+        factors = np.full(len(distinct), np.nan)  # nan: the unit needs parse_quantity (for its error)
+        for code, unit in enumerate(distinct):
+            if unit == "":
+                factors[code] = 1.0 if dimension is None else (np.nan if header_factor is None else header_factor)
+            elif dimension is not None and not _ARITHMETIC.fullmatch(unit) and unit[:1] != ",":
+                factor = _unit_factor(unit, dimension)
+                if isinstance(factor, float):
+                    factors[code] = factor
+        with np.errstate(invalid="ignore", over="ignore"):  # overflow and nan go to parse_quantity
+            si = numbers * factors[codes]
+            # zero and subnormal results go to parse_quantity, which tells 0 from an underflow
+            good = fast & np.isfinite(si) & (np.abs(si) >= SMALLEST_NORMAL)
+        values[good] = si[good]
+        done |= good
+    rest = np.flatnonzero(~done)
+    if rest.size:
+        verdicts: dict[str, float | UnitError] = {}
+        for i, cell in zip(rest.tolist(), array.take(pa.array(rest)).to_pylist()):
+            if cell is None or not cell.strip(" \t"):
+                continue  # empty: not given
+            verdict = verdicts.get(cell)
+            if verdict is None:
+                try:
+                    verdict = parse_quantity(cell, dimension, default_unit=header_unit, finite=finite)
+                except UnitError as error:
+                    verdict = error
+                verdicts[cell] = verdict
+            if isinstance(verdict, UnitError):
+                errors[i] = verdict
+            else:
+                values[i] = verdict
+    return values, errors
