@@ -15,7 +15,7 @@ import pytest
 from click.testing import CliRunner
 from pydantic import BaseModel, TypeAdapter, ValidationError
 
-from granudisp import batch, estimate, load_scenario, scenario_from_dict, units
+from granudisp import batch, csvio, estimate, load_scenario, scenario_from_dict, units
 from granudisp.cli import main
 from granudisp.pipeline import NUMERIC_FIELDS, Result
 from granudisp.scenario import ScenarioFile
@@ -114,7 +114,7 @@ def _values_of_every_kind():
 def test_floats_print_exactly_as_repr(monkeypatch):
     """The vectorised layout fixes alone (the run-time fallback to repr switched off) give
     repr's text for random bit patterns, every decade from 1e-12 to 1e20 and the edges."""
-    monkeypatch.setattr(batch, "_looks_like_repr", lambda *args, **kwargs: True)
+    monkeypatch.setattr(csvio, "_looks_like_repr", lambda *args, **kwargs: True)
     x = _values_of_every_kind()
     got = batch.format_floats(x).to_pylist()
     want = [None if v != v else repr(v) for v in x.tolist()]
@@ -317,7 +317,7 @@ def test_incline_outside_the_steady_range_and_unknown_model(tmp_path):
 def test_rows_with_the_wrong_number_of_values_keep_their_place(tmp_path, monkeypatch):
     """pyarrow refuses a ragged row; the csv module takes over from there (in small chunks
     here, so that the hand-over lands mid-file) and the row gets its reason in place."""
-    monkeypatch.setattr(batch, "BLOCK_BYTES", 1 << 10)
+    monkeypatch.setattr(csvio, "BLOCK_BYTES", 1 << 10)
     lines = [f"r{i},{1 + i / 1000}" for i in range(300)]
     lines[150] = "short"
     lines[220] = "long,1,2"
@@ -333,7 +333,7 @@ def test_rows_with_the_wrong_number_of_values_keep_their_place(tmp_path, monkeyp
 
 
 def test_order_is_kept_across_many_chunks(tmp_path, monkeypatch):
-    monkeypatch.setattr(batch, "BLOCK_BYTES", 1 << 10)  # ~60 rows a chunk
+    monkeypatch.setattr(csvio, "BLOCK_BYTES", 1 << 10)  # ~60 rows a chunk
     n = 2000
     text = "scenario,flow.h [m]\n" + "".join(f"{i},{-1 if i % 97 == 0 else 1 + i / n}\n" for i in range(n))
     result, rows = run(tmp_path, LANDSLIDE, text)
@@ -422,7 +422,7 @@ def test_method_closed_refuses_hwang_hogg_rows_and_quadrature_is_asked_for(tmp_p
 def test_a_failure_mid_run_leaves_the_old_results_intact(tmp_path, monkeypatch):
     """Chunks are written to a temporary file beside the target; a crash after some of them
     removes it and the old target stays as it was."""
-    monkeypatch.setattr(batch, "BLOCK_BYTES", 1 << 10)
+    monkeypatch.setattr(csvio, "BLOCK_BYTES", 1 << 10)
     target = tmp_path / "out.csv"
     target.write_text("previous results\n")
     rows = write(tmp_path / "rows.csv", "flow.h [m]\n" + "".join(f"{1 + i / 3000!r}\n" for i in range(3000)))
@@ -443,7 +443,7 @@ def test_a_failure_mid_run_leaves_the_old_results_intact(tmp_path, monkeypatch):
 
 
 def test_bad_quoting_found_mid_file_is_exit_2_and_leaves_the_target(tmp_path, monkeypatch):
-    monkeypatch.setattr(batch, "BLOCK_BYTES", 1 << 10)
+    monkeypatch.setattr(csvio, "BLOCK_BYTES", 1 << 10)
     target = tmp_path / "out.csv"
     target.write_text("previous results\n")
     text = "scenario,flow.h [m]\n" + "".join(f"r{i},1\n" for i in range(300)) + '"unterminated,1\n'

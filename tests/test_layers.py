@@ -15,7 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "granudisp"
 #: Lowest first. A module is named by its dotted path below ``granudisp`` (a package by its
 #: folder; ``physics`` covers every module in physics/, ``cli`` every module in cli/).
 LAYERS: list[tuple[str, ...]] = [
-    ("defaults", "units", "display", "safeio", "physics"),  # pure: SI floats, numpy, formatting
+    ("defaults", "units", "display", "csvio", "safeio", "physics"),  # pure: SI floats, numpy, CSV, text
     ("model",),  # the types, field tables, errors
     ("checks", "ranges", "transverse"),  # value rules, ranges, the finite-time step
     ("scenario",),  # TOML -> Scene

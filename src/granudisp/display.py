@@ -1,4 +1,5 @@
-"""How numbers are shown: full-precision CSV text, JSON values, and readable units for people.
+"""How numbers are shown (full-precision CSV text, JSON values, readable units for people) and
+the ``name [unit]`` convention of CSV headers (rows files and profile tables alike).
 
 Domain-free (standard library only), so every layer may use it.
 """
@@ -6,6 +7,10 @@ Domain-free (standard library only), so every layer may use it.
 from __future__ import annotations
 
 import math
+import re
+
+#: A header cell: a name and an optional unit in brackets, e.g. ``flow.h [ft]`` or ``z [m]``.
+HEADER = re.compile(r"^\s*(?P<name>[^\[\]]*?)\s*(?:\[(?P<unit>[^\[\]]*)\])?\s*$")
 
 
 def format_number(value) -> str:

@@ -25,6 +25,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter,
 
 from . import units
 from .checks import row_errors
+from .display import HEADER
 from .model import NUMERIC_FIELDS, Scene, SceneColumns, ScenarioError
 from .physics.diffusivity import MODELS
 from .physics.profiles import NAMED_SHAPES, TableProfile
@@ -342,7 +343,6 @@ def _release_height(release, h):
     return float(release)
 
 
-_HEADER = re.compile(r"^\s*(?P<name>[A-Za-z_]+)\s*(\[(?P<unit>[^\]]*)\])?\s*$")
 _TABLE_COLUMNS = {"z": units.LENGTH, "v": units.SPEED, "D": units.DIFFUSIVITY}
 
 
@@ -365,7 +365,7 @@ def read_profile_table(path: Path, source: str) -> TableProfile:
         raise error("is empty (expected a header `z [m], v [m/s]` and rows)")
     factors: dict[str, float] = {}
     for position, cell in enumerate(rows[0]):
-        match = _HEADER.match(cell)
+        match = HEADER.match(cell)
         if not match or match["name"] not in _TABLE_COLUMNS:
             raise error(f"unknown column {cell.strip()!r} (expected z [unit], v [unit] and optionally D [unit])")
         name, unit = match["name"], match["unit"]

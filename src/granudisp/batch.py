@@ -1,0 +1,513 @@
+"""Batch runs: a base scenario swept over the rows of a CSV file.
+
+    granudisp batch base.toml rows.csv -o results.csv
+
+Each row of ``rows.csv`` is the base scenario with some fields replaced. The header names the
+fields by their dotted path in the scenario schema, with the unit in brackets where the field
+has one (``flow.h [ft]``, parsed once per column); a cell may carry its own unit (``3 cm``),
+which overrides the header; an empty cell keeps the base value. The output is the input
+columns as given, then exactly the columns of ``estimate --format csv``
+(:meth:`~granudisp.pipeline.Result.columns`, read from the dataclass, so new result columns
+flow through), then ``error``.
+
+The rows go through the same engine as a single scenario, chunk by chunk: cells become SI
+float columns (:class:`~granudisp.pipeline.SceneColumns`), judged by
+:func:`~granudisp.pipeline.row_errors` and computed by :func:`~granudisp.pipeline.run`.
+
+The CSV plumbing (chunked reading, repr-identical numbers, quoting, the atomic file, the
+progress bar) is :mod:`granudisp.csvio`; this module is the sweep itself.
+
+Structural problems (unknown column, a unit of the wrong dimension in the header, ...) raise
+:class:`BatchError` before any row runs; a bad row gets its reason in ``error`` and empty
+results, and the other rows are computed.
+"""
+
+from __future__ import annotations
+
+import collections
+import re
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from . import units
+from .csvio import (HEADER, CsvError, _AtomicFile, _arrow_chunks, _csv_line, _Fallback, _filled,  # noqa: F401
+                    _Progress, _stdlib_chunks, _string_data, _to_numpy_bool, format_floats, quote_text)
+from .csvio import read_header_cells as _read_header_cells
+from .physics import spreading
+from .physics.diffusivity import MODELS
+from .physics.profiles import NAMED_SHAPES
+from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, ColumnResults, Result, ScenarioError, Scene,
+                    SceneColumns)
+from .pipeline import row_errors, run
+from .scenario import load_scenario
+
+#: Text columns besides the choices: ``scenario`` (or ``name``) labels the rows, ``kind``.
+LABEL_COLUMNS = ("scenario", "name", "kind")
+CHOICE_COLUMNS = {"flow.profile.shape": PROFILE_SHAPES, "diffusivity.model": tuple(MODELS)}
+
+#: Parameters that only a diffusivity model reads (material.d is also read by the rheology).
+MODEL_PARAMETERS = {path for model in MODELS.values() for path in model.needs} - {"material.d"}
+#: Fields that only the mu(I) rheology reads.
+RHEOLOGY_PARAMETERS = ("material.phi", "rheology.I0", "rheology.theta0", "rheology.theta2", "rheology.g")
+
+_PLAIN_NUMBER = r"^[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$"
+_NUMBER_AND_UNIT = re.compile(r"^(?P<number>[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(?P<unit>\S.*)$")
+_NON_FINITE = re.compile(r"^[+-]?(?:nan|inf|infinity)$", re.IGNORECASE)
+
+
+
+class BatchError(ScenarioError):
+    """A rows file that cannot be run at all (bad header, unreadable file); ``str()`` is one
+    line ``FILE: column: what is wrong (expected ...)``."""
+
+
+@dataclass(frozen=True)
+class BatchSummary:
+    """What a batch run did: rows written, and rows that failed (their reason is in ``error``)."""
+
+    rows: int
+    failed: int
+
+
+# -------------------------------------------------------------------------------- header
+@dataclass(frozen=True)
+class Column:
+    """One input column: the header cell as given and what it sets."""
+
+    text: str  # the header cell as given
+    path: str  # dotted schema path, or scenario / name / kind
+    attribute: str | None = None  # Scene attribute of a numeric field
+    dimension: units.Dimension | None = None
+    factor: float | None = None  # header unit -> SI; None when the header gives no unit
+
+    @property
+    def is_number(self) -> bool:
+        return self.attribute is not None
+
+
+def known_columns() -> list[str]:
+    """Every column name a rows file may use."""
+    return [*LABEL_COLUMNS, *CHOICE_COLUMNS, *NUMERIC_FIELDS.values()]
+
+
+def parse_header(cells: list[str], source: str) -> list[Column]:
+    """Check a header and parse each column's unit, once. Raises :class:`BatchError`."""
+    by_path = {path: attribute for attribute, path in NUMERIC_FIELDS.items()}
+    columns: list[Column] = []
+    for text in cells:
+        match = HEADER.match(text)
+        name = match["name"] if match else text.strip()
+        unit = match["unit"] if match else None
+        if not match or not name:
+            raise BatchError(source, repr(text), "not a column name (expected a field path with an optional "
+                             f"[unit], e.g. flow.h [m]; one of: {', '.join(known_columns())})")
+        if name in (c.path for c in columns):
+            raise BatchError(source, name, "column appears twice (expected each field once)")
+        if name == "flow.profile.file":
+            raise BatchError(source, name, "cannot change per row: all rows share the base scenario's profile "
+                             "table (expected one base scenario per table)")
+        if name in by_path:
+            attribute = by_path[name]
+            dimension = FIELD_DIMENSIONS[attribute]
+            factor = None
+            if unit is not None:
+                if dimension is None:
+                    raise BatchError(source, name, f"has a unit [{unit}] in the header, but the field is a plain "
+                                     f"number (expected {name} without a unit)")
+                if not unit.strip():
+                    raise BatchError(source, name, f"empty unit [] in the header (expected {dimension.name}, "
+                                     f"e.g. {name} [{dimension.si_unit}])")
+                try:
+                    factor = units.si_factor(unit, dimension)
+                except units.UnitError as error:
+                    raise BatchError(source, name, f"header unit [{unit}] {_unit_problem(error)} "
+                                     f"(expected {dimension.name}, e.g. {name} [{dimension.si_unit}])") from None
+            columns.append(Column(text, name, attribute, dimension, factor))
+        elif name in LABEL_COLUMNS or name in CHOICE_COLUMNS:
+            if unit is not None:
+                raise BatchError(source, name, f"has a unit [{unit}] in the header, but the field is text "
+                                 f"(expected {name} without a unit)")
+            columns.append(Column(text, name))
+        else:
+            raise BatchError(source, name, f"unknown column (expected one of: {', '.join(known_columns())}; "
+                             "a unit goes in brackets, e.g. flow.h [m])")
+    if {"scenario", "name"} <= {c.path for c in columns}:
+        raise BatchError(source, "name", "both scenario and name label the rows (expected one of them)")
+    return columns
+
+
+def _unit_problem(error: units.UnitError) -> str:
+    """What a :class:`~granudisp.units.UnitError` says is wrong, without the quoted input."""
+    text = str(error)
+    if " has dimension " in text:
+        return "has dimension " + text.split(" has dimension ", 1)[1].split(" (expected")[0]
+    if " is not an angle" in text:
+        return "is not an angle"
+    if " has no unit" in text:
+        return "is not a unit"
+    return f"cannot be read ({text})"
+
+
+# --------------------------------------------------------------------------- cell values
+class NumberColumn:
+    """Turns the cells of one numeric column into SI floats.
+
+    A plain number is scaled by the header's unit (vectorised); a cell with its own unit is
+    parsed on its own (its unit once per distinct unit); an empty cell is "not given".
+    """
+
+    def __init__(self, column: Column):
+        self.column = column
+        self._unit_factors: dict[str, float | str] = {}
+
+    def _expected(self) -> str:
+        column, dim = self.column, self.column.dimension
+        if dim is None:
+            return "a plain number, e.g. 0.5"
+        return (f"{dim.name}: a unit in the header, e.g. {column.path} [{dim.si_unit}], or in the cell, "
+                f"e.g. {dim.example}")
+
+    def parse(self, cells: pa.Array) -> tuple[np.ndarray, np.ndarray, dict[int, str]]:
+        """Return ``(values, given, errors)``: SI floats (nan where not given or bad), the mask
+        of non-empty cells, and ``{row: "field: what is wrong (expected ...)"}``."""
+        n = len(cells)
+        errors: dict[int, str] = {}
+        try:  # the common case: every cell a plain number (pyarrow also reads nan and inf)
+            numbers = pc.cast(cells, pa.float64()).to_numpy(zero_copy_only=False)
+            given = np.ones(n, dtype=bool)
+            plain = given
+            text = cells
+        except pa.ArrowInvalid:  # empty cells, spaces, units, words
+            text = pc.utf8_trim_whitespace(cells)
+            given = ~_to_numpy_bool(pc.equal(text, ""))
+            plain = _to_numpy_bool(pc.match_substring_regex(text, _PLAIN_NUMBER))
+            numbers = pc.cast(pc.if_else(pa.array(plain), text, "0"), pa.float64()).to_numpy(zero_copy_only=False)
+        values = np.where(plain, numbers, np.nan)
+        if plain is given:
+            nan = np.isnan(numbers)
+            if nan.any():  # "nan" (or "NaN", "nan(1)") read as a number: a NaN cell is an error
+                for i in np.flatnonzero(nan):
+                    errors[int(i)] = f"{self.column.path}: {cells[int(i)].as_py()!r} is not a number " \
+                                     f"(expected {self._expected()})"
+        factor = self.column.factor
+        if self.column.dimension is not None and factor is None:
+            for i in np.flatnonzero(plain & ~np.isnan(numbers)):
+                errors[int(i)] = (f"{self.column.path}: bare number {text[int(i)].as_py()!r} has no unit "
+                                  f"(expected {self._expected()})")
+            values[plain] = np.nan
+        elif factor is not None and factor != 1.0:
+            values *= factor
+        other = np.flatnonzero(given & ~plain)
+        if other.size:
+            for i, cell in zip(other.tolist(), text.take(pa.array(other)).to_pylist()):
+                value, problem = self._parse_cell(cell)
+                values[i] = value
+                if problem:
+                    errors[i] = problem
+        for i in errors:
+            values[i] = np.nan
+        return values, given, errors
+
+    def _parse_cell(self, cell: str) -> tuple[float, str]:
+        """One cell that is not a plain number: ``(SI value, "")`` or ``(nan, reason)``."""
+        path, dim = self.column.path, self.column.dimension
+        if _NON_FINITE.match(cell):
+            value = float(cell)
+            if value != value:
+                return np.nan, f"{path}: {cell!r} is not a number (expected {self._expected()})"
+            if dim is not None and self.column.factor is None:
+                return np.nan, f"{path}: bare number {cell!r} has no unit (expected {self._expected()})"
+            return value * (self.column.factor or 1.0), ""  # infinite: row_errors says what is wrong
+        match = _NUMBER_AND_UNIT.match(cell)
+        if dim is None:
+            what = "has a unit, but the field is a plain number" if match else "is not a number"
+            return np.nan, f"{path}: {cell!r} {what} (expected {self._expected()})"
+        if match:
+            unit = match["unit"]
+            factor = self._unit_factors.get(unit)
+            if factor is None:
+                try:
+                    factor = units.si_factor(unit, dim)
+                except units.UnitError as error:
+                    factor = _unit_problem(error)
+                self._unit_factors[unit] = factor
+            if isinstance(factor, str):
+                return np.nan, f"{path}: {cell!r}: unit {unit!r} {factor} (expected {dim.name}, e.g. {dim.example})"
+            # number x factor is what pint computes for "number unit" (tests/test_batch.py)
+            return float(match["number"]) * factor, ""
+        try:  # anything else pint can read, e.g. "1 m + 20 cm"
+            return units.to_si(cell, dim), ""
+        except units.UnitError as error:
+            return np.nan, f"{path}: {error}"
+
+
+# ------------------------------------------------------------------------- rows -> columns
+@dataclass
+class Rows:
+    """One chunk of rows as scene columns, with their labels and the errors found so far
+    (``""`` for a good row)."""
+
+    columns: SceneColumns
+    labels: np.ndarray
+    kinds: np.ndarray
+    errors: np.ndarray
+
+
+def build_rows(cells: list[pa.Array], header: list[Column], parsers: dict[str, NumberColumn], base: Scene,
+               problems: np.ndarray | None = None) -> Rows:
+    """Turn one chunk of cells (one string array per column) into scene columns.
+
+    Each row starts as the base scene; a non-empty cell replaces its field. A field given in
+    a row also replaces the base's alternatives to it, as a user sweeping it expects:
+    ``flow.incline`` replaces the base's mean speed (so the speed comes from the mu(I)
+    rheology) and ``flow.mean_speed`` the base's incline; ``flow.profile.alpha`` makes the
+    profile the power family; a named shape (bagnold, couette, poiseuille) fixes alpha, and
+    ``power`` takes alpha from the row (or from a base that is itself ``power``). A field given
+    in a row that the row does not use is an error rather than silently ignored, e.g.
+    ``diffusivity.value`` in a row whose model is savage-dai, or ``rheology.theta0`` when the
+    mean speed is given. The values themselves are judged by
+    :func:`~granudisp.pipeline.row_errors`.
+    """
+    n = len(cells[0]) if cells else 0
+    errors = _filled("", n) if problems is None else problems.copy()
+    bad = errors != ""
+    numeric = {a: np.full(n, np.nan if getattr(base, a) is None else float(getattr(base, a))) for a in NUMERIC_FIELDS}
+    given: dict[str, np.ndarray] = {}
+    labels, kinds = _filled(base.name, n), _filled(base.kind, n)
+    profile, model = _filled(base.profile, n), _filled(base.diffusivity, n)
+    targets = {"scenario": labels, "name": labels, "kind": kinds, "flow.profile.shape": profile,
+               "diffusivity.model": model}
+    for column, array in zip(header, cells):
+        if column.is_number:
+            values, mask, cell_errors = parsers[column.path].parse(array)
+            numeric[column.attribute][mask] = values[mask]
+            for i, message in cell_errors.items():
+                if not bad[i]:
+                    errors[i], bad[i] = message, True
+        else:
+            text = pc.utf8_trim_whitespace(array)
+            mask = ~_to_numpy_bool(pc.equal(text, ""))
+            if mask.any():
+                targets[column.path][mask] = text.filter(pa.array(mask)).to_numpy(zero_copy_only=False)
+        given[column.path] = mask
+
+    none = np.zeros(n, dtype=bool)
+
+    def was_given(path):
+        return given.get(path, none)
+
+    def fail(mask, message):
+        new = np.flatnonzero(mask & ~bad)
+        for i in new:
+            errors[i] = message(i) if callable(message) else message
+        bad[new] = True
+
+    # The speed: a row's incline replaces the base's mean speed, and the other way round.
+    incline, speed = was_given("flow.incline"), was_given("flow.mean_speed")
+    numeric["mean_speed"][incline & ~speed] = np.nan
+    numeric["incline"][speed & ~incline] = np.nan
+
+    # The profile: a named shape fixes alpha; alpha alone means the power family.
+    alpha_given, shape_given = was_given("flow.profile.alpha"), was_given("flow.profile.shape")
+    alpha = numeric["alpha"]
+    if shape_given.any():
+        for shape, value in NAMED_SHAPES.items():
+            rows = shape_given & (profile == shape)
+            fail(rows & alpha_given, f"flow.profile.alpha: given with shape = '{shape}', which fixes alpha = "
+                 f"{value:g} (expected shape = 'power' to set alpha, or no alpha)")
+            alpha[rows] = value
+        base_power_alpha = base.alpha if base.profile == "power" and base.alpha is not None else np.nan
+        alpha[shape_given & (profile == "power") & ~alpha_given] = base_power_alpha
+        table_rows = shape_given & (profile == "table")
+        fail(table_rows & alpha_given, "flow.profile.alpha: not used with shape = 'table' (expected no alpha)")
+        alpha[table_rows] = np.nan
+    if alpha_given.any():
+        switch = alpha_given & ~shape_given
+        if base.profile == "table":
+            fail(switch, "flow.profile.alpha: given, but the base scenario's profile is a table (expected a "
+                 "flow.profile.shape column set to power)")
+        else:
+            profile[switch] = "power"
+
+    # Given, but not read by this row's model or speed: an error, not silently ignored.
+    varies = was_given("diffusivity.model").any()
+    for path in sorted(MODEL_PARAMETERS & given.keys()):
+        if not given[path].any():
+            continue
+        users = [name for name, entry in MODELS.items() if path in entry.needs]
+        if varies:
+            known = np.isin(model, list(MODELS))
+            unused = given[path] & known & ~np.isin(model, users)
+        elif base.diffusivity in users:
+            continue
+        else:
+            unused = given[path]
+        fail(unused, lambda i, path=path, users=users: f"{path}: given, but diffusivity model {model[i]} does not "
+             f"use it (expected diffusivity.model = {' or '.join(users)}, in this row or in the base scenario)")
+    rheology_given = [path for path in RHEOLOGY_PARAMETERS if path in given and given[path].any()]
+    if rheology_given:
+        no_rheology = ~np.isnan(numeric["mean_speed"]) | (profile == "table") | np.isnan(numeric["incline"])
+        for path in rheology_given:
+            fail(given[path] & no_rheology,
+                 f"{path}: given, but the mean speed does not come from the mu(I) rheology in this row "
+                 "(expected flow.incline, in this row or in the base scenario, and no flow.mean_speed)")
+
+    columns = SceneColumns(profile=profile, diffusivity=model, numeric=numeric, table=base.table)
+    return Rows(columns, labels, kinds, errors)
+
+
+# ------------------------------------------------------------------------------ output
+def output_header(header: list[Column]) -> list[str]:
+    """The output header: the input columns as given (less ``scenario`` and ``kind``, which
+    fill the result columns of the same name), the result columns, ``error``."""
+    result = Result.columns()
+    return [c.text for c in header if c.path not in result] + result + ["error"]
+
+
+def compose(cells: list[pa.Array], header: list[Column], rows: Rows, out: ColumnResults,
+            executor: ThreadPoolExecutor | None = None) -> list[pa.Buffer | bytes]:
+    """CSV text of one chunk (as buffers to write in order): the echoed input cells, the
+    result columns (from ``out`` by field name, or from the scene columns), the error."""
+    result_names = set(Result.columns())
+    good = rows.errors == ""
+    all_good = bool(good.all())
+    echoed = [array for column, array in zip(header, cells) if column.path not in result_names]
+    text_sources = {"scenario": rows.labels, "kind": rows.kinds, "profile": rows.columns.profile,
+                    "diffusivity": rows.columns.diffusivity}
+    plan = []  # per result column: ("text", values) or ("number", float array)
+    for f in fields(Result):
+        if not f.metadata.get("column"):
+            continue
+        if f.metadata["unit"] is None:  # a text field
+            values = text_sources[f.name] if f.name in text_sources else _from_run(out, rows, f.name)
+            values = np.asarray(values, dtype=object)
+            if f.name not in ("scenario", "kind") and not all_good:
+                values = np.where(good, values, "")
+            plan.append(("text", values))
+        else:
+            values = np.asarray(_from_run(out, rows, f.name), dtype=float)
+            plan.append(("number", values if all_good else np.where(good, values, np.nan)))
+    numbers = [values for kind, values in plan if kind == "number"]
+    mapper = executor.map if executor is not None else map
+    formatted = iter(list(mapper(format_floats, numbers)))
+    parts = [quote_text(array) for array in echoed]
+    parts += [next(formatted) if kind == "number" else quote_text(values) for kind, values in plan]
+    errors = quote_text(rows.errors)
+    parts.append(pc.binary_join_element_wise(pc.fill_null(errors, ""), "\n", ""))  # the line ends here
+    line = pc.binary_join_element_wise(*parts, ",", null_handling="replace", null_replacement="")
+    return [_string_data(line)]
+
+
+def _from_run(out: ColumnResults, rows: Rows, name: str):
+    """A result column's values: every :class:`~granudisp.model.Result` column that is not a
+    label is a :class:`~granudisp.model.ColumnResults` field of the same name."""
+    return getattr(out, name)
+
+
+# ------------------------------------------------------------------------------ reading
+def read_header_cells(path: Path, source: str) -> list[str]:
+    """The header record of the rows file. Raises :class:`BatchError`."""
+    try:
+        return _read_header_cells(path)
+    except CsvError as error:
+        raise BatchError(source, None, error.message) from None
+
+
+# ---------------------------------------------------------------------------------- run
+def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | BinaryIO, method: str = "auto",
+              taylor_ratio: float = spreading.TAYLOR_RATIO, marginal_ratio: float = spreading.MARGINAL_RATIO,
+              progress: bool = False, moments: bool = False) -> BatchSummary:
+    """Run every row of ``rows`` (CSV) as the ``base`` scenario with the row's fields replaced.
+
+    ``output`` is a path (written to a temporary file beside it and renamed over it at the
+    end, so an interrupted run leaves any previous file intact) or a binary file object such
+    as ``sys.stdout.buffer``. Before any row runs, raises :class:`BatchError` for an unusable
+    rows file or header, and :class:`~granudisp.scenario.ScenarioError` for the base file.
+    ``progress`` shows a progress bar on stderr once the run is projected to be long.
+    ``moments`` fills ``sigma_moments`` and ``skewness`` (Aris's moments at the runout, issue 5):
+    about 5-10 ms per distinct profile shape and release plus ~0.5 ms per row, so it is off by
+    default and those columns are then empty.
+
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (folder / "rows.csv").write_text("scenario,flow.h [m]\\ndeep,2\\nbad,-1\\n")
+    >>> run_batch("scenarios/landslide.toml", folder / "rows.csv", folder / "out.csv")
+    BatchSummary(rows=2, failed=1)
+    """
+    scene = base if isinstance(base, Scene) else load_scenario(base)
+    rows_path = Path(rows)
+    source = str(rows)
+    header_cells = read_header_cells(rows_path, source)
+    header = parse_header(header_cells, source)
+    if not isinstance(output, (str, Path)):
+        return _run(scene, rows_path, source, header_cells, header, output, method, taylor_ratio, marginal_ratio,
+                    progress, moments)
+    try:
+        with _AtomicFile(Path(output)) as handle:
+            return _run(scene, rows_path, source, header_cells, header, handle, method, taylor_ratio,
+                        marginal_ratio, progress, moments)
+    except OSError as error:  # no such folder, no permission, disk full: the target is untouched
+        if error.filename is not None and Path(error.filename) == rows_path:
+            raise
+        raise BatchError(str(output), None, f"cannot be written ({error.strerror or error}); any previous file "
+                         "is left as it was") from None
+
+
+def _run(scene, rows_path, source, header_cells, header, handle, method, taylor_ratio, marginal_ratio,
+         progress, moments=False) -> BatchSummary:
+    """Read, compute and write chunk by chunk. The physics of one chunk runs while a writer
+    thread formats and writes the one before (pyarrow releases the GIL); at most
+    ``_IN_FLIGHT`` chunks wait, so memory stays flat."""
+    parsers = {c.path: NumberColumn(c) for c in header if c.is_number}
+    handle.write(_csv_line(output_header(header)))
+    state = {"rows": 0, "failed": 0, "bytes": 0}
+    bar = _Progress(rows_path, progress)
+    waiting: collections.deque = collections.deque()
+
+    with ThreadPoolExecutor(max_workers=2) as formatters, ThreadPoolExecutor(max_workers=1) as writer:
+        def write(cells, rows, out):
+            for buffer in compose(cells, header, rows, out, formatters):
+                handle.write(buffer)
+
+        def emit(cells, problems=None):
+            if not len(cells[0]):
+                return
+            rows = build_rows(cells, header, parsers, scene, problems)
+            errors = row_errors(rows.columns, method)
+            fill = (rows.errors == "") & (errors != "")
+            rows.errors[fill] = errors[fill]
+            out = run(rows.columns, method, taylor_ratio, marginal_ratio, rows.errors, moments=moments)
+            waiting.append(writer.submit(write, cells, rows, out))
+            while len(waiting) > _IN_FLIGHT:
+                waiting.popleft().result()
+            state["rows"] += len(rows.errors)
+            state["failed"] += int(np.count_nonzero(rows.errors != ""))
+            bar.update(state["bytes"], state["rows"])
+
+        try:
+            try:
+                for cells in _arrow_chunks(rows_path, header_cells, state):
+                    emit(cells)
+            except _Fallback:
+                try:
+                    for cells, problems in _stdlib_chunks(rows_path, len(header), state["rows"], state):
+                        emit(cells, problems)
+                except CsvError as error:
+                    raise BatchError(source, None, error.message) from None
+            while waiting:
+                waiting.popleft().result()
+        finally:
+            for future in waiting:
+                future.cancel()
+            bar.close()
+    return BatchSummary(state["rows"], state["failed"])
+
+
+#: Chunks computed but not yet written, at most (memory stays at a few chunks).
+_IN_FLIGHT = 1
