@@ -1,0 +1,663 @@
+"""The distribution along the flow at any time, and the residence-time curve at a station.
+
+For a line release ``c(x, z, 0) = delta(x) r(z)`` the full problem (paper Eq. 1 with axial
+diffusion) ``c_t + v c_x = d/dz(D c_z) + D c_xx`` with no flux at the bed and the surface is
+linear and homogeneous in x. Dimensionless as in :mod:`~granudisp.physics.moments`
+(``s = 1 - z/h``, ``tau = t D0/h^2``, ``X = x/h`` in the frame moving with v_mean,
+``Pe = v_mean h/D0``, ``w = v/v_mean - 1``, ``Dt = D/D0``), its Fourier transform
+``chat(k, s, tau) = int c e^(-ikX) dX`` obeys one depth problem per wavenumber::
+
+    chat_tau = d/ds(Dt chat_s) - (i k Pe w + k^2 Dt) chat,
+
+and in the eigenbasis of the mixing operator (:class:`~granudisp.physics.mixing.Spectrum`,
+``phi_0 = 1``), with the matrices of :class:`~granudisp.physics.moments.MomentModel`, the
+depth-averaged transform is::
+
+    cbar_hat(k, tau) = e0^T exp(-tau A(k)) g,     A(k) = diag(rates) + i k Pe W + k^2 Dm,
+
+A complex symmetric with eigenvalues of non-negative real part (the physical operator is
+accretive). Expanding it in k at k = 0 gives exactly the Aris hierarchy of the moments, so the
+distribution and the moments come from the same basis.
+
+Method (chosen by measurement, benchmarks/bench_distribution.py)
+----------------------------------------------------------------
+*Modal Fourier series* (``method = "modal"``). The support is bounded by the flow: in the moving
+frame ``Pe tau w_min <= X <= Pe tau w_max`` plus axial-diffusion tails, and once mixing has
+acted the mass also lies within the mean +- 16 standard deviations (exact Aris mean and variance).
+On the intersection ``[a, a + P]`` the density is a Fourier series with coefficients
+``cbar_hat(2 pi j/P)``; each wavenumber costs one complex eigendecomposition of A(k) (batched),
+which then serves every time. The number of terms J is doubled from 64 until the estimated CDF
+truncation error ``sum_(j > J) |cbar_hat_j|/(pi j)`` (bounded by the last octave) is below
+``tol``. The CDF is the series integrated term by term, quantiles are found by bisection on it,
+and the mean, variance and third moment are integrals of the series in closed form (not its
+derivatives at k = 0, so the comparison with the Aris moments is a real check of the series).
+Measured: against a finer basis the transform agrees to 1e-10..1e-12 for a uniform release
+from ``tau mu_1 = 0.001`` on (Savage–Dai, Bagnold); vertical diffusion smooths the pure-shear
+surface singularity fast enough that J = 64-256 suffices down there. For a release at one
+height the basis converges more slowly at small times (release at the bed: 1e-7 at
+``tau mu_1 = 0.01``, 1e-5 at 0.001; at the Savage–Dai surface, where D vanishes, 1e-6 at 0.01
+and 2e-4 at 0.001): ``Distribution.error`` carries the coarse-versus-fine difference when asked
+(``check=True``).
+
+*Short-time kernel* (``method = "shear-kernel"``, uniform release only, ``tau mu_1 <
+KERNEL_BELOW``). Each tracer stays near its depth; to second order in tau its position is a
+Gaussian with mean ``Pe (tau w + tau^2/2 (Dt w')')`` (Ito drift of w along the depth walk) and
+variance ``2 Dt tau + (2/3) Pe^2 Dt w'^2 tau^3`` (axial diffusion, and shear acting on the
+depth excursion), so cbar is the pure-shear distribution of ``Pe tau w(s)`` over the release
+smoothed by these kernels: ``F(X) = int_0^1 Phi((X - m(s))/sigma(s)) ds``, integrated on panels
+graded about the depth ``s*`` where ``Pe tau w(s*) = X``. Its variance matches the exact short-
+time expansion ``Pe^2 (tau^2 <w^2> - tau^3 <Dt w'^2>/3) + 2 <Dt> tau`` through tau^3; the error
+of the CDF is O((tau mu_1)^(3/2)) relative and measured in tests/test_distribution.py against
+the modal series where both run.
+
+Residence time
+--------------
+At a station ``X_L = ell/h`` (lab frame ``X_lab = X + Pe tau``) the cumulative net flux through
+the section equals the mass downstream of it (conservation): ``F(tau) = int_(X_lab > X_L) cbar``,
+and ``E = dF/dtau`` (unit area when nothing flows back past the station at the end). Both come from
+the same series in the lab frame, E by differentiating ``exp(-tau (lambda + i k Pe))`` exactly.
+The mean and spread of the arrival time are ``int (1 - F) dtau`` and ``2 int tau (1 - F) dtau``
+over the window where F rises from 1e-10 to 1 - 1e-10.
+
+Everything is pure numpy; scipy (``special.ndtr``) only in the short-time kernel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .mixing import Spectrum, moment_map_exponent, power_family_spectrum, table_spectrum
+from .moments import MomentModel
+
+#: Half-width of the moment window in standard deviations: the mass outside mean +- 16 sd is
+#: far below the CDF tolerance once the distribution is near-Gaussian, and the flow bounds
+#: (intersected with it) hold whatever its shape.
+WINDOW_SD = 16.0
+#: Axial-diffusion tails added to the flow bounds, in units of sqrt(2 Dt_max tau) (Gaussian tail
+#: mass beyond 9 of them: 1e-19).
+TAIL_WIDTHS = 9.0
+#: Fourier terms tried, in order.
+TERMS = (48, 64, 96, 128, 192, 256, 384, 512, 768, 1024, 1536, 2048)
+#: Default CDF tolerance of the series truncation.
+DEFAULT_TOL = 1e-9
+#: Default tolerance of F for the residence-time curve (its window spans many spreads, so the
+#: series needs more terms; 1e-7 keeps the arrival-time percentiles to ~1e-6 of the spread).
+RTD_TOL = 1e-7
+#: The short-time kernel replaces the modal series for a uniform release below this tau mu_1.
+KERNEL_BELOW = 1e-4
+#: Basis sizes on the power family (working, check) for a uniform release and a release at one
+#: height; degrees per interval on a table, likewise.
+POWER_SIZES = {"uniform": (24, 32), "point": (32, 40)}
+TABLE_DEGREES = {"uniform": (4, 5), "point": (7, 8)}
+#: Wavenumbers per eigendecomposition batch handed to each of the threads.
+THREADS = 2
+
+
+# ------------------------------------------------------------------------------ layers
+@dataclass(frozen=True)
+class Layer:
+    """One layer shape and one release, ready for the distribution.
+
+    ``model`` the modal hierarchy used; ``check`` a finer one (for error estimates) or None;
+    ``w_min, w_max`` the range of ``v/v_mean - 1``; ``Dt_tail`` the D/D0 used for the axial
+    tails of the support; ``mu1`` the slowest mixing rate (units of D0/h^2); ``profile`` the
+    depth functions of the short-time kernel (None: not available); ``release_s`` None for a
+    uniform release or s0 in [0, 1].
+    """
+
+    model: MomentModel
+    check: MomentModel | None
+    w_min: float
+    w_max: float
+    Dt_tail: float
+    release_s: float | None = None
+    profile: object = None
+
+    @property
+    def mu1(self) -> float:
+        return float(self.model.rates[1])
+
+
+@dataclass(frozen=True)
+class _PowerProfile:
+    """Depth functions of the power family for the short-time kernel."""
+
+    alpha: float
+    c: float
+    b: float
+
+    def w(self, s):
+        return 1.0 / self.alpha - (1.0 + self.alpha) / self.alpha * np.power(s, self.alpha)
+
+    def dw(self, s):
+        return -(1.0 + self.alpha) * np.power(s, self.alpha - 1.0)
+
+    def Dt(self, s):
+        return self.c + self.b * np.power(s, self.alpha - 1.0)
+
+    def drift(self, s):
+        """``d/ds (Dt dw/ds)``."""
+        a = self.alpha
+        return -(1.0 + a) * (self.c * (a - 1.0) * np.power(s, a - 2.0) + self.b * (2.0 * a - 2.0) * np.power(s, 2.0 * a - 3.0))
+
+    def depth_of(self, w):
+        """The depth where ``w(s) = w`` (clipped to [0, 1]); w decreases with s."""
+        base = np.clip((1.0 / self.alpha - w) * self.alpha / (1.0 + self.alpha), 0.0, 1.0)
+        return np.power(base, 1.0 / self.alpha)
+
+
+def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=None, check: bool = True) -> Layer:
+    """The :class:`Layer` of the power family: ``v/v_mean = (1 + alpha)/alpha (1 - s^alpha)`` (paper
+    Eq. 16), ``D/D0 = c + b s^(alpha - 1)``; ``release_s`` None (uniform) or s0 = 1 - z0/h.
+    ``sizes`` (working, check) Jacobi basis sizes (default :data:`POWER_SIZES`)."""
+    alpha, c, b = float(alpha), float(c), float(b)
+    kind = "uniform" if release_s is None else "point"
+    sizes = POWER_SIZES[kind] if sizes is None else sizes
+
+    def model(N):
+        spectrum = power_family_spectrum(alpha, c, b, N, k=moment_map_exponent(alpha, c))
+        w = 1.0 / alpha - (1.0 + alpha) / alpha * np.power(spectrum.s, alpha)
+        return MomentModel.from_spectrum(spectrum, w, release_s)
+
+    # D/D0 for the axial tails: its largest value on [1e-3, 1] (D may diverge at the surface for
+    # alpha < 1, where a tracer spends a vanishing fraction of the time).
+    Dt_tail = max(c + b, c + b * 1e-3 ** (alpha - 1.0))
+    return Layer(model(sizes[0]), model(sizes[1]) if check else None, w_min=-1.0, w_max=1.0 / alpha,
+                 Dt_tail=Dt_tail, release_s=release_s, profile=_PowerProfile(alpha, c, b))
+
+
+def table_layer(s_nodes, w_nodes, Dt_left, Dt_right, release_s=None, degrees=None, check: bool = True) -> Layer:
+    """The :class:`Layer` of a profile table: nodes ``s_nodes`` (0 surface to 1 bed), ``w_nodes``
+    (``v/v_mean - 1``, piecewise linear), D/D0 at the two ends of each interval. No short-time
+    kernel (the modal series only)."""
+    s_nodes = np.asarray(s_nodes, dtype=float)
+    w_nodes = np.asarray(w_nodes, dtype=float)
+    kind = "uniform" if release_s is None else "point"
+    degrees = TABLE_DEGREES[kind] if degrees is None else degrees
+
+    def model(p):
+        spectrum: Spectrum = table_spectrum(s_nodes, np.asarray(Dt_left, float), np.asarray(Dt_right, float), p)
+        return MomentModel.from_spectrum(spectrum, np.interp(spectrum.s, s_nodes, w_nodes), release_s)
+
+    Dt_tail = float(max(np.max(Dt_left), np.max(Dt_right)))
+    return Layer(model(degrees[0]), model(degrees[1]) if check else None, w_min=float(w_nodes.min()),
+                 w_max=float(w_nodes.max()), Dt_tail=Dt_tail, release_s=release_s)
+
+
+# ---------------------------------------------------------------------- modal transform
+#: Modes faster than this many times the largest other rate in A(k) (oscillation k Pe |W|,
+#: axial k^2 Dm, 1/tau, mu_1) are eliminated adiabatically: they are slaved to the slow ones
+#: (error of order (coupling/rate)^2), and keeping them would put rounding of order
+#: eps * (largest rate) into every eigenvalue (the Ritz basis carries rates up to ~1e12).
+SLAVED_ABOVE = 1e3
+
+
+def _modal_terms(model: MomentModel, Pe: float, k, tau_min: float):
+    """Eigenvalues ``lam`` (K, n) and amplitudes ``amp`` of ``e0^T exp(-tau A(k)) g``.
+
+    The modes with rates above ``R = SLAVED_ABOVE * max(k Pe max|W|, k^2 max Dm, 1/tau_min, mu_1)``
+    are eliminated: ``A_eff = A_ss - A_sf diag(1/mu_f) A_fs`` and ``g_eff = g_s - A_sf g_f/mu_f``.
+    """
+    rates = model.rates
+    k_max = float(np.max(k))
+    scale = max(k_max * Pe * float(np.max(np.abs(model.W))), k_max**2 * float(np.max(np.abs(np.diag(model.Dm)))),
+                1.0 / tau_min, float(rates[1]))
+    slow = rates <= SLAVED_ABOVE * scale
+    n = int(np.count_nonzero(slow))  # rates ascend: the slow modes come first
+    C = (k**2)[:, None, None] * model.Dm[None] + 1j * (k * Pe)[:, None, None] * model.W[None]
+    A = C[:, :n, :n] + np.diag(rates[:n]).astype(complex)[None]
+    g = np.broadcast_to(model.g[:n].astype(complex), (k.size, n)).copy()
+    if n < rates.size:
+        inverse = 1.0 / rates[n:]
+        A_sf = C[:, :n, n:]
+        A = A - np.einsum("kif,f,kfj->kij", A_sf, inverse, C[:, n:, :n])
+        g = g - np.einsum("kif,f->ki", A_sf, inverse * model.g[n:])
+    return _eig_amplitudes(A, g)
+
+
+def _eig_amplitudes(A, g):
+    """``lam, V[0] * (V^-1 g)`` for a stack of matrices, the stack split over :data:`THREADS`
+    threads (numpy's LAPACK calls release the GIL)."""
+
+    def one(part):
+        lam, V = np.linalg.eig(A[part])
+        return lam, V[:, 0, :] * np.linalg.solve(V, g[part][..., None])[..., 0]
+
+    if THREADS < 2 or A.shape[0] < 32:
+        return one(slice(None))
+    from concurrent.futures import ThreadPoolExecutor
+
+    parts = np.array_split(np.arange(A.shape[0]), THREADS)
+    with ThreadPoolExecutor(max_workers=THREADS) as pool:
+        results = list(pool.map(one, parts))
+    return np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results])
+
+
+@dataclass
+class _Transform:
+    """``cbar_hat(k_j, tau) = sum_m amp[j, m] exp(-tau lam[j, m])`` for k_j = 2 pi j / P."""
+
+    model: MomentModel
+    Pe: float
+    period: float
+    tau_min: float
+    lam: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), complex))
+    amp: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), complex))
+
+    def extend(self, J: int):
+        """Compute the terms up to j = J (those not yet computed)."""
+        start = self.lam.shape[0]
+        if J + 1 <= start:
+            return
+        k = 2.0 * np.pi * np.arange(start, J + 1) / self.period
+        lam, amp = _modal_terms(self.model, self.Pe, k, self.tau_min)
+        if start:  # the number of slow modes may differ between stages: pad with decayed terms
+            width = max(lam.shape[1], self.lam.shape[1])
+            pad = lambda x, n, v: np.pad(x, ((0, 0), (0, n - x.shape[1])), constant_values=v)  # noqa: E731
+            lam = np.concatenate([pad(self.lam, width, 1e300), pad(lam, width, 1e300)])
+            amp = np.concatenate([pad(self.amp, width, 0.0), pad(amp, width, 0.0)])
+        order = np.argsort(lam.real, axis=1)  # slowest first, so decayed modes can be cut off
+        self.lam = np.take_along_axis(lam, order, axis=1)
+        self.amp = np.take_along_axis(amp, order, axis=1)
+
+    def _live(self, tau, J):
+        """Number of leading modes still alive at the earliest of the times: the others have
+        decayed below e^-60 of their amplitude (|amp| <= ~1 away from exceptional points)."""
+        alive = self.lam[:J + 1].real * float(np.min(tau)) < 60.0
+        return max(1, int(np.max(np.sum(alive, axis=1))))
+
+    def _decay(self, tau, J):
+        """``exp(-tau lam)`` (J+1, n, len(tau)), the real part of the exponent floored at -700 so
+        that decayed modes cost no underflow (their terms are below 1e-300)."""
+        tau = np.atleast_1d(np.asarray(tau, dtype=float))
+        n = self._live(tau, J)
+        z = -self.lam[:J + 1, :n, None] * tau[None, None, :]
+        return np.exp(np.maximum(z.real, -700.0) + 1j * z.imag), n
+
+    def at(self, tau, J: int):
+        """Coefficients (J+1, len(tau)) at times tau."""
+        e, n = self._decay(tau, J)
+        return np.matmul(self.amp[:J + 1, None, :n], e)[:, 0, :]
+
+    def with_rate(self, tau, J: int):
+        """The coefficients and their derivatives in tau, each (J+1, len(tau))."""
+        e, n = self._decay(tau, J)
+        value = np.matmul(self.amp[:J + 1, None, :n], e)[:, 0, :]
+        rate = np.matmul((-self.amp[:J + 1, :n] * self.lam[:J + 1, :n])[:, None, :], e)[:, 0, :]
+        return value, rate
+
+
+def _tail(coefficients):
+    """CDF truncation error estimate: ``sum |c_j|/(pi j)`` over the last octave of terms
+    (an upper bound of the rest when the coefficients decay), per column."""
+    J = coefficients.shape[0] - 1
+    j = np.arange(J // 2 + 1, J + 1)
+    return np.sum(np.abs(coefficients[j]) / (np.pi * j)[:, None], axis=0)
+
+
+# ------------------------------------------------------------------------ distribution
+@dataclass(frozen=True)
+class Distribution:
+    """The depth-averaged concentration cbar(X) at one time (X in units of h, moving frame).
+
+    ``X``, ``density`` on a uniform grid over the support; ``cdf`` there; ``method`` "modal" or
+    "shear-kernel"; ``terms`` Fourier terms used (0 for the kernel); ``error`` the estimated
+    error of the CDF (truncation, plus the coarse-versus-fine basis difference when checked).
+    :meth:`cdf_at` evaluates the CDF exactly anywhere, :meth:`quantile` inverts it.
+    """
+
+    tau: float
+    Pe: float
+    X: np.ndarray
+    density: np.ndarray
+    cdf: np.ndarray
+    method: str
+    terms: int
+    error: float
+    mean: float
+    variance: float
+    third: float
+    _cdf: object = field(repr=False)
+
+    @property
+    def skewness(self) -> float:
+        return self.third / self.variance**1.5
+
+    def cdf_at(self, X) -> np.ndarray:
+        """Fraction of the tracer at positions < X."""
+        return self._cdf(np.atleast_1d(np.asarray(X, dtype=float)))
+
+    def quantile(self, q) -> np.ndarray:
+        """Positions X_q with ``F(X_q) = q`` (q in (0, 1)), by bisection on the exact CDF,
+        started from the grid (60 halvings: to rounding of the grid spacing)."""
+        q = np.atleast_1d(np.asarray(q, dtype=float))
+        i = np.clip(np.searchsorted(self.cdf, q), 1, self.X.size - 1)
+        lo, hi = self.X[i - 1].copy(), self.X[i].copy()
+        # the grid CDF is exact at the nodes, so the root lies in [lo, hi] unless the CDF ripples
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            below = self.cdf_at(mid) < q
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+        return 0.5 * (lo + hi)
+
+
+def flow_bounds(layer: Layer, Pe: float, tau: float):
+    """Where the tracer can be at tau (moving frame): between the bed and surface displacements
+    ``Pe tau w_min``, ``Pe tau w_max``, widened by the axial-diffusion tails."""
+    tail = TAIL_WIDTHS * math.sqrt(2.0 * layer.Dt_tail * tau)
+    return Pe * tau * layer.w_min - tail, Pe * tau * layer.w_max + tail
+
+
+def _window(layer: Layer, Pe: float, tau: float):
+    lo, hi = flow_bounds(layer, Pe, tau)
+    m1, S2, Sd = layer.model.parts(np.array([tau]))
+    mean = Pe * m1[0]
+    sd = math.sqrt(max(Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0], 0.0))
+    return max(lo, mean - WINDOW_SD * sd), min(hi, mean + WINDOW_SD * sd)
+
+
+def _series_moments(psi, P):
+    """Mean, second and third moment about the centre of [-P/2, P/2] of the density
+    ``(1/P)(1 + 2 Re sum_j psi_j e^(i k_j u))``, integrated term by term in closed form."""
+    j = np.arange(1, psi.size)
+    k = 2.0 * np.pi * j / P
+    sign = np.where(j % 2 == 0, 1.0, -1.0)
+    p = psi[1:]
+    m1 = (2.0 / P) * np.sum(np.real(p * (-1j * P * sign / k)))
+    m2 = P**2 / 12.0 + (2.0 / P) * np.sum(np.real(p * (2.0 * P * sign / k**2)))
+    m3 = (2.0 / P) * np.sum(np.real(p * (2j * sign * (-(P / 2.0) ** 3 / k + 3.0 * P / k**3))))
+    return m1, m2, m3
+
+
+def _series_distribution(psi, a, P, tau, Pe, points, error, method="modal"):
+    centre = a + 0.5 * P
+    J = psi.size - 1
+    j = np.arange(1, J + 1)
+    k = 2.0 * np.pi * j / P
+    sign = np.where(j % 2 == 0, 1.0, -1.0)
+    p = psi[1:]
+
+    def cdf(X):
+        u = np.asarray(X, dtype=float) - centre
+        phase = np.exp(1j * np.outer(u, k))
+        series = (phase - sign[None, :]) / (1j * k[None, :])
+        return (u + 0.5 * P) / P + (2.0 / P) * np.real(series @ p)
+
+    M = max(points, 2 * J + 2)
+    X = a + P * np.arange(M + 1) / M
+    u = X - centre
+    # on the grid e^(i k_j u_m) = (-1)^j e^(2 pi i j m/M): both sums are inverse FFTs
+    m_index = np.arange(M + 1) % M
+    spectrum = np.zeros(M, complex)
+    spectrum[1:J + 1] = p * sign
+    density = (1.0 + 2.0 * np.real(M * np.fft.ifft(spectrum)[m_index])) / P
+    spectrum[1:J + 1] = p * sign / (1j * k)
+    constant = np.sum(p * sign / (1j * k))  # the terms of e^(i k_j a)
+    F = (u + 0.5 * P) / P + (2.0 / P) * np.real(M * np.fft.ifft(spectrum)[m_index] - constant)
+    m1, m2, m3 = _series_moments(psi, P)
+    mean = centre + m1
+    variance = m2 - m1**2
+    third = m3 - 3.0 * m1 * m2 + 2.0 * m1**3
+    return Distribution(tau=float(tau), Pe=float(Pe), X=X, density=density, cdf=F, method=method, terms=J,
+                        error=float(error), mean=float(mean), variance=float(variance), third=float(third), _cdf=cdf)
+
+
+def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: bool):
+    a, b = _window(layer, Pe, tau)
+    P = b - a
+    transform = _Transform(layer.model, Pe, P, tau)
+    for J in TERMS:
+        transform.extend(J)
+        phi = transform.at(tau, J)[:, 0]
+        tail = float(_tail(phi[:, None])[0])
+        if tail < tol:
+            break
+    error = tail
+    if check and layer.check is not None:
+        fine = _Transform(layer.check, Pe, P, tau)
+        fine.extend(J)
+        difference = np.abs(fine.at(tau, J)[:, 0] - phi)[1:]
+        error += float(np.sum(difference / (np.pi * np.arange(1, J + 1))))
+    psi = phi * np.exp(1j * 2.0 * np.pi * np.arange(J + 1) / P * (a + 0.5 * P))
+    return _series_distribution(psi, a, P, tau, Pe, points, error)
+
+
+# ------------------------------------------------------------------------ short-time kernel
+#: Graded panels about the split depth: ratio and count per side, Gauss–Legendre points each.
+KERNEL_RATIO, KERNEL_PANELS, KERNEL_POINTS = 0.3, 18, 10
+#: Depths closer to the surface than this are evaluated there (the kernel's drift may diverge
+#: at s = 0; the layer above it carries 1e-12 of a uniform release).
+KERNEL_SURFACE = 1e-12
+
+
+def _kernel_parts(profile, Pe, tau, s):
+    """Mean and standard deviation of a tracer's position after tau from depth s (moving frame),
+    to second order in tau (see the module docstring); the Ito drift term is capped at the shear
+    displacement of a one-sigma depth excursion, where the expansion stops holding (next to a
+    surface where D vanishes or diverges)."""
+    Dt = profile.Dt(s)
+    dw = profile.dw(s)
+    excursion = np.sqrt(2.0 * Dt * tau)
+    drift = 0.5 * tau**2 * profile.drift(s)
+    cap = tau * np.abs(dw) * excursion
+    drift = np.clip(drift, -cap, cap)
+    mean = Pe * (tau * profile.w(s) + drift)
+    var = 2.0 * Dt * tau + (2.0 / 3.0) * Pe**2 * Dt * dw**2 * tau**3
+    return mean, np.sqrt(var)
+
+
+def _graded(split):
+    """Nodes and weights on [0, 1] for each split depth (rows), graded towards the split."""
+    xg, wg = np.polynomial.legendre.leggauss(KERNEL_POINTS)
+    xg, wg = 0.5 * (xg + 1.0), 0.5 * wg
+    r = KERNEL_RATIO ** np.arange(KERNEL_PANELS + 1)  # 1 ... small: distances as fractions
+    edges = np.concatenate([r, [0.0]])  # from 1 down to 0
+    lo, hi = edges[1:], edges[:-1]  # panel [lo, hi] in fraction of the side length
+    t = (lo[:, None] + (hi - lo)[:, None] * xg[None, :]).ravel()
+    wt = ((hi - lo)[:, None] * wg[None, :]).ravel()
+    split = split[:, None]
+    left = split - split * t[None, :]
+    right = split + (1.0 - split) * t[None, :]
+    nodes = np.concatenate([left, right], axis=1)
+    weights = np.concatenate([split * wt[None, :], (1.0 - split) * wt[None, :]], axis=1)
+    return nodes, weights
+
+
+def _kernel(layer: Layer, Pe: float, tau: float, points: int):
+    from scipy.special import ndtr
+
+    profile = layer.profile
+    a, b = flow_bounds(layer, Pe, tau)
+    X = np.linspace(a, b, points + 1)
+
+    def evaluate(X, with_density=False):
+        X = np.asarray(X, dtype=float)
+        s, wts = _graded(profile.depth_of(X / (Pe * tau)))
+        s = np.clip(s, KERNEL_SURFACE, 1.0)
+        mean, sd = _kernel_parts(profile, Pe, tau, s)
+        z = (X[:, None] - mean) / sd
+        F = np.sum(wts * ndtr(z), axis=1)
+        if not with_density:
+            return F
+        f = np.sum(wts * np.exp(-0.5 * z * z) / (math.sqrt(2.0 * math.pi) * sd), axis=1)
+        return F, f
+
+    F, density = evaluate(X, with_density=True)
+    # moments of the Gaussian mixture, on a fixed graded rule in s (towards the surface)
+    s, wts = _graded(np.array([0.0]))
+    s, wts = np.clip(s[0], KERNEL_SURFACE, 1.0), wts[0]
+    mean_s, sd_s = _kernel_parts(profile, Pe, tau, s)
+    mean = np.sum(wts * mean_s)
+    d = mean_s - mean
+    variance = np.sum(wts * (d * d + sd_s**2))
+    third = np.sum(wts * (d**3 + 3.0 * sd_s**2 * d))
+    error = (tau * layer.mu1) ** 1.5
+    return Distribution(tau=float(tau), Pe=float(Pe), X=X, density=density, cdf=F, method="shear-kernel", terms=0,
+                        error=float(error), mean=float(mean), variance=float(variance), third=float(third),
+                        _cdf=evaluate)
+
+
+def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: float = DEFAULT_TOL,
+                  check: bool = False, method: str | None = None) -> Distribution:
+    """The depth-averaged concentration cbar(X, tau) of a line release (unit mass).
+
+    Parameters: ``layer`` (:func:`power_family_layer`, :func:`table_layer`); ``Pe = v_mean h/D0``;
+    ``tau = t D0/h^2`` (> 0); ``points`` grid intervals for ``density``/``cdf`` (at least 2J + 2);
+    ``tol`` the CDF truncation tolerance of the series; ``check`` add the coarse-versus-fine basis
+    difference to ``error``; ``method`` force "modal" or "shear-kernel" (default: the kernel for a
+    uniform release below :data:`KERNEL_BELOW` ``/mu_1``, the modal series otherwise).
+    """
+    if not tau > 0.0:
+        raise ValueError("tau must be positive")
+    if method is None:
+        short = layer.release_s is None and layer.profile is not None and tau * layer.mu1 < KERNEL_BELOW
+        method = "shear-kernel" if short else "modal"
+    if method == "shear-kernel":
+        if layer.profile is None or layer.release_s is not None:
+            raise ValueError("the short-time kernel needs a power-family layer and a uniform release")
+        return _kernel(layer, Pe, tau, points)
+    return _modal(layer, Pe, tau, points, tol, check)
+
+
+def quantiles(layer: Layer, Pe: float, tau: float, q=(0.05, 0.5, 0.95), **options) -> np.ndarray:
+    """Positions X_q (units of h, moving frame) of the release at tau: ``concentration(...).quantile(q)``."""
+    return concentration(layer, Pe, tau, **options).quantile(q)
+
+
+# ---------------------------------------------------------------------- residence time
+@dataclass(frozen=True)
+class ResidenceTime:
+    """The residence-time curve at a station X_L (units of h, measured from the release).
+
+    ``tau`` (N,) times (units of h^2/D0) covering the 0.1 %-99.9 % range of arrivals; ``E``
+    the net tracer flux through the section over the released mass (1/tau units), ``F`` its
+    integral (the fraction passed); ``mean``, ``sd`` of the arrival time; ``p05``, ``p50``,
+    ``p95`` the times when 5/50/95 % has passed; ``tanks = mean^2/sd^2`` (tanks in series);
+    ``bodenstein = Pe X_L/(D_eff/D0)`` when D_eff was given (nan otherwise); ``error`` the
+    estimated error of F (series truncation); ``terms`` Fourier terms used.
+    """
+
+    tau: np.ndarray
+    E: np.ndarray
+    F: np.ndarray
+    mean: float
+    sd: float
+    p05: float
+    p50: float
+    p95: float
+    tanks: float
+    bodenstein: float
+    error: float
+    terms: int
+
+
+def bodenstein(Pe, X_L, D_eff_ratio):
+    """Bodenstein number ``Bo = v_mean ell / D_eff = Pe X_L / (D_eff/D0)`` (dimensionless)."""
+    return np.asarray(Pe, dtype=float) * np.asarray(X_L, dtype=float) / np.asarray(D_eff_ratio, dtype=float)
+
+
+def _lab_windows(layer: Layer, Pe: float, tau):
+    """Lower and upper edges (lab frame) of where the tracer can be at each tau: the flow
+    bounds intersected with the moment window."""
+    tau = np.asarray(tau, dtype=float)
+    m1, S2, Sd = layer.model.parts(tau)
+    mean = Pe * m1 + Pe * tau
+    sd = np.sqrt(np.maximum(Pe**2 * (S2 - m1**2) + Sd, 0.0))
+    tail = TAIL_WIDTHS * np.sqrt(2.0 * layer.Dt_tail * tau)
+    lo = np.maximum(Pe * tau * (1.0 + layer.w_min) - tail, mean - WINDOW_SD * sd)
+    hi = np.minimum(Pe * tau * (1.0 + layer.w_max) + tail, mean + WINDOW_SD * sd)
+    return lo, hi
+
+
+def _crossing(edge, target, tau_lo, tau_hi, iterations=80):
+    """The tau in [tau_lo, tau_hi] (geometric bisection) where the increasing edge(tau) reaches target."""
+    lo, hi = tau_lo, tau_hi
+    for _ in range(iterations):
+        mid = math.sqrt(lo * hi)
+        if edge(mid) < target:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff_ratio: float | None = None,
+                   tol: float = RTD_TOL) -> ResidenceTime:
+    """The residence-time curve of the release at the station ``X_L = ell/h`` (> 0).
+
+    ``F(tau) = 1 - CDF_lab(X_L; tau)`` is the mass downstream of the station, equal to the net
+    flux through it integrated in time (conservation), and ``E = dF/dtau`` (exact derivative of
+    the series). ``points`` the number of times returned (uniform between the 0.1 % and 99.9 %
+    arrival times); ``D_eff_ratio`` D_eff/D0 for the Bodenstein number. The summary comes from
+    the series directly (bisection for the percentiles; ``int (1 - F)`` on Gauss–Legendre panels
+    over the window where F rises from ~0 to ~1 for the mean and spread).
+    """
+    Pe, X_L = float(Pe), float(X_L)
+    if not (X_L > 0.0 and Pe > 0.0):
+        raise ValueError("the station and the Péclet number must be positive")
+    tau_adv = X_L / Pe
+    # the window of arrivals: from when the front (upper edge) reaches the station to when the
+    # rear (lower edge) has passed it
+    upper = lambda t: _lab_windows(layer, Pe, np.array([t]))[1][0]  # noqa: E731
+    lower = lambda t: _lab_windows(layer, Pe, np.array([t]))[0][0]  # noqa: E731
+    start = _crossing(upper, X_L, tau_adv * 1e-12, tau_adv)
+    late = tau_adv * 2.0
+    while lower(late) < X_L:
+        late *= 2.0
+        if late > 1e12 * tau_adv:
+            raise ValueError("the tracer never passes the station (no mixing time?)")
+    end = _crossing(lower, X_L, tau_adv * 1e-3, late)
+    probe = np.geomspace(start, end, 33)
+    lo, hi = _lab_windows(layer, Pe, probe)
+    a, b = float(np.min(lo)), float(np.max(hi))
+    P = b - a
+    transform = _Transform(layer.model, Pe, P, start)
+    for J in TERMS:
+        transform.extend(J)
+        tail = float(np.max(_tail(transform.at(probe, J) * np.exp(-1j * np.outer(2.0 * np.pi * np.arange(J + 1) / P, Pe * probe)))))
+        if tail < tol:
+            break
+    k = 2.0 * np.pi * np.arange(1, J + 1) / P
+    sign = np.where(np.arange(1, J + 1) % 2 == 0, 1.0, -1.0)
+    centre = a + 0.5 * P
+    u = X_L - centre
+    weight = (np.exp(1j * k * u) - sign) * np.exp(1j * k * centre) / (1j * k)  # (J,)
+
+    def F_and_E(t):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        shift = np.exp(-1j * np.outer(k, Pe * t))  # to the lab frame
+        value, rate = transform.with_rate(t, J)
+        phi = value[1:] * shift
+        dphi = (rate[1:] - 1j * (k * Pe)[:, None] * value[1:]) * shift
+        cdf = (u + 0.5 * P) / P + (2.0 / P) * np.real(weight @ phi)
+        return 1.0 - cdf, -(2.0 / P) * np.real(weight @ dphi)
+
+    def when(q):
+        """Times at which the fractions q have passed (vectorised bisection on F)."""
+        q = np.atleast_1d(np.asarray(q, dtype=float))
+        lo_t, hi_t = np.full(q.shape, start), np.full(q.shape, end)
+        for _ in range(60):
+            mid = 0.5 * (lo_t + hi_t)
+            below = F_and_E(mid)[0] < q
+            lo_t, hi_t = np.where(below, mid, lo_t), np.where(below, hi_t, mid)
+        return 0.5 * (lo_t + hi_t)
+
+    # mean and spread: int (1 - F) and 2 int tau (1 - F) over [start, end] (F ~ 0 before, ~1 after)
+    xg, wg = np.polynomial.legendre.leggauss(16)
+    edges = np.linspace(start, end, 33)
+    t_nodes = (0.5 * (edges[:-1] + edges[1:])[:, None] + 0.5 * np.diff(edges)[:, None] * xg[None, :]).ravel()
+    w_nodes = (0.5 * np.diff(edges)[:, None] * wg[None, :]).ravel()
+    rest = 1.0 - F_and_E(t_nodes)[0]
+    mean = start + float(np.sum(w_nodes * rest))
+    second = start**2 + 2.0 * float(np.sum(w_nodes * t_nodes * rest))
+    sd = math.sqrt(max(second - mean**2, 0.0))
+    t_first, t_last, p05, p50, p95 = when([1e-3, 1.0 - 1e-3, 0.05, 0.5, 0.95])
+    t = np.linspace(t_first, t_last, points)
+    F, E = F_and_E(t)
+    Bo = float(bodenstein(Pe, X_L, D_eff_ratio)) if D_eff_ratio is not None else float("nan")
+    return ResidenceTime(tau=t, E=E, F=F, mean=mean, sd=sd, p05=float(p05), p50=float(p50), p95=float(p95),
+                         tanks=mean**2 / sd**2, bodenstein=Bo, error=tail, terms=J)
