@@ -238,16 +238,22 @@ def test_stdout_text_and_binary_are_written_and_not_closed():
     assert child.stdout == b"text\nbytes\nstill open\n"
 
 
-def test_closed_stdout_pipe_is_one_output_error():
-    code = textwrap.dedent("""
+def test_closed_stdout_pipe_is_one_output_error(tmp_path):
+    """After EPIPE standard output is pointed at a null device so that the interpreter's last
+    flush prints no second error; here that "device" is a file in tmp_path."""
+    sink = tmp_path / "sink"
+    sink.write_text("")
+    code = textwrap.dedent(f"""
         import sys
+        from granudisp import safeio
         from granudisp.safeio import open_output, OutputError
+        safeio.NULL_DEVICE = {str(sink)!r}
         try:
             with open_output("-") as out:
                 for _ in range(10_000):
                     out.write("x" * 1000 + "\\n")
         except OutputError as error:
-            print(f"error: {error}", file=sys.stderr)
+            print(f"error: {{error}}", file=sys.stderr)
             sys.exit(2)
     """)
     child = subprocess.Popen([PYTHON, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -322,6 +328,54 @@ for _ in range(20):
         for _ in range(200):
             out.write(letter * 1000 + "\\n")
 """
+
+
+class Stop(Exception):
+    pass
+
+
+def test_signal_runs_the_previous_python_handler_after_removing_the_temporary(tmp_path):
+    """An application's own SIGTERM handler still runs (after the cleanup) and is put back."""
+    def handler(signum, frame):
+        raise Stop
+
+    target = tmp_path / "out.csv"
+    target.write_text("old\n")
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        with pytest.raises(Stop):
+            with open_output(target) as out:
+                out.write("new\n")
+                signal.raise_signal(signal.SIGTERM)
+        assert signal.getsignal(signal.SIGTERM) is handler
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert target.read_text() == "old\n" and leftovers(tmp_path) == []
+
+
+def test_ignored_signal_stays_ignored(tmp_path):
+    previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        with open_output(tmp_path / "out.csv") as out:
+            assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN  # nohup-style: not ours to undo
+            out.write("x")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def test_writing_from_another_thread_installs_no_handlers(tmp_path):
+    seen = []
+
+    def write():
+        with open_output(tmp_path / "out.csv") as out:
+            seen.append(signal.getsignal(signal.SIGTERM))
+            out.write("x")
+
+    before = signal.getsignal(signal.SIGTERM)
+    thread = threading.Thread(target=write)
+    thread.start()
+    thread.join(timeout=60)
+    assert seen == [before] and (tmp_path / "out.csv").read_text() == "x"
 
 
 def test_two_concurrent_writers_never_mix(tmp_path):

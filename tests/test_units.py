@@ -82,6 +82,28 @@ def test_plain_numbers():
     assert str(caught.value) == "'0.04 m' has a unit, but the field is a plain number (expected a plain number, e.g. 0.5)"
 
 
+@pytest.mark.parametrize("value, kind, message", [
+    (True, "syntax", "bool is not a number (expected a plain number, e.g. 0.5)"),
+    ("0.5", "syntax", "'0.5' is not a number (expected a plain number, e.g. 0.5)"),
+    (10 ** 400, "too-large", "an integer of about 401 digits is too large for a float "
+     "(expected a plain number below about 1.8e308)"),
+    (float("nan"), "non-finite", "nan is not a finite number"),
+    (float("inf"), "non-finite", "inf is not a finite number"),
+    (1e-320, "too-small", "1e-320 is too small for a float to hold exactly (expected a plain number, zero or at "
+     "least about 2.2e-308)"),
+])
+def test_plain_numbers_from_a_scenario_file_refused(value, kind, message):
+    with pytest.raises(UnitError) as caught:
+        units.plain_number(value)
+    assert (caught.value.kind, str(caught.value)) == (kind, message)
+
+
+def test_plain_numbers_from_a_scenario_file_read():
+    assert units.plain_number(3) == 3.0 and isinstance(units.plain_number(3), float)
+    assert units.plain_number(10 ** 300) == 1e300
+    assert units.plain_number(-0.0) == 0.0 and units.plain_number(float("inf"), finite=False) == math.inf
+
+
 def test_a_bare_number_takes_the_default_unit_or_is_refused():
     assert parse_quantity("5", LENGTH, default_unit="mm") == 5 * si_factor("mm", LENGTH)
     assert parse_quantity("5 m", LENGTH, default_unit="mm") == 5.0  # the cell's own unit wins

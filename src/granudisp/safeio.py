@@ -41,6 +41,9 @@ from typing import IO, Iterator
 #: Name shown for standard output in messages.
 STDOUT_NAME = "<stdout>"
 
+#: Where standard output points after its reader went away (see _silence_stdout).
+NULL_DEVICE = os.devnull
+
 #: Signals that remove the temporary files before the process ends.
 CLEANUP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
 
@@ -275,7 +278,7 @@ def _silence_stdout() -> None:
     """After EPIPE, point fd 1 at the null device so the interpreter's final flush of the
     unwritten buffer does not print a second error (the recipe of Python's signal docs)."""
     try:
-        null = os.open(os.devnull, os.O_WRONLY)
+        null = os.open(NULL_DEVICE, os.O_WRONLY)
         os.dup2(null, sys.stdout.fileno())
         os.close(null)
     except (OSError, ValueError):

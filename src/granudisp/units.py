@@ -389,6 +389,34 @@ def to_si(value, dimension: Dimension, *, finite: bool = True) -> float:
     return parse_quantity(value, dimension, finite=finite)
 
 
+def plain_number(value, *, finite: bool = True) -> float:
+    """A plain number given as a number (a TOML integer or float), as a float.
+
+    Refused with a :class:`UnitError`: a bool or a string (``"is not a number"``, kind
+    syntax), nan (and inf unless ``finite`` is False; kind non-finite), an integer too large
+    for a float (kind too-large; a 400-digit TOML integer), a nonzero value below the smallest
+    normal float (kind too-small).
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        shown = _shown(value) if isinstance(value, str) else type(value).__name__
+        raise UnitError("syntax", f"{shown} is not a number (expected a plain number, e.g. 0.5)")
+    if isinstance(value, int):
+        try:
+            number = float(value)
+        except OverflowError:
+            digits = int(value.bit_length() * math.log10(2)) + 1
+            raise UnitError("too-large", f"an integer of about {digits} digits is too large for a float "
+                            "(expected a plain number below about 1.8e308)") from None
+    else:
+        number = value
+    if math.isnan(number) or (math.isinf(number) and finite):
+        raise UnitError("non-finite", f"{number!r} is not a finite number")
+    if number != 0.0 and abs(number) < SMALLEST_NORMAL:
+        raise UnitError("too-small", f"{number!r} is too small for a float to hold exactly (expected a plain "
+                        "number, zero or at least about 2.2e-308)")
+    return number
+
+
 def si_factor(unit_text: str, dimension: Dimension) -> float:
     """Factor that converts numbers in ``unit_text`` to ``dimension.si_unit`` (e.g. "mm" -> 1e-3).
 
