@@ -149,6 +149,24 @@ def test_full_device_is_an_output_error_and_stays_a_device(tmp_path):
     assert stat.S_ISCHR(os.lstat(full).st_mode)
 
 
+def test_a_library_writing_through_the_file_gets_output_error_on_a_full_device(tmp_path):
+    """pyarrow's CSV writer (what batch writes with) wraps the file object; the disk-full
+    error still comes out as OutputError, and a regular target is written whole."""
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.csv as pacsv
+
+    table = pa.table({"a": list(range(50_000)), "b": ["x" * 20] * 50_000})
+    good = tmp_path / "out.csv"
+    with open_output(good, "wb") as out:
+        pacsv.write_csv(table, out)
+    assert pacsv.read_csv(good).equals(table)
+    full = tmp_path / "full"
+    make_device(full, 1, 7)
+    with pytest.raises(OutputError, match="No space left on device"):
+        with open_output(full, "wb") as out:
+            pacsv.write_csv(table, out)
+
+
 # ------------------------------------------------------------------------------ errors
 def test_missing_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
