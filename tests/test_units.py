@@ -268,7 +268,8 @@ def test_column_reader_of_plain_numbers():
 def test_column_reader_inputs():
     expected = to_si_many(["1 m", None, "2 mm"], LENGTH)[0]
     for cells in (pa.array(["1 m", None, "2 mm"]), pa.array(["1 m", None, "2 mm"], pa.large_string()),
-                  np.array(["1 m", None, "2 mm"], dtype=object)):
+                  np.array(["1 m", None, "2 mm"], dtype=object), pa.array(["x", "1 m", None, "2 mm"])[1:],
+                  pa.chunked_array([["1 m"], [None, "2 mm"]])):
         values, errors = to_si_many(cells, LENGTH)
         np.testing.assert_array_equal(values, expected)  # exact: the same cells
         assert errors == {}

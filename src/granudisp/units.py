@@ -444,7 +444,8 @@ def to_si_many(cells, dimension: Dimension | None, header_unit: str | None = Non
     (value, or error kind and message) is exactly that of
     ``parse_quantity(cell, dimension, default_unit=header_unit, finite=finite)``.
 
-    ``cells``: a sequence of str (None counts as empty) or a pyarrow string array. Plain numbers
+    ``cells``: a sequence of str (None counts as empty) or a pyarrow string array (chunked or
+    not). Plain numbers
     and ``number unit`` cells are read with pyarrow's regex and float cast; each distinct unit
     text is looked up once; the rare cells outside that form (and every wrong cell, for its
     message) go through :func:`parse_quantity`, once per distinct text. A header unit that
@@ -457,6 +458,8 @@ def to_si_many(cells, dimension: Dimension | None, header_unit: str | None = Non
     if dimension is None and header_unit is not None:
         raise ValueError("a plain-number column has no header unit")
     header_factor = None if header_unit is None else si_factor(header_unit, dimension)
+    if isinstance(cells, pa.ChunkedArray):
+        cells = cells.combine_chunks()
     array = cells if isinstance(cells, pa.Array) else pa.array(cells, type=pa.string())
     if array.type != pa.string():
         array = array.cast(pa.string())
@@ -475,7 +478,8 @@ def to_si_many(cells, dimension: Dimension | None, header_unit: str | None = Non
     trimmed = pc.utf8_trim(array, " \t")
     parts = pc.split_pattern(trimmed, " ", max_splits=1)
     words = pc.list_flatten(parts)
-    starts = parts.offsets.to_numpy()[:-1]
+    offsets = parts.offsets.to_numpy()
+    starts = offsets[:-1] - offsets[0]  # positions in words (a sliced list array need not start at 0)
     counts = pc.fill_null(pc.list_value_length(parts), 0).to_numpy(zero_copy_only=False)
     first = words.take(pa.array(np.minimum(starts, max(len(words) - 1, 0)))) if len(words) else \
         pa.nulls(n, pa.string())
