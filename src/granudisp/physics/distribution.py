@@ -46,9 +46,11 @@ variance ``2 Dt tau + (2/3) Pe^2 Dt w'^2 tau^3`` (axial diffusion, and shear act
 depth excursion), so cbar is the pure-shear distribution of ``Pe tau w(s)`` over the release
 smoothed by these kernels: ``F(X) = int_0^1 Phi((X - m(s))/sigma(s)) ds``, integrated on panels
 graded about the depth ``s*`` where ``Pe tau w(s*) = X``. Its variance matches the exact short-
-time expansion ``Pe^2 (tau^2 <w^2> - tau^3 <Dt w'^2>/3) + 2 <Dt> tau`` through tau^3; the error
-of the CDF is O((tau mu_1)^(3/2)) relative and measured in tests/test_distribution.py against
-the modal series where both run.
+time expansion ``Pe^2 tau^2 <w^2> + 2 <Dt> tau`` but not its tau^3 term: the kernel ignores
+the reflection at the walls (the Ito drift integrates to ``[Dt w']`` at the ends instead of 0),
+an O(tau) effect. Measured against the converged series at ``tau mu_1 = 1e-4``: CDF error 0.2
+to 1.0 ``tau mu_1``, which is the ``error`` it reports. It improves with Pe (sharp fronts are
+exact in it), where the series needs the most terms.
 
 Residence time
 --------------
@@ -65,7 +67,9 @@ Everything is pure numpy; scipy (``special.ndtr``) only in the short-time kernel
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 
@@ -80,7 +84,7 @@ WINDOW_SD = 16.0
 #: mass beyond 9 of them: 1e-19).
 TAIL_WIDTHS = 9.0
 #: Fourier terms tried, in order.
-TERMS = (48, 64, 96, 128, 192, 256, 384, 512, 768, 1024, 1536, 2048)
+TERMS = (48, 64, 96, 128, 192, 256, 384, 512, 768, 1024)
 #: Default CDF tolerance of the series truncation.
 DEFAULT_TOL = 1e-9
 #: Default tolerance of F for the residence-time curve (its window spans many spreads, so the
@@ -88,6 +92,11 @@ DEFAULT_TOL = 1e-9
 RTD_TOL = 1e-7
 #: The short-time kernel replaces the modal series for a uniform release below this tau mu_1.
 KERNEL_BELOW = 1e-4
+#: Where the series has not converged (estimated CDF error above FALLBACK_ERROR with the most
+#: terms, the sharp fronts of large Pe at small times) and tau mu_1 < FALLBACK_BELOW, a uniform
+#: release on the power family takes the short-time kernel if its error estimate is smaller.
+FALLBACK_ERROR = 1e-6
+FALLBACK_BELOW = 0.1
 #: Basis sizes on the power family (working, check) for a uniform release and a release at one
 #: height; degrees per interval on a table, likewise.
 POWER_SIZES = {"uniform": (24, 32), "point": (32, 40)}
@@ -218,6 +227,46 @@ def _modal_terms(model: MomentModel, Pe: float, k, tau_min: float):
     return _eig_amplitudes(A, g)
 
 
+@cache
+def _openblas_threads():
+    """``(get, set)`` of the OpenBLAS bundled with numpy (None if not found). Many small
+    eigendecompositions run 5-20 times slower with OpenBLAS's own threads (measured: 1.6 ms per
+    49x49 matrix on one thread, 6-16 ms on two, on this 2-core machine), so they run with one
+    BLAS thread each and this module spreads the stack over its own threads."""
+    import ctypes
+    import glob
+    import os
+
+    folder = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs")
+    for path in glob.glob(os.path.join(folder, "*openblas*")):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for prefix in ("scipy_openblas_", "openblas_"):
+            for suffix in ("64_", ""):
+                get = getattr(lib, f"{prefix}get_num_threads{suffix}", None)
+                put = getattr(lib, f"{prefix}set_num_threads{suffix}", None)
+                if get is not None and put is not None:
+                    return get, put
+    return None
+
+
+@contextmanager
+def _one_blas_thread():
+    control = _openblas_threads()
+    if control is None:
+        yield
+        return
+    get, put = control
+    before = get()
+    put(1)
+    try:
+        yield
+    finally:
+        put(before)
+
+
 def _eig_amplitudes(A, g):
     """``lam, V[0] * (V^-1 g)`` for a stack of matrices, the stack split over :data:`THREADS`
     threads (numpy's LAPACK calls release the GIL)."""
@@ -226,13 +275,14 @@ def _eig_amplitudes(A, g):
         lam, V = np.linalg.eig(A[part])
         return lam, V[:, 0, :] * np.linalg.solve(V, g[part][..., None])[..., 0]
 
-    if THREADS < 2 or A.shape[0] < 32:
-        return one(slice(None))
-    from concurrent.futures import ThreadPoolExecutor
+    with _one_blas_thread():
+        if THREADS < 2 or A.shape[0] < 32:
+            return one(slice(None))
+        from concurrent.futures import ThreadPoolExecutor
 
-    parts = np.array_split(np.arange(A.shape[0]), THREADS)
-    with ThreadPoolExecutor(max_workers=THREADS) as pool:
-        results = list(pool.map(one, parts))
+        parts = np.array_split(np.arange(A.shape[0]), THREADS)
+        with ThreadPoolExecutor(max_workers=THREADS) as pool:
+            results = list(pool.map(one, parts))
     return np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results])
 
 
@@ -495,7 +545,7 @@ def _kernel(layer: Layer, Pe: float, tau: float, points: int):
     d = mean_s - mean
     variance = np.sum(wts * (d * d + sd_s**2))
     third = np.sum(wts * (d**3 + 3.0 * sd_s**2 * d))
-    error = (tau * layer.mu1) ** 1.5
+    error = tau * layer.mu1  # measured CDF error 0.2 to 1.0 tau mu_1 (tests/test_distribution.py)
     return Distribution(tau=float(tau), Pe=float(Pe), X=X, density=density, cdf=F, method="shear-kernel", terms=0,
                         error=float(error), mean=float(mean), variance=float(variance), third=float(third),
                         _cdf=evaluate)
@@ -520,7 +570,13 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
         if layer.profile is None or layer.release_s is not None:
             raise ValueError("the short-time kernel needs a power-family layer and a uniform release")
         return _kernel(layer, Pe, tau, points)
-    return _modal(layer, Pe, tau, points, tol, check)
+    series = _modal(layer, Pe, tau, points, tol, check)
+    kernel_possible = layer.release_s is None and layer.profile is not None
+    if method is None and kernel_possible and series.error > FALLBACK_ERROR and tau * layer.mu1 < FALLBACK_BELOW:
+        kernel = _kernel(layer, Pe, tau, points)
+        if kernel.error < series.error:
+            return kernel
+    return series
 
 
 def quantiles(layer: Layer, Pe: float, tau: float, q=(0.05, 0.5, 0.95), **options) -> np.ndarray:

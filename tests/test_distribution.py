@@ -1,0 +1,227 @@
+"""The distribution along the flow and the residence-time curve, against independent references:
+the pure-shear limit in closed form, Taylor's Gaussian, the Aris moments, particle tracking, the
+release shift from the Poisson problem, and the residence time of plug flow with axial diffusion."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate
+from scipy.special import ndtr
+
+from granudisp.physics import dispersion, distribution as dist, particles
+
+
+def layer(shape, release=None, **options):
+    return dist.power_family_layer(*shape, release_s=release, **options)
+
+
+def tau_at(lay, tau_mu):
+    return tau_mu / lay.mu1
+
+
+# ------------------------------------------------------------------------ pure shear limit
+def pure_shear_quantile(alpha, Pe, tau, q):
+    """Uniform release, power family, no mixing: lab position x_q = v_s t (1 - (1 - q)^alpha),
+    v_s = (1 + alpha)/alpha v_mean; in the moving frame X_q = Pe tau ((1+alpha)/alpha (1-(1-q)^alpha) - 1)."""
+    return Pe * tau * ((1.0 + alpha) / alpha * (1.0 - (1.0 - q) ** alpha) - 1.0)
+
+
+Q = np.array([0.05, 0.25, 0.5, 0.75, 0.95])
+
+
+@pytest.mark.parametrize("shape", [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8)])
+def test_short_time_kernel_tends_to_the_pure_shear_quantiles(shape):
+    # tau mu_1 = 1e-5 and Pe = 1e8: vertical mixing moves the quantiles by O(tau mu_1) = 1e-5 of
+    # the span and axial diffusion by sqrt(2 D tau)/(Pe tau) ~ 1e-5; 1e-4 of the span bounds both
+    # with a factor of 5 to spare.
+    lay = layer(shape, check=False)
+    tau, Pe = tau_at(lay, 1e-5), 1e8
+    D = dist.concentration(lay, Pe, tau)
+    assert D.method == "shear-kernel"
+    span = Pe * tau * (1.0 + shape[0]) / shape[0]
+    error = np.abs(D.quantile(Q) - pure_shear_quantile(shape[0], Pe, tau, Q)) / span
+    assert np.max(error) < 1e-4
+
+
+@pytest.mark.parametrize("shape", [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8)])
+def test_short_time_kernel_accuracy_against_the_series(shape):
+    # Where both run (tau mu_1 = 1e-4) the kernel's CDF is within 3 tau mu_1 of the converged
+    # series (measured 0.2 to 1.0 tau mu_1: the kernel misses the walls' reflection, an O(tau)
+    # effect), which is the accuracy the module docstring states.
+    lay = layer(shape, check=False)
+    tau, Pe = tau_at(lay, 1e-4), 1000.0
+    kernel = dist.concentration(lay, Pe, tau, method="shear-kernel")
+    series = dist.concentration(lay, Pe, tau, method="modal")
+    assert series.error < 1e-8
+    X = np.linspace(*dist.flow_bounds(lay, Pe, tau), 301)
+    assert np.max(np.abs(kernel.cdf_at(X) - series.cdf_at(X))) < 3e-4
+
+
+# -------------------------------------------------------------------------- Taylor limit
+@pytest.mark.parametrize("shape", [(1.5, 0.0, 1.0), (0.8, 0.2, 0.8)])
+def test_long_times_approach_taylors_gaussian(shape):
+    lay = layer(shape, check=False)
+    tau_mu, Pe = 300.0, 100.0
+    tau = tau_at(lay, tau_mu)
+    mean_Dt, J = dispersion.power_family_integrals(*shape)
+    D_eff = float(mean_Dt + Pe**2 * J)
+    D = dist.concentration(lay, Pe, tau)
+    # the variance is 2 D_eff tau plus a constant of order Pe^2 J / mu_1, i.e. a relative
+    # offset of order 1/(tau mu_1) = 3e-3; 1e-2 allows a factor of 3.
+    assert abs(D.variance / (2.0 * D_eff * tau) - 1.0) < 1e-2
+    # the CDF differs from the Gaussian by the skewness term of the Edgeworth series,
+    # |skew|/(6 sqrt(2 pi)) * max|He2 phi| < 0.07 |skew|, plus the variance offset (< 0.25 %)
+    X = np.linspace(D.X[0], D.X[-1], 401)
+    gauss = ndtr(X / math.sqrt(2.0 * D_eff * tau))
+    assert np.max(np.abs(D.cdf_at(X) - gauss)) < 0.07 * abs(D.skewness) + 3e-3
+
+
+# ------------------------------------------------------------------------ Aris moments
+MOMENT_CASES = [
+    ((1.5, 0.0, 1.0), None, 0.03), ((1.5, 0.0, 1.0), None, 1.0), ((1.5, 0.0, 1.0), None, 10.0),
+    ((0.8, 0.2, 0.8), None, 1.0), ((1.0, 1.0, 0.0), None, 3.0),
+    ((1.5, 0.0, 1.0), 1.0, 0.3), ((1.5, 0.0, 1.0), 1.0, 3.0), ((1.0, 1.0, 0.0), 0.3, 1.0),
+]
+
+
+@pytest.mark.parametrize("shape, release, tau_mu", MOMENT_CASES)
+def test_mean_variance_and_skewness_equal_the_aris_moments(shape, release, tau_mu):
+    # The series' moments are closed-form integrals of the truncated Fourier series (not its
+    # derivatives at k = 0), so they test the series against the exact E-function / Talbot sums
+    # of the same basis: agreement to 1e-8 (the issue's target) in units of the spread.
+    lay = layer(shape, release, check=False)
+    tau, Pe = tau_at(lay, tau_mu), 100.0
+    D = dist.concentration(lay, Pe, tau)
+    M1, var, third = lay.model.central_moments(np.array([tau]), Pe)
+    sd = math.sqrt(var[0])
+    assert abs(D.mean - M1[0]) / sd < 1e-8
+    assert abs(D.variance / var[0] - 1.0) < 1e-8
+    assert abs(D.skewness - third[0] / var[0] ** 1.5) < 1e-8
+
+
+def test_table_layer_moments():
+    # A measured-looking table (Bagnold-like speeds, D rising to the bed) through the same check.
+    s = np.linspace(0.0, 1.0, 21)
+    w = 1.0 / 1.5 - (2.5 / 1.5) * s**1.5
+    Dt = 0.2 + 0.8 * s
+    lay = dist.table_layer(s, w, Dt[:-1], Dt[1:], check=False)
+    tau, Pe = tau_at(lay, 1.0), 50.0
+    D = dist.concentration(lay, Pe, tau)
+    M1, var, third = lay.model.central_moments(np.array([tau]), Pe)
+    assert abs(D.mean - M1[0]) / math.sqrt(var[0]) < 1e-8
+    assert abs(D.variance / var[0] - 1.0) < 1e-8
+    assert abs(D.skewness - third[0] / var[0] ** 1.5) < 1e-8
+
+
+def test_density_is_non_negative_and_bounded_by_the_flow():
+    # Bagnold with Savage–Dai, uniform release, at the mixing time: no mass upstream of the bed
+    # displacement or downstream of the surface one beyond axial diffusion (the grid spans the
+    # flow bounds intersected with mean +- 16 sd); ringing below 1e-9 of the peak (series tolerance).
+    lay = layer((1.5, 0.0, 1.0), check=False)
+    tau, Pe = tau_at(lay, 1.0), 100.0
+    D = dist.concentration(lay, Pe, tau)
+    lo, hi = dist.flow_bounds(lay, Pe, tau)
+    assert lo <= D.X[0] and D.X[-1] <= hi
+    assert np.min(D.density) > -1e-9 * np.max(D.density)
+    assert D.cdf[0] == pytest.approx(0.0, abs=1e-9) and D.cdf[-1] == pytest.approx(1.0, abs=1e-9)
+    assert np.all(np.diff(D.cdf) > -1e-9)
+
+
+# ------------------------------------------------------------- two humps, particle tracking
+def test_two_humps_at_the_mixing_time_match_particle_tracking():
+    shape, Pe = (1.5, 0.0, 1.0), 100.0
+    lay = layer(shape, check=False)
+    tau = tau_at(lay, 0.3)
+    D = dist.concentration(lay, Pe, tau)
+    f = D.density
+    peaks = np.flatnonzero((f[1:-1] > f[:-2]) & (f[1:-1] >= f[2:]) & (f[1:-1] > 0.2 * f.max()))
+    assert peaks.size == 2  # the bed's slow hump and the surface's fast one
+    n = 40960
+    X, _ = particles.track(particles.TracerModel.power_family(*shape), Pe, n, [tau], tau / 400.0, seed=7)
+    edges = np.linspace(D.quantile(0.001)[0], D.quantile(0.999)[0], 41)
+    counts = np.histogram(X[:, 0], edges)[0]
+    p = np.diff(D.cdf_at(edges))
+    z = (counts - n * p) / np.sqrt(n * p * (1.0 - p))
+    # 40 bins: P(any |z| > 4.5) ~ 40 * 6.8e-6 = 3e-4 under the null; the Bessel depth steps are
+    # exact in law and the trapezoid along the flow is second order (bias ~ (dtau)^2, negligible)
+    assert np.max(np.abs(z)) < 4.5
+    # and the particles show the two humps too (the histogram's two largest local maxima lie in
+    # the bins of the computed ones)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    for peak in D.X[peaks + 1]:
+        nearby = np.abs(centres - peak) < 2.5 * (edges[1] - edges[0])
+        assert counts[nearby].max() >= counts[np.abs(centres - peak) < 6 * (edges[1] - edges[0])].max()
+
+
+# ------------------------------------------------------------------- release shift (Poisson)
+def poisson_shift(alpha, c, b, s0):
+    """Pe G(s0) with (Dt G')' = -w, no flux, zero depth mean (quad, independent of the modes):
+    Dt G' = -int_0^s w = -s (1 - s^alpha)/alpha. Returns G(s0) (the shift is Pe G(s0))."""
+    dG = lambda s: -s * (1.0 - s**alpha) / alpha / (c + b * s ** (alpha - 1.0))  # noqa: E731
+    G = lambda s: integrate.quad(dG, 0.0, s, epsabs=1e-14, epsrel=1e-13, limit=200)[0]  # noqa: E731
+    mean = integrate.quad(G, 0.0, 1.0, epsabs=1e-14, epsrel=1e-12, limit=200)[0]
+    return G(s0) - mean
+
+
+@pytest.mark.parametrize("shape", [(1.5, 0.0, 1.0), (0.8, 0.2, 0.8)])
+@pytest.mark.parametrize("s0", [0.3, 1.0])
+def test_release_shift_at_long_times_is_the_poisson_solution(shape, s0):
+    if shape[1] == 0.0:  # Savage–Dai: closed form too, G = -(s^(3-a)/(3-a) - s^3/3)/a + const
+        a = shape[0]
+        closed = -(s0 ** (3 - a) / (3 - a) - s0**3 / 3) / a + (1 / ((3 - a) * (4 - a)) - 1 / 12) / a
+        assert poisson_shift(*shape, s0) == pytest.approx(closed, rel=1e-10)
+    lay = layer(shape, s0, check=False)
+    Pe = 100.0
+    D = dist.concentration(lay, Pe, tau_at(lay, 30.0))  # the transient has decayed by e^-30
+    # the shift is O(Pe) = O(100) (units of h): relative agreement to 1e-8 (quad at 1e-13, the
+    # series' mean to 1e-8 of the spread, which is ~5 times the shift here)
+    assert D.mean == pytest.approx(Pe * poisson_shift(*shape, s0), rel=1e-8)
+
+
+# ------------------------------------------------------------------------ residence time
+def plug_flow_layer():
+    """No shear (w = 0), constant D: pure advection and diffusion along the flow."""
+    s = np.linspace(0.0, 1.0, 3)
+    return dist.table_layer(s, np.zeros(3), np.ones(2), np.ones(2), check=False)
+
+
+def test_residence_time_of_plug_flow_with_axial_diffusion():
+    # F = Phi((Pe tau - X_L)/sqrt(2 tau)) exactly; its mean is the expected time spent upstream of
+    # the station, int_(-inf)^L G(x) dx with the steady Green function, = (L/U)(1 + 1/Bo): the
+    # net-flux curve. (Levenspiel's open-open (1 + 2/Bo) is for the concentration sampled at the
+    # station, a different curve.)
+    lay = plug_flow_layer()
+    Pe, X_L = 10.0, 50.0
+    R = dist.residence_time(lay, Pe, X_L, D_eff_ratio=1.0)
+    Bo = Pe * X_L
+    assert R.bodenstein == Bo
+    exact_F = 1.0 - ndtr((X_L - Pe * R.tau) / np.sqrt(2.0 * R.tau))
+    assert np.max(np.abs(R.F - exact_F)) < 1e-7  # the series tolerance for the RTD (RTD_TOL)
+    t_adv = X_L / Pe
+    assert R.mean == pytest.approx(t_adv * (1.0 + 1.0 / Bo), rel=1e-9)
+    rest = lambda t: ndtr((X_L - Pe * t) / math.sqrt(2.0 * t))  # noqa: E731
+    second = 2.0 * integrate.quad(lambda t: t * rest(t), 0.0, 3.0 * t_adv, epsabs=1e-13, limit=400, points=[t_adv])[0]
+    assert R.sd == pytest.approx(math.sqrt(second - R.mean**2), rel=1e-6)
+    assert R.tanks == pytest.approx(R.mean**2 / R.sd**2)
+
+
+def test_residence_time_in_the_taylor_regime():
+    shape, Pe = (1.5, 0.0, 1.0), 100.0
+    lay = layer(shape, check=False)
+    X_L = Pe * tau_at(lay, 1000.0)
+    mean_Dt, J = dispersion.power_family_integrals(*shape)
+    D_eff = float(mean_Dt + Pe**2 * J)
+    R = dist.residence_time(lay, Pe, X_L, points=400, D_eff_ratio=D_eff)
+    t_adv = X_L / Pe
+    # unit area: E is the exact derivative of F (trapezoid over 400 points: error ~1e-6)
+    assert np.trapezoid(R.E, R.tau) == pytest.approx(R.F[-1] - R.F[0], abs=1e-5)
+    assert R.F[0] == pytest.approx(1e-3, abs=1e-9) and R.F[-1] == pytest.approx(1.0 - 1e-3, abs=1e-9)
+    assert np.all(np.diff(R.F) > 0.0)
+    # Taylor regime: Gaussian with variance 2 D_eff t, so the mean is (1 + 1/Bo) t_adv up to the
+    # O(1/(t_adv mu_1)) offset of the variance times 1/Bo: 1e-6 relative is generous.
+    assert R.mean == pytest.approx(t_adv * (1.0 + 1.0 / R.bodenstein), rel=1e-6)
+    # the spread: sqrt(2/Bo + ...) t_adv; the next terms are O(1/Bo) relative (Bo ~ 4000): 1 %
+    assert R.sd == pytest.approx(math.sqrt(2.0 / R.bodenstein) * t_adv, rel=1e-2)
+    assert R.p05 < R.p50 < R.p95
+    assert R.p50 == pytest.approx(t_adv, rel=3.0 / R.bodenstein)
