@@ -354,3 +354,114 @@ def test_the_moment_models_stay_small_for_every_alpha_up_to_three():
             for m in moments.power_moment_models(alpha, 0.0, 1.0, release):
                 assert m.rates.size <= 81 and np.all(np.isfinite(m.W))
     assert mixing.moment_map_exponent(2.999999, 0.0) <= mixing.MAX_MAP_EXPONENT
+
+
+# ------------------------------------------ the third moment for every alpha: graded mesh
+def _monomial_integral(*factors):
+    """int_0^1 of a product of sums of monomials, each factor a dict {exponent: coefficient}."""
+    product = {0.0: 1.0}
+    for factor in factors:
+        new = {}
+        for e1, c1 in product.items():
+            for e2, c2 in factor.items():
+                new[e1 + e2] = new.get(e1 + e2, 0.0) + c1 * c2
+        product = new
+    return sum(c / (e + 1.0) for e, c in product.items())
+
+
+def _long_time_third_moment_slopes(alpha):
+    """Savage–Dai (D/D0 = s^(alpha-1)), closed form: the third central moment grows as
+    ``(Pe^3 A + Pe B) tau`` with ``A = 6 <w chi^2>``, ``B = 12 <Dt chi>`` and chi the mean-free
+    solution of ``-(Dt chi')' = w``: ``Dt chi' = -int_0^s w = -(s - s^(1+alpha))/alpha``, so
+    ``chi = -(s^(3-alpha)/(3-alpha) - s^3/3)/alpha - mean`` (from the Laplace transform of the
+    hierarchy at z -> 0: ``M3(z) = 6 Pe^3 <Rw, w Rw>/z^2 + 12 Pe <Dt, Rw>/z^2``, R the resolvent)."""
+    a = alpha
+    chi = {3.0 - a: -1.0 / (a * (3.0 - a)), 3.0: 1.0 / (3.0 * a)}
+    mean = _monomial_integral(chi)
+    chi[0.0] = -mean
+    w = {0.0: 1.0 / a, a: -(1.0 + a) / a}
+    return 6.0 * _monomial_integral(w, chi, chi), 12.0 * _monomial_integral({a - 1.0: 1.0}, chi)
+
+
+@pytest.mark.parametrize("alpha, release", [(0.05, None), (0.05, 0.3), (0.2, 1.0), (0.5, None), (1.5, 0.3),
+                                            (2.5, None), (2.95, 1.0)])
+def test_the_third_moment_grows_at_the_closed_form_rate_for_every_alpha(alpha, release):
+    """Between 40 and 80 mixing times (transients e^-40) the third central moment's Pe^3 and Pe
+    parts grow at the closed-form rates of :func:`_long_time_third_moment_slopes`, for any release
+    (the long-time cumulants forget it). Tolerance 1e-6 relative: measured 1e-9 to 3e-7, the
+    slope being the difference of two Talbot inversions whose values are ~100 times larger."""
+    A, B = _long_time_third_moment_slopes(alpha)
+    tau = np.array([40.0, 80.0]) / mixing.power_family_mixing(alpha, 0.0, 1.0).mu
+    fine = moments.power_third_moment_models(alpha, 0.0, 1.0, release)[1]
+    _, _, _, A3, B3 = fine.central_parts(tau)
+    assert (A3[1] - A3[0]) / (tau[1] - tau[0]) == pytest.approx(A, rel=1e-6)
+    assert (B3[1] - B3[0]) / (tau[1] - tau[0]) == pytest.approx(B, rel=1e-6)
+
+
+@pytest.mark.parametrize("alpha", [0.2, 0.5, 1.5])
+def test_the_skewness_tends_to_the_pure_shear_value_as_the_mixed_surface_layer_thins(alpha):
+    """At t << t_mix only the layer mixed by then, ``s < tau^(1/(3-alpha))`` thick (D/D0 =
+    s^(alpha-1)), differs from pure shear, so the skewness tends to that of w (closed form)
+    at least as fast as that thickness: the deviation falls by 100^(1/(3-alpha)) or more per
+    factor 100 in tau (measured 100^0.42 at alpha = 0.2, where it is still 2e-3 at tau = 1e-8;
+    Pe tau held at 1e3 so axial diffusion stays below 1e-9 of the variance)."""
+    var_w, third_w = power_w_moments(alpha)
+    pure = third_w / var_w**1.5
+    tau = np.array([1e-4, 1e-6, 1e-8])
+    r = moments.power_runout_moments(alpha, 0.0, 1.0, None, tau, 1e3 / tau)
+    deviation = np.abs(r.skewness - pure)
+    assert np.all(deviation[:-1] / deviation[1:] >= 100.0 ** (1.0 / (3.0 - alpha)))
+    assert np.all(r.skewness_error < 1e-8)
+
+
+@pytest.mark.parametrize("alpha, release", [(0.5, None), (1.5, None), (2.5, None), (2.9, None), (1.5, 0.3),
+                                            (2.5, 0.3), (2.9, 0.3), (1.5, 1.0), (2.5, 1.0), (2.9, 1.0)])
+def test_the_graded_mesh_meets_the_eigenbasis_where_that_converges(alpha, release):
+    """For alpha >= 0.5 the eigenbasis is converged at size 64 (at 48 it is still 3e-8 off at
+    alpha = 0.5, where the graded mesh's degrees 8, 10, 12, 14 agree to 3e-11); the two methods
+    share nothing but the Talbot contour. Skewness to 1e-8 absolute, variance 1e-9 relative
+    (measured a few 1e-10) from tau = 1e-2 t_mix on for a uniform release, from 0.3 t_mix for a
+    release at a height: before that the eigenbasis misses a release at one height (at 1e-2 t_mix,
+    alpha = 0.5, s0 = 0.3 its variance moves by 2 % from size 48 to 80, while the mesh's degrees
+    10-14 agree to 1e-12; and at alpha = 0.5 a release at a height converges only slowly in the
+    eigenbasis: 1e-5 relative in the variance between sizes 48 and 100 even at 3 t_mix)."""
+    t_mix = 1.0 / mixing.power_family_mixing(alpha, 0.0, 1.0).mu
+    tau = np.array([1e-2 if release is None else 0.3, 0.3, 3.0]) * t_mix
+    Pe = 200.0
+    eigen = moments.power_moment_model(alpha, 0.0, 1.0, release, 64)
+    graded = moments.power_runout_moments(alpha, 0.0, 1.0, release, tau, Pe)
+    _, variance, third = eigen.central_moments(tau, Pe)
+    np.testing.assert_allclose(graded.variance, variance, rtol=1e-9)
+    np.testing.assert_allclose(graded.skewness, third / variance**1.5, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("alpha, release", [(0.1, None), (0.2, 0.5), (0.5, None)])
+def test_the_skewness_at_small_alpha_is_the_particles(alpha, release):
+    """8,192 tracers (physics/particles.py) at 0.3 t_mix, Pe = 1000: sigma and skewness inside
+    the particles' 95 % intervals (20 batches). Pe large so shear dominates: at Pe ~ 30 the axial
+    steps sqrt(2 D dt) with D = s^(alpha-1) (infinite variance over the depth for alpha <= 1/2)
+    make the sample skewness heavy-tailed and its interval uninformative. The eigenbasis gave
+    1.09 here at alpha = 0.2 against 1.16 (graded mesh, and the particles)."""
+    from granudisp.physics import particles
+
+    Pe = 1000.0
+    tau = 0.3 / mixing.power_family_mixing(alpha, 0.0, 1.0).mu
+    model = particles.TracerModel.power_family(alpha, 0.0, 1.0)
+    X, _ = particles.track(model, Pe, 8192, [tau], tau / 100, seed=7, release_s=release)
+    sigma, skewness = particles.spread(X[:, 0])
+    r = moments.power_runout_moments(alpha, 0.0, 1.0, release, [tau], Pe)
+    assert sigma.contains(math.sqrt(r.variance[0]))
+    assert skewness.contains(r.skewness[0])
+
+
+@pytest.mark.parametrize("alpha", [2.95, 2.9999, 3.0])
+def test_the_graded_mesh_near_alpha_three_meets_the_log_depth_basis(alpha):
+    """Near alpha = 3 the graded mesh (down to s = 1e-14) and the log-depth basis (cut at
+    s = e^-40) agree on variance (1e-9) and third moment (1e-8 relative; measured ~1e-10) for a
+    uniform release from tau = 1e-2 on."""
+    tau = np.array([1e-2, 1.0, 100.0])
+    Pe = 300.0
+    _, variance, third = moments.power_moment_models(alpha, 0.0, 1.0)[1].central_moments(tau, Pe)
+    r = moments.power_runout_moments(alpha, 0.0, 1.0, None, tau, Pe)
+    np.testing.assert_allclose(r.variance, variance, rtol=1e-9)
+    np.testing.assert_allclose(r.third, third, rtol=1e-8)

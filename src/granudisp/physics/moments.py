@@ -282,3 +282,61 @@ def power_moment_models(alpha: float, c: float, b: float, release_s=None) -> tup
     method, _ = power_moment_method(alpha, c, release_s)
     sizes = (LOG_DEPTH_SIZES if method == "log-depth" else MOMENT_SIZES)[kind]
     return tuple(power_moment_model(alpha, c, b, release_s, N) for N in sizes)
+
+
+# --------------------------------------------------- all three moments, every alpha in (0, 4)
+@dataclass(frozen=True)
+class RunoutMoments:
+    """Mean (units of h), variance (h^2), third central moment (h^3) and skewness of X at given
+    times, from the fine model, with the coarse-fine differences as the error estimates:
+    ``sigma_error`` relative in sigma, ``skewness_error`` absolute, ``third_error`` relative in
+    the third central moment."""
+
+    mean: np.ndarray
+    variance: np.ndarray
+    third: np.ndarray
+    skewness: np.ndarray
+    sigma_error: np.ndarray
+    skewness_error: np.ndarray
+    third_error: np.ndarray
+
+
+def power_third_moment_models(alpha: float, c: float, b: float, release_s=None):
+    """The (coarse, fine) pair of graded-mesh models
+    (:class:`~granudisp.physics.resolvent.ResolventModel`) for a power-family shape: the moment
+    hierarchy solved in the Laplace domain without an eigenbasis, right for the third moment
+    where the eigenbasis is not (Savage–Dai alpha <~ 0.3, whose decay rates span > 1e12)."""
+    from . import resolvent
+
+    return resolvent.power_resolvent_models(alpha, c, b, release_s)
+
+
+def power_runout_moments(alpha: float, c: float, b: float, release_s, tau, Pe) -> RunoutMoments:
+    """Mean, variance, third central moment and skewness of the depth-averaged concentration of
+    a power-family layer at times ``tau`` (array, > 0; ``tau = t D0/h^2``) for Péclet numbers
+    ``Pe = v_mean h/D0`` (broadcast with tau), with error estimates.
+
+    Shape ``D/D0 = c + b s^(alpha-1)``, speed ``w = v/v_mean - 1`` of the power family (paper
+    Eq. 16), release ``release_s`` None (uniform over the depth) or ``s0 = 1 - z0/h``. All three
+    moments come from one solve of the Aris hierarchy (paper Eq. 1 in moments) on a graded
+    finite-element mesh (:mod:`~granudisp.physics.resolvent`), degrees 8 and 10; the differences
+    of the two are the errors (typically 1e-9 and below in sigma and skewness; larger for a surface
+    release with Savage–Dai alpha >~ 2 at t << t_mix, where the error says so). Valid for
+    ``alpha`` in (0, 4) wherever the layer has a mixing time (Savage–Dai alpha <= 3, or c > 0),
+    and tau >= 1e-8. Cost ~5 ms per time for a uniform release, ~20 ms for a height.
+
+    >>> r = power_runout_moments(1.0, 1.0, 0.0, None, [1e-6], 1e4)  # constant D, linear profile
+    >>> bool(abs(r.variance[0] / (1e8 * 1e-12 / 3.0 + 2e-6) - 1.0) < 1e-3)  # pure shear + axial
+    True
+    """
+    coarse, fine = power_third_moment_models(alpha, c, b, release_s)
+    tau = np.atleast_1d(np.asarray(tau, dtype=float))
+    Pe = np.broadcast_to(np.asarray(Pe, dtype=float), tau.shape)
+    mean, variance, third = fine.central_moments(tau, Pe)
+    _, rough_variance, rough_third = coarse.central_moments(tau, Pe)
+    skewness = third / variance**1.5
+    rough_skewness = rough_third / rough_variance**1.5
+    return RunoutMoments(mean=mean, variance=variance, third=third, skewness=skewness,
+                         sigma_error=np.abs(np.sqrt(rough_variance / variance) - 1.0),
+                         skewness_error=np.abs(skewness - rough_skewness),
+                         third_error=np.abs(rough_third - third) / np.maximum(np.abs(third), 1e-300))
