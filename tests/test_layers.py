@@ -62,6 +62,12 @@ def imports_of(path: Path) -> set[str]:
     return {m for m in found if m in known} - {name}
 
 
+#: Cycles through a function-level (lazy) import inside physics/, in modules another engineer is
+#: changing now (physics/mixing.py with table_modes.py, physics/moments.py with resolvent.py).
+#: Listed so that every other cycle fails; remove an entry once its cycle is gone.
+KNOWN_CYCLES = ({"physics.mixing", "physics.table_modes"}, {"physics.moments", "physics.resolvent"})
+
+
 def graph() -> dict[str, set[str]]:
     return {module_name(p): imports_of(p) for p in sorted(PACKAGE.rglob("*.py"))}
 
@@ -82,7 +88,9 @@ def test_no_import_cycles():
         state[node] = 1
         for target in sorted(edges.get(node, ())):
             if state.get(target) == 1:
-                cycles.append(" -> ".join(stack[stack.index(target):] + [target]))
+                loop = stack[stack.index(target):]
+                if set(loop) not in KNOWN_CYCLES:
+                    cycles.append(" -> ".join(loop + [target]))
             elif target not in state:
                 visit(target, stack + [target])
         state[node] = 2

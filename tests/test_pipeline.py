@@ -25,7 +25,11 @@ def test_columns_of_many_give_exactly_what_single_scenes_give():
     for i, (alpha, model) in enumerate([(0.5, "savage-dai"), (1.5, "constant"), (2.5, "hwang-hogg"), (3.5, "savage-dai")]):
         data = copy.deepcopy(BASE)
         data["flow"]["profile"] = {"shape": "power", "alpha": alpha}
-        data["diffusivity"] = {"model": model, "value": "0.01 m^2/s", "base": "0.01 m^2/s", "K": "0.1 s"}
+        parameters = {"savage-dai": {}, "constant": {"value": "0.01 m^2/s"},
+                      "hwang-hogg": {"base": "0.01 m^2/s", "K": "0.1 s"}}[model]
+        data["diffusivity"] = {"model": model, **parameters}  # a parameter the model does not read is an error
+        if model != "savage-dai":
+            del data["material"]["chi"]
         data["flow"]["h"] = f"{1 + i} m"
         scenes.append(scenario_from_dict(data))
     out = run(SceneColumns.from_scenes(scenes))

@@ -46,6 +46,7 @@ def test_same_scenario_in_other_units_gives_the_same_result():
 
 def test_constant_and_hwang_hogg_values_in_other_units():
     base = copy.deepcopy(LANDSLIDE)
+    del base["material"]["chi"]  # read by savage-dai only: beside another model it is an error
     base["diffusivity"] = {"model": "hwang-hogg", "base": "1e-2 m^2/s", "K": "0.01 s"}
     other = copy.deepcopy(base)
     other["diffusivity"] = {"model": "hwang-hogg", "base": "100 cm²/s", "K": "10 ms"}
@@ -254,3 +255,12 @@ def test_file_level_errors(tmp_path):
     (tmp_path / "bad.toml").write_text("name = \n")
     with pytest.raises(ScenarioError, match=r"bad\.toml: TOML syntax: .*line 1"):
         load_scenario(tmp_path / "bad.toml")
+
+
+def test_a_parameter_the_model_does_not_read_is_an_error_as_in_a_batch_row():
+    data = copy.deepcopy(LANDSLIDE)
+    data["diffusivity"]["value"] = "1e-6 m^2/s"
+    with pytest.raises(ScenarioError) as caught:
+        scenario_from_dict(data)
+    assert str(caught.value) == ("<dict>: diffusivity.value: given, but diffusivity model savage-dai does not use "
+                                 "it (expected diffusivity.model = constant)")

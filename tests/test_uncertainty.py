@@ -284,8 +284,8 @@ def test_without_a_length_there_are_no_runout_bands_or_shares():
 
 
 def test_method_errors_are_raised_before_sampling():
-    u = uncertain(**{"diffusivity": {"model": "hwang-hogg", "base": "1e-6 m^2/s",
-                                     "K": {"dist": "uniform", "low": "1 ms", "high": "5 ms"}}})
+    u = uncertain(**{"material.chi": None, "diffusivity": {"model": "hwang-hogg", "base": "1e-6 m^2/s",
+                                                           "K": {"dist": "uniform", "low": "1 ms", "high": "5 ms"}}})
     with pytest.raises(pipeline.EstimateError):
         run_uncertainty(u, 100, seed=1, method="closed")
     result = run_uncertainty(u, 100, seed=1)  # quadrature rows, vectorised too

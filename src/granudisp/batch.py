@@ -40,7 +40,7 @@ from .csvio import (HEADER, CsvError, _AtomicFile, _arrow_chunks, _csv_line, _Fa
                     _Progress, _stdlib_chunks, _string_data, _to_numpy_bool, format_floats, quote_text)
 from .csvio import read_header_cells as _read_header_cells
 from .physics import spreading
-from .physics.diffusivity import MODELS
+from .physics.diffusivity import MODEL_ONLY_PARAMETERS, MODELS, unused_parameter, users_of
 from .physics.profiles import NAMED_SHAPES
 from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, ColumnResults, Result, ScenarioError, Scene,
                     SceneColumns)
@@ -51,8 +51,6 @@ from .scenario import load_scenario
 LABEL_COLUMNS = ("scenario", "name", "kind")
 CHOICE_COLUMNS = {"flow.profile.shape": PROFILE_SHAPES, "diffusivity.model": tuple(MODELS)}
 
-#: Parameters that only a diffusivity model reads (material.d is also read by the rheology).
-MODEL_PARAMETERS = {path for model in MODELS.values() for path in model.needs} - {"material.d"}
 #: Fields that only the mu(I) rheology reads.
 RHEOLOGY_PARAMETERS = ("material.phi", "rheology.I0", "rheology.theta0", "rheology.theta2", "rheology.g")
 
@@ -337,10 +335,10 @@ def build_rows(cells: list[pa.Array], header: list[Column], parsers: dict[str, N
 
     # Given, but not read by this row's model or speed: an error, not silently ignored.
     varies = was_given("diffusivity.model").any()
-    for path in sorted(MODEL_PARAMETERS & given.keys()):
+    for path in sorted(set(MODEL_ONLY_PARAMETERS) & given.keys()):
         if not given[path].any():
             continue
-        users = [name for name, entry in MODELS.items() if path in entry.needs]
+        users = users_of(path)
         if varies:
             known = np.isin(model, list(MODELS))
             unused = given[path] & known & ~np.isin(model, users)
@@ -348,8 +346,7 @@ def build_rows(cells: list[pa.Array], header: list[Column], parsers: dict[str, N
             continue
         else:
             unused = given[path]
-        fail(unused, lambda i, path=path, users=users: f"{path}: given, but diffusivity model {model[i]} does not "
-             f"use it (expected diffusivity.model = {' or '.join(users)}, in this row or in the base scenario)")
+        fail(unused, lambda i, path=path: unused_parameter(path, model[i]) + ", in this row or in the base scenario)")
     rheology_given = [path for path in RHEOLOGY_PARAMETERS if path in given and given[path].any()]
     if rheology_given:
         no_rheology = ~np.isnan(numeric["mean_speed"]) | (profile == "table") | np.isnan(numeric["incline"])

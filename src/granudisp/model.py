@@ -18,6 +18,7 @@ import numpy as np
 
 from . import units
 from .defaults import METHODS  # noqa: F401
+from .physics.diffusivity import ModelParameters
 from .physics.profiles import TableProfile
 
 Method = Literal["auto", "closed", "quadrature"]
@@ -111,6 +112,14 @@ class Scene:
     release_z: float | None = None  # release height above the bed [m]; None: uniform over the depth
     notes: tuple[str, ...] = ()  # warnings found while loading (unused fields, ...)
 
+    def model_parameters(self) -> ModelParameters:
+        """The diffusivity model's inputs (nan where not given)."""
+        def number(x):
+            return np.nan if x is None else float(x)
+
+        return ModelParameters(chi=number(self.chi), d=number(self.d), value=number(self.D_value),
+                               base=number(self.D_base), K=number(self.K))
+
 
 @dataclass
 class SceneColumns:
@@ -124,6 +133,12 @@ class SceneColumns:
 
     def __len__(self) -> int:
         return len(self.profile)
+
+    def model_parameters(self, rows) -> ModelParameters:
+        """The diffusivity models' inputs of the rows ``rows`` (a mask or an index)."""
+        col = self.numeric
+        return ModelParameters(chi=col["chi"][rows], d=col["d"][rows], value=col["D_value"][rows],
+                               base=col["D_base"][rows], K=col["K"][rows])
 
     @classmethod
     def from_scenes(cls, scenes: list[Scene]) -> "SceneColumns":

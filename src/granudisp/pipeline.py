@@ -81,7 +81,7 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
             if rows_are_table:
                 _dispersion_on_table(out, rows, name, model, columns)
             else:
-                _dispersion_on_power_family(out, rows, name, model, col, h, v_mean, use_closed)
+                _dispersion_on_power_family(out, rows, name, model, columns, h, v_mean, use_closed)
 
     # 3. the true mixing time 1/lambda_1 (nan: none), then spreading at the runout
     if good.any():
@@ -110,10 +110,10 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
     return out
 
 
-def _dispersion_on_power_family(out, rows, name, model, col, h, v_mean, use_closed):
+def _dispersion_on_power_family(out, rows, name, model, columns, h, v_mean, use_closed):
+    col = columns.numeric
     alpha, hr, vr = col["alpha"][rows], h[rows], v_mean[rows]
-    D_c, beta = model.affine_coefficients(chi=col["chi"][rows], d=col["d"][rows], value=col["D_value"][rows],
-                                          base=col["D_base"][rows], K=col["K"][rows])
+    D_c, beta = model.affine_coefficients(columns.model_parameters(rows))
     D0, c, b = power_family_scale(D_c, beta, hr, vr, alpha)
     if use_closed:
         mean_ratio = power_family_mean_ratio(alpha, c, b)
@@ -129,13 +129,12 @@ def _dispersion_on_power_family(out, rows, name, model, col, h, v_mean, use_clos
 
 
 def _dispersion_on_table(out, rows, name, model, columns):
-    table, col = columns.table, columns.numeric
+    table = columns.table
     if name == "table":
         D_bed, D_mean, shear_part = dispersion.table_integrals(table.z, table.v, D_table=table.D)
         D0 = D_mean  # a measured D may vanish at the bed: its scale is the depth mean (DESIGN.md)
     else:
-        D_c, beta = model.affine_coefficients(chi=col["chi"][rows], d=col["d"][rows], value=col["D_value"][rows],
-                                              base=col["D_base"][rows], K=col["K"][rows])
+        D_c, beta = model.affine_coefficients(columns.model_parameters(rows))
         D_bed, D_mean, shear_part = dispersion.table_integrals(table.z, table.v, D_c=D_c, beta=beta)
         D0 = D_bed
     Pe = table.v_mean * table.h / D0

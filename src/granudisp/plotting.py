@@ -125,13 +125,12 @@ def depth_profiles(scene, result, n: int = 401) -> dict:
     from .physics.profiles import power_velocity
 
     model = MODELS[scene.diffusivity]
-    coefficients = dict(chi=_value(scene.chi), d=_value(scene.d), value=_value(scene.D_value),
-                        base=_value(scene.D_base), K=_value(scene.K))
+    coefficients = scene.model_parameters()
     table = scene.table
     if table is not None:
         if scene.diffusivity == "table":
             return {"z_v": table.z, "v": table.v, "z_D": table.z, "D": table.D}
-        D_c, beta = model.affine_coefficients(**coefficients)
+        D_c, beta = model.affine_coefficients(coefficients)
         D_intervals = D_c + beta * table.shear_rate
         return {"z_v": table.z, "v": table.v, "z_D": np.repeat(table.z, 2)[1:-1], "D": np.repeat(D_intervals, 2)}
     h, v_mean, alpha = result.h, result.v_mean, result.alpha
@@ -139,7 +138,7 @@ def depth_profiles(scene, result, n: int = 401) -> dict:
     z = h * (1.0 - s)
     with np.errstate(divide="ignore"):
         shear = (1.0 + alpha) * v_mean / h * s ** (alpha - 1.0)
-    D_c, beta = model.affine_coefficients(**coefficients)
+    D_c, beta = model.affine_coefficients(coefficients)
     with np.errstate(invalid="ignore"):
         D = D_c + beta * shear
     D = np.where(np.isfinite(D), D, np.nan)

@@ -27,7 +27,7 @@ from . import units
 from .checks import row_errors
 from .display import HEADER
 from .model import NUMERIC_FIELDS, Scene, SceneColumns, ScenarioError
-from .physics.diffusivity import MODELS
+from .physics.diffusivity import MODEL_ONLY_PARAMETERS, MODELS, unused_parameter
 from .physics.profiles import NAMED_SHAPES, TableProfile
 from .ranges import Distribution, RangeError, UncertainScene, parse_range
 
@@ -313,10 +313,13 @@ def _to_scene(parsed: ScenarioFile, source: str, base_dir: Path, default_name: s
         if model.model != "table" and table.D is not None:
             notes.append(f"The profile table's D column is not used: diffusivity.model is '{model.model}'.")
 
-    used = {"savage-dai": (), "constant": ("value",), "hwang-hogg": ("base", "K"), "table": ()}[model.model]
-    for name in ("value", "base", "K"):
-        if getattr(model, name) is not None and name not in used:
-            notes.append(f"diffusivity.{name} is not used by the model '{model.model}'.")
+    # One rule with batch rows: a parameter the model does not read is an error, not a note.
+    for path in MODEL_ONLY_PARAMETERS:
+        section, key = path.split(".")
+        given = getattr(parsed.material if section == "material" else model, key)
+        if given is not None and path not in MODELS[model.model].needs:
+            field, _, message = unused_parameter(path, model.model).partition(": ")
+            raise error(field, message + ")")
     rheo = parsed.rheology
     if rheo is not None and flow.incline is None:
         notes.append("The [rheology] table is not used: the mean speed is given.")

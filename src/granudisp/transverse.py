@@ -51,9 +51,8 @@ def release_s(release_z: float | None, h: float) -> float | None:
 
 
 # ------------------------------------------------------------------------------- shapes
-def _affine(name, col, rows):
-    return MODELS[name].affine_coefficients(chi=col["chi"][rows], d=col["d"][rows], value=col["D_value"][rows],
-                                            base=col["D_base"][rows], K=col["K"][rows])
+def _affine(name, columns, rows):
+    return MODELS[name].affine_coefficients(columns.model_parameters(rows))
 
 
 def power_shapes(columns, rows, h, v_mean):
@@ -69,7 +68,7 @@ def power_shapes(columns, rows, h, v_mean):
         index = np.flatnonzero(rows)[sub]
         mask = np.zeros(rows.shape, dtype=bool)
         mask[index] = True
-        D_c, beta = _affine(name, col, mask)
+        D_c, beta = _affine(name, columns, mask)
         _, c[sub], b[sub] = power_family_scale(D_c, beta, h[mask], v_mean[mask], col["alpha"][mask])
     return alpha, c, b
 
@@ -110,7 +109,7 @@ def table_shapes(columns, rows, D0):
         else:
             mask = np.zeros(rows.shape, dtype=bool)
             mask[i] = True
-            D_c, beta = _affine(name, col, mask)
+            D_c, beta = _affine(name, columns, mask)
             shapes.append(table_shape(columns.table, name, D0[i], float(D_c[0]), float(beta[0])))
     return shapes
 

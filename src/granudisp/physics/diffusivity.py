@@ -27,46 +27,96 @@ which for Savage–Dai is paper Eq. (16): ``D = D0 s**(alpha-1)``, ``D0 = (1+alp
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 
 @dataclass(frozen=True)
+class ModelParameters:
+    """The inputs of the diffusivity models, as floats or arrays (nan where not given):
+    ``chi`` [-] Savage–Dai coefficient, ``d`` [m] grain diameter, ``value`` [m^2/s] constant D,
+    ``base`` [m^2/s] Hwang–Hogg D_b, ``K`` [s] Hwang–Hogg shear coefficient."""
+
+    chi: object = np.nan
+    d: object = np.nan
+    value: object = np.nan
+    base: object = np.nan
+    K: object = np.nan
+
+
+def _savage_dai(p: ModelParameters):
+    beta = p.chi * p.d**2
+    return np.zeros_like(np.asarray(beta, dtype=float)), beta
+
+
+def _constant(p: ModelParameters):
+    return p.value, np.zeros_like(np.asarray(p.value, dtype=float))
+
+
+def _hwang_hogg(p: ModelParameters):
+    return p.base, p.base * p.K
+
+
+@dataclass(frozen=True)
 class DiffusivityModel:
-    """One entry of the model registry: what it reads and how it maps to (D_c, beta)."""
+    """One entry of the model registry: what it reads, in which units, where it holds, how it
+    maps to ``D = D_c + beta |dv/dz|``, and where it comes from.
+
+    ``needs`` are scene fields by their schema path, ``units`` their SI units (same order);
+    ``coefficients(ModelParameters) -> (D_c [m^2/s], beta [m^2])`` is None for a measured D."""
 
     name: str
-    needs: tuple[str, ...]  # scene fields the model reads, by their schema path
+    needs: tuple[str, ...]
+    units: tuple[str, ...]
     has_closed_form: bool  # closed enhancement factor on the power family (paper Eq. 17)
     description: str
+    source: str
+    validity: str
+    coefficients: Callable[[ModelParameters], tuple] | None = None
 
-    def affine_coefficients(self, chi=None, d=None, value=None, base=None, K=None):
-        """Return ``(D_c [m^2/s], beta [m^2])`` for ``D = D_c + beta |dv/dz|``."""
-        if self.name == "savage-dai":
-            return np.zeros_like(np.asarray(chi * d**2, dtype=float)), chi * d**2
-        if self.name == "constant":
-            return value, np.zeros_like(np.asarray(value, dtype=float))
-        if self.name == "hwang-hogg":
-            return base, base * K
-        raise ValueError(f"{self.name} is not an affine model")
+    def affine_coefficients(self, parameters: ModelParameters):
+        """Return ``(D_c [m^2/s], beta [m^2])`` for ``D = D_c + beta |dv/dz|``.
+
+        >>> MODELS["hwang-hogg"].affine_coefficients(ModelParameters(base=2e-6, K=0.5))
+        (2e-06, 1e-06)
+        """
+        if self.coefficients is None:
+            raise ValueError(f"{self.name} is not an affine model")
+        return self.coefficients(parameters)
 
 
 MODELS: dict[str, DiffusivityModel] = {
     model.name: model
     for model in (
-        DiffusivityModel(
-            "savage-dai", ("material.chi", "material.d"), True, "D = chi d^2 |dv/dz| (Savage & Dai)"
-        ),
-        DiffusivityModel("constant", ("diffusivity.value",), True, "D = constant"),
-        DiffusivityModel(
-            "hwang-hogg",
-            ("diffusivity.base", "diffusivity.K"),
-            False,
-            "D = D_b (1 + K |dv/dz|) (Hwang & Hogg, shear-induced)",
-        ),
-        DiffusivityModel("table", (), False, "D(z) measured, from the profile table's D column"),
+        DiffusivityModel("savage-dai", ("material.chi", "material.d"), ("", "m"), True,
+                         "D = chi d^2 |dv/dz| (Savage & Dai)", "paper Eq. (8)",
+                         "dense sheared flow; D vanishes where the shear does", _savage_dai),
+        DiffusivityModel("constant", ("diffusivity.value",), ("m^2/s",), True, "D = constant",
+                         "classical Taylor–Aris", "any profile", _constant),
+        DiffusivityModel("hwang-hogg", ("diffusivity.base", "diffusivity.K"), ("m^2/s", "s"), False,
+                         "D = D_b (1 + K |dv/dz|) (Hwang & Hogg, shear-induced)", "paper Sect. 3, ref. [hh80]",
+                         "dense flow with a base diffusivity at zero shear", _hwang_hogg),
+        DiffusivityModel("table", (), (), False, "D(z) measured, from the profile table's D column",
+                         "measurement (experiment, DEM)", "a profile table with a D column"),
     )
 }
+
+#: The model parameters (schema paths) that only the diffusivity models read (material.d is
+#: also read by the mu(I) rheology, so it is never "unused").
+MODEL_ONLY_PARAMETERS = tuple(sorted({p for m in MODELS.values() for p in m.needs} - {"material.d"}))
+
+
+def users_of(path: str) -> list[str]:
+    """The models that read the parameter at schema path ``path``."""
+    return [name for name, entry in MODELS.items() if path in entry.needs]
+
+
+def unused_parameter(path: str, model: str) -> str:
+    """The message for a parameter given to a model that does not read it (one rule for a
+    scenario file and a batch row: an error)."""
+    return (f"{path}: given, but diffusivity model {model} does not use it (expected diffusivity.model = "
+            f"{' or '.join(users_of(path))}")
 
 
 def power_bed_shear_rate(h, v_mean, alpha):
