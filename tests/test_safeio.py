@@ -105,6 +105,33 @@ def test_symlink_is_followed_and_stays_a_link(tmp_path):
     assert leftovers(tmp_path) == [] and leftovers(real.parent) == []
 
 
+def test_dangling_symlink_creates_the_file_it_names(tmp_path):
+    link = tmp_path / "link.csv"
+    os.symlink(tmp_path / "new.csv", link)
+    with open_output(link) as out:
+        out.write("x")
+    assert link.is_symlink() and (tmp_path / "new.csv").read_text() == "x"
+
+
+def test_symlink_to_a_device_writes_through(tmp_path):
+    null = tmp_path / "null"
+    make_device(null, 1, 3)
+    link = tmp_path / "link"
+    os.symlink(null, link)
+    with open_output(link) as out:
+        out.write("discarded")
+    assert link.is_symlink() and stat.S_ISCHR(os.lstat(null).st_mode)
+
+
+def test_a_name_at_the_file_system_limit_still_has_room_for_its_temporary(tmp_path):
+    name = "é" * 127  # 254 bytes: a valid name, too long to carry a suffix whole
+    with open_output(tmp_path / name) as out:
+        out.write("x")
+        (temporary,) = leftovers(tmp_path)
+        assert len(temporary.encode()) < 255
+    assert (tmp_path / name).read_text() == "x" and leftovers(tmp_path) == []
+
+
 def test_fifo_reader_gets_the_data_and_the_fifo_stays(tmp_path):
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
@@ -279,6 +306,21 @@ def test_closed_stdout_pipe_is_one_output_error(tmp_path):
     stderr = child.stderr.read().decode()
     assert child.wait(timeout=120) == 2
     assert stderr == "error: <stdout>: cannot write: the reader closed the pipe (Broken pipe)\n"
+
+
+def test_closed_stdout_descriptor_is_one_output_error():
+    child = subprocess.run([PYTHON, "-c", textwrap.dedent("""
+        import sys
+        from granudisp.safeio import open_output, OutputError
+        try:
+            with open_output("-") as out:
+                out.write("x")
+        except OutputError as error:
+            print(f"error: {error}", file=sys.stderr)
+            sys.exit(2)
+    """)], stderr=subprocess.PIPE, preexec_fn=lambda: os.close(1), timeout=120)
+    assert child.returncode == 2
+    assert child.stderr.decode() == "error: <stdout>: cannot write: standard output is closed\n"
 
 
 def test_stdout_on_a_full_device_is_one_output_error(tmp_path):

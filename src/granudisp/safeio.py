@@ -57,13 +57,23 @@ class OutputError(Exception):
 
 
 # ------------------------------------------------------------------------ temporary names
+#: Bytes of the target's name kept in a temporary name, so that a target name near the file
+#: system's limit (255 bytes) still leaves room for the ``.granudisp-PID-RANDOM.part`` part.
+NAME_BYTES_KEPT = 150
+
+
+def _name_part(target_name: str) -> str:
+    return target_name.encode("utf-8", "surrogateescape")[:NAME_BYTES_KEPT].decode("utf-8", "ignore")
+
+
 def temporary_name(target_name: str, pid: int | None = None) -> str:
-    """``.NAME.granudisp-PID-RANDOM.part``: hidden, recognisably ours, never a valid output name."""
-    return f".{target_name}.granudisp-{os.getpid() if pid is None else pid}-{secrets.token_hex(4)}.part"
+    """``.NAME.granudisp-PID-RANDOM.part``: hidden, recognisably ours, never a valid output name
+    (NAME cut to :data:`NAME_BYTES_KEPT` bytes)."""
+    return f".{_name_part(target_name)}.granudisp-{os.getpid() if pid is None else pid}-{secrets.token_hex(4)}.part"
 
 
 def _temporary_pattern(target_name: str) -> re.Pattern:
-    return re.compile(rf"\.{re.escape(target_name)}\.granudisp-(?P<pid>[0-9]+)-[0-9a-f]{{8}}\.part")
+    return re.compile(rf"\.{re.escape(_name_part(target_name))}\.granudisp-(?P<pid>[0-9]+)-[0-9a-f]{{8}}\.part")
 
 
 def _pid_alive(pid: int) -> bool:
@@ -261,6 +271,8 @@ def open_output(target, mode: str = "w", *, encoding: str = "utf-8", newline: st
 
 
 def _write_stdout(binary: bool):
+    if sys.stdout is None:  # the process was started with file descriptor 1 closed
+        raise OutputError(STDOUT_NAME, "cannot write: standard output is closed")
     stream = sys.stdout.buffer if binary else sys.stdout
     guarded = _GuardedFile(stream, STDOUT_NAME)
     try:
