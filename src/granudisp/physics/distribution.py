@@ -90,6 +90,10 @@ DEFAULT_TOL = 1e-9
 #: Default tolerance of F for the residence-time curve (its window spans many spreads, so the
 #: series needs more terms; 1e-7 keeps the arrival-time percentiles to ~1e-6 of the spread).
 RTD_TOL = 1e-7
+#: The arrival window is cut into pieces of at most this ratio of times, each with its own
+#: Fourier period (the tracer's extent grows with time; one period for a long window would
+#: need many more terms for the early, narrow distributions).
+PIECE_RATIO = 1.5
 #: The short-time kernel replaces the modal series for a uniform release below this tau mu_1.
 KERNEL_BELOW = 1e-4
 #: Where the series has not converged (estimated CDF error above FALLBACK_ERROR with the most
@@ -641,6 +645,39 @@ def _crossing(edge, target, tau_lo, tau_hi, iterations=80):
     return hi
 
 
+class _LabSeries:
+    """F and E at the station for the times of one piece [t0, t1] of the arrival window: the
+    lab-frame Fourier series on the union of the tracer's extents over the piece."""
+
+    def __init__(self, layer: Layer, Pe: float, X_L: float, t0: float, t1: float, tol: float):
+        probe = np.geomspace(t0, t1, 9)
+        lo, hi = _lab_windows(layer, Pe, probe)
+        a, b = float(np.min(lo)), float(np.max(hi))
+        P = b - a
+        transform = _Transform(layer.model, Pe, P, t0)
+        for J in TERMS:
+            transform.extend(J)
+            k_all = 2.0 * np.pi * np.arange(J + 1) / P
+            tail = float(np.max(_tail(transform.at(probe, J) * np.exp(-1j * np.outer(k_all, Pe * probe)))))
+            if tail < tol:
+                break
+        self.transform, self.terms, self.error, self.P, self.Pe = transform, J, tail, P, Pe
+        self.k = 2.0 * np.pi * np.arange(1, J + 1) / P
+        sign = np.where(np.arange(1, J + 1) % 2 == 0, 1.0, -1.0)
+        centre = a + 0.5 * P
+        self.u = X_L - centre
+        self.weight = (np.exp(1j * self.k * self.u) - sign) * np.exp(1j * self.k * centre) / (1j * self.k)
+
+    def __call__(self, t):
+        k, J, P = self.k, self.terms, self.P
+        shift = np.exp(-1j * np.outer(k, self.Pe * t))  # to the lab frame
+        value, rate = self.transform.with_rate(t, J)
+        phi = value[1:] * shift
+        dphi = (rate[1:] - 1j * (k * self.Pe)[:, None] * value[1:]) * shift
+        cdf = (self.u + 0.5 * P) / P + (2.0 / P) * np.real(self.weight @ phi)
+        return 1.0 - cdf, -(2.0 / P) * np.real(self.weight @ dphi)
+
+
 def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff_ratio: float | None = None,
                    tol: float = RTD_TOL) -> ResidenceTime:
     """The residence-time curve of the release at the station ``X_L = ell/h`` (> 0).
@@ -667,30 +704,18 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
         if late > 1e12 * tau_adv:
             raise ValueError("the tracer never passes the station (no mixing time?)")
     end = _crossing(lower, X_L, tau_adv * 1e-3, late)
-    probe = np.geomspace(start, end, 33)
-    lo, hi = _lab_windows(layer, Pe, probe)
-    a, b = float(np.min(lo)), float(np.max(hi))
-    P = b - a
-    transform = _Transform(layer.model, Pe, P, start)
-    for J in TERMS:
-        transform.extend(J)
-        tail = float(np.max(_tail(transform.at(probe, J) * np.exp(-1j * np.outer(2.0 * np.pi * np.arange(J + 1) / P, Pe * probe)))))
-        if tail < tol:
-            break
-    k = 2.0 * np.pi * np.arange(1, J + 1) / P
-    sign = np.where(np.arange(1, J + 1) % 2 == 0, 1.0, -1.0)
-    centre = a + 0.5 * P
-    u = X_L - centre
-    weight = (np.exp(1j * k * u) - sign) * np.exp(1j * k * centre) / (1j * k)  # (J,)
+    pieces = max(1, math.ceil(math.log(end / start) / math.log(PIECE_RATIO)))
+    bounds = np.geomspace(start, end, pieces + 1)
+    series = [_LabSeries(layer, Pe, X_L, t0, t1, tol) for t0, t1 in zip(bounds[:-1], bounds[1:])]
 
     def F_and_E(t):
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        shift = np.exp(-1j * np.outer(k, Pe * t))  # to the lab frame
-        value, rate = transform.with_rate(t, J)
-        phi = value[1:] * shift
-        dphi = (rate[1:] - 1j * (k * Pe)[:, None] * value[1:]) * shift
-        cdf = (u + 0.5 * P) / P + (2.0 / P) * np.real(weight @ phi)
-        return 1.0 - cdf, -(2.0 / P) * np.real(weight @ dphi)
+        piece = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, pieces - 1)
+        F, E = np.empty(t.shape), np.empty(t.shape)
+        for i in np.unique(piece):
+            rows = piece == i
+            F[rows], E[rows] = series[i](t[rows])
+        return F, E
 
     def when(q):
         """Times at which the fractions q have passed (vectorised bisection on F)."""
@@ -716,4 +741,5 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
     F, E = F_and_E(t)
     Bo = float(bodenstein(Pe, X_L, D_eff_ratio)) if D_eff_ratio is not None else float("nan")
     return ResidenceTime(tau=t, E=E, F=F, mean=mean, sd=sd, p05=float(p05), p50=float(p50), p95=float(p95),
-                         tanks=mean**2 / sd**2, bodenstein=Bo, error=tail, terms=J)
+                         tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series),
+                         terms=max(s.terms for s in series))

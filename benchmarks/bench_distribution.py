@@ -1,0 +1,157 @@
+"""The distribution along the flow and the residence-time curve: cost and error against resolution.
+
+    python benchmarks/bench_distribution.py            # ~2-4 min; prints, writes benchmarks/results/distribution.md
+
+Measured:
+
+1. Cost per scene of :func:`granudisp.physics.distribution.concentration` (layer built once per
+   shape, as a batch does per unique shape) over shapes x releases x tau mu_1 x Pe: the method
+   chosen, Fourier terms, estimated CDF error, the percentiles' error against a reference
+   (larger basis, tolerance 1e-12) in units of the patch length Pe tau (w_max - w_min); the
+   moments' agreement with MomentModel. Target: <= 50 ms a scene, percentiles to 1e-6.
+2. Error against resolution: basis size and number of Fourier terms (the grid does not matter:
+   the CDF and the percentiles come from the series itself, not from the grid).
+3. The same scene by the moments alone (variance + Talbot skewness) and by particle tracking
+   (cost per particle step, and the particles it would need for percentiles to 1e-6 of the
+   patch length: the standard error of a q-quantile is sqrt(q(1-q)/n)/f(x_q)).
+4. The residence-time curve: cost, terms, mean against (1 + 1/Bo) t_adv in the Taylor regime.
+
+The machine is shared: wall times are medians of repeats, with the load average printed.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from granudisp.physics import distribution as dist
+from granudisp.physics import dispersion, particles
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+Q = np.array([0.05, 0.5, 0.95])
+
+
+def timed(f, repeats=3):
+    times, out = [], None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = f()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def section_cost(lines):
+    lines.append("## 1. Cost per scene and accuracy\n")
+    lines.append("| shape (alpha, c, b) | release s0 | tau mu1 | Pe | method | J | ms | est. CDF error | "
+                 "percentile error / patch | moments (max rel.) |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
+    shapes = [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8), (2.5, 0.0, 1.0)]
+    times = []
+    for shape in shapes:
+        for release in (None, 1.0):
+            lay = dist.power_family_layer(*shape, release_s=release, check=False)
+            ref = dist.power_family_layer(*shape, release_s=release, sizes=(48, 56), check=False)
+            for tau_mu in (1e-3, 0.03, 0.3, 1.0, 10.0):
+                for Pe in (100.0, 1e4):
+                    tau = tau_mu / lay.mu1
+                    seconds, D = timed(lambda: dist.concentration(lay, Pe, tau))
+                    R = dist.concentration(ref, Pe, tau, tol=1e-12, method=D.method)
+                    patch = Pe * tau * (lay.w_max - lay.w_min)
+                    q_error = float(np.max(np.abs(D.quantile(Q) - R.quantile(Q))) / patch)
+                    M1, var, third = lay.model.central_moments(np.array([tau]), Pe)
+                    moment_error = max(abs(D.mean - M1[0]) / var[0] ** 0.5, abs(D.variance / var[0] - 1.0),
+                                       abs(D.skewness - third[0] / var[0] ** 1.5))
+                    times.append(seconds)
+                    lines.append(f"| {shape} | {release} | {tau_mu:g} | {Pe:g} | {D.method} | {D.terms} | "
+                                 f"{seconds * 1e3:.0f} | {D.error:.1e} | {q_error:.1e} | {moment_error:.1e} |")
+    lines.append(f"\nMedian {statistics.median(times) * 1e3:.0f} ms a scene, 90th percentile "
+                 f"{np.percentile(times, 90) * 1e3:.0f} ms, max {max(times) * 1e3:.0f} ms "
+                 f"(moments of the kernel rows are those of its Gaussian mixture, not exact).\n")
+
+
+def section_resolution(lines):
+    lines.append("## 2. Error against resolution (Bagnold, Savage–Dai, uniform release, Pe = 100)\n")
+    lines.append("Percentile error / patch length against a 56-function basis with tolerance 1e-12.\n")
+    lines.append("| tau mu1 | basis N | J | ms | percentile error / patch |")
+    lines.append("|---|---|---|---|---|")
+    shape, Pe = (1.5, 0.0, 1.0), 100.0
+    ref_layer = dist.power_family_layer(*shape, sizes=(56, 64), check=False)
+    for tau_mu in (0.03, 1.0):
+        tau = tau_mu / ref_layer.mu1
+        ref = dist.concentration(ref_layer, Pe, tau, tol=1e-12)
+        patch = Pe * tau * (1.0 + 1.0 / 1.5)
+        for N in (12, 16, 24, 32, 48):
+            lay = dist.power_family_layer(*shape, sizes=(N, N), check=False)
+            for tol in (1e-5, 1e-7, 1e-9):
+                seconds, D = timed(lambda: dist.concentration(lay, Pe, tau, tol=tol))
+                err = float(np.max(np.abs(D.quantile(Q) - ref.quantile(Q))) / patch)
+                lines.append(f"| {tau_mu:g} | {N} | {D.terms} (tol {tol:g}) | {seconds * 1e3:.0f} | {err:.1e} |")
+    lines.append("")
+
+
+def section_alternatives(lines):
+    lines.append("## 3. The same scene by the moments and by particles (Bagnold, Savage–Dai, uniform, "
+                 "tau mu1 = 1, Pe = 100)\n")
+    shape, Pe = (1.5, 0.0, 1.0), 100.0
+    lay = dist.power_family_layer(*shape, check=False)
+    tau = 1.0 / lay.mu1
+    seconds_d, D = timed(lambda: dist.concentration(lay, Pe, tau))
+    seconds_m, _ = timed(lambda: (lay.model.variance(np.array([tau]), Pe), lay.model.central_moments(np.array([tau]), Pe)))
+    n, steps = 8192, 200
+    model = particles.TracerModel.power_family(*shape)
+    seconds_p, (X, _) = timed(lambda: particles.track(model, Pe, n, [tau], tau / steps, seed=1), repeats=1)
+    per_step = seconds_p / (n * steps)
+    patch = Pe * tau * (1.0 + 1.0 / 1.5)
+    x = D.quantile(Q)
+    f = np.interp(x, D.X, D.density)
+    needed = np.max(Q * (1 - Q) / (f * 1e-6 * patch) ** 2)
+    q_particles = np.quantile(X[:, 0], Q)
+    lines.append(f"- distribution (series, J = {D.terms}): {seconds_d * 1e3:.0f} ms; percentiles "
+                 f"{np.array2string(x, precision=4)} (units of h)")
+    lines.append(f"- moments only (exact variance + Talbot skewness): {seconds_m * 1e3:.1f} ms; no percentiles")
+    lines.append(f"- particles: {per_step * 1e9:.0f} ns per particle step ({n} particles x {steps} steps in "
+                 f"{seconds_p:.1f} s; their percentiles {np.array2string(q_particles, precision=4)}); percentiles "
+                 f"to 1e-6 of the patch would need ~{needed:.1e} particles, i.e. ~{needed * steps * per_step / 3600:.1e} "
+                 f"core-hours at {steps} steps\n")
+
+
+def section_rtd(lines):
+    lines.append("## 4. Residence-time curve (Bagnold, Savage–Dai, uniform release, Pe = 100)\n")
+    lines.append("| t_adv mu1 | ms | J | est. F error | mean / t_adv | (1 + 1/Bo) | sd / t_adv | tanks N |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    shape, Pe = (1.5, 0.0, 1.0), 100.0
+    lay = dist.power_family_layer(*shape, check=False)
+    mean_Dt, J = dispersion.power_family_integrals(*shape)
+    D_eff = float(mean_Dt + Pe**2 * J)
+    for tadv_mu in (3.0, 10.0, 100.0, 1000.0):
+        X_L = Pe * tadv_mu / lay.mu1
+        seconds, R = timed(lambda: dist.residence_time(lay, Pe, X_L, D_eff_ratio=D_eff), repeats=1)
+        t_adv = X_L / Pe
+        lines.append(f"| {tadv_mu:g} | {seconds * 1e3:.0f} | {R.terms} | {R.error:.1e} | {R.mean / t_adv:.8f} | "
+                     f"{1 + 1 / R.bodenstein:.8f} | {R.sd / t_adv:.5f} | {R.tanks:.1f} |")
+    lines.append("")
+
+
+def main():
+    load = os.getloadavg()
+    lines = ["# Distribution and residence-time curve (benchmarks/bench_distribution.py)\n",
+             f"Load average at the start: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on {os.cpu_count()} cores "
+             "(shared machine: timings are noisy; medians of 3 repeats).\n"]
+    for section in (section_cost, section_resolution, section_alternatives, section_rtd):
+        section(lines)
+        print("\n".join(lines[-3:]), flush=True)
+    load = os.getloadavg()
+    lines.append(f"Load average at the end: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}.")
+    text = "\n".join(lines) + "\n"
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "distribution.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
