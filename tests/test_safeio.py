@@ -173,6 +173,7 @@ def test_full_device_is_an_output_error_and_stays_a_device(tmp_path):
         with open_output(full) as out:
             out.write("x" * 100_000)
     assert str(caught.value) == f"{full}: cannot write: No space left on device"
+    assert caught.value.errno == errno.ENOSPC and not caught.value.broken_pipe
     assert stat.S_ISCHR(os.lstat(full).st_mode)
 
 
@@ -298,6 +299,7 @@ def test_closed_stdout_pipe_is_one_output_error(tmp_path):
                 for _ in range(10_000):
                     out.write("x" * 1000 + "\\n")
         except OutputError as error:
+            assert error.broken_pipe
             print(f"error: {{error}}", file=sys.stderr)
             sys.exit(2)
     """)

@@ -49,11 +49,19 @@ CLEANUP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
 
 
 class OutputError(Exception):
-    """An output that cannot be written; ``str()`` is ``"PATH: message"`` on one line."""
+    """An output that cannot be written; ``str()`` is ``"PATH: message"`` on one line.
 
-    def __init__(self, path: str, message: str):
-        self.path, self.message = path, message
+    ``errno``: the operating system's error number when there is one (``errno.EPIPE`` for a
+    reader that went away, which a command may prefer to end quietly on), else None.
+    """
+
+    def __init__(self, path: str, message: str, errno: int | None = None):
+        self.path, self.message, self.errno = path, message, errno
         super().__init__(f"{path}: {message}")
+
+    @property
+    def broken_pipe(self) -> bool:
+        return self.errno == errno.EPIPE
 
 
 # ------------------------------------------------------------------------ temporary names
@@ -192,10 +200,10 @@ def _folder_problem(folder: str) -> str:
 
 def _write_error(path: str, error: OSError, folder: str | None = None) -> OutputError:
     if error.errno == errno.EPIPE:
-        return OutputError(path, "cannot write: the reader closed the pipe (Broken pipe)")
+        return OutputError(path, "cannot write: the reader closed the pipe (Broken pipe)", error.errno)
     detail = _folder_problem(folder) if folder is not None and error.errno in (
         errno.ENOENT, errno.ENOTDIR, errno.EACCES, errno.EPERM, errno.EROFS) else ""
-    return OutputError(path, f"cannot write: {_describe(error)}{detail}")
+    return OutputError(path, f"cannot write: {_describe(error)}{detail}", error.errno)
 
 
 class _GuardedFile:
@@ -279,7 +287,7 @@ def _write_stdout(binary: bool):
         yield guarded
         guarded.flush()
     except OutputError as error:
-        if error.message.startswith("cannot write: the reader closed"):
+        if error.broken_pipe:
             _silence_stdout()
         raise
     except OSError as error:  # a library that wrapped the write itself
