@@ -83,7 +83,9 @@ def test_plain_numbers():
 
 
 @pytest.mark.parametrize("value, kind, message", [
-    (True, "syntax", "bool is not a number (expected a plain number, e.g. 0.5)"),
+    (True, "syntax", "True is not a number (expected a plain number, e.g. 0.5)"),
+    ([[[1]]], "syntax", "an array is not a number (expected a plain number, e.g. 0.5)"),
+    ({"a": 1}, "syntax", "a table is not a number (expected a plain number, e.g. 0.5)"),
     ("0.5", "syntax", "'0.5' is not a number (expected a plain number, e.g. 0.5)"),
     (10 ** 400, "too-large", "an integer of about 401 digits is too large for a float "
      "(expected a plain number below about 1.8e308)"),

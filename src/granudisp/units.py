@@ -398,7 +398,9 @@ def plain_number(value, *, finite: bool = True) -> float:
     normal float (kind too-small).
     """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        shown = _shown(value) if isinstance(value, str) else type(value).__name__
+        kind_of = type(value).__name__
+        shown = (_shown(value) if isinstance(value, str) else repr(value) if isinstance(value, bool) else
+                 {"list": "an array", "dict": "a table"}.get(kind_of, f"a {kind_of}"))  # TOML's words
         raise UnitError("syntax", f"{shown} is not a number (expected a plain number, e.g. 0.5)")
     if isinstance(value, int):
         try:
