@@ -37,26 +37,29 @@ Q = np.array([0.05, 0.5, 0.95])
 
 
 def timed(f, repeats=3):
+    """Median CPU seconds of the process over repeats (the machine is shared: CPU time is closer
+    to the cost than wall time under load; the eigendecompositions use two threads, so wall
+    time on an idle machine is about half of it)."""
     times, out = [], None
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = time.process_time()
         out = f()
-        times.append(time.perf_counter() - t)
+        times.append(time.process_time() - t)
     return statistics.median(times), out
 
 
 def section_cost(lines):
     lines.append("## 1. Cost per scene and accuracy\n")
-    lines.append("| shape (alpha, c, b) | release s0 | tau mu1 | Pe | method | J | ms | est. CDF error | "
+    lines.append("| shape (alpha, c, b) | release s0 | tau mu1 | Pe | method | J | CPU ms | est. CDF error | "
                  "percentile error / patch | moments (max rel.) |")
     lines.append("|---|---|---|---|---|---|---|---|---|---|")
-    shapes = [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8), (2.5, 0.0, 1.0)]
+    shapes = [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8), (2.5, 0.0, 1.0)]  # Bagnold SD, Couette const., HH, convex SD
     times = []
     for shape in shapes:
         for release in (None, 1.0):
             lay = dist.power_family_layer(*shape, release_s=release, check=False)
             ref = dist.power_family_layer(*shape, release_s=release, sizes=(48, 56), check=False)
-            for tau_mu in (1e-3, 0.03, 0.3, 1.0, 10.0):
+            for tau_mu in (1e-5, 1e-3, 0.03, 0.3, 1.0, 10.0):
                 for Pe in (100.0, 1e4):
                     tau = tau_mu / lay.mu1
                     seconds, D = timed(lambda: dist.concentration(lay, Pe, tau))
@@ -77,7 +80,7 @@ def section_cost(lines):
 def section_resolution(lines):
     lines.append("## 2. Error against resolution (Bagnold, Savage–Dai, uniform release, Pe = 100)\n")
     lines.append("Percentile error / patch length against a 56-function basis with tolerance 1e-12.\n")
-    lines.append("| tau mu1 | basis N | J | ms | percentile error / patch |")
+    lines.append("| tau mu1 | basis N | J | CPU ms | percentile error / patch |")
     lines.append("|---|---|---|---|---|")
     shape, Pe = (1.5, 0.0, 1.0), 100.0
     ref_layer = dist.power_family_layer(*shape, sizes=(56, 64), check=False)
@@ -85,9 +88,9 @@ def section_resolution(lines):
         tau = tau_mu / ref_layer.mu1
         ref = dist.concentration(ref_layer, Pe, tau, tol=1e-12)
         patch = Pe * tau * (1.0 + 1.0 / 1.5)
-        for N in (12, 16, 24, 32, 48):
+        for N in (12, 16, 24, 32):
             lay = dist.power_family_layer(*shape, sizes=(N, N), check=False)
-            for tol in (1e-5, 1e-7, 1e-9):
+            for tol in (1e-5, 1e-9):
                 seconds, D = timed(lambda: dist.concentration(lay, Pe, tau, tol=tol))
                 err = float(np.max(np.abs(D.quantile(Q) - ref.quantile(Q))) / patch)
                 lines.append(f"| {tau_mu:g} | {N} | {D.terms} (tol {tol:g}) | {seconds * 1e3:.0f} | {err:.1e} |")
@@ -111,7 +114,7 @@ def section_alternatives(lines):
     f = np.interp(x, D.X, D.density)
     needed = np.max(Q * (1 - Q) / (f * 1e-6 * patch) ** 2)
     q_particles = np.quantile(X[:, 0], Q)
-    lines.append(f"- distribution (series, J = {D.terms}): {seconds_d * 1e3:.0f} ms; percentiles "
+    lines.append(f"- distribution (series, J = {D.terms}): {seconds_d * 1e3:.0f} ms CPU; percentiles "
                  f"{np.array2string(x, precision=4)} (units of h)")
     lines.append(f"- moments only (exact variance + Talbot skewness): {seconds_m * 1e3:.1f} ms; no percentiles")
     lines.append(f"- particles: {per_step * 1e9:.0f} ns per particle step ({n} particles x {steps} steps in "
@@ -122,7 +125,7 @@ def section_alternatives(lines):
 
 def section_rtd(lines):
     lines.append("## 4. Residence-time curve (Bagnold, Savage–Dai, uniform release, Pe = 100)\n")
-    lines.append("| t_adv mu1 | ms | J | est. F error | mean / t_adv | (1 + 1/Bo) | sd / t_adv | tanks N |")
+    lines.append("| t_adv mu1 | CPU ms | J | est. F error | mean / t_adv | (1 + 1/Bo) | sd / t_adv | tanks N |")
     lines.append("|---|---|---|---|---|---|---|---|")
     shape, Pe = (1.5, 0.0, 1.0), 100.0
     lay = dist.power_family_layer(*shape, check=False)

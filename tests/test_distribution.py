@@ -77,6 +77,33 @@ def test_long_times_approach_taylors_gaussian(shape):
     assert np.max(np.abs(D.cdf_at(X) - gauss)) < 0.07 * abs(D.skewness) + 3e-3
 
 
+# ------------------------------------------------------------------------ the transform
+@pytest.mark.parametrize("shape, release", [((1.5, 0.0, 1.0), None), ((1.0, 1.0, 0.0), 0.0), ((0.8, 0.2, 0.8), 1.0)])
+def test_eigendecomposition_transform_matches_expm(shape, release):
+    # e0^T exp(-tau A(k)) g by eigenvectors (with the fast modes eliminated) against scipy's
+    # Pade expm: 1e-8 absolute (|cbar_hat| <= 1). expm of the full matrix loses eps * |tau A|
+    # ~ 1e-7 to the basis's rates of up to 1e12, so the reference keeps the modes with rates
+    # below 1e7 (checked once against a 40-digit mpmath expm of the full matrix, HH bed release,
+    # j = 1: the eigenvector result agreed to 3e-12, full-matrix scipy expm missed by 1.6e-7).
+    from scipy.linalg import expm
+
+    lay = layer(shape, release, check=False)
+    m, Pe = lay.model, 100.0
+    tau = tau_at(lay, 0.3)
+    transform = dist._Transform(m, Pe, 30.0, tau)
+    transform.extend(96)
+    phi = transform.at(tau, 96)[:, 0]
+    for j in (1, 3, 10, 30, 96):
+        k = 2.0 * np.pi * j / 30.0
+        keep = m.rates < 1e7
+        full = np.diag(m.rates) + k**2 * m.Dm + 1j * k * Pe * m.W
+        A = full[np.ix_(keep, keep)]
+        # for a release at one height the dropped modes start with O(1) amplitudes g_f and feed
+        # the kept ones by about |A_sf g_f|/mu_f before they decay: the reference's own error
+        dropped = float(np.max(np.abs(full[np.ix_(keep, ~keep)] @ (m.g[~keep] / m.rates[~keep]))))
+        assert abs(phi[j] - (expm(-tau * A) @ m.g[keep])[0]) < 1e-8 + dropped
+
+
 # ------------------------------------------------------------------------ Aris moments
 MOMENT_CASES = [
     ((1.5, 0.0, 1.0), None, 0.03), ((1.5, 0.0, 1.0), None, 1.0), ((1.5, 0.0, 1.0), None, 10.0),

@@ -22,35 +22,55 @@ distribution and the moments come from the same basis.
 Method (chosen by measurement, benchmarks/bench_distribution.py)
 ----------------------------------------------------------------
 *Modal Fourier series* (``method = "modal"``). The support is bounded by the flow: in the moving
-frame ``Pe tau w_min <= X <= Pe tau w_max`` plus axial-diffusion tails, and once mixing has
-acted the mass also lies within the mean +- 16 standard deviations (exact Aris mean and variance).
-On the intersection ``[a, a + P]`` the density is a Fourier series with coefficients
-``cbar_hat(2 pi j/P)``; each wavenumber costs one complex eigendecomposition of A(k) (batched),
-which then serves every time. The number of terms J is doubled from 64 until the estimated CDF
-truncation error ``sum_(j > J) |cbar_hat_j|/(pi j)`` (bounded by the last octave) is below
-``tol``. The CDF is the series integrated term by term, quantiles are found by bisection on it,
-and the mean, variance and third moment are integrals of the series in closed form (not its
-derivatives at k = 0, so the comparison with the Aris moments is a real check of the series).
-Measured: against a finer basis the transform agrees to 1e-10..1e-12 for a uniform release
-from ``tau mu_1 = 0.001`` on (Savage–Dai, Bagnold); vertical diffusion smooths the pure-shear
-surface singularity fast enough that J = 64-256 suffices down there. For a release at one
-height the basis converges more slowly at small times (release at the bed: 1e-7 at
-``tau mu_1 = 0.01``, 1e-5 at 0.001; at the Savage–Dai surface, where D vanishes, 1e-6 at 0.01
-and 2e-4 at 0.001): ``Distribution.error`` carries the coarse-versus-fine difference when asked
-(``check=True``).
+frame ``Pe tau w_min <= X <= Pe tau w_max`` plus axial-diffusion tails (9 widths
+``sqrt(2 Dt tau)``), and the mass also lies within the mean +- 16 standard deviations (exact Aris
+mean and variance), which is the tighter bound once mixing has acted. On the intersection
+``[a, a + P]`` the density is a Fourier series with coefficients ``cbar_hat(2 pi j/P)``; each
+wavenumber costs one complex eigendecomposition of A(k) (batched, one BLAS thread each, the
+stack split over two threads), which then serves every time. J grows through :data:`TERMS`
+until the estimated CDF truncation error ``sum_(j > J) |cbar_hat_j|/(pi j)`` (bounded by the
+last octave) is below ``tol``. The CDF is the series integrated term by term, quantiles come
+from bisection on it, and the mean, variance and third moment are integrals of the series in
+closed form (not its derivatives at k = 0, so the agreement with the Aris moments is a real
+check of the series). Two numerical points: modes whose rates exceed 1e3 times every other rate
+in A(k) are eliminated adiabatically (the Ritz basis carries rates up to ~1e12, which would put
+rounding of eps * 1e12 into every eigenvalue; :data:`SLAVED_ABOVE`), and the eigen-
+decomposition is checked against ``scipy.linalg.expm`` (tests/test_distribution.py).
 
-*Short-time kernel* (``method = "shear-kernel"``, uniform release only, ``tau mu_1 <
-KERNEL_BELOW``). Each tracer stays near its depth; to second order in tau its position is a
-Gaussian with mean ``Pe (tau w + tau^2/2 (Dt w')')`` (Ito drift of w along the depth walk) and
-variance ``2 Dt tau + (2/3) Pe^2 Dt w'^2 tau^3`` (axial diffusion, and shear acting on the
-depth excursion), so cbar is the pure-shear distribution of ``Pe tau w(s)`` over the release
-smoothed by these kernels: ``F(X) = int_0^1 Phi((X - m(s))/sigma(s)) ds``, integrated on panels
-graded about the depth ``s*`` where ``Pe tau w(s*) = X``. Its variance matches the exact short-
-time expansion ``Pe^2 tau^2 <w^2> + 2 <Dt> tau`` but not its tau^3 term: the kernel ignores
-the reflection at the walls (the Ito drift integrates to ``[Dt w']`` at the ends instead of 0),
-an O(tau) effect. Measured against the converged series at ``tau mu_1 = 1e-4``: CDF error 0.2
-to 1.0 ``tau mu_1``, which is the ``error`` it reports. It improves with Pe (sharp fronts are
-exact in it), where the series needs the most terms.
+Why this: measured, the modal transform with 24-32 functions matches a 56-function basis to
+1e-10 for a uniform release down to ``tau mu_1 = 1e-3`` at Pe = 100 (vertical diffusion smooths
+the pure-shear singularities fast enough), so a finer z discretisation per wavenumber (not
+tried: a 200-point problem would cost ~(200/33)^3 = 200 times more per eigendecomposition) is
+not needed there; and one eigendecomposition per k gives every time at once, which the
+residence-time curve needs (a Laplace-Talbot inversion, not tried, would need 16-32 solves per
+k and per time).
+
+*Short-time kernel* (``method = "shear-kernel"``, uniform release on the power family). Each
+tracer stays near its depth; its position is a Gaussian with mean ``Pe (tau w + tau^2/2 (Dt
+w')')`` (Ito drift of w along the depth walk) and variance ``2 Dt tau + (2/3) Pe^2 Dt w'^2
+tau^3`` (axial diffusion, and shear acting on the depth excursion), so cbar is the pure-shear
+distribution of ``Pe tau w(s)`` over the release smoothed by these kernels: ``F(X) = int_0^1
+Phi((X - m(s))/sigma(s)) ds``, integrated on panels graded about the depth ``s*`` where
+``Pe tau w(s*) = X``. It reproduces ``Pe^2 tau^2 <w^2> + 2 <Dt> tau`` but not the tau^3 term of
+the exact variance: it ignores the reflection at the walls (its Ito drift integrates to
+``[Dt w']`` at the ends instead of 0), an O(tau) effect. Measured against the converged series
+at ``tau mu_1 = 1e-4``: CDF error 0.2 to 1.0 ``tau mu_1``, which is the ``error`` it reports.
+Sharp fronts are exact in it, so it gets better as Pe grows, where the series needs most terms.
+
+Which treatment where (``concentration`` chooses; ``Distribution.method`` and ``.error`` say)
+* uniform release, ``tau mu_1 < 1e-4`` (:data:`KERNEL_BELOW`): the kernel, CDF error <= tau mu_1;
+* uniform release above: the series; converged (estimated CDF error < 1e-9, moments to 1e-8)
+  from ``tau mu_1 = 1e-4`` at Pe ~ 100-1000 and from ~0.03 at Pe = 1e4 and above for the
+  shapes of the benchmark; where it does not converge within 1024 terms (sharp fronts: large Pe
+  at small times, or Savage–Dai with alpha >~ 2, whose surface front stays sharp because D
+  vanishes there) and ``tau mu_1 < 0.1``, the kernel replaces it when its error estimate
+  (tau mu_1) is smaller. In between (Pe >= 1e4, 1e-3 < tau mu_1 < 0.03) neither reaches 1e-6:
+  the error is ~tau mu_1 there, and it is reported;
+* a release at one height: the series only. Its basis converges more slowly at small times
+  (a point is not smooth in any basis): at the bed 1e-7 at ``tau mu_1 = 0.01`` and 1e-5 at
+  0.001 (Pe = 100); at the surface much worse (constant D, Pe = 1000, tau mu_1 = 0.1: 1e-1
+  with 32 functions, 1e-3 with 48). ``check=True`` adds the difference from the finer check
+  basis to ``error``; use it for point releases at tau mu_1 < 1.
 
 Residence time
 --------------
@@ -68,8 +88,8 @@ from __future__ import annotations
 
 import math
 from contextlib import contextmanager
-from dataclasses import dataclass, field
-from functools import cache
+from dataclasses import dataclass, field, replace
+from functools import cache, lru_cache
 
 import numpy as np
 
@@ -101,6 +121,11 @@ KERNEL_BELOW = 1e-4
 #: release on the power family takes the short-time kernel if its error estimate is smaller.
 FALLBACK_ERROR = 1e-6
 FALLBACK_BELOW = 0.1
+#: Below this tau mu_1 the series is always compared with the layer's finer check basis (its
+#: difference is added to ``error``): there a too-coarse basis gives coefficients that decay but
+#: are wrong (measured: Pe = 1e4, tau mu_1 = 1e-3, percentiles off by 6e-3 of the patch with a
+#: truncation estimate of 1e-7).
+CHECK_BELOW = 0.3
 #: Basis sizes on the power family (working, check) for a uniform release and a release at one
 #: height; degrees per interval on a table, likewise.
 POWER_SIZES = {"uniform": (24, 32), "point": (32, 40)}
@@ -162,10 +187,13 @@ class _PowerProfile:
         return np.power(base, 1.0 / self.alpha)
 
 
+@lru_cache(maxsize=128)
 def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=None, check: bool = True) -> Layer:
     """The :class:`Layer` of the power family: ``v/v_mean = (1 + alpha)/alpha (1 - s^alpha)`` (paper
     Eq. 16), ``D/D0 = c + b s^(alpha - 1)``; ``release_s`` None (uniform) or s0 = 1 - z0/h.
-    ``sizes`` (working, check) Jacobi basis sizes (default :data:`POWER_SIZES`)."""
+    ``sizes`` (working, check) Jacobi basis sizes (default :data:`POWER_SIZES`); ``check`` build
+    the check model too. Cached per arguments (~5-10 ms a spectrum), so a batch pays once per
+    unique shape and release."""
     alpha, c, b = float(alpha), float(c), float(b)
     kind = "uniform" if release_s is None else "point"
     sizes = POWER_SIZES[kind] if sizes is None else sizes
@@ -439,7 +467,9 @@ def _series_distribution(psi, a, P, tau, Pe, points, error, method="modal"):
         u = np.asarray(X, dtype=float) - centre
         phase = np.exp(1j * np.outer(u, k))
         series = (phase - sign[None, :]) / (1j * k[None, :])
-        return (u + 0.5 * P) / P + (2.0 / P) * np.real(series @ p)
+        value = (u + 0.5 * P) / P + (2.0 / P) * np.real(series @ p)
+        # outside the period the series repeats itself; the tracer is not there
+        return np.where(u < -0.5 * P, 0.0, np.where(u > 0.5 * P, 1.0, value))
 
     M = max(points, 2 * J + 2)
     X = a + P * np.arange(M + 1) / M
@@ -477,7 +507,15 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
         difference = np.abs(fine.at(tau, J)[:, 0] - phi)[1:]
         error += float(np.sum(difference / (np.pi * np.arange(1, J + 1))))
     psi = phi * np.exp(1j * 2.0 * np.pi * np.arange(J + 1) / P * (a + 0.5 * P))
-    return _series_distribution(psi, a, P, tau, Pe, points, error)
+    out = _series_distribution(psi, a, P, tau, Pe, points, error)
+    # Consistency with the exact moments of the same basis (cheap): a series that has aliased
+    # or lost mass shows here even when its coefficients have decayed.
+    m1, S2, Sd = layer.model.parts(np.array([tau]))
+    variance = Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0]
+    mismatch = abs(out.mean - Pe * m1[0]) / math.sqrt(variance) + abs(out.variance / variance - 1.0)
+    if mismatch > error:
+        out = replace(out, error=float(mismatch))
+    return out
 
 
 # ------------------------------------------------------------------------ short-time kernel
@@ -567,16 +605,20 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     """
     if not tau > 0.0:
         raise ValueError("tau must be positive")
-    if method is None:
+    automatic = method is None
+    if automatic:
         short = layer.release_s is None and layer.profile is not None and tau * layer.mu1 < KERNEL_BELOW
         method = "shear-kernel" if short else "modal"
     if method == "shear-kernel":
         if layer.profile is None or layer.release_s is not None:
             raise ValueError("the short-time kernel needs a power-family layer and a uniform release")
         return _kernel(layer, Pe, tau, points)
+    # at small times the basis itself may be too coarse for the oscillations across the depth,
+    # which the truncation estimate cannot see: compare with the check basis there
+    check = check or tau * layer.mu1 < CHECK_BELOW
     series = _modal(layer, Pe, tau, points, tol, check)
     kernel_possible = layer.release_s is None and layer.profile is not None
-    if method is None and kernel_possible and series.error > FALLBACK_ERROR and tau * layer.mu1 < FALLBACK_BELOW:
+    if automatic and kernel_possible and series.error > FALLBACK_ERROR and tau * layer.mu1 < FALLBACK_BELOW:
         kernel = _kernel(layer, Pe, tau, points)
         if kernel.error < series.error:
             return kernel
