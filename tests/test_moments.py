@@ -465,3 +465,51 @@ def test_the_graded_mesh_near_alpha_three_meets_the_log_depth_basis(alpha):
     r = moments.power_runout_moments(alpha, 0.0, 1.0, None, tau, Pe)
     np.testing.assert_allclose(r.variance, variance, rtol=1e-9)
     np.testing.assert_allclose(r.third, third, rtol=1e-8)
+
+
+# ------------------------------------------------ uniform release in batch: the tables
+UNIFORM_ROWS = [(0.07, 0.0, 1.0, 3e-4, 5e5), (0.4, 0.0, 1.0, 0.02, 30.0), (1.3, 0.0, 1.0, 2.0, 1e3),
+                (2.7, 0.0, 1.0, 0.5, 1e4), (2.98, 0.0, 1.0, 300.0, 1.0), (0.06, 1.0, 0.0, 1e-3, 1e6),
+                (1.0, 1.0, 0.0, 0.03, 100.0), (3.9, 1.0, 0.0, 10.0, 0.1)]
+
+
+def test_the_uniform_tables_meet_the_direct_solver():
+    """Rows spread over both tabulated families, short to long times: sigma to 1e-8 relative and
+    skewness to 1e-8 absolute against the graded-mesh solver (the issue's 1e-8; the benchmark
+    finds the largest differences over 20,000 random rows, benchmarks/results/moments.md)."""
+    from granudisp.physics.uniform_moments import uniform_release_moments
+
+    alpha, c, b, tau, Pe = (np.array(v) for v in zip(*UNIFORM_ROWS))
+    variance, third, _ = uniform_release_moments(alpha, c, b, tau, Pe)
+    for i, row in enumerate(UNIFORM_ROWS):
+        r = moments.power_runout_moments(*row[:3], None, [row[3]], row[4])
+        assert math.sqrt(variance[i] / r.variance[0]) == pytest.approx(1.0, abs=1e-8), row
+        assert third[i] / variance[i] ** 1.5 == pytest.approx(r.skewness[0], abs=1e-8), row
+
+
+def test_the_uniform_tables_give_the_same_digits_for_one_row_and_in_batch():
+    """estimate (one row) and batch (many) call the same function: the same bits."""
+    from granudisp.physics.uniform_moments import uniform_release_moments
+
+    alpha, c, b, tau, Pe = (np.array(v) for v in zip(*UNIFORM_ROWS))
+    variance, third, _ = uniform_release_moments(alpha, c, b, tau, Pe)
+    for i in range(len(UNIFORM_ROWS)):
+        v1, t1, _ = uniform_release_moments(alpha[i:i + 1], c[i:i + 1], b[i:i + 1], tau[i:i + 1], Pe[i:i + 1])
+        assert (v1[0], t1[0]) == (variance[i], third[i])
+
+
+def test_the_scale_of_D_is_a_change_of_time_and_other_shapes_are_solved_directly():
+    """D -> k D gives the unit-scale moments at (k tau, Pe/k) (exact, so to rounding); a shape
+    off the two families (c, b > 0) and a row below the table's shortest time fall back to the
+    direct solver and still agree with it."""
+    from granudisp.physics.uniform_moments import uniform_release_moments
+
+    v_scaled, t_scaled, _ = uniform_release_moments([1.2], [0.0], [2.5], [0.1], [40.0])
+    v_unit, t_unit, _ = uniform_release_moments([1.2], [0.0], [1.0], [0.25], [16.0])
+    assert v_scaled[0] == pytest.approx(v_unit[0], rel=1e-13)
+    assert t_scaled[0] == pytest.approx(t_unit[0], rel=1e-13)
+    v, t, error = uniform_release_moments([1.5, 1.0], [0.5, 0.0], [0.5, 1.0], [0.2, 1e-7], [100.0, 1e6])
+    for i, row in enumerate([(1.5, 0.5, 0.5, 0.2, 100.0), (1.0, 0.0, 1.0, 1e-7, 1e6)]):
+        r = moments.power_runout_moments(*row[:3], None, [row[3]], row[4])
+        assert (v[i], t[i]) == (r.variance[0], r.third[0])
+        assert error[i] == max(r.sigma_error[0], r.skewness_error[0])
