@@ -205,7 +205,9 @@ def test_runout_gaussian_is_normalised_and_centred():
 
 def test_finite_time_overlay_appears_when_the_result_has_moments():
     result = estimate(load_scenario(SCENARIOS / "chute.toml"))
-    assert finite_time_overlays(None, result) == [] or hasattr(result, "sigma_moments")
+    # the chute's own moments give one overlay; without them (no sigma_moments) there is none
+    assert result.sigma_moments is not None and len(finite_time_overlays(None, result)) == 1
+    assert finite_time_overlays(None, SimpleNamespace(**{**result.__dict__, "sigma_moments": None})) == []
     with_moments = SimpleNamespace(**{**result.__dict__, "sigma_moments": 0.5, "skewness": 0.8})
     overlays = finite_time_overlays(None, with_moments)
     assert len(overlays) == 1 and "skewness 0.8" in overlays[0].label
@@ -240,7 +242,6 @@ def test_three_moment_density_has_the_three_moments(skewness):
 
 # ------------------------------------------------------------------- particle overlay
 def test_particle_overlay_in_the_pre_asymptotic_chute_is_the_sheared_streak():
-    pytest.importorskip("granudisp.physics.particles")  # issue 5's tracker
     from granudisp.plotting import particle_overlay
 
     scene = load_scenario(SCENARIOS / "chute.toml")
@@ -262,7 +263,6 @@ def test_particle_overlay_in_the_pre_asymptotic_chute_is_the_sheared_streak():
 
 
 def test_particle_overlay_gaps_are_stated():
-    pytest.importorskip("granudisp.physics.particles")  # issue 5's tracker
     from granudisp.plotting import particle_overlay, tracer_model
 
     dem = load_scenario(SCENARIOS / "dem_profile.toml")
@@ -284,7 +284,6 @@ def test_particle_overlay_gaps_are_stated():
 
 
 def test_cli_particles(tmp_path):
-    pytest.importorskip("granudisp.physics.particles")  # issue 5's tracker
     target = tmp_path / "p.png"
     result = invoke(SCENARIOS / "chute.toml", "-o", target, "--dpi", DPI, "--particles", 1000)
     assert result.exit_code == 0, result.output

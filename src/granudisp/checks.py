@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import NUMERIC_FIELDS, PROFILE_SHAPES, SI_UNITS, TABLE_AGREEMENT, Method, SceneColumns
+from .model import (MAX_ASPECT_RATIO, MIN_GRAINS_DEEP, NUMERIC_FIELDS, PROFILE_SHAPES, SI_UNITS, TABLE_AGREEMENT,
+                    Method, SceneColumns)
 from .physics import rheology
 from .physics.diffusivity import MODELS
 
-__all__ = ["row_errors"]
+__all__ = ["row_errors", "doubtful"]
 
 
 def _shown(name: str, value: float) -> str:
@@ -143,3 +144,25 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------- run
+
+
+def doubtful(h, d, length, inertial_number, D_eff) -> dict[str, np.ndarray]:
+    """Where a valid row's numbers are doubtful, by reason (boolean arrays; None or nan = unknown,
+    never doubtful): ``shallow`` fewer than :data:`~granudisp.model.MIN_GRAINS_DEEP` grains deep,
+    ``thick`` h/length above :data:`~granudisp.model.MAX_ASPECT_RATIO`, ``not_dense`` an
+    inertial number outside :data:`~granudisp.physics.rheology.DENSE_INERTIAL_RANGE`,
+    ``infinite`` an infinite 𝒟. The one place these rules live: single estimates warn per
+    scene, uncertainty counts the samples.
+
+    >>> flags = doubtful(1.0, 0.2, 10.0, None, float("inf"))
+    >>> {name: bool(mask) for name, mask in flags.items()}
+    {'shallow': True, 'thick': True, 'not_dense': False, 'infinite': True}
+    """
+    def array(x):
+        return np.asarray(np.nan if x is None else x, dtype=float)
+
+    h, d, length, rate, D_eff = (array(x) for x in (h, d, length, inertial_number, D_eff))
+    low, high = rheology.DENSE_INERTIAL_RANGE
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return {"shallow": h / d < MIN_GRAINS_DEEP, "thick": h / length > MAX_ASPECT_RATIO,
+                "not_dense": (rate < low) | (rate > high), "infinite": np.isinf(D_eff)}

@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 
 from . import transverse
-from .checks import _given, row_errors
+from .checks import _given, doubtful, row_errors
 from .model import (FINITE_TIME_ARRAYS, FIELD_DIMENSIONS, MAX_ASPECT_RATIO, METHODS, MIN_GRAINS_DEEP,  # noqa: F401
                     MOMENT_WARN_ERROR, NUMERIC_FIELDS, PROFILE_SHAPES, RESULT_ARRAYS, SI_UNITS, STANDARD_GRAVITY,
                     TABLE_AGREEMENT, ColumnResults, EstimateError, Method, Result, Scene, SceneColumns)
@@ -212,20 +212,21 @@ def _steps(scene: Scene, value: dict, method: Method, check: bool = False):
 
 def _with_warnings(result: Result, scene: Scene) -> Result:
     notes = list(scene.notes)
-    if result.grains_deep is not None and result.grains_deep < MIN_GRAINS_DEEP:
+    flags = doubtful(result.h, scene.d, result.length, result.inertial_number, result.D_eff)
+    if flags["shallow"]:
         notes.append(
             f"The layer is only {result.grains_deep:.3g} grains deep. A continuum description of the flow "
             f"and of the diffusivity needs many grains across the depth (at least about {MIN_GRAINS_DEEP:g}); "
             "read the numbers as an order of magnitude."
         )
-    if result.aspect_ratio is not None and result.aspect_ratio > MAX_ASPECT_RATIO:
+    if flags["thick"]:
         notes.append(
             f"The layer is not thin compared with the runout (h/ℓ = {result.aspect_ratio:.3g}); Taylor's "
             "theory needs h ≪ ℓ."
         )
     if result.inertial_number is not None:
         low, high = rheology.DENSE_INERTIAL_RANGE
-        if not low <= result.inertial_number <= high:
+        if flags["not_dense"]:
             notes.append(
                 f"The inertial number I = {result.inertial_number:.3g} is outside the dense-flow range "
                 f"({low:g} to {high:g}) where the μ(I) law is calibrated; the computed speed is doubtful."
@@ -235,7 +236,7 @@ def _with_warnings(result: Result, scene: Scene) -> Result:
                 f"The μ(I) rheology gives a Bagnold profile, but the scenario uses shape = '{scene.profile}'; "
                 "the speed comes from the rheology, the profile from the scenario."
             )
-    if result.enhancement is not None and np.isinf(result.enhancement):
+    if flags["infinite"]:
         notes.append(
             f"𝒟 is infinite. With D ∝ |dv/dz| the diffusivity vanishes at the free surface as s^(α−1), so "
             f"V²/D grows like s^(3−α), which cannot be integrated for α ≥ 4 (here α = {result.alpha:g}). "

@@ -147,7 +147,9 @@ def depth_profiles(scene, result, n: int = 401) -> dict:
 
 def gaussian(x, centre, sigma):
     """Normal density [1/m] of a unit release, the Taylor solution (paper Eq. 14) at one time."""
-    return np.exp(-0.5 * ((x - centre) / sigma) ** 2) / (math.sqrt(2.0 * math.pi) * sigma)
+    from scipy import stats
+
+    return stats.norm.pdf(x, loc=centre, scale=sigma)
 
 
 def runout_concentration(result, n: int = 601):
@@ -179,42 +181,37 @@ GAUSSIAN_SKEWNESS = 1e-3
 def three_moment_density(x, mean, sigma, skewness):
     """The Pearson type III (shifted gamma) density with the given mean, standard deviation
     and skewness [1/m]: the simplest unimodal curve with exactly the first three moments of
-    the depth-averaged concentration. Shape ``k = 4/skewness^2``, scale ``sigma |skewness|/2``;
-    zero outside its support; the Gaussian when ``|skewness| < GAUSSIAN_SKEWNESS``.
+    the depth-averaged concentration (``scipy.stats.pearson3``: a gamma of shape ``4/skewness^2``,
+    scaled and shifted); zero outside its support; the Gaussian when ``|skewness| < GAUSSIAN_SKEWNESS``.
     It shows the asymmetry the moments imply; it is not the exact concentration profile.
     """
+    from scipy import stats
+
     x = np.asarray(x, dtype=float)
     if abs(skewness) < GAUSSIAN_SKEWNESS:
         return gaussian(x, mean, sigma)
-    k = 4.0 / skewness**2
-    theta = 0.5 * sigma * abs(skewness)
-    y = (x - mean) / theta * math.copysign(1.0, skewness) + k  # gamma variable, support y > 0
-    out = np.zeros_like(x)
-    inside = y > 0
-    out[inside] = np.exp((k - 1.0) * np.log(y[inside]) - y[inside] - math.lgamma(k)) / theta
-    return out
+    return stats.pearson3.pdf(x, skewness, loc=mean, scale=sigma)
 
 
 def finite_time_overlays(scene, result) -> list[Overlay]:
-    """Curves beyond Taylor's limit, where the engine provides them (issue 5).
+    """Curves beyond Taylor's limit, where the engine provides them.
 
     Finite-time moments (Aris): when the result carries ``sigma_moments`` (the exact σ at the
     runout from the moment equations), the curve with that σ and, when the result carries it,
     its ``skewness`` (:func:`three_moment_density`), centred on the runout shifted by
     ``mean_shift_moments`` when given (a release that is not uniform over the depth drifts
-    ahead of or behind the mean speed; for a uniform release the shift is zero). Checked with
-    ``hasattr``-style lookups so the figure works with or without issue 5's columns.
+    ahead of or behind the mean speed; for a uniform release the shift is zero).
 
     Particle tracking is not drawn: ``granudisp verify`` runs it (seconds to tens of seconds),
     too slow for a plot command; its σ is printed beside the moments' by that command.
     """
     overlays = []
-    sigma = getattr(result, "sigma_moments", None)
+    sigma = result.sigma_moments
     if sigma is None or not math.isfinite(sigma) or sigma <= 0 or result.length is None:
         return overlays
-    shift = getattr(result, "mean_shift_moments", None)
+    shift = result.mean_shift_moments
     centre = result.length + (shift if shift is not None and math.isfinite(shift) else 0.0)
-    skewness = getattr(result, "skewness", None)
+    skewness = result.skewness
     label = rf"finite-time moments (3-moment curve): $\sigma$ = {_readable(sigma, 'm')}"
     if skewness is not None and math.isfinite(skewness):
         label += f", skewness {skewness:.2g}"
@@ -246,7 +243,7 @@ def tracer_model(scene, result):
 
 
 def particle_overlay(scene, result, n_particles: int, seed: int = PLOT_SEED) -> tuple[Overlay | None, str]:
-    """Track ``n_particles`` tracers (physics/particles.py, issue 5) from the scene's release
+    """Track ``n_particles`` tracers (physics/particles.py) from the scene's release
     (``release_z``: uniform over the depth when absent) to the runout and return their histogram
     along the flow, with the measured σ and its 95 % interval in the label; ``(None, reason)``
     where that is not possible."""

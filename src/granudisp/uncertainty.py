@@ -82,7 +82,9 @@ def quantiles(x: np.ndarray, q) -> np.ndarray:
 
 
 def ranks(x: np.ndarray) -> np.ndarray:
-    """Ranks 0..n-1, ties sharing their mean rank (as scipy.stats.rankdata(...) - 1)."""
+    """Ranks 0..n-1, ties sharing their mean rank (as scipy.stats.rankdata(...) - 1; tested
+    against it). Not scipy.stats itself: sampling a closed-form scene must not import
+    scipy.stats (which imports scipy.special and scipy.linalg), a project rule."""
     x = np.asarray(x, dtype=float)
     order = np.argsort(x)  # ties are averaged below, so the sort need not be stable
     xs = x[order]
@@ -282,7 +284,9 @@ def _percent(count, total) -> str:
 
 
 def _warnings(uncertain, columns, out, valid, samples, reasons):
-    from .pipeline import MAX_ASPECT_RATIO, MIN_GRAINS_DEEP
+    from .checks import doubtful
+    from .model import MAX_ASPECT_RATIO, MIN_GRAINS_DEEP
+    from .physics.rheology import DENSE_INERTIAL_RANGE
 
     yield from uncertain.scene.notes
     n_invalid = samples - int(valid.sum())
@@ -292,29 +296,23 @@ def _warnings(uncertain, columns, out, valid, samples, reasons):
                f"and are left out of the median and band ({detail}); they are the 'invalid' share.")
     if not valid.any():
         return
-    infinite = int(np.count_nonzero(np.isinf(out.D_eff[valid])))
+    infinite = int(np.count_nonzero(doubtful(None, None, None, None, out.D_eff[valid])["infinite"]))
     if infinite:
         yield (f"{infinite} valid samples ({_percent(infinite, samples)}) have an infinite 𝒟 (D ∝ |dv/dz| with "
                "α ≥ 4): Taylor–Aris dispersion does not apply to them, and the band includes ∞.")
-    h, d, length = out.h[valid], columns.numeric["d"][valid], columns.numeric["length"][valid]
-    with np.errstate(invalid="ignore"):
-        shallow = int(np.count_nonzero(h / d < MIN_GRAINS_DEEP))
-        thick = int(np.count_nonzero(h / length > MAX_ASPECT_RATIO))
+    flags = doubtful(out.h[valid], columns.numeric["d"][valid], columns.numeric["length"][valid],
+                     out.inertial_number[valid], out.D_eff[valid])
+    shallow, thick, outside = (int(np.count_nonzero(flags[k])) for k in ("shallow", "thick", "not_dense"))
     if shallow:
         yield (f"{shallow} samples ({_percent(shallow, samples)}) have a layer fewer than {MIN_GRAINS_DEEP:g} grains "
                "deep, where the continuum description is doubtful.")
     if thick:
         yield (f"{thick} samples ({_percent(thick, samples)}) have h/ℓ above {MAX_ASPECT_RATIO:g}: the layer is "
                "not thin compared with the runout, which Taylor's theory needs.")
-    rate = out.inertial_number[valid]
-    if not np.isnan(rate).all():
-        from .physics.rheology import DENSE_INERTIAL_RANGE
-
+    if outside:
         low, high = DENSE_INERTIAL_RANGE
-        outside = int(np.count_nonzero((rate < low) | (rate > high)))
-        if outside:
-            yield (f"{outside} samples ({_percent(outside, samples)}) have an inertial number outside the "
-                   f"dense-flow range ({low:g} to {high:g}) of the μ(I) law; their speed is doubtful.")
+        yield (f"{outside} samples ({_percent(outside, samples)}) have an inertial number outside the "
+               f"dense-flow range ({low:g} to {high:g}) of the μ(I) law; their speed is doubtful.")
 
 
 # -------------------------------------------------------------------------------- writers

@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Range of the inertial number where the mu(I) law is calibrated for dense flows.
+#: Range of the inertial number where the mu(I) law is calibrated for dense flows (DESIGN.md: "roughly
+#: 1e-3 to 1e-1"): below it the flow creeps quasi-statically, above it turns collisional; the ends
+#: are orders of magnitude, so being outside only warns.
 DENSE_INERTIAL_RANGE = (1e-3, 1e-1)
 
 
