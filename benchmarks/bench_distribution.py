@@ -57,21 +57,26 @@ def section_cost(lines):
     times = []
     for shape in shapes:
         for release in (None, 1.0):
-            lay = dist.power_family_layer(*shape, release_s=release, check=False)
+            lay = dist.power_family_layer(*shape, release_s=release)  # as a caller gets it (with check basis)
             ref = dist.power_family_layer(*shape, release_s=release, sizes=(48, 56), check=False)
             for tau_mu in (1e-5, 1e-3, 0.03, 0.3, 1.0, 10.0):
                 for Pe in (100.0, 1e4):
                     tau = tau_mu / lay.mu1
                     seconds, D = timed(lambda: dist.concentration(lay, Pe, tau))
-                    R = dist.concentration(ref, Pe, tau, tol=1e-12, method=D.method)
                     patch = Pe * tau * (lay.w_max - lay.w_min)
-                    q_error = float(np.max(np.abs(D.quantile(Q) - R.quantile(Q))) / patch)
+                    if D.method == "modal":
+                        R = dist.concentration(ref, Pe, tau, tol=1e-12, method="modal")
+                        q_error = f"{float(np.max(np.abs(D.quantile(Q) - R.quantile(Q))) / patch):.1e}"
+                    else:  # tested against the series at tau mu1 = 1e-4 and pure shear at 1e-5
+                        q_error = "(kernel)"
                     M1, var, third = lay.model.central_moments(np.array([tau]), Pe)
                     moment_error = max(abs(D.mean - M1[0]) / var[0] ** 0.5, abs(D.variance / var[0] - 1.0),
                                        abs(D.skewness - third[0] / var[0] ** 1.5))
                     times.append(seconds)
                     lines.append(f"| {shape} | {release} | {tau_mu:g} | {Pe:g} | {D.method} | {D.terms} | "
-                                 f"{seconds * 1e3:.0f} | {D.error:.1e} | {q_error:.1e} | {moment_error:.1e} |")
+                                 f"{seconds * 1e3:.0f} | {D.error:.1e} | {q_error} | {moment_error:.1e} |")
+    lines.append("\nThe percentile error is against a 48-function basis at tolerance 1e-12; where that "
+                 "reference does not converge either (Pe = 1e4, tau mu1 <= 0.03) it is a lower bound.")
     lines.append(f"\nMedian {statistics.median(times) * 1e3:.0f} ms a scene, 90th percentile "
                  f"{np.percentile(times, 90) * 1e3:.0f} ms, max {max(times) * 1e3:.0f} ms "
                  f"(moments of the kernel rows are those of its Gaussian mixture, not exact).\n")

@@ -58,19 +58,26 @@ at ``tau mu_1 = 1e-4``: CDF error 0.2 to 1.0 ``tau mu_1``, which is the ``error`
 Sharp fronts are exact in it, so it gets better as Pe grows, where the series needs most terms.
 
 Which treatment where (``concentration`` chooses; ``Distribution.method`` and ``.error`` say)
+Measured in benchmarks/results/distribution.md (percentile errors in units of the patch length
+``Pe tau (w_max - w_min)``, against a 48-function basis at tolerance 1e-12):
 * uniform release, ``tau mu_1 < 1e-4`` (:data:`KERNEL_BELOW`): the kernel, CDF error <= tau mu_1;
-* uniform release above: the series; converged (estimated CDF error < 1e-9, moments to 1e-8)
-  from ``tau mu_1 = 1e-4`` at Pe ~ 100-1000 and from ~0.03 at Pe = 1e4 and above for the
-  shapes of the benchmark; where it does not converge within 1024 terms (sharp fronts: large Pe
-  at small times, or Savage–Dai with alpha >~ 2, whose surface front stays sharp because D
-  vanishes there) and ``tau mu_1 < 0.1``, the kernel replaces it when its error estimate
-  (tau mu_1) is smaller. In between (Pe >= 1e4, 1e-3 < tau mu_1 < 0.03) neither reaches 1e-6:
-  the error is ~tau mu_1 there, and it is reported;
-* a release at one height: the series only. Its basis converges more slowly at small times
-  (a point is not smooth in any basis): at the bed 1e-7 at ``tau mu_1 = 0.01`` and 1e-5 at
-  0.001 (Pe = 100); at the surface much worse (constant D, Pe = 1000, tau mu_1 = 0.1: 1e-1
-  with 32 functions, 1e-3 with 48). ``check=True`` adds the difference from the finer check
-  basis to ``error``; use it for point releases at tau mu_1 < 1.
+* uniform release above: the series. At Pe = 100 it is converged from ``tau mu_1 = 1e-3`` on
+  (percentiles to 1e-8 or better, moments to 1e-11); at Pe = 1e4 from ``tau mu_1 ~ 0.3``
+  (1e-8 .. 1e-6). Below ``tau mu_1 = 0.3`` (:data:`CHECK_BELOW`) it is always compared with the
+  finer check basis, because a too-coarse basis gives coefficients that decay but are wrong
+  (Pe = 1e4, ``tau mu_1 = 1e-3``: 6e-3 off with a truncation estimate of 1e-7); where that
+  error exceeds 1e-6 and ``tau mu_1 < 0.1`` the kernel replaces the series if its own estimate
+  (tau mu_1) is smaller. So at large Pe and ``1e-3 < tau mu_1 < 0.1`` the answer is good to
+  about tau mu_1 (1e-3 .. 1e-1) of the patch, not 1e-6, and ``error`` says so;
+* a release at one height: the series only. At Pe = 100: 1e-6 at ``tau mu_1 = 0.03``, 1e-4 at
+  1e-3, 1e-3 at 1e-5 (a point is not smooth in any basis, and the check underestimates by up to
+  3x there); at Pe = 1e4 the series fails below ``tau mu_1 ~ 0.3`` and says so (``error`` of
+  order 1 and more). From ``tau mu_1 = 0.3`` on it is converged at both Pe (1e-6 .. 1e-10);
+* Savage–Dai with alpha >~ 2: the surface front stays sharp (D vanishes there faster than the
+  shear mixes it away), the series needs the full 1024 terms and reports 1e-5 .. 1e-4 until
+  ``tau mu_1 ~ 10``.
+The moments of the series agree with the Aris moments to 1e-8 wherever it is converged (the
+consistency of the two, cheap, is also folded into ``error``).
 
 Residence time
 --------------
