@@ -340,3 +340,12 @@ def power_runout_moments(alpha: float, c: float, b: float, release_s, tau, Pe) -
                          sigma_error=np.abs(np.sqrt(rough_variance / variance) - 1.0),
                          skewness_error=np.abs(skewness - rough_skewness),
                          third_error=np.abs(rough_third - third) / np.maximum(np.abs(third), 1e-300))
+
+
+def uniform_release_moments(alpha, c, b, tau, Pe):
+    """Variance, third central moment and error estimate of a uniform release for many rows:
+    see :func:`granudisp.physics.uniform_moments.uniform_release_moments` (tables for
+    Savage–Dai and constant D, the graded-mesh solver for the rest)."""
+    from .uniform_moments import uniform_release_moments as tabulated
+
+    return tabulated(alpha, c, b, tau, Pe)

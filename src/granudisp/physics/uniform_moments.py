@@ -218,8 +218,15 @@ def tabulated_parts(family: str, alpha, tau):
     if inside.any():
         time_piece, v = _piece(np.log(theta[inside]), X_EDGES)
         Tv = _chebyshev_rows(v, X_DEGREE)
-        C = table[:, shape_piece[inside], time_piece, :, :]  # (3, rows, K, L)
-        f = np.einsum("rk,frkl,rl->fr", Tu[inside], C, Tv)
+        Tu_inside, p_inside = Tu[inside], shape_piece[inside]
+        f = np.empty((3, Tv.shape[0]))
+        n_time = len(X_EDGES) - 1
+        key = p_inside * n_time + time_piece
+        for k in np.unique(key):  # one coefficient block per (shape piece, time piece)
+            rows = np.flatnonzero(key == k)
+            for i in range(3):
+                partial = np.einsum("rk,kl->rl", Tu_inside[rows], table[i, k // n_time, k % n_time])
+                f[i, rows] = np.einsum("rl,rl->r", partial, Tv[rows])
         N2, N3 = _normalisers(theta[inside])
         out[:, inside] = f * np.stack([N2, N3, N2 / _b3_weight(family, alpha[inside])])
     return out
