@@ -273,10 +273,10 @@ def test_bad_rows_get_their_reason_and_the_good_rows_are_untouched(tmp_path):
     good = "1,36"
     cases = {  # label -> (cells, words expected in the error)
         "negative depth": ("-1,36", "flow.h: -1.0 m is not positive"),
-        "nan": ("nan,36", "flow.h: 'nan' is not a number"),
+        "nan": ("nan,36", "flow.h: 'nan' is not a finite number"),
         "no number": ("deep,36", "flow.h: cannot read 'deep'"),
-        "wrong unit": ("3 kg,36", "flow.h: '3 kg': unit 'kg' has dimension [mass] (expected a length"),
-        "unknown unit": ("3 parsecz,36", "flow.h: '3 parsecz': unit 'parsecz'"),
+        "wrong unit": ("3 kg,36", "flow.h: '3 kg' has dimension [mass] (expected a length"),
+        "unknown unit": ("3 parsecz,36", "flow.h: cannot read '3 parsecz': unknown unit 'parsecz'"),
         "zero speed": ("1,0", "flow.mean_speed: 0.0 m/s is not positive"),
     }
     text = "scenario,flow.h [m],flow.mean_speed [km/h]\n" + f"first,{good}\n"
@@ -302,7 +302,8 @@ def test_cells_in_plain_number_columns_and_bare_numbers_in_unit_columns(tmp_path
     assert rows[1]["error"].startswith("flow.h: bare number '1' has no unit (expected a length: a unit in the "
                                        "header, e.g. flow.h [m], or in the cell")
     assert rows[2]["error"] == "flow.h: 'inf m' is not a finite number"
-    assert rows[3]["error"] == "" and rows[3]["h [m]"] == "1.2"  # anything pint reads, spaces trimmed
+    # the one strict reader of scenario fields: a sum is refused, not evaluated
+    assert rows[3]["error"] == "flow.h: cannot read ' 1 m + 20 cm ': unexpected '+' (expected a length, e.g. \"1 m\")"
 
 
 def test_incline_outside_the_steady_range_and_unknown_model(tmp_path):

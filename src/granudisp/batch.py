@@ -25,7 +25,6 @@ results, and the other rows are computed.
 from __future__ import annotations
 
 import collections
-import re
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -54,10 +53,6 @@ CHOICE_COLUMNS = {"flow.profile.shape": PROFILE_SHAPES, "diffusivity.model": tup
 #: Fields that only the mu(I) rheology reads.
 RHEOLOGY_PARAMETERS = ("material.phi", "rheology.I0", "rheology.theta0", "rheology.theta2", "rheology.g")
 
-_PLAIN_NUMBER = r"^[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$"
-_NUMBER_AND_UNIT = re.compile(r"^(?P<number>[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(?P<unit>\S.*)$")
-_NON_FINITE = re.compile(r"^[+-]?(?:nan|inf|infinity)$", re.IGNORECASE)
-
 
 
 class BatchError(ScenarioError):
@@ -82,7 +77,7 @@ class Column:
     path: str  # dotted schema path, or scenario / name / kind
     attribute: str | None = None  # Scene attribute of a numeric field
     dimension: units.Dimension | None = None
-    factor: float | None = None  # header unit -> SI; None when the header gives no unit
+    unit: str | None = None  # the header's unit text (checked), the unit of a bare number; None: none given
 
     @property
     def is_number(self) -> bool:
@@ -113,7 +108,6 @@ def parse_header(cells: list[str], source: str) -> list[Column]:
         if name in by_path:
             attribute = by_path[name]
             dimension = FIELD_DIMENSIONS[attribute]
-            factor = None
             if unit is not None:
                 if dimension is None:
                     raise BatchError(source, name, f"has a unit [{unit}] in the header, but the field is a plain "
@@ -122,11 +116,10 @@ def parse_header(cells: list[str], source: str) -> list[Column]:
                     raise BatchError(source, name, f"empty unit [] in the header (expected {dimension.name}, "
                                      f"e.g. {name} [{dimension.si_unit}])")
                 try:
-                    factor = units.si_factor(unit, dimension)
+                    units.si_factor(unit, dimension)
                 except units.UnitError as error:
-                    raise BatchError(source, name, f"header unit [{unit}] {_unit_problem(error)} "
-                                     f"(expected {dimension.name}, e.g. {name} [{dimension.si_unit}])") from None
-            columns.append(Column(text, name, attribute, dimension, factor))
+                    raise BatchError(source, name, _header_unit_problem(error, unit, name, dimension)) from None
+            columns.append(Column(text, name, attribute, dimension, unit))
         elif name in LABEL_COLUMNS or name in CHOICE_COLUMNS:
             if unit is not None:
                 raise BatchError(source, name, f"has a unit [{unit}] in the header, but the field is text "
@@ -140,29 +133,25 @@ def parse_header(cells: list[str], source: str) -> list[Column]:
     return columns
 
 
-def _unit_problem(error: units.UnitError) -> str:
-    """What a :class:`~granudisp.units.UnitError` says is wrong, without the quoted input."""
-    text = str(error)
-    if " has dimension " in text:
-        return "has dimension " + text.split(" has dimension ", 1)[1].split(" (expected")[0]
-    if " is not an angle" in text:
-        return "is not an angle"
-    if " has no unit" in text:
-        return "is not a unit"
-    return f"cannot be read ({text})"
+def _header_unit_problem(error: units.UnitError, unit: str, name: str, dimension: units.Dimension) -> str:
+    """A header unit's :class:`~granudisp.units.UnitError` as ``header unit [UNIT] ...``."""
+    if error.problem is None:  # too long, or an invisible character: the message quotes it
+        return f"header unit {error}"
+    what = error.problem if error.kind == "dimension" else f"cannot be read: {error.problem}"
+    return f"header unit [{unit}] {what} (expected {dimension.name}, e.g. {name} [{dimension.si_unit}])"
 
 
 # --------------------------------------------------------------------------- cell values
 class NumberColumn:
-    """Turns the cells of one numeric column into SI floats.
+    """Turns the cells of one numeric column into SI floats with :func:`granudisp.units.to_si_many`
+    (the reader of scenario fields, so a cell and a scenario field get the same verdict).
 
-    A plain number is scaled by the header's unit (vectorised); a cell with its own unit is
-    parsed on its own (its unit once per distinct unit); an empty cell is "not given".
+    A bare number takes the header's unit; a cell with its own unit overrides it; an empty
+    cell is "not given".
     """
 
     def __init__(self, column: Column):
         self.column = column
-        self._unit_factors: dict[str, float | str] = {}
 
     def _expected(self) -> str:
         column, dim = self.column, self.column.dimension
@@ -174,75 +163,17 @@ class NumberColumn:
     def parse(self, cells: pa.Array) -> tuple[np.ndarray, np.ndarray, dict[int, str]]:
         """Return ``(values, given, errors)``: SI floats (nan where not given or bad), the mask
         of non-empty cells, and ``{row: "field: what is wrong (expected ...)"}``."""
-        n = len(cells)
+        path = self.column.path
+        given = ~_to_numpy_bool(pc.fill_null(pc.equal(pc.utf8_trim(cells, " \t"), ""), True))
+        values, unit_errors = units.to_si_many(cells, self.column.dimension, header_unit=self.column.unit)
         errors: dict[int, str] = {}
-        try:  # the common case: every cell a plain number (pyarrow also reads nan and inf)
-            numbers = pc.cast(cells, pa.float64()).to_numpy(zero_copy_only=False)
-            given = np.ones(n, dtype=bool)
-            plain = given
-            text = cells
-        except pa.ArrowInvalid:  # empty cells, spaces, units, words
-            text = pc.utf8_trim_whitespace(cells)
-            given = ~_to_numpy_bool(pc.equal(text, ""))
-            plain = _to_numpy_bool(pc.match_substring_regex(text, _PLAIN_NUMBER))
-            numbers = pc.cast(pc.if_else(pa.array(plain), text, "0"), pa.float64()).to_numpy(zero_copy_only=False)
-        values = np.where(plain, numbers, np.nan)
-        if plain is given:
-            nan = np.isnan(numbers)
-            if nan.any():  # "nan" (or "NaN", "nan(1)") read as a number: a NaN cell is an error
-                for i in np.flatnonzero(nan):
-                    errors[int(i)] = f"{self.column.path}: {cells[int(i)].as_py()!r} is not a number " \
-                                     f"(expected {self._expected()})"
-        factor = self.column.factor
-        if self.column.dimension is not None and factor is None:
-            for i in np.flatnonzero(plain & ~np.isnan(numbers)):
-                errors[int(i)] = (f"{self.column.path}: bare number {text[int(i)].as_py()!r} has no unit "
-                                  f"(expected {self._expected()})")
-            values[plain] = np.nan
-        elif factor is not None and factor != 1.0:
-            values *= factor
-        other = np.flatnonzero(given & ~plain)
-        if other.size:
-            for i, cell in zip(other.tolist(), text.take(pa.array(other)).to_pylist()):
-                value, problem = self._parse_cell(cell)
-                values[i] = value
-                if problem:
-                    errors[i] = problem
-        for i in errors:
-            values[i] = np.nan
+        for i, error in unit_errors.items():
+            if error.kind == "no-unit":  # say where the unit of a bare number can go
+                number = error.text.strip(" \t")
+                errors[i] = f"{path}: bare number {number!r} has no unit (expected {self._expected()})"
+            else:
+                errors[i] = f"{path}: {error}"
         return values, given, errors
-
-    def _parse_cell(self, cell: str) -> tuple[float, str]:
-        """One cell that is not a plain number: ``(SI value, "")`` or ``(nan, reason)``."""
-        path, dim = self.column.path, self.column.dimension
-        if _NON_FINITE.match(cell):
-            value = float(cell)
-            if value != value:
-                return np.nan, f"{path}: {cell!r} is not a number (expected {self._expected()})"
-            if dim is not None and self.column.factor is None:
-                return np.nan, f"{path}: bare number {cell!r} has no unit (expected {self._expected()})"
-            return value * (self.column.factor or 1.0), ""  # infinite: row_errors says what is wrong
-        match = _NUMBER_AND_UNIT.match(cell)
-        if dim is None:
-            what = "has a unit, but the field is a plain number" if match else "is not a number"
-            return np.nan, f"{path}: {cell!r} {what} (expected {self._expected()})"
-        if match:
-            unit = match["unit"]
-            factor = self._unit_factors.get(unit)
-            if factor is None:
-                try:
-                    factor = units.si_factor(unit, dim)
-                except units.UnitError as error:
-                    factor = _unit_problem(error)
-                self._unit_factors[unit] = factor
-            if isinstance(factor, str):
-                return np.nan, f"{path}: {cell!r}: unit {unit!r} {factor} (expected {dim.name}, e.g. {dim.example})"
-            # number x factor is what pint computes for "number unit" (tests/test_batch.py)
-            return float(match["number"]) * factor, ""
-        try:  # anything else pint can read, e.g. "1 m + 20 cm"
-            return units.to_si(cell, dim), ""
-        except units.UnitError as error:
-            return np.nan, f"{path}: {error}"
 
 
 # ------------------------------------------------------------------------- rows -> columns
@@ -427,7 +358,7 @@ def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | B
     as ``sys.stdout.buffer``. Before any row runs, raises :class:`BatchError` for an unusable
     rows file or header, and :class:`~granudisp.scenario.ScenarioError` for the base file.
     ``progress`` shows a progress bar on stderr once the run is projected to be long.
-    ``moments`` fills ``sigma_moments`` and ``skewness`` (Aris's moments at the runout, issue 5):
+    ``moments`` fills ``sigma_moments`` and ``skewness`` (Aris's moments at the runout):
     about 5-10 ms per distinct profile shape and release plus ~0.5 ms per row, so it is off by
     default and those columns are then empty.
 

@@ -70,8 +70,10 @@ class UnitError(ValueError):
     ``kind`` is one of :data:`KINDS`; ``str()`` is the one-line message.
     """
 
-    def __init__(self, kind: str, message: str, text: str | None = None):
-        self.kind, self.message, self.text = kind, message, text
+    def __init__(self, kind: str, message: str, text: str | None = None, problem: str | None = None):
+        # problem: what is wrong without the quoted input or the expected form ("has dimension
+        # [time]"), for callers that quote the input their own way (a CSV header's [unit])
+        self.kind, self.message, self.text, self.problem = kind, message, text, problem
         super().__init__(message)
 
     def __eq__(self, other):  # two verdicts are the same when kind and message are
@@ -255,9 +257,9 @@ def _unit_factor(unit: str, dimension: Dimension) -> float | tuple[str, str]:
 def _unit_error(kind: str, problem: str, text: str, dimension: Dimension, header: bool = False) -> UnitError:
     expected = f"(expected {_example(dimension)})"
     if kind == "dimension":
-        return UnitError(kind, f"{_shown(text)} {problem} {expected}", text)
+        return UnitError(kind, f"{_shown(text)} {problem} {expected}", text, problem)
     what = f"unit {_shown(text)}" if header else _shown(text)
-    return UnitError(kind, f"cannot read {what}: {problem} {expected}", text)
+    return UnitError(kind, f"cannot read {what}: {problem} {expected}", text, problem)
 
 
 def _check_text(text: str, dimension: Dimension | None) -> str:
