@@ -313,84 +313,19 @@ def _lobatto(p: int, xi):
     return np.array(values).T, np.array(slopes).T
 
 
-def table_spectrum(s_edges, Dt_left, Dt_right, p: int) -> Spectrum:
+def table_spectrum(s_edges, Dt_left, Dt_right, p: int, focus=None) -> Spectrum:
     """Ritz spectrum of the flux form for a piecewise-linear D/D0 on the intervals of a table.
 
     Parameters: ``s_edges`` (K+1,) increasing from 0 (surface) to 1 (bed); ``Dt_left``,
     ``Dt_right`` (K,) D/D0 at the two ends of each interval (equal for a piecewise-constant D;
-    zero allowed only at s = 0 or s = 1); ``p`` polynomial degree per interval (>= 2).
+    zero allowed only at s = 0 or s = 1); ``p`` polynomial degree per element (>= 2);
+    ``focus`` optional release height s0 to grade the elements towards. Tables of more than
+    :data:`~granudisp.physics.table_modes.MAX_ELEMENTS` intervals use graded macro elements
+    (:mod:`~granudisp.physics.table_modes`), so the cost stays bounded in the rows.
     """
-    s_edges = np.asarray(s_edges, dtype=float)
-    Dl, Dr = np.asarray(Dt_left, dtype=float), np.asarray(Dt_right, dtype=float)
-    K = s_edges.size - 1
-    n_g = p + 8
-    xg, wg = np.polynomial.legendre.leggauss(n_g)
-    values, slopes = _lobatto(p, xg)  # (n_g, p+1)
-    n_dof = (K - 1) + K * (p - 1)
+    from .table_modes import table_spectrum as graded_spectrum
 
-    def dofs(e):
-        """Global index of each local shape function of element e (-1: removed, Q = 0 there)."""
-        left = e - 1 if e > 0 else -1
-        right = e if e < K - 1 else -1
-        bubbles = list(range(K - 1 + e * (p - 1), K - 1 + (e + 1) * (p - 1)))
-        return [left, right, *bubbles]
-
-    width = np.diff(s_edges)
-    B = np.zeros((n_dof, n_dof))
-    A = np.zeros((n_dof, n_dof))
-    nodes_s, nodes_w, nodes_D, element_of_node = [], [], [], []
-    for e in range(K):
-        h_e = width[e]
-        s_e = s_edges[e] + 0.5 * h_e * (xg + 1.0)
-        D_e = Dl[e] + (Dr[e] - Dl[e]) * 0.5 * (xg + 1.0)
-        w_e = 0.5 * h_e * wg
-        d_e = slopes * (2.0 / h_e)  # d/ds
-        index = dofs(e)
-        keep = [i for i, g in enumerate(index) if g >= 0]
-        g = [index[i] for i in keep]
-        B[np.ix_(g, g)] += (d_e[:, keep] * w_e[:, None]).T @ d_e[:, keep]
-        A[np.ix_(g, g)] += (values[:, keep] * (w_e / D_e)[:, None]).T @ values[:, keep]
-        nodes_s.append(s_e)
-        nodes_w.append(w_e)
-        nodes_D.append(D_e)
-        element_of_node.append(np.full(n_g, e))
-    L = np.linalg.cholesky(B)
-    Linv = np.linalg.inv(L)
-    theta, Z = np.linalg.eigh(Linv @ A @ Linv.T)
-    theta, Z = _resolved(theta[::-1], Z[:, ::-1])
-    Y = Linv.T @ Z  # B-orthonormal coefficients
-    mu = 1.0 / theta
-
-    def derivative_rows(s0):
-        """d/ds of every global basis function at the points s0, shape (len(s0), n_dof)."""
-        e = np.clip(np.searchsorted(s_edges, s0, side="right") - 1, 0, K - 1)
-        xi = 2.0 * (s0 - s_edges[e]) / width[e] - 1.0
-        _, sl = _lobatto(p, xi)
-        rows = np.zeros((s0.size, n_dof))
-        for j in range(s0.size):
-            index = dofs(int(e[j]))
-            for i, gi in enumerate(index):
-                if gi >= 0:
-                    rows[j, gi] += sl[j, i] * 2.0 / width[e[j]]
-        return rows
-
-    s = np.concatenate(nodes_s)
-    phi = np.zeros((s.size, n_dof))
-    start = 0
-    for e in range(K):
-        index = dofs(e)
-        block = np.zeros((n_g, n_dof))
-        for i, gi in enumerate(index):
-            if gi >= 0:
-                block[:, gi] = slopes[:, i] * 2.0 / width[e]
-        phi[start:start + n_g] = -(block @ Y)
-        start += n_g
-
-    def evaluate(s0, Y=Y):
-        return -(derivative_rows(np.clip(s0, 0.0, 1.0)) @ Y)
-
-    return Spectrum(mu=mu, s=s, weights=np.concatenate(nodes_w), phi=phi, Dt=np.concatenate(nodes_D),
-                    _evaluate=evaluate)
+    return graded_spectrum(s_edges, Dt_left, Dt_right, p, focus=focus)
 
 
 # ------------------------------------------------------------------------ mixing rates
@@ -652,5 +587,7 @@ def mixing_rates(alpha, c, b):
 def table_mixing(s_edges, Dt_left, Dt_right, rtol: float = DEFAULT_RTOL) -> MixingRate:
     """``mu_1`` for a piecewise-linear D/D0 on a table's intervals (see :func:`table_spectrum`),
     the degree per interval raised until two values agree to rtol."""
-    return _refined(TABLE_DEGREES, lambda p: table_spectrum(s_edges, Dt_left, Dt_right, p).mu[0], rtol,
+    from .table_modes import first_rate
+
+    return _refined(TABLE_DEGREES, lambda p: first_rate(s_edges, Dt_left, Dt_right, p), rtol,
                     "ritz (table)", "ritz (table, not converged)")

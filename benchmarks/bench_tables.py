@@ -1,0 +1,90 @@
+"""Cost of a profile table against its rows: `estimate` on a synthetic Bagnold table.
+
+The table is the power family alpha = 3/2 (v_mean = 0.2 m/s, h = 2 cm) with the Savage–Dai
+D = 0.04 d^2 |dv/dz| (d = 1 mm) sampled at N equally spaced heights, as a DEM run would report
+it. Each size runs in a fresh interpreter (peak memory is its maximum resident set), through
+the whole pipeline with the moments (what `granudisp estimate` does), once with a uniform
+release and once released at mid-depth. Also printed: mu_1 against the exact Bessel value of
+the continuous profile (the table's own discretisation error, piecewise-linear v and D).
+
+    python benchmarks/bench_tables.py [N ...]      (default 800 1600 5000)
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ALPHA, H, V_MEAN, D_GRAIN, CHI = 1.5, 0.02, 0.2, 1e-3, 0.04
+
+
+def write_table(folder: Path, rows: int, release: str | None) -> Path:
+    import numpy as np
+
+    z = np.linspace(0.0, H, rows)
+    s = 1.0 - z / H
+    v = (1 + ALPHA) / ALPHA * V_MEAN * (1 - s**ALPHA)
+    D = CHI * D_GRAIN**2 * (1 + ALPHA) * V_MEAN / H * s ** (ALPHA - 1)
+    table = folder / f"bagnold{rows}.csv"
+    table.write_text("z [mm],v [m/s],D [m^2/s]\n" + "".join(
+        f"{float(a)!r},{float(b)!r},{float(c)!r}\n" for a, b, c in zip(z * 1e3, v, D)))
+    scenario = folder / f"bagnold{rows}.toml"
+    release_line = f'release = "{release}"\n' if release else ""
+    scenario.write_text(f'name = "Bagnold table {rows}"\nkind = "chute"\n[material]\nd = "1 mm"\n'
+                        f'[flow]\nlength = "2 m"\n{release_line}[flow.profile]\nshape = "table"\n'
+                        f'file = "{table.name}"\n[diffusivity]\nmodel = "table"\n')
+    return scenario
+
+
+def one(rows: int, release: str | None) -> dict:
+    from granudisp import pipeline
+    from granudisp.scenario import load_scenario
+
+    with tempfile.TemporaryDirectory() as folder:
+        scene = load_scenario(write_table(Path(folder), rows, release))
+        start = time.perf_counter()
+        result = pipeline.estimate(scene, "auto", False)
+        seconds = time.perf_counter() - start
+    from scipy.optimize import brentq
+    from scipy.special import jv
+
+    nu = 1.0 / (3.0 - ALPHA)  # mu_1 = ((3 - alpha)/2)^2 j_(nu,1)^2 for D = D0 s^(alpha-1)
+    # in units of the bed value; a table's D0 is the depth mean, D_bed/alpha
+    mu_exact = ALPHA * ((3.0 - ALPHA) / 2.0) ** 2 * brentq(lambda x: jv(nu, x), 1.0, 6.0) ** 2
+    mu_table = result.h**2 / (result.D0 * result.t_mix)
+    return {"rows": rows, "release": release or "uniform", "seconds": seconds,
+            "peak_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "mu_1 rel. to continuous": mu_table / mu_exact - 1.0,
+            "sigma_moments [m]": result.sigma_moments, "moment_error": result.moment_error,
+            "skewness": result.skewness}
+
+
+def main(argv):
+    if argv[:1] == ["--one"]:
+        print(json.dumps(one(int(argv[1]), argv[2] if argv[2] != "uniform" else None)))
+        return
+    sizes = [int(a) for a in argv] or [800, 1600, 5000]
+    import os
+
+    print("synthetic Bagnold table, whole estimate with moments; shared, loaded machine: timings are noisy;"
+          f" OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')} (a loaded machine makes"
+          " threaded BLAS thrash: set it to 1 to compare)")
+    print(f"{'rows':>6} {'release':>8} {'time [s]':>9} {'peak [MB]':>10} {'mu_1/exact-1':>13} "
+          f"{'sigma_moments [m]':>20} {'moment_error':>13}")
+    for rows in sizes:
+        for release in ("uniform", "5 mm"):
+            out = subprocess.run([sys.executable, __file__, "--one", str(rows), release], capture_output=True,
+                                 text=True, check=True)
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            print(f"{r['rows']:>6} {r['release']:>8} {r['seconds']:>9.2f} {r['peak_MB']:>10.0f} "
+                  f"{r['mu_1 rel. to continuous']:>13.2e} {r['sigma_moments [m]']!r:>20} {r['moment_error']:>13.1e}",
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
