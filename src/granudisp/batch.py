@@ -35,7 +35,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from . import units
-from .csvio import (HEADER, CsvError, _AtomicFile, _arrow_chunks, _csv_line, _Fallback, _filled,  # noqa: F401
+from .csvio import (HEADER, CsvError, _arrow_chunks, _csv_line, _Fallback, _filled,  # noqa: F401
                     _Progress, _stdlib_chunks, _string_data, _to_numpy_bool, format_floats, quote_text)
 from .csvio import read_header_cells as _read_header_cells
 from .physics import spreading
@@ -44,6 +44,7 @@ from .physics.profiles import NAMED_SHAPES
 from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, ColumnResults, Result, ScenarioError, Scene,
                     SceneColumns)
 from .pipeline import row_errors, run
+from .safeio import open_output
 from .scenario import load_scenario
 
 #: Text columns besides the choices: ``scenario`` (or ``name``) labels the rows, ``kind``.
@@ -353,10 +354,12 @@ def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | B
               progress: bool = False, moments: bool = False) -> BatchSummary:
     """Run every row of ``rows`` (CSV) as the ``base`` scenario with the row's fields replaced.
 
-    ``output`` is a path (written to a temporary file beside it and renamed over it at the
-    end, so an interrupted run leaves any previous file intact) or a binary file object such
-    as ``sys.stdout.buffer``. Before any row runs, raises :class:`BatchError` for an unusable
-    rows file or header, and :class:`~granudisp.scenario.ScenarioError` for the base file.
+    ``output`` is a path or ``"-"`` (standard output), written through
+    :func:`granudisp.safeio.open_output` (a regular file is replaced atomically at the end, so
+    an interrupted run leaves any previous file intact; a device or FIFO is written through),
+    or a binary file object. Before any row runs, raises :class:`BatchError` for an unusable
+    rows file or header, and :class:`~granudisp.scenario.ScenarioError` for the base file; an
+    output that cannot be written raises :class:`~granudisp.safeio.OutputError`.
     ``progress`` shows a progress bar on stderr once the run is projected to be long.
     ``moments`` fills ``sigma_moments`` and ``skewness`` (Aris's moments at the runout):
     about 5-10 ms per distinct profile shape and release plus ~0.5 ms per row, so it is off by
@@ -377,14 +380,11 @@ def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | B
         return _run(scene, rows_path, source, header_cells, header, output, method, taylor_ratio, marginal_ratio,
                     progress, moments)
     try:
-        with _AtomicFile(Path(output)) as handle:
+        with open_output(str(output), "wb") as handle:
             return _run(scene, rows_path, source, header_cells, header, handle, method, taylor_ratio,
                         marginal_ratio, progress, moments)
-    except OSError as error:  # no such folder, no permission, disk full: the target is untouched
-        if error.filename is not None and Path(error.filename) == rows_path:
-            raise
-        raise BatchError(str(output), None, f"cannot be written ({error.strerror or error}); any previous file "
-                         "is left as it was") from None
+    except OSError as error:  # reading the rows file failed mid-way (writes fail as OutputError)
+        raise BatchError(source, None, f"cannot be read ({error.strerror or error})") from None
 
 
 def _run(scene, rows_path, source, header_cells, header, handle, method, taylor_ratio, marginal_ratio,

@@ -1,6 +1,6 @@
 """CSV plumbing with no granular physics in it: the ``name [unit]`` header convention, reading a
 large file in chunks, numbers as text byte-identical to ``repr``, quoting as ``csv.writer``
-does, the atomic output file and the progress bar.
+does, and the progress bar (the output file itself is :func:`granudisp.safeio.open_output`).
 
 Why pyarrow: for a million closed-form rows the physics takes about a second; reading the
 cells and printing ~15 million floats at full precision is the rest. On the project's machine
@@ -19,12 +19,10 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 import re
-import tempfile
 import time
 from pathlib import Path
-from typing import BinaryIO, Iterator
+from typing import Iterator
 
 import numpy as np
 import pyarrow as pa
@@ -288,38 +286,6 @@ def _stdlib_chunks(path: Path, width: int, skip: int, state: dict,
         raise CsvError(f"is not UTF-8 text ({error.reason})") from None
     except csv.Error as error:
         raise CsvError(f"is not valid CSV ({error})") from None
-
-
-class _AtomicFile:
-    """A file written beside ``target`` and renamed over it only when the block succeeds;
-    on any failure the temporary file is removed and ``target`` is left as it was."""
-
-    def __init__(self, target: Path):
-        self.target = target
-
-    def __enter__(self) -> BinaryIO:
-        directory = self.target.parent
-        fd, name = tempfile.mkstemp(prefix=f".{self.target.name}.", suffix=".part", dir=directory)
-        self.temp = Path(name)
-        self.handle = os.fdopen(fd, "wb", buffering=1 << 20)
-        return self.handle
-
-    def __exit__(self, kind, value, traceback):
-        try:
-            self.handle.close()
-            if kind is None:
-                try:
-                    mode = self.target.stat().st_mode & 0o777
-                except FileNotFoundError:
-                    umask = os.umask(0)
-                    os.umask(umask)
-                    mode = 0o666 & ~umask
-                os.chmod(self.temp, mode)
-                os.replace(self.temp, self.target)
-        finally:
-            if self.temp.exists():
-                self.temp.unlink()
-        return False
 
 
 class _Progress:

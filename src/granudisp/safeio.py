@@ -41,7 +41,7 @@ from typing import IO, Iterator
 #: Name shown for standard output in messages.
 STDOUT_NAME = "<stdout>"
 
-#: Where standard output points after its reader went away (see _silence_stdout).
+#: Where standard output points after its reader went away (see silence_stdout).
 NULL_DEVICE = os.devnull
 
 #: Signals that remove the temporary files before the process ends.
@@ -288,15 +288,16 @@ def _write_stdout(binary: bool):
         guarded.flush()
     except OutputError as error:
         if error.broken_pipe:
-            _silence_stdout()
+            silence_stdout()
         raise
     except OSError as error:  # a library that wrapped the write itself
         raise (guarded.failure or _write_error(STDOUT_NAME, error)) from None
 
 
-def _silence_stdout() -> None:
+def silence_stdout() -> None:
     """After EPIPE, point fd 1 at the null device so the interpreter's final flush of the
-    unwritten buffer does not print a second error (the recipe of Python's signal docs)."""
+    unwritten buffer does not print a second error (the recipe of Python's signal docs).
+    A command that meets EPIPE outside :func:`open_output` (a notice to stdout) calls it too."""
     try:
         null = os.open(NULL_DEVICE, os.O_WRONLY)
         os.dup2(null, sys.stdout.fileno())

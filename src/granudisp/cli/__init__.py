@@ -1,23 +1,33 @@
 """The command-line interface: parse, call the library, print. Nothing else lives here.
 
 ``main`` is the click group (the ``granudisp`` entry point); each command is a thin module
-beside this one, and :mod:`granudisp.cli.options` holds what they share. Library errors
-(:class:`~granudisp.model.ScenarioError`, ...) become one line on stderr,
-``error: FILE: field: what is wrong (expected ...)``, and exit status 2.
+beside this one, and :mod:`granudisp.cli.options` holds what they share. Whatever a command
+lets escape goes through one handler (:func:`~granudisp.cli.options.run_guarded`): library
+errors (:class:`~granudisp.model.ScenarioError`, an unwritable output, ...) become one line
+on stderr, ``error: FILE: field: what is wrong (expected ...)``, and exit status 2; a bug
+becomes one line and exit status 3 (the traceback with ``--debug``).
 """
 
 from __future__ import annotations
 
 import click
 
-from .options import EXIT_BAD_INPUT  # noqa: F401
+from .options import EXIT_BAD_INPUT, run_guarded  # noqa: F401
 
 __all__ = ["main"]
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _Guarded(click.Group):
+    """The group whose every command runs inside the one error handler."""
+
+    def invoke(self, ctx):
+        return run_guarded(lambda: super(_Guarded, self).invoke(ctx), debug=bool(ctx.params.get("debug")))
+
+
+@click.group(cls=_Guarded, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="granudisp")
-def main():
+@click.option("--debug", is_flag=True, help="On an internal error (exit status 3), show the traceback.")
+def main(debug):
     """granudisp: Taylor–Aris shear dispersion of a tagged material in a dense granular flow.
 
     \b
@@ -28,6 +38,15 @@ def main():
       granudisp estimate s.toml --check
       granudisp batch scenarios/landslide.toml sweep.csv -o results.csv
       granudisp verify scenarios/chute.toml
+
+    \b
+    Exit status:
+      0    done
+      1    some batch rows failed (reason in the error column), or verify disagrees
+      2    bad input: a scenario file, a rows header, an option, an output that cannot be written
+      3    internal error (a bug: please report it; --debug shows the traceback)
+      130  interrupted (Ctrl-C); 143 terminated (SIGTERM)
+      141  standard output closed by its reader (e.g. | head)
     """
 
 

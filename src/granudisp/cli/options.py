@@ -15,8 +15,22 @@ import click
 
 from .. import defaults
 
-#: Exit status for bad input (a scenario, a rows header, an option value).
+#: Exit statuses (README "Exit status"; ``granudisp --help``).
+EXIT_OK = 0
+#: Some rows of a batch failed (their reason is in the error column), or verify disagrees.
+EXIT_SOME_FAILED = 1
+#: Bad input: a scenario, a rows header, an option value, an output that cannot be written.
 EXIT_BAD_INPUT = 2
+#: An internal error (a bug): one line and a hint to report it; the traceback with --debug.
+EXIT_INTERNAL = 3
+#: Standard output's reader went away (``granudisp ... | head``), as a shell reports SIGPIPE.
+EXIT_BROKEN_PIPE = 128 + 13
+#: Interrupted by Ctrl-C (SIGINT), as a shell reports it.
+EXIT_INTERRUPTED = 128 + 2
+
+#: Where to report an internal error.
+REPORT_HINT = "this is a bug in granudisp; please report it with the command and its input files " \
+              "(run again with --debug for the traceback)"
 
 
 class CommandError(click.ClickException):
@@ -36,13 +50,17 @@ def echo_error(message: str) -> None:
 def library_message(error: Exception, where: str | None = None) -> str | None:
     """The one-line message of a library error, or None when ``error`` is not one.
 
-    A :class:`~granudisp.model.ScenarioError` names its file itself; the others are prefixed
-    with ``where`` (the file being run)."""
+    A :class:`~granudisp.model.ScenarioError` and an :class:`~granudisp.safeio.OutputError`
+    name their file themselves; the others are prefixed with ``where`` (the file being run)."""
     from ..model import EstimateError, ScenarioError
+    from ..safeio import OutputError
     from ..transverse import TracerUnsupported
+    from ..units import UnitError
 
-    if isinstance(error, ScenarioError):
+    if isinstance(error, (ScenarioError, OutputError)):
         return str(error)
+    if isinstance(error, UnitError):
+        return f"{where}: {error}" if where else str(error)
     if isinstance(error, (EstimateError, TracerUnsupported)):
         return f"{where}: {error}" if where else str(error)
     return None
@@ -126,8 +144,11 @@ def ratio_options(command):
         help="Regime 'taylor' when t_adv/t_mix (runout over true mixing time) is at least this.")(checked)
 
 
-output_option = click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), default=None,
-                             help="Write to this file instead of standard output.")
+# A plain string, not click.Path: open_output says what is wrong with a target in one line, and
+# click's own checks would refuse a FIFO and print usage text for a missing folder.
+output_option = click.option("-o", "--output", metavar="FILE", default=None,
+                             help="Write to this file (replaced whole, atomically; a device or FIFO is written "
+                                  "through) instead of standard output; - for standard output.")
 
 
 class Quantity(click.ParamType):
@@ -172,21 +193,56 @@ class AlphaSpec(click.ParamType):
 
 # ------------------------------------------------------------------------------ output
 def write_text(output: str | None, text: str) -> None:
-    """``text`` to the file ``output`` (UTF-8), or to standard output."""
-    if output:
-        with click.open_file(output, "w", encoding="utf-8") as handle:
-            handle.write(text)
-    else:
-        click.echo(text, nl=False)
+    """``text`` to the file ``output`` (UTF-8, through :func:`~granudisp.safeio.open_output`), or
+    to standard output (None or ``-``). Raises :class:`~granudisp.safeio.OutputError`."""
+    from ..safeio import open_output
+
+    with open_output(output or "-") as out:
+        out.write(text)
 
 
 @contextlib.contextmanager
 def console_for(output: str | None, **options):
-    """A rich console on the file ``output`` (110 columns wide) or on the terminal."""
+    """A rich console on the file ``output`` (110 columns wide) or on standard output, written
+    through :func:`~granudisp.safeio.open_output`."""
     from rich.console import Console
 
-    if output:
-        with click.open_file(output, "w", encoding="utf-8") as handle:
-            yield Console(file=handle, width=110, **options)
-    else:
-        yield Console(**options)
+    from ..safeio import open_output
+
+    to_file = bool(output) and output != "-"
+    with open_output(output or "-") as out:
+        yield Console(file=out, **({"width": 110} if to_file else {}), **options)
+
+
+# ---------------------------------------------------------------------- the one handler
+def run_guarded(invoke, debug: bool = False):
+    """Run ``invoke()`` (the whole command) and map what escapes it to an exit status.
+
+    A library error (:func:`library_message`) and an unwritable output: ``error: ...`` and exit
+    status 2; standard output's reader gone: quietly, 141; Ctrl-C: 130; anything else is a bug:
+    one line with a hint to report it, exit status 3 (with ``debug``: the traceback instead).
+    click's own exceptions (usage errors, ``sys.exit``) pass through.
+    """
+    import sys
+
+    try:
+        return invoke()
+    except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+        raise
+    except KeyboardInterrupt:
+        click.echo("interrupted", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    except Exception as error:
+        from ..safeio import OutputError, silence_stdout
+
+        if isinstance(error, OutputError) and error.broken_pipe or isinstance(error, BrokenPipeError):
+            silence_stdout()
+            sys.exit(EXIT_BROKEN_PIPE)
+        message = library_message(error)
+        if message is not None:
+            raise CommandError(message) from None
+        if debug:
+            raise
+        detail = " ".join(str(error).split())[:300]
+        echo_error(f"internal error: {type(error).__name__}{': ' + detail if detail else ''} ({REPORT_HINT})")
+        sys.exit(EXIT_INTERNAL)

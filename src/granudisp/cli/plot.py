@@ -10,7 +10,7 @@ from .options import CommandError, library_errors, method_option
 
 @click.command()
 @click.argument("target", type=str)
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, writable=True),
+@click.option("-o", "--output", required=True, metavar="FILE",
               help="Image file: .png or .svg (the format follows the extension).")
 @click.option("--dpi", type=click.IntRange(min=10, max=1200), default=defaults.DPI, show_default=True,
               help="Resolution of a PNG (pixels = figure size in inches x dpi).")
