@@ -203,3 +203,59 @@ def test_batch_intervals_use_students_t_for_the_number_of_batches():
         estimate = particles._batch_interval(per_batch, 0.0)
         expected = quantile * np.std(per_batch, ddof=1) / math.sqrt(len(per_batch))
         assert estimate.high == pytest.approx(expected, rel=1e-6)
+
+
+# ------------------------------------------------------------ D with infinite variance
+@pytest.mark.parametrize("alpha, c, b, flagged", [(0.3, 0.0, 1.0, True), (0.5, 0.0, 1.0, True),
+                                                  (0.3, 0.5, 0.5, True), (0.6, 0.0, 1.0, False),
+                                                  (1.5, 0.0, 1.0, False), (2.0, 1.0, 0.0, False)])
+def test_the_interval_caveat_marks_layers_where_d_squared_is_not_integrable(alpha, c, b, flagged):
+    """mean(Dt) and mean(Dt^2) in closed form against 8-point Gauss–Legendre on 400 panels
+    in log s down to s = 1e-40 (smooth in log s; the tail below adds at most
+    1e-40^0.3/0.3 < 1e-11 for the mean, 1e-40^(2 alpha - 1)/(2 alpha - 1) = 5e-8 for the mean square
+    at alpha = 0.6); the caveat exactly where
+    int Dt^2 ds diverges (alpha <= 1/2 with b > 0)."""
+    model = particles.TracerModel.power_family(alpha, c, b)
+    assert bool(model.interval_caveat) is flagged
+    x, wg = np.polynomial.legendre.leggauss(8)
+    edges = np.linspace(-40.0 * math.log(10.0), 0.0, 401)
+    log_s = (0.5 * (edges[:-1] + edges[1:])[:, None] + 0.5 * np.diff(edges)[:, None] * x).ravel()
+    weight = (0.5 * np.diff(edges)[:, None] * wg).ravel() * np.exp(log_s)  # ds = s d(log s)
+    Dt = c + b * np.exp((alpha - 1.0) * log_s)
+    assert model.mean_Dt == pytest.approx(np.sum(Dt * weight), rel=1e-10)
+    if not flagged:
+        assert model.mean_square_Dt == pytest.approx(np.sum(Dt**2 * weight), rel=1e-7)  # tail 1e-40^0.2/0.2 = 1e-8 rel.
+    else:
+        assert math.isinf(model.mean_square_Dt)
+
+
+def test_a_table_knows_its_mean_d_exactly():
+    """Piecewise-linear Dt: mean and mean square by the exact interval formulas (checked on
+    D = 2s, whose values are 1 and 4/3), and no caveat (D is bounded)."""
+    model = particles.TracerModel.table([0.0, 0.5, 1.0], [1.0, 0.0, -1.0], [0.0, 1.0, 2.0])
+    assert model.mean_Dt == pytest.approx(1.0, rel=1e-15)
+    assert model.mean_square_Dt == pytest.approx(4.0 / 3.0, rel=1e-15)
+    assert model.interval_caveat == ""
+
+
+def test_the_split_estimate_is_exact_in_mean_d_and_narrower_where_d_diverges():
+    """Savage–Dai at alpha = 0.3 (D^2 not integrable): the shear part of X alone, plus the exact
+    mean(Dt), meets the closed-form 𝒟 (paper Eq. 17) within SIGMAS of its own standard error, with
+    an interval narrower than the full estimate's (2.7x on average over 40 seeds: the axial noise,
+    whose squared increments have infinite variance, is what widens it). Same paths: the
+    positions with shear_part=True are those without."""
+    alpha, Pe = 0.3, 10.0
+    model = particles.TracerModel.power_family(alpha, 0.0, 1.0)
+    t_mix = 1.0 / mixing.power_family_mixing(alpha, 0.0, 1.0).mu
+    start, lag = 3.0 * t_mix, 3.0 * t_mix
+    grid = start + (lag / 6.0) * np.arange(37)
+    X, times, X_shear = particles.track(model, Pe, 4096, grid, t_mix / 25.0, 11, threads=1, shear_part=True)
+    X_plain, _ = particles.track(model, Pe, 4096, grid, t_mix / 25.0, 11, threads=1)
+    assert np.array_equal(X, X_plain)
+    full = particles.dispersivity(X, times, start, lag, model=model)
+    split = particles.split_dispersivity(X_shear, times, start, lag, model)
+    exact = (1.0 + alpha / (2.0 * (4.0 - alpha) * (4.0 + alpha)) * Pe**2) / alpha
+    standard_error = (split.high - split.low) / (2.0 * 2.093)  # t(0.975, 19 dof) = 2.093
+    assert abs(split.value - exact) < SIGMAS * standard_error
+    assert split.high - split.low < full.high - full.low
+    assert full.caveat and not split.caveat

@@ -31,6 +31,12 @@ the noise is additive: ``drho = b(rho) dtau + dW`` with ``b = Dt'(s)/(2 sqrt(2 D
 * Along the flow: ``X += Pe (w(s_n) + w(s_(n+1)))/2 dtau + sqrt((Dt_n + Dt_(n+1)) dtau) xi``
   (trapezoid: second order in dtau for the shear part).
 
+Intervals: 95 % from independent batches of particles (Student's t). Where D^2 is not
+integrable over the depth (D ~ s^(alpha-1), alpha <= 1/2) the squared increments have infinite
+variance and these intervals are not guaranteed (:attr:`TracerModel.interval_caveat`, set on the
+estimates); :func:`split_dispersivity` then gives 𝒟 with honest intervals (the axial part
+exactly, the bounded shear part from the particles).
+
 Vectorised over particles; chunks of particles have their own seeds spawned from one
 ``numpy.random.SeedSequence``, so a run is reproducible for a given seed whatever the number of
 threads (two by default; numpy releases the GIL in the heavy array work).
@@ -65,6 +71,31 @@ class TracerModel:
     drift_grid: np.ndarray | None = None  # lamperti: the regular part of the drift at rho_grid
     beta_surface: float = 0.0  # delta - 1 of the Bessel part at the surface (0: regular end)
     beta_bed: float = 0.0
+    #: ``int_0^1 Dt ds`` and ``int_0^1 Dt^2 ds`` (inf where it diverges) over the layer.
+    mean_Dt: float = float("nan")
+    mean_square_Dt: float = float("nan")
+
+    @property
+    def interval_caveat(self) -> str:
+        """Why the batch intervals of this model's estimates may not be honest ("" if none known).
+
+        Each step adds ``sqrt((Dt_n + Dt_(n+1)) dtau) xi`` to X; over a well-mixed layer the
+        variance of its square involves the mean of Dt^2, infinite when D diverges at the surface
+        like ``s^(alpha-1)`` with alpha <= 1/2 (Savage–Dai, Hwang–Hogg on a convex profile). The
+        batch means of squared displacements then have no finite variance (a heavy tail), and
+        Student's t intervals from 20 batches rest on nothing. Measured with verify's settings
+        (lags 6 t_mix, window 36 t_mix, t_mix/25 steps, 4096 particles, Pe = 10, 40 seeds): the
+        exact 𝒟 inside the nominal 95 % interval 39/40 times at alpha = 0.3, 37/40 at 0.5, and
+        39/40 at alpha = 1.5 (control), all within the binomial error (±3.4 points); but at 0.3
+        the scatter between seeds is 1.2x what the intervals imply, the mark of the heavy tail.
+        So the intervals are not guaranteed there; :func:`split_dispersivity`'s are (same
+        coverage, 38/40 and 37/40, and 2.7x and 1.8x narrower at alpha = 0.3 and 0.5).
+        """
+        if math.isinf(self.mean_square_Dt):
+            return ("D diverges at the free surface too fast for its square to be integrable (D ~ s^(alpha-1), "
+                    "alpha <= 1/2): the particle increments have infinite variance, so the 95 % batch intervals "
+                    "are not guaranteed (measured coverage 37-39 in 40 at alpha 0.3-0.5, but with a heavy tail)")
+        return ""
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -84,7 +115,7 @@ class TracerModel:
                 with np.errstate(divide="ignore"):
                     return b * np.power(s, alpha - 1.0)
 
-            return cls("bessel", w, Dt, alpha=alpha)
+            return cls("bessel", w, Dt, alpha=alpha, mean_Dt=b / alpha, mean_square_Dt=_mean_square(alpha, 0.0, b))
 
         def Dt(s):
             with np.errstate(divide="ignore"):
@@ -95,7 +126,8 @@ class TracerModel:
                 return b * (alpha - 1.0) * np.power(s, alpha - 2.0)
 
         m_surface = min(alpha - 1.0, 0.0) if b > 0.0 else 0.0  # D ~ s^m at the surface
-        return cls._lamperti(w, Dt, dDt, m_surface, 0.0)
+        model = cls._lamperti(w, Dt, dDt, m_surface, 0.0)
+        return _with_means(model, c + b / alpha, _mean_square(alpha, c, b))
 
     @classmethod
     def table(cls, s_nodes, w_nodes, Dt_nodes) -> "TracerModel":
@@ -118,7 +150,11 @@ class TracerModel:
 
         m_surface = 1.0 if Dt_nodes[0] == 0.0 else 0.0
         m_bed = 1.0 if Dt_nodes[-1] == 0.0 else 0.0
-        return cls._lamperti(w, Dt, dDt, m_surface, m_bed, breaks=s_nodes)
+        model = cls._lamperti(w, Dt, dDt, m_surface, m_bed, breaks=s_nodes)
+        # exact for the piecewise-linear Dt: (a^2 + a b + b^2)/3 on each interval
+        left, right = Dt_nodes[:-1], Dt_nodes[1:]
+        return _with_means(model, float(np.sum(np.diff(s_nodes) * (left + right) / 2.0)),
+                           float(np.sum(np.diff(s_nodes) * (left**2 + left * right + right**2) / 3.0)))
 
     @classmethod
     def _lamperti(cls, w, Dt, dDt, m_surface, m_bed, breaks=None, n_grid: int = 6000):
@@ -218,6 +254,21 @@ class TracerModel:
         return np.interp(np.clip(rho, 0.0, bed), self.rho_grid, self.s_grid)
 
 
+def _mean_square(alpha: float, c: float, b: float) -> float:
+    """``int_0^1 (c + b s^(alpha-1))^2 ds``: inf when b > 0 and alpha <= 1/2."""
+    if b == 0.0:
+        return c * c
+    if alpha <= 0.5:
+        return math.inf
+    return c * c + 2.0 * c * b / alpha + b * b / (2.0 * alpha - 1.0)
+
+
+def _with_means(model: TracerModel, mean: float, mean_square: float) -> TracerModel:
+    from dataclasses import replace
+
+    return replace(model, mean_Dt=mean, mean_square_Dt=mean_square)
+
+
 def reflect(start, end, dtau, rng):
     """Distances to a reflecting wall after a step, from the distance at the start and the
     unreflected end (which may be negative): the Skorokhod reflection ``end - min(0, m)`` with
@@ -247,19 +298,23 @@ def time_grid(record_times, max_step: float, fine_until: float = 0.0, fine_step:
 
 
 def track(model: TracerModel, Pe: float, n_particles: int, record_times, max_step: float, seed: int,
-          release_s=None, threads: int = 2, progress=None, fine_until: float = 0.0, fine_step=None):
+          release_s=None, threads: int = 2, progress=None, fine_until: float = 0.0, fine_step=None,
+          shear_part: bool = False):
     """Track n_particles tracers and return their positions X (units of h) at ``record_times``.
 
     Returns ``(X, times)`` with X of shape (n_particles, len(times)); particles are in
     independently seeded chunks of :data:`CHUNK` (reproducible for a seed whatever ``threads``).
     Steps are at most ``max_step`` (``fine_step`` up to ``fine_until``). ``progress``, if given,
-    is called with the number of particle steps done since its last call.
+    is called with the number of particle steps done since its last call. ``shear_part``: also
+    return the advective part of X alone, ``Pe int w dtau`` (same paths), as a third array, for
+    :func:`split_dispersivity`.
     """
     steps, records = time_grid(record_times, max_step, fine_until, fine_step)
     record_at = set(np.searchsorted(steps, records).tolist())
     sizes = [min(CHUNK, n_particles - i) for i in range(0, n_particles, CHUNK)]
     seeds = np.random.SeedSequence(seed).spawn(len(sizes))
     out = np.empty((n_particles, records.size))
+    out_shear = np.empty((n_particles, records.size)) if shear_part else None
     offsets = np.concatenate([[0], np.cumsum(sizes)])
 
     def run(chunk: int):
@@ -267,16 +322,22 @@ def track(model: TracerModel, Pe: float, n_particles: int, record_times, max_ste
         n = sizes[chunk]
         s = model.initial(n, release_s, rng)
         X = np.zeros(n)
+        X_shear = np.zeros(n)
         w_old, D_old = model.w(s), model.Dt(s)
         column = 0
         for i in range(1, steps.size):
             dtau = steps[i] - steps[i - 1]
             s = model.step(s, dtau, rng)
             w_new, D_new = model.w(s), model.Dt(s)
-            X += Pe * 0.5 * (w_old + w_new) * dtau + np.sqrt((D_old + D_new) * dtau) * rng.standard_normal(n)
+            advance = Pe * 0.5 * (w_old + w_new) * dtau
+            X += advance + np.sqrt((D_old + D_new) * dtau) * rng.standard_normal(n)
+            if shear_part:
+                X_shear += advance
             w_old, D_old = w_new, D_new
             if i in record_at:
                 out[offsets[chunk]:offsets[chunk + 1], column] = X
+                if shear_part:
+                    out_shear[offsets[chunk]:offsets[chunk + 1], column] = X_shear
                 column += 1
             if progress is not None and i % 64 == 0:
                 progress(64 * n)
@@ -289,6 +350,8 @@ def track(model: TracerModel, Pe: float, n_particles: int, record_times, max_ste
     else:
         for chunk in range(len(sizes)):
             run(chunk)
+    if shear_part:
+        return out, records, out_shear
     return out, records
 
 
@@ -302,25 +365,33 @@ class Estimate:
     low: float
     high: float
     batches: np.ndarray
+    #: Why the interval may not be honest ("" when no reason is known; see
+    #: :attr:`TracerModel.interval_caveat`).
+    caveat: str = ""
 
     def contains(self, x: float) -> bool:
         return self.low <= x <= self.high
 
+    def scaled(self, factor: float) -> "Estimate":
+        """The same estimate in other units (value, interval and batches times ``factor`` > 0)."""
+        return Estimate(factor * self.value, factor * self.low, factor * self.high, factor * self.batches,
+                        self.caveat)
 
-def _batch_interval(per_batch, value):
+
+def _batch_interval(per_batch, value, caveat: str = ""):
     per_batch = np.asarray(per_batch, dtype=float)
     from scipy.stats import t as student_t  # lazy: only a particle run pays for it
 
     quantile = float(student_t.ppf(0.975, per_batch.size - 1))  # 95 % two-sided, batches - 1 dof
     half = quantile * np.std(per_batch, ddof=1) / math.sqrt(per_batch.size)
-    return Estimate(float(value), float(value - half), float(value + half), per_batch)
+    return Estimate(float(value), float(value - half), float(value + half), per_batch, caveat)
 
 
 def _batches(n: int):
     return np.array_split(np.arange(n), BATCHES)
 
 
-def dispersivity(X, times, start: float, lag: float) -> Estimate:
+def dispersivity(X, times, start: float, lag: float, model: TracerModel | None = None) -> Estimate:
     """``𝒟/D0`` from the mean squared displacement of the tracers after ``start`` (when they are
     mixed over the depth): with ``m(l)`` the squared increment over a lag l, averaged over
     particles and over all windows in ``[start, end]``, ``𝒟/D0 = (m(2 lag) - m(lag)) / (2 lag)``.
@@ -328,7 +399,8 @@ def dispersivity(X, times, start: float, lag: float) -> Estimate:
     The difference of two lags removes the constant of the long-time law ``m = 2 𝒟 l + B`` (B
     is the offset of a depth-uniform release); averaging over windows along each trajectory
     uses every particle several times. The windows of one particle are correlated, the particles
-    are not, so the interval comes from independent batches of particles.
+    are not, so the interval comes from independent batches of particles. ``model``, if given,
+    sets the estimate's :attr:`Estimate.caveat` (:attr:`TracerModel.interval_caveat`).
     """
     times = np.asarray(times, dtype=float)
     first = int(np.searchsorted(times, start - 1e-12 * times[-1]))
@@ -347,12 +419,31 @@ def dispersivity(X, times, start: float, lag: float) -> Estimate:
         return (np.mean(d2 * d2) - np.mean(d1 * d1)) / (2.0 * lag)
 
     per_batch = [estimate(rows) for rows in _batches(X.shape[0])]
-    return _batch_interval(per_batch, float(np.mean(per_batch)))
+    return _batch_interval(per_batch, float(np.mean(per_batch)), "" if model is None else model.interval_caveat)
 
 
-def spread(X_at_time) -> tuple[Estimate, Estimate]:
+def split_dispersivity(X_shear, times, start: float, lag: float, model: TracerModel) -> Estimate:
+    """``𝒟/D0 = mean(Dt) + 𝒟_shear/D0``: the axial diffusion's part exactly, the shear part from
+    the mean squared displacement of the advective motion alone (``X_shear`` from
+    :func:`track` with ``shear_part=True``), as in :func:`dispersivity`.
+
+    Why: the axial noise ``W_x`` is independent of the depth path, so it adds exactly
+    ``2 mean(Dt) l`` to the mean squared displacement over a lag l of a well-mixed tracer (Itô
+    isometry, stationary depth distribution uniform in s) and nothing to the cross terms. The
+    advective displacement is bounded (``Pe max|w| l``), so its batch means have finite variance
+    for every D, and the intervals keep their coverage where :attr:`TracerModel.interval_caveat`
+    says the full estimate's do not (D^2 not integrable over the depth). The particles then
+    check the shear part (the interesting one) and not ``mean(D)``, which is a plain integral.
+    """
+    shear = dispersivity(X_shear, times, start, lag)
+    base = model.mean_Dt
+    return Estimate(base + shear.value, base + shear.low, base + shear.high, base + shear.batches)
+
+
+def spread(X_at_time, model: TracerModel | None = None) -> tuple[Estimate, Estimate]:
     """Standard deviation and skewness of the tracer positions at one time, with 95 % intervals
-    from independent batches (the value itself from all particles)."""
+    from independent batches (the value itself from all particles); ``model`` as in
+    :func:`dispersivity`."""
     x = np.asarray(X_at_time, dtype=float)
 
     def moments(v):
@@ -362,4 +453,5 @@ def spread(X_at_time) -> tuple[Estimate, Estimate]:
 
     sigma, skew = moments(x)
     per = np.array([moments(x[rows]) for rows in _batches(x.size)])
-    return _batch_interval(per[:, 0], sigma), _batch_interval(per[:, 1], skew)
+    caveat = "" if model is None else model.interval_caveat
+    return _batch_interval(per[:, 0], sigma, caveat), _batch_interval(per[:, 1], skew, caveat)
