@@ -26,38 +26,61 @@ def _given(x):
     return ~np.isnan(x)
 
 
+class _Rows:
+    """The rows being judged and their verdicts so far: a row keeps its first failure."""
+
+    def __init__(self, columns: SceneColumns):
+        n = len(columns)
+        self.columns, self.col = columns, columns.numeric
+        self.profile, self.model = columns.profile, columns.diffusivity
+        self.is_table = self.profile == "table"
+        self.power = ~self.is_table
+        self.errors = np.full(n, "", dtype=object)
+        self.failed = np.zeros(n, dtype=bool)  # errors != "", kept as a mask: cheap for a million rows
+        self.from_rheology = self.power & ~_given(self.col["mean_speed"]) & _given(self.col["incline"])
+
+    def fail(self, mask, message) -> None:
+        """Record ``message`` (a str, or a function of the row index) for new failures."""
+        new = np.flatnonzero(mask & ~self.failed)
+        self.failed[new] = True
+        for i in new:
+            self.errors[i] = message(i) if callable(message) else message
+
+
 def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
     """What is wrong with each row, as ``"field: what is wrong (expected ...)"``, or ``""``.
 
     These checks are the one place where values are judged: scenario files (one row) and
-    batch rows alike. Rows are judged by the first failing rule.
+    batch rows alike. Rows are judged by the first failing rule, in this order: the choices,
+    the values, what each row needs, the rheology's inputs, the diffusivity model's, the
+    angles, the release height, and (with ``method = "closed"``) whether a closed form exists.
     """
-    n = len(columns)
-    col = columns.numeric
-    errors = np.full(n, "", dtype=object)
-    profile, model = columns.profile, columns.diffusivity
-    is_table = profile == "table"
-    power = ~is_table
+    r = _Rows(columns)
+    for rule in (_choices, _values, _needed, _rheology_inputs, _model_inputs, _angles, _release):
+        rule(r)
+    if method == "closed":
+        _closed_form(r)
+    return r.errors
 
-    failed = np.zeros(n, dtype=bool)  # errors != "", kept as a mask: cheap for a million rows
 
-    def fail(mask, message):
-        """Record ``message`` (a str, or a function of the row index) for new failures."""
-        new = np.flatnonzero(mask & ~failed)
-        failed[new] = True
-        for i in new:
-            errors[i] = message(i) if callable(message) else message
-
-    def positive(name, what):
-        x = col[name]
-        fail(_given(x) & ~((x > 0) & np.isfinite(x)),
-             lambda i: f"{NUMERIC_FIELDS[name]}: {_shown(name, x[i])} is not positive (expected {what})")
-
+def _choices(r: "_Rows") -> None:
+    """The profile shape and the model are known ones; a table shape has its table."""
+    profile, model, is_table, fail = r.profile, r.model, r.is_table, r.fail
+    columns = r.columns
     fail(~np.isin(profile, PROFILE_SHAPES),
          lambda i: f"flow.profile.shape: {profile[i]!r} is not one of {', '.join(PROFILE_SHAPES)}")
     fail(~np.isin(model, list(MODELS)),
          lambda i: f"diffusivity.model: {model[i]!r} is not one of {', '.join(MODELS)}")
     fail(is_table & (columns.table is None), "flow.profile.file: shape = 'table' needs a profile table file")
+
+
+def _values(r: "_Rows") -> None:
+    """Each given number is in its range (positive, a fraction, ...)."""
+    col, profile, fail = r.col, r.profile, r.fail
+    def positive(name, what):
+        x = col[name]
+        fail(_given(x) & ~((x > 0) & np.isfinite(x)),
+             lambda i: f"{NUMERIC_FIELDS[name]}: {_shown(name, x[i])} is not positive (expected {what})")
 
     positive("h", "a positive depth")
     positive("mean_speed", "a positive speed")
@@ -76,7 +99,11 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
     fail(_given(phi) & ~((phi > 0) & (phi <= 1)),
          lambda i: f"material.phi: {float(phi[i])!r} is not a solids fraction (expected 0 < phi <= 1, e.g. 0.55)")
 
-    # What each row needs.
+
+def _needed(r: "_Rows") -> None:
+    """Depth, exponent and speed where the row needs them; a depth or speed beside a table agrees with it."""
+    col, profile, is_table, power, fail = r.col, r.profile, r.is_table, r.power, r.fail
+    columns = r.columns
     fail(power & ~_given(col["h"]), "flow.h: missing (expected the depth of the flowing layer, e.g. \"1 m\")")
     fail(power & ~_given(col["alpha"]), "flow.profile.alpha: missing (shape = 'power' needs alpha, e.g. 1.5)")
     no_speed = ~_given(col["mean_speed"]) & ~_given(col["incline"])
@@ -92,13 +119,23 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
                  lambda i, x=x, from_table=from_table, name=name: f"{NUMERIC_FIELDS[name]}: {float(x[i])!r} (SI) "
                  f"disagrees with the profile table's {from_table!r} by more than {TABLE_AGREEMENT * 100:g} % (expected the table's value, "
                  "or leave the field out)")
-    from_rheology = power & ~_given(col["mean_speed"]) & _given(col["incline"])
+
+
+def _rheology_inputs(r: "_Rows") -> None:
+    """The mu(I) law's constants where the speed comes from it."""
+    col, fail = r.col, r.fail
+    from_rheology = r.from_rheology
     for name, what in (("I0", "I0"), ("theta0", "theta0"), ("theta2", "theta2")):
         fail(from_rheology & ~_given(col[name]),
              f"rheology.{name}: missing (the mean speed comes from the mu(I) rheology, which needs {what})")
     fail(from_rheology & ~_given(col["phi"]), "material.phi: missing (the mu(I) rheology needs the solids fraction)")
     fail(from_rheology & ~_given(col["d"]), "material.d: missing (the mu(I) rheology needs the grain diameter)")
 
+
+def _model_inputs(r: "_Rows") -> None:
+    """Each diffusivity model's inputs (the registry's ``needs``); a table model has its D column."""
+    col, profile, model, is_table, fail = r.col, r.profile, r.model, r.is_table, r.fail
+    columns = r.columns
     for name, entry in MODELS.items():
         rows = model == name
         for path in entry.needs:
@@ -115,7 +152,11 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
     fail((model == "table") & ~(is_table & has_D_column),
          "diffusivity.model: 'table' needs a profile table (shape = 'table') with a D column")
 
-    # Angles: the steady-flow range of the mu(I) law.
+
+def _angles(r: "_Rows") -> None:
+    """The steady-flow range of the mu(I) law."""
+    col, fail = r.col, r.fail
+    from_rheology = r.from_rheology
     theta0, theta2, incline = col["theta0"], col["theta2"], col["incline"]
     right_angle = np.pi / 2
     fail(_given(theta0) & ~((theta0 > 0) & (theta0 < right_angle)),
@@ -128,7 +169,11 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
                    f"({np.degrees(theta0[i]):.6g} deg, {np.degrees(theta2[i]):.6g} deg) of the mu(I) law "
                    "(expected theta0 < incline < theta2: below, the layer stops; above, it accelerates)")
 
-    # Release height (flow.release): inside the layer, 0 <= z0 <= h.
+
+def _release(r: "_Rows") -> None:
+    """The release height (flow.release) lies inside the layer, 0 <= z0 <= h."""
+    col, is_table, fail = r.col, r.is_table, r.fail
+    columns = r.columns
     if "release_z" in col:
         z0 = col["release_z"]
         depth = np.where(is_table, columns.table.h if columns.table is not None else np.nan, col["h"])
@@ -136,14 +181,13 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
              lambda i: f"flow.release: z0 = {float(z0[i])!r} m is outside the layer (expected a height above the "
                        f"bed from 0 m to h = {float(depth[i])!r} m, or \"uniform\", \"surface\", \"bed\")")
 
-    if method == "closed":
-        closed = power & np.isin(model, [m for m, e in MODELS.items() if e.has_closed_form])
-        fail(~closed, lambda i: f"diffusivity.model: no closed form for {model[i]} with a "
-                                f"{profile[i]} profile (expected --method auto or quadrature)")
-    return errors
 
-
-# ---------------------------------------------------------------------------------- run
+def _closed_form(r: "_Rows") -> None:
+    """With ``--method closed``: a closed form exists for the row."""
+    profile, model, power, fail = r.profile, r.model, r.power, r.fail
+    closed = power & np.isin(model, [m for m, e in MODELS.items() if e.has_closed_form])
+    fail(~closed, lambda i: f"diffusivity.model: no closed form for {model[i]} with a "
+                            f"{profile[i]} profile (expected --method auto or quadrature)")
 
 
 def doubtful(h, d, length, inertial_number, D_eff) -> dict[str, np.ndarray]:

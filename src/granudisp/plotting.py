@@ -293,7 +293,7 @@ def _title(scene, result, uncertain: bool) -> str:
     parts = [rf"$\mathcal{{D}}$ = {_readable(result.D_eff, 'm^2/s')}", f"Pe = {result.Pe:.4g}"]
     if result.sigma_runout is not None:
         parts.append(rf"$\sigma$ at the runout = {_readable(result.sigma_runout, 'm')}")
-        mixing_ratio = getattr(result, "mixing_ratio", None)  # issue 5: the regime follows t_adv/t_mix
+        mixing_ratio = result.mixing_ratio  # the regime follows t_adv/t_mix where a mixing time exists
         if mixing_ratio is not None and math.isfinite(mixing_ratio):
             parts.append(rf"$t_{{adv}}/t_{{mix}}$ = {mixing_ratio:.3g} ({result.regime})")
         else:

@@ -147,11 +147,15 @@ def print_verify(report, console) -> bool:
         f"({report.steps} steps; {report.scheme}), t_mix = {readable(report.t_mix, 's')}, "
         f"{report.seconds:.1f} s."
     )
+    from .physics.particles import BATCHES
+    from .verify import VERIFY_BURN_IN, VERIFY_LAG
+
     console.print(
         "𝒟 is measured from the mean squared displacement of the tracers once they are mixed over the depth "
-        "(after 6 t_mix): the growth between lags of 6 and 12 t_mix, averaged over all windows along each "
-        "path. Each interval is the spread of 20 independent batches of particles (batch means, Student's t "
-        "with 19 degrees of freedom); it covers the statistical error only, not the bias of the time step."
+        f"(after {VERIFY_BURN_IN:g} t_mix): the growth between lags of {VERIFY_LAG:g} and {2 * VERIFY_LAG:g} "
+        "t_mix, averaged over all windows along each path. Each interval is the spread of "
+        f"{BATCHES} independent batches of particles (batch means, Student's t with {BATCHES - 1} degrees of "
+        "freedom); it covers the statistical error only, not the bias of the time step."
     )
     agree = all(verdicts)
     console.print("[bold]The particles agree with the engine.[/bold]" if agree else

@@ -64,6 +64,8 @@ from functools import cache
 
 import numpy as np
 
+from .quadrature import gauss_legendre_01
+
 
 # ---------------------------------------------------------------------------- closed forms
 def enhancement_savage_dai(alpha):
@@ -263,10 +265,9 @@ def power_family_integrals(alpha, c, b, nodes=None):
 
 
 # ------------------------------------------------------------------------------ tables
-@cache
-def _gauss_legendre(n: int = 8):
-    nodes, weights = np.polynomial.legendre.leggauss(n)
-    return 0.5 * (nodes + 1.0), 0.5 * weights  # on [0, 1]
+#: Gauss–Legendre points per table interval (the rule's own default before it moved to
+#: :mod:`~granudisp.physics.quadrature`; the accuracy it gives is pinned in tests/test_dispersion.py).
+TABLE_POINTS = 8
 
 
 def table_integrals(z, v, D_c=None, beta=None, D_table=None):
@@ -290,7 +291,7 @@ def table_integrals(z, v, D_c=None, beta=None, D_table=None):
     # V at the interval starts: exact integral of the linear pieces of v - v_mean.
     V_start = np.concatenate([[0.0], np.cumsum((0.5 * (v[1:] + v[:-1]) - v_mean) * dz)])[:-1]
 
-    x, w = _gauss_legendre()  # local coordinate on each interval
+    x, w = gauss_legendre_01(TABLE_POINTS)  # local coordinate on each interval
     zeta = x[None, :] * dz[:, None]  # (K-1, Q) distance from the interval start
     V = V_start[:, None] + (v[:-1, None] - v_mean) * zeta + 0.5 * slope[:, None] * zeta**2
     weights = (w[None, :] * dz[:, None]).ravel() / h
