@@ -6,14 +6,10 @@ import csv
 import io
 import json
 import math
-from pathlib import Path
-
-from granudisp import estimate, load_scenario
+from granudisp import estimate
 from granudisp.display import format_number, json_value, readable
 from granudisp.model import Result
 from granudisp.report import csv_text, json_text
-
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 
 def test_format_number_is_repr_and_round_trips():
@@ -28,8 +24,8 @@ def test_json_value_and_readable():
     assert readable(None, "m") == "—" and readable(math.inf, "m^2/s") == "∞ (diverges)"
 
 
-def test_csv_and_json_carry_the_same_numbers():
-    result = estimate(load_scenario(SCENARIOS / "landslide.toml"))
+def test_csv_and_json_carry_the_same_numbers(landslide):
+    result = estimate(landslide)
     rows = list(csv.reader(io.StringIO(csv_text([result]))))
     assert rows[0] == Result.columns()
     by_column = dict(zip(rows[0], rows[1]))
