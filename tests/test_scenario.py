@@ -124,7 +124,9 @@ BAD = [
     ("material.d", "-1 cm", r"material\.d: .*not positive \(expected a positive grain diameter\)"),
     ("material.d", None, r"material\.d: missing \(diffusivity model savage-dai needs it\)"),
     ("material.chi", None, r"material\.chi: missing"),
-    ("material.chi", "0.04", r"material\.chi: '0\.04' is not a number"),
+    ("material.chi", "0.04 m", r"material\.chi: '0\.04 m' has a unit, but the field is a plain number"),
+    ("material.chi", "1,5", r"material\.chi: '1,5' is not a number with a unit \(expected a decimal point"),
+    ("material.chi", 10 ** 400, r"material\.chi: an integer of about 401 digits is too large for a float"),
     ("material.chi", float("nan"), r"material\.chi: nan is not a finite number"),
     ("material.phi", 1.5, r"material\.phi: 1\.5 is not a solids fraction"),
     ("material.colour", "red", r"material\.colour: unknown key \(expected one of: d, chi, phi\)"),
@@ -206,18 +208,21 @@ def _write_table(tmp_path, text, model="table"):
 
 
 TABLES = [
-    ("z [m],v [m/s],D [m^2/s]\n0.001,0,1e-6\n0.01,1,1e-6\n", r"must start at the bed, z = 0"),
+    ("z [m],v [m/s],D [m^2/s]\n0.001,0,1e-6\n0.01,1,1e-6\n", r"must start at the bed, z = 0 \(first z is 0\.001 m\); "
+     r"a table of bin centres \(e\.g\. from a DEM\) needs a row at the bed: add a first row with z = 0 and v = 0"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.005,1,1e-6\n", r"z must be strictly increasing"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.01,1,1e-6\n", r"z must be strictly increasing"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,0\n0.01,1,1e-6\n", r"D must be positive inside the layer"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,-1e-6\n0.01,1,1e-6\n", r"D must not be negative"),
-    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,abc,1e-6\n", r"row 3: 'abc' is not a number"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,abc,1e-6\n", r"row 3: column v: cannot read 'abc' \(expected a speed"),
+    ("z [m],v [m/s]\n0,0\n0.01,1_000\n", r"row 3: column v: cannot read '1_000'"),
+    ("z [m],v [m/s]\n0,0\n0.01,inf\n", r"row 3: column v: 'inf' is not a finite number"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1\n", r"row 3 has 2 values \(expected 3\)"),
     ("z [m],v [s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n", r"column v: .*expected a speed"),
     ("z,v [m/s]\n0,0\n0.01,1\n", r"column z has no unit"),
     ("z [m],w [m/s]\n0,0\n0.01,1\n", r"unknown column 'w \[m/s\]'"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n", r"needs at least two rows"),
-    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,nan,1e-6\n", r"contains a non-finite number"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,nan,1e-6\n", r"row 3: column v: 'nan' is not a finite number"),
     ("", r"is empty"),
 ]
 
@@ -264,3 +269,97 @@ def test_a_parameter_the_model_does_not_read_is_an_error_as_in_a_batch_row():
         scenario_from_dict(data)
     assert str(caught.value) == ("<dict>: diffusivity.value: given, but diffusivity model savage-dai does not use "
                                  "it (expected diffusivity.model = constant)")
+
+
+# ------------------------------------------------------------------- files that are not files
+def _special_files(tmp_path):
+    """A folder, a FIFO with no writer and a zero device (1, 5), all made in tmp_path."""
+    import os
+    import stat
+
+    (tmp_path / "folder").mkdir()
+    os.mkfifo(tmp_path / "fifo")
+    made = {"folder": "is a folder", "fifo": "is a FIFO (named pipe)"}
+    try:
+        os.mknod(tmp_path / "zero", 0o600 | stat.S_IFCHR, os.makedev(1, 5))
+        made["zero"] = "is a character device"
+    except PermissionError:  # not root: the FIFO and the folder still show the rule
+        pass
+    return made
+
+
+def test_a_folder_a_fifo_and_a_device_are_refused_without_blocking(tmp_path):
+    for name, words in _special_files(tmp_path).items():
+        with pytest.raises(ScenarioError) as caught:
+            load_scenario(tmp_path / name)
+        assert str(caught.value).startswith(f"{tmp_path / name}: {words}, not a regular file"), str(caught.value)
+
+
+def test_the_cli_estimates_the_good_files_among_special_ones(tmp_path):
+    from click.testing import CliRunner
+
+    from granudisp.cli import main
+
+    made = _special_files(tmp_path)
+    good = Path(__file__).resolve().parents[1] / "scenarios" / "landslide.toml"
+    result = CliRunner().invoke(main, ["estimate", *(str(tmp_path / n) for n in made), str(good), "--format", "csv"],
+                                catch_exceptions=False)
+    assert result.exit_code == 2
+    assert len(result.stdout.splitlines()) == 2  # the header and the good file's row
+    assert [line.split(": ")[1] for line in result.stderr.splitlines()] == [str(tmp_path / n) for n in made]
+
+
+def test_a_huge_file_and_deep_nesting_are_one_line_each(tmp_path, monkeypatch):
+    from granudisp import scenario
+
+    monkeypatch.setattr(scenario, "MAX_FILE_BYTES", 1 << 10)  # the rule, without writing megabytes
+    (tmp_path / "big.toml").write_text("# padding\n" * 200)
+    with pytest.raises(ScenarioError, match=r"big\.toml: is larger than 1 KiB \(expected a scenario file"):
+        load_scenario(tmp_path / "big.toml")
+    monkeypatch.undo()
+    (tmp_path / "deep.toml").write_text("a = " + "[" * 2000 + "]" * 2000 + "\n")  # beyond tomllib's stack
+    with pytest.raises(ScenarioError, match=r"deep\.toml: TOML syntax: arrays or tables nested too deeply"):
+        load_scenario(tmp_path / "deep.toml")
+    (tmp_path / "nested.toml").write_text("[flow]\nh = " + "[" * 40 + "]" * 40 + "\n")  # parsed, then refused
+    with pytest.raises(ScenarioError, match=r"nested\.toml: flow\.h(\[0\])+: arrays or tables nested more than 16"):
+        load_scenario(tmp_path / "nested.toml")
+
+
+def test_standard_input_as_dash(monkeypatch):
+    import io
+    import sys
+
+    text = (Path(__file__).resolve().parents[1] / "scenarios" / "landslide.toml").read_bytes()
+    monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(text)))
+    scene = load_scenario("-")
+    assert scene.source == "<stdin>" and scene.h == 1.0
+
+
+def test_all_mistakes_of_one_file_in_one_run():
+    data = copy.deepcopy(LANDSLIDE)
+    data["material"]["d"] = "1,5 cm"
+    data["material"]["chi"] = "x"
+    data["flow"]["h"] = "2^2 m"
+    data["flow"]["colour"] = "red"
+    data["flow"]["length"] = {"dist": [], "low": "1 km"}
+    with pytest.raises(ScenarioError) as caught:
+        scenario_from_dict(data, source="s.toml")
+    lines = str(caught.value).splitlines()
+    assert sorted(line.split(": ")[1] for line in lines) == ["flow.colour", "flow.h", "flow.length.dist",
+                                                             "material.chi", "material.d"]
+    assert all(line.startswith("s.toml: ") for line in lines)
+
+
+@pytest.mark.parametrize("path, value, words", [
+    ("material.chi", 10 ** 400, "an integer of about 401 digits is too large for a float"),
+    ("flow.h", {"dist": "lognormal", "median": "1 m", "gsd": 10 ** 400}, "an integer of about 401 digits"),
+    ("material.chi", "0.04", None),  # a quoted plain number reads as the batch cell 0.04 does
+])
+def test_huge_integers_anywhere_and_quoted_plain_numbers(path, value, words):
+    data = _with(path, value)
+    if words is None:
+        assert scenario_from_dict(data).chi == 0.04
+        return
+    with pytest.raises(ScenarioError) as caught:
+        scenario_from_dict(data, source="s.toml")
+    assert words in str(caught.value) and "\n" not in str(caught.value)

@@ -128,8 +128,8 @@ def test_bad_ranges_are_one_line_naming_the_key(spec, field, words):
 
 def test_dimensionless_range_refuses_a_unit_string():
     with pytest.raises(ScenarioError) as info:
-        uncertain(**{"material.chi": {"dist": "uniform", "low": "0.01", "high": 0.05}})
-    assert info.value.field == "material.chi.low" and "not a number" in info.value.message
+        uncertain(**{"material.chi": {"dist": "uniform", "low": "0.01 m", "high": 0.05}})
+    assert info.value.field == "material.chi.low" and "has a unit, but the field is a plain number" in info.value.message
 
 
 def test_range_on_a_table_profile_depth_is_refused():

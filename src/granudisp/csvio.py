@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 import re
+import stat
 import time
 from pathlib import Path
 from typing import Iterator
@@ -195,8 +197,26 @@ class _Fallback(Exception):
     module reads the rest."""
 
 
+def _check_regular(path: Path) -> None:
+    """Refuse a FIFO, a device or a socket before reading it (a FIFO with no writer would block
+    and a device such as /dev/zero never ends): opened without blocking, judged by ``fstat``."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError:
+        return  # open() below says what is wrong
+    try:
+        mode = os.fstat(fd).st_mode
+    finally:
+        os.close(fd)
+    if not stat.S_ISREG(mode) and not stat.S_ISDIR(mode):
+        what = "a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a device" if (
+            stat.S_ISCHR(mode) or stat.S_ISBLK(mode)) else "not a regular file"
+        raise CsvError(f"is {what}, not a regular file (expected a CSV file)")
+
+
 def read_header_cells(path: Path) -> list[str]:
     """The first non-empty record of ``path``, read by the csv module. Raises :class:`CsvError`."""
+    _check_regular(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as handle:
             for record in csv.reader(handle):

@@ -6,7 +6,13 @@ themselves (positive depth, incline inside the steady range, ...) are judged by
 :func:`granudisp.pipeline.row_errors`, the same checks that judge batch rows.
 
 Every problem becomes a :class:`ScenarioError` whose text is one line:
-``FILE: field: what is wrong (expected ...)``.
+``FILE: field: what is wrong (expected ...)``; the problems pydantic finds together (and those
+of the ranges) are raised together as :class:`ScenarioProblems`, one line each, so a file
+with five mistakes needs one run, not five.
+
+What is read: a regular file (a folder, a FIFO, a device is refused before any byte is read,
+so nothing blocks), or ``-`` for standard input; at most :data:`MAX_FILE_BYTES`; arrays and
+tables nested at most :data:`MAX_NESTING` deep; integers that fit a float.
 """
 
 from __future__ import annotations
@@ -14,8 +20,11 @@ from __future__ import annotations
 import copy
 import csv
 import dataclasses
-import math
+import io
+import os
 import re
+import stat
+import sys
 import tomllib
 import typing
 from pathlib import Path
@@ -43,15 +52,18 @@ def _quantity(dimension: units.Dimension):
     return Annotated[float, BeforeValidator(convert), dimension]
 
 
-def _finite(value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{value!r} is not a number (expected a plain number, e.g. 0.5)")
-    if not math.isfinite(value):
-        raise ValueError(f"{value!r} is not a finite number")
-    return float(value)
+def _plain(value):
+    """A plain-number field: a TOML number, or a string holding one (``chi = "0.04"``, read as
+    the batch cell ``0.04`` is, so both get the same verdict)."""
+    try:
+        if isinstance(value, str):
+            return units.parse_quantity(value, None)
+        return units.plain_number(value)
+    except units.UnitError as error:
+        raise ValueError(str(error)) from None
 
 
-Number = Annotated[float, BeforeValidator(_finite)]
+Number = Annotated[float, BeforeValidator(_plain)]
 Length = _quantity(units.LENGTH)
 Speed = _quantity(units.SPEED)
 Diffusivity = _quantity(units.DIFFUSIVITY)
@@ -169,6 +181,124 @@ def _describe(error: dict) -> tuple[str, str]:
     return field, f"{error['msg']} (got {given!r})"
 
 
+# ----------------------------------------------------------------------------- reading
+#: The largest scenario or profile table read. A real scenario is well under a kilobyte and a
+#: profile table of thousands of rows a few hundred kilobytes; this bounds the memory and time
+#: spent on a wrong file (a log, a device that never ends).
+MAX_FILE_BYTES = 8 << 20
+
+#: How deeply arrays and tables may nest. A scenario needs 3 (``flow.profile``, a range
+#: table); the bound keeps a pathological file from exhausting the parser's stack.
+MAX_NESTING = 16
+
+#: At most this many problems of one file are listed (then how many more).
+MAX_PROBLEMS = 20
+
+#: The name that reads a scenario from standard input.
+STDIN = "-"
+
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+class ScenarioProblems(ScenarioError):
+    """Several problems of one file: ``problems`` (each a :class:`ScenarioError`); ``str()`` is
+    one line per problem. ``source``, ``field`` and ``message`` are the first problem's."""
+
+    def __init__(self, problems: list[ScenarioError]):
+        self.problems = list(problems)
+        first = self.problems[0]
+        super().__init__(first.source, first.field, first.message)
+
+    def __str__(self) -> str:
+        return "\n".join(ScenarioError.__str__(p) for p in self.problems)
+
+
+def _raise_all(problems: list[ScenarioError]) -> None:
+    if len(problems) > MAX_PROBLEMS:
+        more = len(problems) - MAX_PROBLEMS
+        problems = problems[:MAX_PROBLEMS] + [ScenarioError(problems[0].source, None, f"{more} more problems "
+                                                            "not listed (expected fewer mistakes per file)")]
+    if len(problems) == 1:
+        raise problems[0]
+    if problems:
+        raise ScenarioProblems(problems)
+
+
+def read_limited(path: str | Path) -> bytes:
+    """The bytes of a regular file (or of standard input for ``-``), at most :data:`MAX_FILE_BYTES`.
+
+    Raises ValueError with a one-line reason (no file name): not found, a folder, a FIFO or a
+    device (refused from ``fstat`` after a non-blocking open, so a FIFO with no writer or an
+    endless device never blocks or fills memory), too large, unreadable.
+    """
+    if str(path) == STDIN:
+        stream = sys.stdin.buffer if sys.stdin is not None and hasattr(sys.stdin, "buffer") else None
+        if stream is None:
+            raise ValueError("standard input is closed (expected a scenario on standard input for -)")
+        data = stream.read(MAX_FILE_BYTES + 1)
+    else:
+        try:
+            fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+        except FileNotFoundError:
+            raise ValueError("file not found") from None
+        except IsADirectoryError:
+            raise ValueError("is a folder, not a scenario file") from None
+        except OSError as error:
+            raise ValueError(f"cannot be read ({error.strerror or error})") from None
+        try:
+            mode = os.fstat(fd).st_mode
+            if not stat.S_ISREG(mode):
+                what = next((words for test, words in _KINDS if test(mode)), "not a regular file")
+                raise ValueError(f"is {what}, not a regular file (expected a file; {STDIN} reads standard input)")
+            os.set_blocking(fd, True)
+            with io.FileIO(fd, "rb", closefd=False) as handle:
+                data = handle.read(MAX_FILE_BYTES + 1)
+        except OSError as error:
+            raise ValueError(f"cannot be read ({error.strerror or error})") from None
+        finally:
+            os.close(fd)
+    if len(data) > MAX_FILE_BYTES:
+        size = next(f"{MAX_FILE_BYTES / 2 ** p:g} {unit}" for p, unit in ((20, "MiB"), (10, "KiB"), (0, "bytes"))
+                    if MAX_FILE_BYTES >= 2 ** p)
+        raise ValueError(f"is larger than {size} (expected a scenario file or profile table; is this the right "
+                         "file?)")
+    return data
+
+
+def _decode(data: bytes) -> str:
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(f"is not UTF-8 text (byte {error.start}: {data[error.start:error.start + 1]!r}; "
+                         "expected a text file)") from None
+
+
+def _structure_problems(data, source: str) -> list[ScenarioError]:
+    """Nesting deeper than :data:`MAX_NESTING` and integers too large for a float, anywhere in
+    the parsed TOML (walked without recursion)."""
+    problems: list[ScenarioError] = []
+    stack = [(data, "", 0)]
+    while stack:
+        node, where, depth = stack.pop()
+        if isinstance(node, (dict, list)):
+            if depth >= MAX_NESTING:
+                problems.append(ScenarioError(source, where or None, f"arrays or tables nested more than "
+                                              f"{MAX_NESTING} deep (expected a value, e.g. h = \"1 m\")"))
+                continue
+            items = node.items() if isinstance(node, dict) else ((f"[{i}]", v) for i, v in enumerate(node))
+            children = [(v, f"{where}.{k}" if where and not k.startswith("[") else f"{where}{k}", depth + 1)
+                        for k, v in items]
+            stack.extend(reversed(children))
+        elif isinstance(node, int) and not isinstance(node, bool):
+            try:
+                units.plain_number(node)
+            except units.UnitError as error:
+                if error.kind == "too-large":
+                    problems.append(ScenarioError(source, where or None, str(error)))
+    return problems
+
+
 # ----------------------------------------------------------------------------- loading
 def load_scenario(path: str | Path) -> Scene:
     """Read, check and convert a scenario file. Raises :class:`ScenarioError`.
@@ -182,21 +312,22 @@ def load_scenario(path: str | Path) -> Scene:
 def load_uncertain_scenario(path: str | Path) -> UncertainScene:
     """Like :func:`load_scenario`, keeping the ranges: the central scene (every range at its
     median) and the distributions. Raises :class:`ScenarioError`."""
+    stdin = str(path) == STDIN
+    source = "<stdin>" if stdin else str(path)
     path = Path(path)
-    source = str(path)
     try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(source, None, "file not found") from None
-    except IsADirectoryError:
-        raise ScenarioError(source, None, "is a directory, not a scenario file") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise ScenarioError(source, None, f"cannot be read ({error})") from None
+        text = _decode(read_limited(STDIN if stdin else path))
+    except ValueError as error:
+        raise ScenarioError(source, None, str(error)) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(source, "TOML syntax", str(error)) from None
-    return uncertain_scenario_from_dict(data, source=source, base_dir=path.parent, default_name=path.stem)
+    except RecursionError:
+        raise ScenarioError(source, "TOML syntax", f"arrays or tables nested too deeply (expected at most "
+                            f"{MAX_NESTING} levels)") from None
+    base_dir, name = (Path("."), "stdin") if stdin else (path.parent, path.stem)
+    return uncertain_scenario_from_dict(data, source=source, base_dir=base_dir, default_name=name)
 
 
 def scenario_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = ".",
@@ -208,12 +339,13 @@ def scenario_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path 
 def uncertain_scenario_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = ".",
                                  default_name: str = "scenario") -> UncertainScene:
     """Like :func:`scenario_from_dict`, keeping the ranges (see :func:`load_uncertain_scenario`)."""
-    data, ranges = _split_ranges(data, source)
+    _raise_all(_structure_problems(data, source))
+    data, ranges, problems = _split_ranges(data, source)
     try:
         parsed = ScenarioFile.model_validate(data)
     except ValidationError as error:
-        field, message = _describe(error.errors(include_url=False)[0])
-        raise ScenarioError(source, field, message) from None
+        problems += [ScenarioError(source, *_describe(detail)) for detail in error.errors(include_url=False)]
+    _raise_all(problems)
     scene = _to_scene(parsed, source, Path(base_dir), default_name)
     if ranges:
         if scene.table is not None:
@@ -249,11 +381,14 @@ def _field_type(path: str):
 def _split_ranges(data, source: str):
     """Take the ranges (tables such as ``{ dist = "loguniform", low = "1 cm", high = "10 cm" }``)
     out of the numeric fields of ``data``: returns a copy of ``data`` with each range replaced
-    by its median, and the distributions by Scene attribute. Raises :class:`ScenarioError`."""
+    by its median, the distributions by Scene attribute, and the problems of the ranges (a
+    wrong range is replaced by a placeholder of the right type, so the schema does not report
+    it a second time)."""
     if not isinstance(data, dict):
-        return data, {}
+        return data, {}, []
     data = copy.deepcopy(data)
     ranges: dict[str, Distribution] = {}
+    problems: list[ScenarioError] = []
     for attribute, path in NUMERIC_FIELDS.items():
         *parents, key = path.split(".")
         node = data
@@ -272,16 +407,26 @@ def _split_ranges(data, source: str):
                 raise ValueError(str(detail["ctx"]["error"]) if detail["type"] == "value_error"
                                  else detail["msg"]) from None
 
+        placeholder = f"1 {dimension.si_unit}" if dimension is not None else 1.0
+        dist_name = node[key].get("dist")
+        if "dist" in node[key] and not isinstance(dist_name, str):
+            shown = {"list": "an array", "dict": "a table"}.get(type(dist_name).__name__, repr(dist_name))
+            problems.append(ScenarioError(source, f"{path}.dist", f"{shown} is not a distribution name (expected "
+                                          'a string, e.g. dist = "loguniform")'))
+            node[key] = placeholder
+            continue
         try:
             dist = parse_range(path, node[key], convert)
         except RangeError as error:
-            raise ScenarioError(source, error.field, error.message) from None
+            problems.append(ScenarioError(source, error.field, error.message))
+            node[key] = placeholder
+            continue
         # A placeholder of the right type for the schema; the exact median replaces it later.
         if dimension is not None:
             dist = dataclasses.replace(dist, unit=dimension.si_unit)
         node[key] = f"{dist.median!r} {dist.unit}" if dimension is not None else dist.median
         ranges[attribute] = dist
-    return data, ranges
+    return data, ranges, problems
 
 
 def _to_scene(parsed: ScenarioFile, source: str, base_dir: Path, default_name: str) -> Scene:
@@ -357,16 +502,17 @@ def read_profile_table(path: Path, source: str) -> TableProfile:
         return ScenarioError(source, field, f"{path.name}: {message}")
 
     try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            rows = [row for row in csv.reader(handle) if row and any(cell.strip() for cell in row)
-                    and not row[0].lstrip().startswith("#")]
-    except FileNotFoundError:
-        raise error("file not found (paths are relative to the scenario file)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise error(f"cannot be read ({exc})") from None
+        text = _decode(read_limited(path))
+        rows = [row for row in csv.reader(io.StringIO(text, newline="")) if row and any(cell.strip() for cell in row)
+                and not row[0].lstrip().startswith("#")]
+    except ValueError as exc:
+        hint = " (paths are relative to the scenario file)" if str(exc) == "file not found" else ""
+        raise error(f"{exc}{hint}") from None
+    except csv.Error as exc:
+        raise error(f"is not valid CSV ({exc})") from None
     if not rows:
         raise error("is empty (expected a header `z [m], v [m/s]` and rows)")
-    factors: dict[str, float] = {}
+    factors: dict[str, str] = {}  # column name -> its header unit
     for position, cell in enumerate(rows[0]):
         match = HEADER.match(cell)
         if not match or match["name"] not in _TABLE_COLUMNS:
@@ -377,25 +523,35 @@ def read_profile_table(path: Path, source: str) -> TableProfile:
         if not unit:
             raise error(f"column {name} has no unit (expected e.g. `{name} [{_TABLE_COLUMNS[name].si_unit}]`)")
         try:
-            factors[name] = units.si_factor(unit, _TABLE_COLUMNS[name])
+            units.si_factor(unit, _TABLE_COLUMNS[name])
         except units.UnitError as exc:
             raise error(f"column {name}: {exc}") from None
+        factors[name] = unit
     for needed in ("z", "v"):
         if needed not in factors:
             raise error(f"no {needed} column (expected a header `z [m], v [m/s]`, optionally `D [m^2/s]`)")
     names = list(factors)
-    values: dict[str, list[float]] = {name: [] for name in names}
     for line, row in enumerate(rows[1:], start=2):
         if len(row) != len(names):
             raise error(f"row {line} has {len(row)} values (expected {len(names)})")
-        for name, cell in zip(names, row):
-            try:
-                values[name].append(float(cell) * factors[name])
-            except ValueError:
-                raise error(f"row {line}: {cell.strip()!r} is not a number (column {name})") from None
+    # the reader of scenario fields and batch cells: a bare number takes the header's unit
+    values: dict[str, list[float]] = {}
+    for position, name in enumerate(names):
+        cells = [row[position] for row in rows[1:]]
+        column, problems = units.to_si_many(cells, _TABLE_COLUMNS[name], header_unit=factors[name])
+        empty = next((i for i, cell in enumerate(cells) if not cell.strip(" \t")), None)
+        if problems or empty is not None:
+            first = min([*problems, *([empty] if empty is not None else [])])
+            reason = problems[first] if first in problems else "is empty (expected a number)"
+            raise error(f"row {first + 2}: column {name}: {reason}")
+        values[name] = column.tolist()
     table = TableProfile(values["z"], values["v"], values.get("D"), source=path.name)
     problem = table.check()
     if problem:
+        problem = re.sub(r"np\.float64\(([^()]*)\)", r"\1", problem)  # the number, not numpy's repr
+        if problem.startswith("must start at the bed"):
+            problem += ("; a table of bin centres (e.g. from a DEM) needs a row at the bed: add a first row "
+                        "with z = 0 and v = 0 (no slip)" + (" and the bed's D" if "D" in names else ""))
         raise error(problem)
     return table
 

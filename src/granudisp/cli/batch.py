@@ -13,8 +13,8 @@ EXIT_ROWS_FAILED = EXIT_SOME_FAILED
 
 
 @click.command()
-@click.argument("base", type=click.Path(dir_okay=False, path_type=str))
-@click.argument("rows", type=click.Path(dir_okay=False, path_type=str))
+@click.argument("base")
+@click.argument("rows")
 @click.option("-o", "--output", required=True, metavar="FILE",
               help="Results CSV (written beside the target and renamed at the end; a device or FIFO is written "
                    "through); - for standard output.")

@@ -11,7 +11,7 @@ from .options import (EXIT_BAD_INPUT, collector_paused, console_for, each_scenar
 
 
 @click.command()
-@click.argument("scenarios", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=str))
+@click.argument("scenarios", nargs=-1, required=True)
 @click.option("--format", "fmt", type=click.Choice(["table", "csv", "json"]), default="table", show_default=True,
               help="table: readable units and words; csv: one row per scenario in SI; json: value and unit.")
 @output_option
@@ -27,8 +27,8 @@ from .options import (EXIT_BAD_INPUT, collector_paused, console_for, each_scenar
 def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio, verbose, samples, seed):
     """Estimate the effective dispersivity of each SCENARIO file (TOML).
 
-    Files that fail give one error line each; the others are still estimated, and the exit
-    status is 2 if any failed. A field given as a range, e.g.
+    Files that fail give one error line per mistake; the others are still estimated, and the
+    exit status is 2 if any failed. - reads a scenario from standard input. A field given as a range, e.g.
     d = { dist = "loguniform", low = "1 cm", high = "10 cm" }, is estimated at its median
     unless --samples is given.
     """

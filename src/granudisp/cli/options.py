@@ -39,12 +39,14 @@ class CommandError(click.ClickException):
     exit_code = EXIT_BAD_INPUT
 
     def show(self, file=None) -> None:
-        click.echo(f"error: {self.message}", err=True)
+        echo_error(self.message)
 
 
 def echo_error(message: str) -> None:
-    """One ``error: ...`` line on stderr (for a failure that does not end the command)."""
-    click.echo(f"error: {message}", err=True)
+    """``error: ...`` on stderr, one line per line of ``message`` (a file with several
+    mistakes lists each), for a failure that does or does not end the command."""
+    for line in message.splitlines() or [""]:
+        click.echo(f"error: {line}", err=True)
 
 
 def library_message(error: Exception, where: str | None = None) -> str | None:

@@ -14,7 +14,7 @@ EXIT_DISAGREES = 1
 
 
 @click.command()
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=str))
+@click.argument("scenario")
 @click.option("-n", "--particles", type=click.IntRange(min=200), default=None,
               help="Number of tracer particles (default: as many as fit a budget of about 10-15 s, 4096-40960).")
 @click.option("--seed", type=click.IntRange(min=0), default=defaults.VERIFY_SEED, show_default=True,
