@@ -55,7 +55,18 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
     out.length = col["length"]
     h = np.where(columns.profile == "table", np.nan, col["h"])
 
-    # 1. mean speed (and depth, for tables)
+    v_mean = _mean_speed(out, columns, good, h)  # fills h for table rows
+    _dispersion(out, columns, good, h, v_mean, method)
+    _mixing_time(out, columns, good, h)
+    _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments)
+    out.h = h
+    return out
+
+
+def _mean_speed(out, columns, good, h):
+    """Step 1: the mean speed, given, from the mu(I) rheology (paper Eq. 7, 9), or from the
+    profile table (which gives the depth too: ``h`` is filled for those rows)."""
+    col = columns.numeric
     v_mean = col["mean_speed"].copy()
     from_rheology = good & np.isnan(v_mean) & _given(col["incline"])
     if from_rheology.any():
@@ -64,13 +75,17 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
         v_mean[from_rheology] = rheology.mean_speed(col["h"][from_rheology], r["incline"], r["d"], r["phi"], g,
                                                     r["I0"], r["theta0"], r["theta2"])
         out.inertial_number[from_rheology] = rheology.inertial_number(r["incline"], r["I0"], r["theta0"],
-                                                                         r["theta2"])
+                                                                      r["theta2"])
     on_table = good & (columns.profile == "table")
     if on_table.any():
         h[on_table], v_mean[on_table] = columns.table.h, columns.table.v_mean
     out.v_mean = np.where(good, v_mean, np.nan)
+    return v_mean
 
-    # 2. diffusivity and dispersion, one model at a time
+
+def _dispersion(out, columns, good, h, v_mean, method):
+    """Step 2: diffusivity scale, depth mean and enhancement, one model and profile kind at a
+    time: closed form (paper Eq. 17) where one exists and is allowed, quadrature otherwise."""
     for name, model in MODELS.items():
         for rows_are_table in (False, True):
             rows = good & (columns.diffusivity == name) & ((columns.profile == "table") == rows_are_table)
@@ -83,31 +98,38 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
             else:
                 _dispersion_on_power_family(out, rows, name, model, columns, h, v_mean, use_closed)
 
-    # 3. the true mixing time 1/lambda_1 (nan: none), then spreading at the runout
+
+def _mixing_time(out, columns, good, h):
+    """Step 3: the true mixing time 1/lambda_1 (nan where there is none)."""
     if good.any():
         mu = transverse.mixing_rates(out, columns, good, h)
         with np.errstate(divide="ignore"):
             out.t_mix = np.where(good & (mu > 0.0), h**2 / (out.D0 * mu), np.nan)
+
+
+def _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments):
+    """Step 4, rows with a runout length: time scales, regime (from t_adv/t_mix), Taylor's
+    width and, with ``moments``, Aris's moments at the runout."""
+    col = columns.numeric
     with_runout = good & _given(col["length"])
-    if with_runout.any():
-        D0, L, v = out.D0[with_runout], col["length"][with_runout], out.v_mean[with_runout]
-        t_diff = spreading.diffusion_time(h[with_runout], D0)
-        t_adv = spreading.advection_time(L, v)
-        out.t_diffusion[with_runout] = t_diff
-        out.t_advection[with_runout] = t_adv
-        out.time_ratio[with_runout] = t_adv / t_diff
-        t_mix = out.t_mix[with_runout]
-        mixing_ratio = np.where(np.isnan(t_mix), 0.0, t_adv / t_mix)  # no mixing time: never mixed
-        out.mixing_ratio[with_runout] = np.where(np.isnan(t_mix), np.nan, mixing_ratio)
-        out.regime[with_runout] = spreading.regime(mixing_ratio, taylor_ratio, marginal_ratio)
-        sigma, fwhm = spreading.gaussian_width(out.D_eff[with_runout], t_adv)
-        out.sigma_runout[with_runout], out.fwhm_runout[with_runout] = sigma, fwhm
-        with_moments = with_runout & _given(out.t_mix) & np.isfinite(out.D_eff)
-        if moments and with_moments.any():
-            release_z = col.get("release_z", np.full(n, np.nan))
-            transverse.runout_moments(out, columns, with_moments, h, release_z)
-    out.h = h
-    return out
+    if not with_runout.any():
+        return
+    D0, L, v = out.D0[with_runout], col["length"][with_runout], out.v_mean[with_runout]
+    t_diff = spreading.diffusion_time(h[with_runout], D0)
+    t_adv = spreading.advection_time(L, v)
+    out.t_diffusion[with_runout] = t_diff
+    out.t_advection[with_runout] = t_adv
+    out.time_ratio[with_runout] = t_adv / t_diff
+    t_mix = out.t_mix[with_runout]
+    mixing_ratio = np.where(np.isnan(t_mix), 0.0, t_adv / t_mix)  # no mixing time: never mixed
+    out.mixing_ratio[with_runout] = np.where(np.isnan(t_mix), np.nan, mixing_ratio)
+    out.regime[with_runout] = spreading.regime(mixing_ratio, taylor_ratio, marginal_ratio)
+    sigma, fwhm = spreading.gaussian_width(out.D_eff[with_runout], t_adv)
+    out.sigma_runout[with_runout], out.fwhm_runout[with_runout] = sigma, fwhm
+    with_moments = with_runout & _given(out.t_mix) & np.isfinite(out.D_eff)
+    if moments and with_moments.any():
+        release_z = col.get("release_z", np.full(len(columns), np.nan))
+        transverse.runout_moments(out, columns, with_moments, h, release_z)
 
 
 def _dispersion_on_power_family(out, rows, name, model, columns, h, v_mean, use_closed):
