@@ -35,9 +35,13 @@ THETA_LONG = 40.0
 X_EDGES = (math.log(THETA_SHORT), -6.0, -2.5, 0.5, math.log(THETA_LONG))
 X_DEGREE = 28
 #: Shape pieces: Savage–Dai in ``a = (3 - alpha)^(2/3)`` (the alpha -> 3 limit is a series in
-#: it, as for mu_1 in :mod:`~granudisp.physics.mixing`), constant D in ``ln alpha``.
-ALPHA_RANGE = {"savage-dai": (0.05, 3.0), "constant": (0.05, 4.0)}
-SHAPE_EDGES = {"savage-dai": (0.0, 0.35, 0.9, 1.5, (3.0 - 0.05) ** (2.0 / 3.0)),
+#: it, as for mu_1 in :mod:`~granudisp.physics.mixing`), constant D in ``ln alpha``. The
+#: Savage–Dai pieces shrink towards a = 0 (alpha = 3), where the moments are not analytic in a:
+#: one piece over [0, 0.35] left 1e-7 to 2e-6 in its last Chebyshev coefficients.
+#: Savage–Dai rows above 2.999 go to the direct solver: the table's last piece meets it to
+#: ~1e-9 up to there, 3e-8 at 2.9999 and 3e-7 at alpha = 3 (non-analytic end point).
+ALPHA_RANGE = {"savage-dai": (0.05, 2.999), "constant": (0.05, 4.0)}
+SHAPE_EDGES = {"savage-dai": (0.0, 0.04, 0.15, 0.35, 0.9, 1.5, (3.0 - 0.05) ** (2.0 / 3.0)),
                "constant": (math.log(0.05), math.log(0.3), math.log(1.5), math.log(4.0))}
 SHAPE_DEGREE = 24
 #: File of the stored tables (built by :func:`build_tables`, ``python -m
@@ -138,13 +142,14 @@ def _build_column(family, alpha):
     return values.reshape(3, len(X_EDGES) - 1, X_DEGREE + 1), constants
 
 
-def build_tables(family: str, workers: int = 2):
+def build_tables(family: str, workers: int = 2, edges=None):
     """Chebyshev coefficients for ``family``: ``table`` (3, shape pieces, time pieces, SHAPE_DEGREE+1,
-    X_DEGREE+1) and ``constants`` (3, shape pieces, SHAPE_DEGREE+1). Minutes of work (every node
+    X_DEGREE+1) and ``constants`` (3, shape pieces, SHAPE_DEGREE+1), on ``edges`` (default
+    :data:`SHAPE_EDGES`). Minutes of work (every node
     is a graded-mesh solve): run once by ``python -m granudisp.physics.uniform_moments``."""
     from concurrent.futures import ProcessPoolExecutor
 
-    edges = SHAPE_EDGES[family]
+    edges = SHAPE_EDGES[family] if edges is None else edges
     nodes = _chebyshev_nodes(SHAPE_DEGREE + 1)
     variables = [lo + (hi - lo) * (nodes + 1.0) / 2.0 for lo, hi in zip(edges[:-1], edges[1:])]
     alphas = [float(a) for v in variables for a in alpha_of(family, v)]
