@@ -51,6 +51,8 @@ DIFFUSIVITY = Dimension("a diffusivity", "[length] ** 2 / [time]", "m^2/s", '"1e
 TIME = Dimension("a time", "[time]", "s", '"0.01 s"')
 ACCELERATION = Dimension("an acceleration", "[length] / [time] ** 2", "m/s^2", '"9.81 m/s^2"')
 ANGLE = Dimension("an angle", "", "rad", '"28 deg"')
+MASS_FLOW = Dimension("a mass flow rate", "[mass] / [time]", "kg/s", '"2 kg/s"')
+DENSITY = Dimension("a density", "[mass] / [length] ** 3", "kg/m^3", '"2500 kg/m^3"')
 
 #: The kinds of :class:`UnitError`, so callers never parse the message.
 KINDS = ("empty", "too-long", "syntax", "arithmetic", "no-number", "no-unit", "unknown-unit", "dimension",
