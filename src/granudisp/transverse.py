@@ -19,6 +19,7 @@ so :func:`granudisp.pipeline.run` computes them only when asked (``moments=True`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -145,56 +146,223 @@ def power_moment_model(alpha: float, c: float, b: float, release_s, size: int) -
 
 @lru_cache(maxsize=256)
 def table_moment_model(shape: TableShape, release_s, degree: int) -> moment_method.MomentModel:
+    """The moment hierarchy of a table shape (cached); the elements are graded towards the
+    release height (``focus``), where the moments have a kink at short times."""
     spectrum = mixing.table_spectrum(np.array(shape.s_nodes), np.array(shape.Dt_left), np.array(shape.Dt_right),
-                                     degree)
+                                     degree, focus=release_s)
     w = np.interp(spectrum.s, shape.s_nodes, shape.w_nodes)
     return moment_method.MomentModel.from_spectrum(spectrum, w, release_s)
 
 
 def moment_models(shape, release_s):
     """The (coarse, fine) pair of moment models for a shape: tuple ``(alpha, c, b)`` or a
-    :class:`TableShape`; ``release_s`` None (uniform) or s0 in [0, 1]."""
+    :class:`TableShape`; ``release_s`` None (uniform) or s0 in [0, 1]. On the power family the
+    physics chooses the basis (:func:`~granudisp.physics.moments.power_moment_models`: the
+    log-depth basis near alpha = 3, bounded in cost)."""
     kind = "uniform" if release_s is None else "point"
     if isinstance(shape, TableShape):
         return tuple(table_moment_model(shape, release_s, p) for p in MOMENT_TABLE_DEGREES[kind])
-    return tuple(power_moment_model(*shape, release_s, N) for N in MOMENT_SIZES[kind])
+    return moment_method.power_moment_models(*shape, release_s)
+
+
+def _release_s_column(release_z, h):
+    """``s0 = 1 - z0/h`` per row (nan: uniform), clamped as :func:`release_s` does."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(np.isnan(release_z), np.nan, np.clip(1.0 - release_z / h, 0.0, 1.0))
 
 
 def runout_moments(out, columns, rows, h, release_z):
     """Fill ``sigma_moments``, ``skewness``, ``mean_shift_moments``, ``sigma_ratio`` and
-    ``moment_error`` for the rows (mask) that have a runout and a finite mixing time."""
+    ``moment_error`` at t_adv for the rows (mask) with a runout (Aris's moments, paper Eq. 1 in
+    moments, from :mod:`~granudisp.physics.moments`).
+
+    One function per kind of row, the same for one row and for a million, so ``estimate`` and
+    ``batch`` give the same digits: a uniform release on the power family goes through
+    :func:`~granudisp.physics.moments.uniform_release_moments` (vectorised, a table look-up for
+    Savage–Dai and constant D); a release at one height through
+    :func:`~granudisp.physics.moments.power_runout_moments` once per unique shape and height;
+    a table through its moment models (E-function sums for sigma, Talbot for the third moment).
+    The moments at a finite time exist without a mixing time too (Savage–Dai alpha > 3), so
+    those rows are computed as well; their error estimates say how far to trust them. A row
+    the solver refuses gets a note and empty moments.
+    """
+    tau_all = np.full(len(columns), np.nan)
+    Pe_all = np.full(len(columns), np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tau_all[rows] = out.t_advection[rows] * out.D0[rows] / h[rows] ** 2
+        Pe_all[rows] = out.v_mean[rows] * h[rows] / out.D0[rows]
+    s0_all = _release_s_column(release_z, h)
     table_rows = rows & (columns.profile == "table")
     power_rows = rows & ~table_rows
-    shapes = {}
     if power_rows.any():
         alpha, c, b = power_shapes(columns, power_rows, h, out.v_mean)
-        for i, key in zip(np.flatnonzero(power_rows), zip(alpha.tolist(), c.tolist(), b.tolist())):
-            shapes[i] = key
+        index = np.flatnonzero(power_rows)
+        uniform = np.isnan(s0_all[index])
+        if uniform.any():
+            i = index[uniform]
+            try:
+                variance, third, error = moment_method.uniform_release_moments(
+                    alpha[uniform], c[uniform], b[uniform], tau_all[i], Pe_all[i])
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+                out.add_note(i, f"the moments at the runout could not be computed ({problem})")
+            else:
+                _store_moments(out, i, h[i], variance, third, error, None)
+        groups: dict = {}
+        for j in np.flatnonzero(~uniform):
+            key = (float(alpha[j]), float(c[j]), float(b[j]), float(s0_all[index[j]]))
+            groups.setdefault(key, []).append(index[j])
+        for (a, cc, bb, s0), members in groups.items():
+            i = np.array(members)
+            try:
+                r = moment_method.power_runout_moments(a, cc, bb, s0, tau_all[i], Pe_all[i])
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+                out.add_note(i, f"the moments at the runout could not be computed ({problem})")
+                continue
+            _store_moments(out, i, h[i], r.variance, r.third, np.maximum(r.sigma_error, r.skewness_error),
+                           h[i] * r.mean)
     if table_rows.any():
+        groups = {}
         for i, shape in zip(np.flatnonzero(table_rows), table_shapes(columns, table_rows, out.D0)):
-            shapes[i] = shape
-    groups: dict = {}
+            s0 = None if np.isnan(s0_all[i]) else float(s0_all[i])
+            groups.setdefault((shape, s0), []).append(i)
+        for (shape, s0), members in groups.items():
+            i = np.array(members)
+            try:
+                coarse, fine = moment_models(shape, s0)
+                tau, Pe = tau_all[i], Pe_all[i]
+                variance = fine.variance(tau, Pe)
+                rough = coarse.variance(tau, Pe)
+                mean, third = np.empty(i.size), np.empty(i.size)
+                for j in range(i.size):  # the Talbot contour is per time
+                    M1, _, third_j = fine.central_moments(tau[j:j + 1], Pe[j])
+                    mean[j], third[j] = M1[0], third_j[0]
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+                out.add_note(i, f"the moments at the runout could not be computed ({problem})")
+                continue
+            error = np.abs(np.sqrt(rough / variance) - 1.0)
+            _store_moments(out, i, h[i], variance, third, error, None if s0 is None else h[i] * mean)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out.sigma_ratio[rows] = out.sigma_moments[rows] / out.sigma_runout[rows]
+
+
+def _store_moments(out, index, h, variance, third, error, mean_shift):
+    """Write the moments of the rows ``index`` (variance in h^2, third central moment in h^3)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out.sigma_moments[index] = h * np.sqrt(variance)
+        out.skewness[index] = third / variance**1.5
+    out.moment_error[index] = error
+    if mean_shift is not None:  # a uniform release stays centred on v_mean t
+        out.mean_shift_moments[index] = mean_shift
+
+
+# ------------------------------------------------------------------ distribution, RTD
+def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
+    """Fill the distribution at t_adv (``x_mean``, ``x_p05``, ``x_p50``, ``x_p95``, measured from
+    the release point in the lab frame) and the residence-time curve at the runout station
+    (``rtd_*``, ``rtd_tanks``) for the rows (mask), with their error estimates, and note every
+    row whose numbers are not good to ``warn_error``.
+
+    From :func:`~granudisp.physics.distribution.concentration` and
+    :func:`~granudisp.physics.distribution.residence_time`: ``x = ell + h X`` (X in the frame
+    moving with v_mean, in units of h), times ``t = tau h^2/D0``. The distribution's error is its
+    own CDF error estimate, or the disagreement of its variance with Aris's (``sigma_moments``)
+    where that is larger (a cheap, independent check of the whole series); ``x_mean`` is the
+    moments' mean where they ran. About 0.1-1 s a row, seconds at Pe >~ 1e4 (a layer per unique
+    shape and release, cached).
+    """
+    from .physics import distribution
+
+    shapes = row_shapes(out, columns, rows, h)
+    s0_all = _release_s_column(release_z, h)
     for i, shape in shapes.items():
-        z0 = release_z[i]
-        s0 = None if np.isnan(z0) else release_s(float(z0), float(h[i]))
-        groups.setdefault((shape, s0), []).append(i)
-    for (shape, s0), index in groups.items():
-        index = np.array(index)
-        coarse, fine = moment_models(shape, s0)
-        D0, v = out.D0[index], out.v_mean[index]
-        tau = out.t_advection[index] * D0 / h[index] ** 2
-        Pe = v * h[index] / D0
-        variance = fine.variance(tau, Pe)
-        rough = coarse.variance(tau, Pe)
-        sigma = h[index] * np.sqrt(variance)
-        out.sigma_moments[index] = sigma
-        out.moment_error[index] = np.abs(np.sqrt(rough / variance) - 1.0)
-        for j, i in enumerate(index):
-            M1, var_t, third = fine.central_moments(tau[j:j + 1], Pe[j])
-            out.skewness[i] = float(third[0] / var_t[0] ** 1.5)
-            if s0 is not None:  # a uniform release stays centred on v_mean t
-                out.mean_shift_moments[i] = float(h[i] * M1[0])
-    out.sigma_ratio[rows] = out.sigma_moments[rows] / out.sigma_runout[rows]
+        s0 = None if np.isnan(s0_all[i]) else float(s0_all[i])
+        hi, D0, ell = float(h[i]), float(out.D0[i]), float(out.length[i])
+        tau = float(out.t_advection[i]) * D0 / hi**2
+        Pe = float(out.v_mean[i]) * hi / D0
+        try:
+            layer = distribution_layer(shape, s0)
+            found = distribution.concentration(layer, Pe, tau)
+            x05, x50, x95 = found.quantile([0.05, 0.5, 0.95])
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+            out.add_note([i], f"the distribution at the runout could not be computed ({problem}): x_mean and "
+                              "x_p05..x_p95 are empty")
+        else:
+            error = found.error
+            sigma = out.sigma_moments[i]
+            if np.isfinite(sigma) and sigma > 0.0:
+                error = max(error, abs(hi * math.sqrt(max(found.variance, 0.0)) / sigma - 1.0))
+            # the mean from the moments where they ran (exact; a uniform release stays centred on
+            # v_mean t), else the distribution's own
+            shift = out.mean_shift_moments[i]
+            moments_ran = np.isfinite(sigma)
+            out.x_mean[i] = ell + (float(shift) if np.isfinite(shift) else 0.0 if moments_ran else hi * found.mean)
+            out.x_p05[i], out.x_p50[i], out.x_p95[i] = ell + hi * x05, ell + hi * x50, ell + hi * x95
+            out.distribution_error[i] = error
+            if not error <= warn_error:
+                out.add_note([i], f"the distribution at the runout ({found.method}) is good only to about {error:.1g} "
+                                  "(of the released mass, or its spread against the moments'): read x_p05..x_p95 to "
+                                  "that accuracy")
+        try:
+            layer = distribution_layer(shape, s0)
+            rtd = distribution.residence_time(layer, Pe, ell / hi, D_eff_ratio=float(out.D_eff[i]) / D0)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+            out.add_note([i], f"the residence-time curve at the runout could not be computed ({problem}): rtd_* are "
+                              "empty")
+            continue
+        scale = hi**2 / D0
+        out.rtd_mean[i], out.rtd_sd[i] = rtd.mean * scale, rtd.sd * scale
+        out.rtd_p05[i], out.rtd_p50[i], out.rtd_p95[i] = rtd.p05 * scale, rtd.p50 * scale, rtd.p95 * scale
+        out.rtd_tanks[i] = rtd.tanks
+        out.rtd_error[i] = rtd.error
+        if not rtd.error <= warn_error:
+            out.add_note([i], f"the residence-time curve is good only to about {rtd.error:.1g} (of F): read rtd_* to "
+                              "that accuracy")
+
+
+def residence_curve(scene, result, points: int = 400):
+    """The residence-time curve of one estimated scene at its runout station, in SI units:
+    ``(t [s], E [1/s], F, ResidenceTime)`` (the last dimensionless, as
+    :func:`~granudisp.physics.distribution.residence_time` returns it). Raises ValueError
+    without a runout length or where the tracer never passes the station."""
+    from .physics import distribution
+
+    layer, Pe, _, X_L = scene_layer(scene, result)
+    rtd = distribution.residence_time(layer, Pe, X_L, points=points, D_eff_ratio=result.D_eff / result.D0)
+    scale = result.h**2 / result.D0
+    return rtd.tau * scale, rtd.E / scale, rtd.F, rtd
+
+
+# ------------------------------------------------------------------- table resolution
+@lru_cache(maxsize=64)
+def _table_resolution(table_key, name, D_c, beta):
+    from .physics.table_modes import table_resolution_error
+
+    z, v, D = table_key
+    if name == "table":
+        return table_resolution_error(np.array(z), np.array(v), D=np.array(D))
+    return table_resolution_error(np.array(z), np.array(v), D_c=D_c, beta=beta)
+
+
+def table_resolution(columns, rows):
+    """Estimated relative error that the table's row spacing puts into 𝒟 and t_mix, per row
+    (mask; nan elsewhere and for tables of fewer than 5 rows), from
+    :func:`~granudisp.physics.table_modes.table_resolution_error` (cached per model)."""
+    error = np.full(len(columns), np.nan)
+    table = columns.table
+    if table is None or table.z.size < 5:
+        return error
+    key = (tuple(table.z.tolist()), tuple(table.v.tolist()),
+           None if table.D is None else tuple(np.asarray(table.D, dtype=float).tolist()))
+    for i in np.flatnonzero(rows):
+        name = columns.diffusivity[i]
+        if name == "table":
+            error[i] = _table_resolution(key, name, None, None)
+        else:
+            mask = np.zeros(len(columns), dtype=bool)
+            mask[i] = True
+            D_c, beta = _affine(name, columns, mask)
+            error[i] = _table_resolution(key, name, float(D_c[0]), float(beta[0]))
+    return error
 
 
 # ------------------------------------------------------------------------------ tracers
@@ -222,3 +390,59 @@ def tracer_model(scene, result):
     alpha, c, b = power_shapes(columns, good, np.array([result.h]), np.array([result.v_mean]))
     key = (float(alpha[0]), float(c[0]), float(b[0]))
     return particles.TracerModel.power_family(*key), key
+
+
+# ------------------------------------------------------------------------- distribution
+@lru_cache(maxsize=256)
+def _table_layer(shape: TableShape, release_s):
+    from .physics import distribution
+
+    return distribution.table_layer(np.array(shape.s_nodes), np.array(shape.w_nodes), np.array(shape.Dt_left),
+                                    np.array(shape.Dt_right), release_s)
+
+
+def distribution_layer(shape, release_s):
+    """The :class:`~granudisp.physics.distribution.Layer` of a shape (the power family's
+    ``(alpha, c, b)`` or a :class:`TableShape`) and a release (None uniform, or s0 in [0, 1]);
+    cached per shape and release."""
+    from .physics import distribution
+
+    if isinstance(shape, TableShape):
+        return _table_layer(shape, release_s)
+    return distribution.power_family_layer(*(float(v) for v in shape), release_s)
+
+
+def row_shapes(out, columns, rows, h) -> dict:
+    """``{row index: shape}`` for the rows (mask) with a result: ``(alpha, c, b)`` on the power
+    family, a :class:`TableShape` on a table (the shapes the moments use)."""
+    shapes = {}
+    table_rows = rows & (columns.profile == "table")
+    power_rows = rows & ~table_rows
+    if power_rows.any():
+        alpha, c, b = power_shapes(columns, power_rows, h, out.v_mean)
+        for i, key in zip(np.flatnonzero(power_rows), zip(alpha.tolist(), c.tolist(), b.tolist())):
+            shapes[int(i)] = key
+    if table_rows.any():
+        for i, shape in zip(np.flatnonzero(table_rows), table_shapes(columns, table_rows, out.D0)):
+            shapes[int(i)] = shape
+    return shapes
+
+
+def scene_layer(scene, result):
+    """The distribution layer of one estimated scene and its dimensionless runout:
+    ``(layer, Pe, tau_adv, X_L)`` with ``tau_adv = t_adv D0/h^2`` and ``X_L = length/h``.
+    Raises ValueError without a runout length."""
+    if result.length is None or result.t_advection is None:
+        raise ValueError("no runout length (flow.length)")
+    columns = SceneColumns.from_scenes([scene])
+    h = np.array([result.h])
+    out = _OneRow(v_mean=np.array([result.v_mean]), D0=np.array([result.D0]))
+    shape = row_shapes(out, columns, np.array([True]), h)[0]
+    layer = distribution_layer(shape, release_s(scene.release_z, result.h))
+    return layer, result.Pe, result.t_advection * result.D0 / result.h**2, result.length / result.h
+
+
+@dataclass
+class _OneRow:
+    v_mean: np.ndarray
+    D0: np.ndarray
