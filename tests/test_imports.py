@@ -18,7 +18,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SCIPY_NUMERICS = ("scipy.integrate", "scipy.special", "scipy.interpolate", "scipy.linalg")
+SCIPY_NUMERICS = ("scipy.integrate", "scipy.special", "scipy.interpolate", "scipy.linalg", "scipy.optimize",
+                  "scipy.stats")
 HEAVY = SCIPY_NUMERICS + ("rich.table", "matplotlib")
 
 PROBE = """
@@ -50,6 +51,8 @@ def loaded(modules, prefixes):
     ["estimate", "scenarios/landslide.toml", "--format", "json", "--check"],  # runs the quadrature too
     ["estimate", "scenarios/chute_hwang_hogg.toml", "--format", "csv"],  # quadrature only
     ["estimate", "scenarios/chute.toml", "--format", "csv"],  # speed from the mu(I) rheology
+    # ranges read by pydantic, the median estimate in closed form (sampling is --samples' business)
+    ["estimate", "scenarios/uncertain/landslide.toml", "--format", "csv"],
 ])
 def test_estimates_import_no_scipy_numerics(argv):
     modules = modules_after(argv)

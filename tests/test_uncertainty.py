@@ -18,8 +18,7 @@ import granudisp.pipeline as pipeline
 from granudisp import estimate, scenario_from_dict
 from granudisp.cli import main
 from granudisp.scenario import ScenarioError, load_scenario, load_uncertain_scenario, uncertain_scenario_from_dict
-from granudisp.uncertainty import (CSV_COLUMNS, Distribution, quantiles, ranks, run_uncertainty, sample_columns,
-                                   spearman)
+from granudisp.uncertainty import CSV_COLUMNS, Distribution, quantiles, run_uncertainty, sample_columns, spearman
 
 ROOT = Path(__file__).resolve().parents[1]
 UNCERTAIN_LANDSLIDE = ROOT / "scenarios" / "uncertain" / "landslide.toml"
@@ -185,16 +184,14 @@ def test_quantiles_match_numpy_and_handle_infinity():
     assert np.isnan(quantiles(np.array([]), 0.5)).all()
 
 
-def test_ranks_and_spearman_match_scipy():
-    from scipy import stats
-
+def test_spearman_is_none_for_a_sample_that_does_not_vary():
     rng = np.random.default_rng(5)
     x = rng.integers(0, 20, 500).astype(float)  # many ties
     y = x**2 + rng.normal(size=500) * 30
-    assert ranks(x) + 1 == pytest.approx(stats.rankdata(x), abs=0)
-    # both are a Pearson correlation of the same ranks: equal to rounding
-    assert spearman(x, y) == pytest.approx(stats.spearmanr(x, y).statistic, abs=1e-13)
-    assert spearman(x, np.ones(500)) is None
+    assert spearman(x, np.ones(500)) is None and spearman(np.ones(500), y) is None and spearman(x[:1], y[:1]) is None
+    # a monotone transform keeps the ranks: rho = 1 exactly up to rounding of the rank sums
+    assert spearman(x, np.exp(x)) == pytest.approx(1.0, abs=1e-14)
+    assert 0.5 < spearman(x, y) < 1.0
 
 
 # -------------------------------------------------------------------------- monte carlo
@@ -394,13 +391,16 @@ def test_cli_no_valid_sample_is_an_error(tmp_path):
     assert result.exit_code == 2 and "none of the 2 samples is valid" in result.stderr
 
 
-def test_sampling_a_closed_form_scene_imports_no_scipy_numerics_or_matplotlib():
+def test_sampling_imports_scipy_stats_only_when_run_and_never_matplotlib():
+    """--samples is an application: it may import scipy.stats (distributions, spearmanr), lazily;
+    loading the scenario (the median estimate) must not (tests/test_imports.py), nor matplotlib."""
     code = ("import sys\n"
             "from granudisp.cli import main\n"
+            "import granudisp.uncertainty\n"
+            "print('BEFORE', 'scipy.stats' in sys.modules)\n"
             f"try:\n    main(['estimate', {str(UNCERTAIN_LANDSLIDE)!r}, '--samples', '500', '--seed', '1'])\n"
             "except SystemExit as stop:\n    assert stop.code == 0, stop.code\n"
-            "heavy = ('scipy.integrate', 'scipy.special', 'scipy.interpolate', 'scipy.linalg', 'scipy.stats',\n"
-            "         'matplotlib')\n"
-            "print('IMPORTED', sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib' or m in heavy))\n")
+            "print('IMPORTED', sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "BEFORE False" in out
     assert out.strip().splitlines()[-1] == "IMPORTED []"

@@ -81,35 +81,15 @@ def quantiles(x: np.ndarray, q) -> np.ndarray:
     return np.where(np.isinf(a), a, np.where(np.isinf(b) & (frac > 0), b, mixed))
 
 
-def ranks(x: np.ndarray) -> np.ndarray:
-    """Ranks 0..n-1, ties sharing their mean rank (as scipy.stats.rankdata(...) - 1; tested
-    against it). Not scipy.stats itself: sampling a closed-form scene must not import
-    scipy.stats (which imports scipy.special and scipy.linalg), a project rule."""
-    x = np.asarray(x, dtype=float)
-    order = np.argsort(x)  # ties are averaged below, so the sort need not be stable
-    xs = x[order]
-    new_group = np.r_[True, xs[1:] != xs[:-1]]
-    starts = np.flatnonzero(new_group)
-    ends = np.r_[starts[1:], x.size]
-    mean_rank = 0.5 * (starts + ends - 1)
-    out = np.empty(x.size)
-    out[order] = mean_rank[np.cumsum(new_group) - 1]
-    return out
-
-
 def spearman(x: np.ndarray, y: np.ndarray) -> float | None:
-    """Spearman's rank correlation of two samples; None when either does not vary."""
-    return _rank_correlation(ranks(x), ranks(y))
-
-
-def _rank_correlation(rx: np.ndarray, ry: np.ndarray) -> float | None:
-    """Pearson correlation of two rank vectors (Spearman's rho of the samples they rank)."""
-    rx = rx - rx.mean()
-    ry = ry - ry.mean()
-    norm = math.sqrt(float(np.dot(rx, rx)) * float(np.dot(ry, ry)))
-    if norm == 0.0:
+    """Spearman's rank correlation of two samples (scipy.stats.spearmanr: ties at their mean
+    rank); None when either does not vary or fewer than two are given."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.size < 2 or np.all(x == x[0]) or np.all(y == y[0]):
         return None
-    return float(np.dot(rx, ry) / norm)
+    from scipy import stats
+
+    return float(stats.spearmanr(x, y).statistic)
 
 
 # -------------------------------------------------------------------------------- results
@@ -234,7 +214,6 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
     meta = _result_metadata()
     bands, sensitivity = [], {}
     inputs = {dist.field: columns.numeric[attribute] for attribute, dist in uncertain.ranges.items()}
-    input_ranks = {path: ranks(x[valid]) for path, x in inputs.items()} if n_valid else {}
     undefined: dict[str, int] = {}
     for name in QUANTITIES:
         if not hasattr(out, name) or name not in meta:
@@ -255,11 +234,8 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
         finite = values[np.isfinite(values)]
         varies = finite.size > 0 and (finite.size < values.size or float(finite.max() - finite.min())
                                       > CONSTANT_SPREAD * float(np.max(np.abs(finite))))
-        output_ranks = ranks(values) if varies else None
-        rank_of = input_ranks if name not in undefined else {
-            path: ranks(x[valid][defined]) for path, x in inputs.items()}
-        sensitivity[name] = {path: (_rank_correlation(r, output_ranks) if varies else None)
-                             for path, r in rank_of.items()}
+        sensitivity[name] = {path: (spearman(x[valid][defined], values) if varies else None)
+                             for path, x in inputs.items()}
 
     with_runout = bool(np.any(out.regime[valid] != ""))
     shares: dict[str, float | None] = {}
