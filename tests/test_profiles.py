@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import re
+from fractions import Fraction
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy import integrate
 
-from granudisp.physics.profiles import NAMED_SHAPES, TableProfile, one_minus_power, power_velocity
+from granudisp.physics.profiles import NAMED_SHAPES, SHAPES, TableProfile, one_minus_power, power_velocity
+
+README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 @pytest.mark.parametrize("alpha", [0.3, 1.0, 1.5, 2.0, 3.7])
@@ -26,6 +32,18 @@ def test_one_minus_power_keeps_its_digits_as_alpha_goes_to_zero():
 
 def test_named_shapes_are_the_papers_cases():
     assert NAMED_SHAPES == {"couette": 1.0, "bagnold": 1.5, "poiseuille": 2.0}
+    # the shapes that fix no alpha read one extra input each
+    assert {name: shape.needs for name, shape in SHAPES.items() if shape.alpha is None} == {
+        "power": "flow.profile.alpha", "table": "flow.profile.file"}
+    assert all(shape.source and shape.description for shape in SHAPES.values())
+
+
+def test_readme_lists_the_registrys_shapes_with_their_alpha():
+    row = re.search(r"^\| `flow\.profile\.shape` \| (.*?) \| always \|$", README.read_text(encoding="utf-8"),
+                    flags=re.MULTILINE).group(1)
+    listed = re.findall(r"`([a-z]+)`(?: \((?:\u03b1 = )?([0-9/]+)\))?", row)
+    assert [name for name, _ in listed] == list(SHAPES)
+    assert {name: float(Fraction(alpha)) for name, alpha in listed if alpha} == NAMED_SHAPES
 
 
 def test_table_depth_mean_speed_and_shear():

@@ -19,10 +19,11 @@ import numpy as np
 from . import units
 from .defaults import METHODS  # noqa: F401
 from .physics.diffusivity import ModelParameters
-from .physics.profiles import TableProfile
+from .physics.profiles import SHAPES, TableProfile
 
 Method = Literal["auto", "closed", "quadrature"]
-PROFILE_SHAPES = ("bagnold", "couette", "poiseuille", "power", "table")
+#: The profile shape names, from the registry physics.profiles.SHAPES.
+PROFILE_SHAPES = tuple(SHAPES)
 
 # ------------------------------------------------------------------------------ thresholds
 #: Below this many grains across the depth the continuum picture is doubtful (the mu(I) law and

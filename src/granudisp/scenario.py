@@ -37,7 +37,7 @@ from .checks import row_errors
 from .display import HEADER
 from .model import NUMERIC_FIELDS, Scene, SceneColumns, ScenarioError
 from .physics.diffusivity import MODEL_ONLY_PARAMETERS, MODELS, unused_parameter
-from .physics.profiles import NAMED_SHAPES, TableProfile
+from .physics.profiles import NAMED_SHAPES, SHAPES, TableProfile
 from .ranges import Distribution, RangeError, UncertainScene, parse_range
 
 
@@ -82,9 +82,13 @@ class MaterialSection(_Strict):
     phi: Number | None = Field(None, description="solids fraction, e.g. 0.55")
 
 
+#: The schema's choices, from the registries (physics.profiles.SHAPES, physics.diffusivity.MODELS).
+ShapeName = Literal[tuple(SHAPES)]
+ModelName = Literal[tuple(MODELS)]
+
+
 class ProfileSection(_Strict):
-    shape: Literal["bagnold", "couette", "poiseuille", "power", "table"] = Field(
-        description="bagnold | couette | poiseuille | power | table")
+    shape: ShapeName = Field(description=" | ".join(SHAPES))
     alpha: Number | None = Field(None, description="profile exponent, e.g. 1.5")
     file: str | None = Field(None, description='profile table, e.g. "profile.csv"')
 
@@ -119,8 +123,7 @@ class FlowSection(_Strict):
 
 
 class DiffusivitySection(_Strict):
-    model: Literal["savage-dai", "constant", "hwang-hogg", "table"] = Field(
-        description="savage-dai | constant | hwang-hogg | table")
+    model: ModelName = Field(description=" | ".join(MODELS))
     value: Diffusivity | None = Field(None, description='constant diffusivity, e.g. "1e-6 m^2/s"')
     base: Diffusivity | None = Field(None, description='base diffusivity D_b, e.g. "1e-6 m^2/s"')
     K: Time | None = Field(None, description='shear coefficient K, e.g. "0.01 s"')

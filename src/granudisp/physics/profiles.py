@@ -20,10 +20,42 @@ Everything here is plain numpy over arrays, in SI units (m, m/s, 1/s).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-#: Named shapes of the power family and their exponent alpha.
-NAMED_SHAPES: dict[str, float] = {"couette": 1.0, "bagnold": 1.5, "poiseuille": 2.0}
+
+@dataclass(frozen=True)
+class ProfileShape:
+    """One value of ``flow.profile.shape``: the exponent it fixes and where it comes from.
+
+    ``alpha`` is the power-family exponent the name fixes, or None when it fixes none
+    (``power`` reads ``flow.profile.alpha``; ``table`` a measured profile, no exponent);
+    ``needs`` is the one extra input (schema path) the shape reads, or None.
+    """
+
+    name: str
+    alpha: float | None
+    needs: str | None
+    description: str
+    source: str
+
+
+#: The profile shapes, in the order messages and the README list them: one table that the
+#: loader, batch, ``row_errors``, the schema and the README read.
+SHAPES: dict[str, ProfileShape] = {shape.name: shape for shape in (
+    ProfileShape("bagnold", 1.5, None, "Bagnold profile of a dense granular incline",
+                 "Christov & Stone 2014, Eq. (9); Bagnold 1954"),
+    ProfileShape("couette", 1.0, None, "plane Couette flow (linear shear)", "Christov & Stone 2014, Eq. (16)"),
+    ProfileShape("poiseuille", 2.0, None, "free-surface film (half of plane Poiseuille flow)",
+                 "Christov & Stone 2014, Eq. (16)"),
+    ProfileShape("power", None, "flow.profile.alpha", "power family with a given exponent alpha > 0",
+                 "Christov & Stone 2014, Eq. (16)"),
+    ProfileShape("table", None, "flow.profile.file", "measured profile v(z) from a CSV table",
+                 "measured points, piecewise linear in z (TableProfile)"),
+)}
+#: Named shapes of the power family and their exponent alpha (the rows of SHAPES that fix one).
+NAMED_SHAPES: dict[str, float] = {name: shape.alpha for name, shape in SHAPES.items() if shape.alpha is not None}
 
 
 def one_minus_power(log_s, alpha):
