@@ -102,6 +102,7 @@ import numpy as np
 
 from .mixing import Spectrum, moment_map_exponent, power_family_spectrum, table_spectrum
 from .moments import MomentModel
+from .quadrature import gauss_legendre_01
 
 #: Half-width of the moment window in standard deviations: the mass outside mean +- 16 sd is
 #: far below the CDF tolerance once the distribution is near-Gaussian, and the flow bounds
@@ -551,8 +552,7 @@ def _kernel_parts(profile, Pe, tau, s):
 
 def _graded(split):
     """Nodes and weights on [0, 1] for each split depth (rows), graded towards the split."""
-    xg, wg = np.polynomial.legendre.leggauss(KERNEL_POINTS)
-    xg, wg = 0.5 * (xg + 1.0), 0.5 * wg
+    xg, wg = gauss_legendre_01(KERNEL_POINTS)
     r = KERNEL_RATIO ** np.arange(KERNEL_PANELS + 1)  # 1 ... small: distances as fractions
     edges = np.concatenate([r, [0.0]])  # from 1 down to 0
     lo, hi = edges[1:], edges[:-1]  # panel [lo, hi] in fraction of the side length
@@ -777,10 +777,10 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
         return 0.5 * (lo_t + hi_t)
 
     # mean and spread: int (1 - F) and 2 int tau (1 - F) over [start, end] (F ~ 0 before, ~1 after)
-    xg, wg = np.polynomial.legendre.leggauss(16)
+    xg, wg = gauss_legendre_01(16)
     edges = np.linspace(start, end, 33)
-    t_nodes = (0.5 * (edges[:-1] + edges[1:])[:, None] + 0.5 * np.diff(edges)[:, None] * xg[None, :]).ravel()
-    w_nodes = (0.5 * np.diff(edges)[:, None] * wg[None, :]).ravel()
+    t_nodes = (edges[:-1, None] + np.diff(edges)[:, None] * xg[None, :]).ravel()
+    w_nodes = (np.diff(edges)[:, None] * wg[None, :]).ravel()
     rest = 1.0 - F_and_E(t_nodes)[0]
     mean = start + float(np.sum(w_nodes * rest))
     second = start**2 + 2.0 * float(np.sum(w_nodes * t_nodes * rest))

@@ -64,6 +64,8 @@ from functools import cache, lru_cache
 
 import numpy as np
 
+from .quadrature import gauss_legendre_01
+
 #: Relative agreement of two successive refinements at which mu_1 is accepted.
 DEFAULT_RTOL = 1e-11
 #: Basis sizes tried, in order, on the power family.
@@ -79,12 +81,6 @@ PI2 = math.pi**2
 
 # --------------------------------------------------------------------------- quadrature
 @cache
-def _gauss_legendre(n: int):
-    x, w = np.polynomial.legendre.leggauss(n)
-    return 0.5 * (x + 1.0), 0.5 * w
-
-
-@cache
 def geometric_rule(n_points: int, panels: int = 20, ratio: float = 0.25):
     """Composite Gauss–Legendre on [0, 1] with panels shrinking geometrically towards x = 0.
 
@@ -93,7 +89,7 @@ def geometric_rule(n_points: int, panels: int = 20, ratio: float = 0.25):
     the number of panels, and polynomials of degree < 2 n_points are integrated exactly on each
     panel. Returns ``(x, w, log_x)`` (read-only arrays).
     """
-    xg, wg = _gauss_legendre(n_points)
+    xg, wg = gauss_legendre_01(n_points)
     edges = np.concatenate([[0.0], ratio ** np.arange(panels, 0, -1, dtype=float), [1.0]])
     a, b = edges[:-1, None], edges[1:, None]
     x = (a + (b - a) * xg).ravel()
@@ -261,7 +257,7 @@ def log_depth_spectrum(alpha: float, b: float, N: int, depth: float = LOG_DEPTH)
     """
     alpha, b = float(alpha), float(b)
     gap = 3.0 - alpha
-    xg, wg = _gauss_legendre(2 * N + 40)
+    xg, wg = gauss_legendre_01(2 * N + 40)
     u = 2.0 * xg - 1.0  # Legendre variable on [-1, 1]
     t = depth * xg**2
     wt = 2.0 * depth * xg * wg  # dt = 2 depth y dy

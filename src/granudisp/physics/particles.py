@@ -50,6 +50,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .quadrature import gauss_legendre_01
+
 #: Batches of particles for the confidence intervals (independent groups).
 BATCHES = 20
 #: Particles per independently seeded chunk (the unit of work of a thread).
@@ -166,10 +168,10 @@ class TracerModel:
         s = s[(s >= 0.0) & (s <= 1.0)]
         # rho = int ds / sqrt(2 Dt): Gauss-Legendre on each grid interval (the first and last
         # intervals, where Dt may vanish like s^m, by the exact power-law integral).
-        xg, wg = np.polynomial.legendre.leggauss(6)
+        xg, wg = gauss_legendre_01(6)
         a, b = s[:-1], s[1:]
-        mid = 0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * xg[None, :]
-        increments = 0.5 * (b - a) * np.sum(wg[None, :] / np.sqrt(2.0 * Dt(mid)), axis=1)
+        nodes = a[:, None] + (b - a)[:, None] * xg[None, :]
+        increments = (b - a) * np.sum(wg[None, :] / np.sqrt(2.0 * Dt(nodes)), axis=1)
         for end, m in ((0, m_surface), (-1, m_bed)):
             if m > 0.0:
                 length = b[end] - a[end]

@@ -40,6 +40,7 @@ from functools import cache, lru_cache
 import numpy as np
 
 from .moments import TALBOT_POINTS, talbot_contour, speed_deviation
+from .quadrature import gauss_legendre_01
 
 #: Geometric grading: ratio of successive element sizes. Each graded sequence (towards the
 #: surface, the bed, either side of a release height) stops at the element whose diffusion time
@@ -63,11 +64,6 @@ EXTRA_POINTS = 8
 @cache
 def _gauss(n: int):
     return np.polynomial.legendre.leggauss(n)
-
-
-def _gauss_unit(n: int):
-    x, w = _gauss(n)
-    return 0.5 * (x + 1.0), 0.5 * w
 
 
 def _shape_functions(p: int, xi):
@@ -248,7 +244,7 @@ def build(edges, Dt_of_s, w_of_s, p: int, release_s=None, surface_terms=None) ->
         """int over the first element of f phi_a phi_b (or phi_a' phi_b'), f = sum c s^e."""
         block = np.zeros((p + 1, p + 1))
         for coefficient, exponent in terms:
-            x, wx = _jacobi_rule(p + 2, float(exponent)) if exponent != 0.0 else _gauss_unit(p + 2)
+            x, wx = _jacobi_rule(p + 2, float(exponent)) if exponent != 0.0 else gauss_legendre_01(p + 2)
             V, S = _shape_functions(p, 2.0 * x - 1.0)
             B = S * (2.0 / h0) if derivative else V
             block += coefficient * h0 ** (exponent + 1.0) * np.einsum("q,qa,qb->ab", wx, B, B)

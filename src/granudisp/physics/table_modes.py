@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from .mixing import RESOLVED_FRACTION, Spectrum, _lobatto
+from .quadrature import gauss_legendre_01
 
 #: A table with more intervals than this groups them into macro elements at most 1/MAX_ELEMENTS
 #: wide, and (:data:`GRADING`) at most this fraction of their distance to the nearer end.
@@ -81,11 +82,10 @@ def element_edges(s_edges, elements: int | None = None, grading: float | None = 
 
 def _interval_rule(s_edges, Dl, Dr, n_q: int):
     """Gauss–Legendre with n_q points on every table interval: nodes, weights, Dt there (K * n_q,)."""
-    xg, wg = np.polynomial.legendre.leggauss(n_q)
-    u = 0.5 * (xg + 1.0)
+    u, wg = gauss_legendre_01(n_q)
     width = np.diff(s_edges)
     s = s_edges[:-1, None] + width[:, None] * u[None, :]
-    w = 0.5 * width[:, None] * wg[None, :]
+    w = width[:, None] * wg[None, :]
     Dt = Dl[:, None] + (Dr - Dl)[:, None] * u[None, :]
     return s.ravel(), w.ravel(), Dt.ravel()
 
