@@ -1,4 +1,4 @@
-"""Finite time (issue 5): accuracy and cost of the mixing time, the moments and `verify`.
+"""Finite time: accuracy and cost of the mixing time, the moments and `verify`.
 
     python benchmarks/bench_finite_time.py             # ~2-3 min; prints, writes benchmarks/results/finite_time.md
     python benchmarks/bench_finite_time.py --seeds 4   # also the bias of verify over several seeds (slower)
@@ -88,7 +88,7 @@ def throughput(lines):
 
 
 def moments(lines, repeats=9):
-    from granudisp import finite_time, load_scenario
+    from granudisp import load_scenario, transverse
     from granudisp.pipeline import SceneColumns, run
 
     lines += ["## 1. Moments per scenario (caches cleared)", "",
@@ -99,8 +99,8 @@ def moments(lines, repeats=9):
         run(columns, moments=True)
         with_m, without = [], []
         for _ in range(repeats):
-            finite_time.power_moment_model.cache_clear()
-            finite_time.table_moment_model.cache_clear()
+            transverse.power_moment_model.cache_clear()
+            transverse.table_moment_model.cache_clear()
             t = time.perf_counter()
             run(columns, moments=True)
             with_m.append(time.perf_counter() - t)
@@ -130,7 +130,8 @@ def verify(lines, seeds: int):
         lines.append(f"| {path.stem} | {wall:.1f} | {particles_} | {steps} | " + " | ".join(verdicts) + " |")
     lines.append("")
     if seeds:
-        from granudisp import estimate, finite_time, load_scenario
+        from granudisp import estimate, load_scenario
+        from granudisp.verify import verify as verify_scene
 
         lines += [f"Bias of the default time step: deviation of the particles from the engine, mean over {seeds} "
                   "seeds (relative), beside the mean 95 % half-width of one run.", "",
@@ -141,7 +142,7 @@ def verify(lines, seeds: int):
             result = estimate(scene)
             d, hd, s, hs = [], [], [], []
             for seed in range(1, seeds + 1):
-                r = finite_time.verify(scene, seed=seed)
+                r = verify_scene(scene, seed=seed)
                 d.append(r.D_measured.value / result.D_eff - 1)
                 hd.append((r.D_measured.high - r.D_measured.value) / result.D_eff)
                 s.append(r.sigma_measured.value / result.sigma_moments - 1)

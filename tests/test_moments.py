@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from granudisp import ScenarioError, estimate, load_scenario, scenario_from_dict
-from granudisp import finite_time
+from granudisp import transverse
 from granudisp.physics import dispersion, mixing, moments
 from granudisp.physics.moments import exp_divided_difference
 from granudisp.pipeline import Result, SceneColumns
@@ -22,7 +22,7 @@ SHAPES = [(0.5, 0.0, 1.0), (1.0, 0.0, 1.0), (1.5, 0.0, 1.0), (2.5, 0.0, 1.0), (1
 
 
 def model(shape, release=None, size=48):
-    return finite_time.power_moment_model(*shape, release, size)
+    return transverse.power_moment_model(*shape, release, size)
 
 
 def power_w_moments(alpha):
@@ -56,11 +56,11 @@ def test_long_times_on_the_measured_table():
     """The same on the DEM table (piecewise linear v and D), against the table quadrature."""
     scene = load_scenario(SCENARIOS / "dem_profile.toml")
     result = estimate(scene)
-    shape = finite_time.table_shapes(SceneColumns.from_scenes([scene]), np.array([True]), np.array([result.D0]))[0]
+    shape = transverse.table_shapes(SceneColumns.from_scenes([scene]), np.array([True]), np.array([result.D0]))[0]
     t_mix = result.t_mix * result.D0 / result.h**2
     tau = np.array([40.0, 80.0]) * t_mix
     for release in (None, 0.0, 0.6):
-        m = finite_time.table_moment_model(shape, release, 7)
+        m = transverse.table_moment_model(shape, release, 7)
         variance = m.variance(tau, result.Pe)
         slope = (variance[1] - variance[0]) / (2.0 * (tau[1] - tau[0]))
         assert slope * result.D0 == pytest.approx(result.D_eff, rel=1e-10)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from granudisp import estimate, load_scenario
-from granudisp import finite_time
+from granudisp import transverse
+from granudisp.verify import verify
 from granudisp.physics import mixing, particles
 from granudisp.pipeline import SceneColumns
 
@@ -26,7 +27,7 @@ SIGMAS = 4.0
 def dem_model():
     scene = load_scenario(SCENARIOS / "dem_profile.toml")
     result = estimate(scene)
-    model, _ = finite_time.tracer_model_for(scene, result)
+    model, _ = transverse.tracer_model(scene, result)
     return model, result
 
 
@@ -101,7 +102,7 @@ def test_the_spread_of_the_tracers_is_the_moment_methods(shape, release, tau_ove
     X, _ = particles.track(model, Pe, 8192, [tau], min(1 / mu / steps, tau / 50), seed=11, release_s=release)
     x = X[:, 0] - X[:, 0].mean()
     m2, m4 = np.mean(x**2), np.mean(x**4)
-    exact = finite_time.power_moment_model(*shape, release, 48).variance([tau], Pe)[0]
+    exact = transverse.power_moment_model(*shape, release, 48).variance([tau], Pe)[0]
     assert _within(m2, exact, math.sqrt((m4 - m2**2) / x.size))
 
 
@@ -114,8 +115,8 @@ def test_the_spread_on_the_measured_table():
     x = X[:, 0] - X[:, 0].mean()
     m2, m4 = np.mean(x**2), np.mean(x**4)
     scene = load_scenario(SCENARIOS / "dem_profile.toml")
-    shape = finite_time.table_shapes(SceneColumns.from_scenes([scene]), np.array([True]), np.array([result.D0]))[0]
-    exact = finite_time.table_moment_model(shape, None, 6).variance([tau], result.Pe)[0]
+    shape = transverse.table_shapes(SceneColumns.from_scenes([scene]), np.array([True]), np.array([result.D0]))[0]
+    exact = transverse.table_moment_model(shape, None, 6).variance([tau], result.Pe)[0]
     assert _within(m2, exact, math.sqrt((m4 - m2**2) / x.size))
 
 
@@ -152,7 +153,7 @@ def test_verify_agrees_with_the_engine_on_the_chute_with_few_particles():
     """The whole check with 4,096 particles (~1 s): the engine's 𝒟 and the moments' sigma and
     skewness inside twice the particles' 95 % half-widths (about 4 standard errors)."""
     scene = load_scenario(SCENARIOS / "chute.toml")
-    report = finite_time.verify(scene, n_particles=4096, seed=5, threads=2)
+    report = verify(scene, n_particles=4096, seed=5, threads=2)
 
     def inside(engine, measured):
         half = measured.high - measured.value
@@ -174,7 +175,7 @@ def test_verify_refuses_a_layer_without_mixing_time():
                      "profile": {"shape": "power", "alpha": 3.5}},
             "diffusivity": {"model": "savage-dai"}}
     with pytest.raises(EstimateError, match="no finite mixing time"):
-        finite_time.verify(scenario_from_dict(copy.deepcopy(data)), n_particles=256)
+        verify(scenario_from_dict(copy.deepcopy(data)), n_particles=256)
 
 
 def test_the_verify_command(tmp_path):

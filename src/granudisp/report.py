@@ -114,7 +114,7 @@ def print_table(result: Result, console, verbose: bool = False) -> None:
 
 # ------------------------------------------------------------------------------- verify
 def print_verify(report, console) -> bool:
-    """Print a :class:`~granudisp.finite_time.VerifyReport` as a rich table; return whether every
+    """Print a :class:`~granudisp.verify.VerifyReport` as a rich table; return whether every
     engine value lies inside the particles' 95 % confidence interval."""
     from rich.table import Table
 
