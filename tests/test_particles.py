@@ -11,7 +11,6 @@ import pytest
 
 from granudisp import estimate, load_scenario
 from granudisp import transverse
-from granudisp.verify import verify
 from granudisp.physics import mixing, particles
 from granudisp.pipeline import SceneColumns
 
@@ -147,54 +146,6 @@ def test_reflection_is_exact_for_a_driftless_walk():
     mean = sigma * math.sqrt(2 / math.pi) * math.exp(-start**2 / (2 * sigma**2)) + start * (1 - 2 * phi)
     assert z.min() >= 0.0
     assert _within(z.mean(), mean, z.std() / math.sqrt(n))
-
-
-def test_verify_agrees_with_the_engine_on_the_chute_with_few_particles():
-    """The whole check with 4,096 particles (~1 s): the engine's 𝒟 and the moments' sigma and
-    skewness inside twice the particles' 95 % half-widths (about 4 standard errors)."""
-    scene = load_scenario(SCENARIOS / "chute.toml")
-    report = verify(scene, n_particles=4096, seed=5, threads=2)
-
-    def inside(engine, measured):
-        half = measured.high - measured.value
-        return abs(measured.value - engine) <= 2 * half
-
-    assert inside(report.D_eff, report.D_measured)
-    assert inside(report.sigma_moments, report.sigma_measured)
-    assert inside(report.skewness_moments, report.skewness_measured)
-    assert report.particles == 4096 and report.steps > 1000
-
-
-def test_verify_refuses_a_layer_without_mixing_time():
-    import copy
-
-    from granudisp import EstimateError, scenario_from_dict
-
-    data = {"material": {"d": "10 cm", "chi": 0.04},
-            "flow": {"h": "1 m", "mean_speed": "10 m/s", "length": "2 km",
-                     "profile": {"shape": "power", "alpha": 3.5}},
-            "diffusivity": {"model": "savage-dai"}}
-    with pytest.raises(EstimateError, match="no finite mixing time"):
-        verify(scenario_from_dict(copy.deepcopy(data)), n_particles=256)
-
-
-def test_the_verify_command(tmp_path):
-    """`granudisp verify`: the table and the agreement line, exit 0 (fixed seed, small N); a
-    bad --time-step is a usage error (2); a layer without mixing time is one error line (2)."""
-    from click.testing import CliRunner
-
-    from granudisp.cli import main
-
-    runner = CliRunner()
-    done = runner.invoke(main, ["verify", str(SCENARIOS / "chute.toml"), "-n", "4096", "--seed", "5"])
-    assert done.exit_code == 0, done.output
-    assert "particles (95 % interval)" in done.stdout and "agree with the engine" in done.stdout
-    bad = runner.invoke(main, ["verify", str(SCENARIOS / "chute.toml"), "--time-step", "3 kg"])
-    assert bad.exit_code == 2 and "--time-step" in bad.output
-    text = (SCENARIOS / "landslide.toml").read_text().replace('shape = "bagnold"', 'shape = "power"\nalpha = 3.5')
-    (tmp_path / "s.toml").write_text(text)
-    none = runner.invoke(main, ["verify", str(tmp_path / "s.toml"), "-n", "256"])
-    assert none.exit_code == 2 and "no finite mixing time" in none.output
 
 
 def test_batch_intervals_use_students_t_for_the_number_of_batches():

@@ -17,7 +17,7 @@ from .model import EstimateError
 from .pipeline import estimate
 from .transverse import TracerUnsupported, release_s, tracer_model
 
-__all__ = ["VerifyReport", "verify", "TracerUnsupported"]
+__all__ = ["VerifyReport", "TrackingPlan", "tracking_plan", "verify", "TracerUnsupported"]
 
 #: Defaults of the particle check, in units of the mixing time t_mix: burn-in before the
 #: dispersivity is measured (e^-6 of the initial depth profile left), the shorter of the two
@@ -27,7 +27,7 @@ VERIFY_LAG = 6.0
 VERIFY_WINDOW = 36.0
 #: Default time steps per mixing time and work budgets (particle steps; about 10-15 s on the
 #: project's two cores under load), for depth steps exact in law (Savage–Dai, constant D) and
-#: for Euler steps (Hwang–Hogg, tables). Measured biases at these steps (benchmarks/bench_verify.py,
+#: for Euler steps (Hwang–Hogg, tables). Measured biases at these steps (benchmarks/bench_finite_time.py --seeds,
 #: several seeds): below 0.5 % of 𝒟, inside the statistical intervals of about 1-2 %.
 VERIFY_STEPS_PER_MIX = {"exact": 25.0, "euler": 100.0}
 VERIFY_BUDGET = {"exact": 1.2e8, "euler": 6.0e7}
@@ -58,29 +58,40 @@ class VerifyReport:
     seconds: float = 0.0
 
 
-def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_step: float | None = None,
-           threads: int = VERIFY_THREADS, progress=None, on_start=None) -> VerifyReport:
-    """Track tracer particles through the scene and measure 𝒟 and the spread at the runout.
+@dataclass(frozen=True)
+class TrackingPlan:
+    """The times and sizes of one particle check, dimensionless (time unit ``T = h^2/D0``)."""
 
-    ``time_step`` in seconds (default :data:`VERIFY_STEPS_PER_MIX`: t_mix/25 where the depth
-    steps are exact in law, t_mix/100 otherwise); ``n_particles`` default: as many as fit
-    :data:`VERIFY_BUDGET` particle steps, within :data:`VERIFY_PARTICLES`. ``on_start(total_work)`` and ``progress(work_done)`` drive a
-    progress bar. Raises :class:`~granudisp.model.EstimateError` where there is nothing to
-    verify (no finite mixing time, infinite 𝒟).
+    T: float  # s, the time unit
+    Pe: float  # v_mean h / D0
+    kind: str  # "exact" (depth steps exact in law) or "euler"
+    dtau: float  # time step
+    start: float  # end of the burn-in: first time of the measured window
+    lag: float  # the shorter of the two lags of the dispersivity estimate
+    grid: np.ndarray  # the measured window's evenly spaced record times
+    tau_adv: float | None  # the runout time, when the scene has a length
+    records: np.ndarray  # every recorded time (grid and runout)
+    early: float  # the finer step up to an early runout
+    n_steps: int
+    n_particles: int
+
+
+def tracking_plan(result, exact_depth: bool, n_particles: int | None = None,
+                  time_step: float | None = None) -> TrackingPlan:
+    """Time step, record times and particle number for the engine's ``result`` of a scene.
+
+    The window is :data:`VERIFY_BURN_IN` mixing times of burn-in, then :data:`VERIFY_WINDOW`
+    mixing times recorded every ``VERIFY_LAG / 6`` mixing times, plus the runout time; the
+    step is ``t_mix / VERIFY_STEPS_PER_MIX`` (or ``time_step`` seconds) and at least 50 steps
+    reach an early runout; the default particle number fills :data:`VERIFY_BUDGET`, rounded
+    to whole chunks, within :data:`VERIFY_PARTICLES`.
     """
-    import time
-
     from .physics import particles
 
-    result = estimate(scene)
-    if result.t_mix is None:
-        raise EstimateError("no finite mixing time: the tracers never mix over the depth, there is no 𝒟 to measure")
-    model, _ = tracer_model(scene, result)
     h, D0 = result.h, result.D0
-    T = h * h / D0  # the time unit
-    Pe = result.v_mean * h / D0
-    t_mix = result.t_mix / T  # dimensionless
-    kind = "exact" if model.exact_depth else "euler"
+    T = h * h / D0
+    t_mix = result.t_mix / T
+    kind = "exact" if exact_depth else "euler"
     dtau = (time_step / T) if time_step else t_mix / VERIFY_STEPS_PER_MIX[kind]
     lag = VERIFY_LAG * t_mix
     start = VERIFY_BURN_IN * t_mix
@@ -94,24 +105,40 @@ def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_
     if n_particles is None:
         n_particles = int(np.clip(VERIFY_BUDGET[kind] / n_steps, *VERIFY_PARTICLES))
         n_particles = particles.CHUNK * max(1, round(n_particles / particles.CHUNK))
-    release = release_s(scene.release_z, h)
-    if on_start is not None:
-        on_start(n_particles * n_steps)
-    began = time.perf_counter()
-    X, times = particles.track(model, Pe, n_particles, records, dtau, seed, release, threads, progress,
-                               fine_until=tau_adv or 0.0, fine_step=early)
-    seconds = time.perf_counter() - began
+    return TrackingPlan(T, result.v_mean * h / D0, kind, dtau, start, lag, grid, tau_adv, records, early, n_steps,
+                        n_particles)
 
-    uniform_grid = np.isin(times, grid)
-    D_hat = particles.dispersivity(X[:, uniform_grid], times[uniform_grid], start, lag)
-    D_measured = particles.Estimate(D0 * D_hat.value, D0 * D_hat.low, D0 * D_hat.high, D0 * D_hat.batches)
-    sigma_measured = skew_measured = None
-    if tau_adv is not None:
-        column = int(np.flatnonzero(np.isclose(times, tau_adv, rtol=1e-12, atol=0.0))[0])
-        sigma_x, skew_measured = particles.spread(X[:, column])
-        sigma_measured = particles.Estimate(h * sigma_x.value, h * sigma_x.low, h * sigma_x.high, h * sigma_x.batches)
+
+def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_step: float | None = None,
+           threads: int = VERIFY_THREADS, progress=None, on_start=None) -> VerifyReport:
+    """Track tracer particles through the scene and measure 𝒟 and the spread at the runout.
+
+    ``time_step`` in seconds (default :data:`VERIFY_STEPS_PER_MIX`: t_mix/25 where the depth
+    steps are exact in law, t_mix/100 otherwise); ``n_particles`` default: as many as fit
+    :data:`VERIFY_BUDGET` particle steps, within :data:`VERIFY_PARTICLES` (see
+    :func:`tracking_plan`). ``on_start(total_work)`` and ``progress(work_done)`` drive a
+    progress bar. Raises :class:`~granudisp.model.EstimateError` where there is nothing to
+    verify (no finite mixing time, infinite 𝒟).
+    """
+    import time
+
+    from .physics import particles
+
+    result = estimate(scene)
+    if result.t_mix is None:
+        raise EstimateError("no finite mixing time: the tracers never mix over the depth, there is no 𝒟 to measure")
+    model, _ = tracer_model(scene, result)
+    plan = tracking_plan(result, model.exact_depth, n_particles, time_step)
+    if on_start is not None:
+        on_start(plan.n_particles * plan.n_steps)
+    began = time.perf_counter()
+    X, times = particles.track(model, plan.Pe, plan.n_particles, plan.records, plan.dtau, seed,
+                               release_s(scene.release_z, result.h), threads, progress,
+                               fine_until=plan.tau_adv or 0.0, fine_step=plan.early)
+    seconds = time.perf_counter() - began
+    D_measured, sigma_measured, skew_measured = _measured(plan, X, times, result.h, result.D0)
     return VerifyReport(
-        scenario=scene.name, particles=n_particles, seed=seed, time_step=dtau * T, steps=n_steps,
+        scenario=scene.name, particles=plan.n_particles, seed=seed, time_step=plan.dtau * plan.T, steps=plan.n_steps,
         scheme={"bessel": "exact squared-Bessel depth steps", "lamperti": "Lamperti depth steps, " + (
             "exact (no drift)" if model.exact_depth else "Euler with exact Bessel ends")}[model.kind],
         D_eff=result.D_eff, D_measured=D_measured, sigma_moments=result.sigma_moments,
@@ -119,3 +146,19 @@ def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_
         skewness_measured=skew_measured, t_mix=result.t_mix, t_advection=result.t_advection,
         regime=result.regime, seconds=seconds,
     )
+
+
+def _measured(plan: TrackingPlan, X, times, h: float, D0: float):
+    """𝒟 [m^2/s] from the measured window, and the width [m] and skewness at the runout (None
+    without one), each a :class:`~granudisp.physics.particles.Estimate` with its interval."""
+    from .physics import particles
+
+    uniform_grid = np.isin(times, plan.grid)
+    D_hat = particles.dispersivity(X[:, uniform_grid], times[uniform_grid], plan.start, plan.lag)
+    D_measured = particles.Estimate(D0 * D_hat.value, D0 * D_hat.low, D0 * D_hat.high, D0 * D_hat.batches)
+    if plan.tau_adv is None:
+        return D_measured, None, None
+    column = int(np.flatnonzero(np.isclose(times, plan.tau_adv, rtol=1e-12, atol=0.0))[0])
+    sigma_x, skew_measured = particles.spread(X[:, column])
+    sigma_measured = particles.Estimate(h * sigma_x.value, h * sigma_x.low, h * sigma_x.high, h * sigma_x.batches)
+    return D_measured, sigma_measured, skew_measured

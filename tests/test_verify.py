@@ -1,0 +1,100 @@
+"""verify.py: the particle check of a scene — its time plan, its agreement with the engine, its
+refusals, and the ``granudisp verify`` command. Small particle numbers; tolerances in standard
+errors (the 95 % half-widths the check reports)."""
+
+import copy
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granudisp import EstimateError, estimate, load_scenario, scenario_from_dict, transverse
+from granudisp.physics import particles
+from granudisp.verify import (VERIFY_BUDGET, VERIFY_BURN_IN, VERIFY_LAG, VERIFY_PARTICLES, VERIFY_STEPS_PER_MIX,
+                              VERIFY_WINDOW, tracking_plan, verify)
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+def chute():
+    scene = load_scenario(SCENARIOS / "chute.toml")
+    result = estimate(scene)
+    model, _ = transverse.tracer_model(scene, result)
+    return scene, result, model
+
+
+def test_the_default_plan_follows_the_mixing_time_and_the_budget():
+    scene, result, model = chute()
+    plan = tracking_plan(result, model.exact_depth)
+    t_mix = result.t_mix / plan.T
+    assert plan.T == result.h**2 / result.D0 and plan.kind == ("exact" if model.exact_depth else "euler")
+    # products and sums of a few floats: equal to a few ulps
+    assert plan.dtau == pytest.approx(t_mix / VERIFY_STEPS_PER_MIX[plan.kind], rel=1e-15)
+    assert plan.grid[0] == plan.start == pytest.approx(VERIFY_BURN_IN * t_mix, rel=1e-15)
+    assert plan.grid[-1] == pytest.approx((VERIFY_BURN_IN + VERIFY_WINDOW) * t_mix, rel=1e-12)
+    assert np.diff(plan.grid) == pytest.approx(np.full(plan.grid.size - 1, VERIFY_LAG * t_mix / 6), rel=1e-12)
+    assert plan.tau_adv == result.t_advection / plan.T and plan.tau_adv in plan.records
+    assert set(plan.grid) <= set(plan.records)
+    # the particle number fills the budget to within half a chunk of particles, in whole chunks
+    assert plan.n_particles % particles.CHUNK == 0
+    assert VERIFY_PARTICLES[0] <= plan.n_particles <= VERIFY_PARTICLES[1]
+    if VERIFY_PARTICLES[0] < plan.n_particles < VERIFY_PARTICLES[1]:
+        assert abs(plan.n_particles * plan.n_steps - VERIFY_BUDGET[plan.kind]) <= particles.CHUNK * plan.n_steps / 2
+
+
+def test_a_given_step_and_particle_number_are_kept_and_no_length_means_no_runout_record():
+    scene, result, model = chute()
+    plan = tracking_plan(result, model.exact_depth, n_particles=512, time_step=1e-3)
+    assert plan.n_particles == 512 and plan.dtau * plan.T == pytest.approx(1e-3, rel=1e-15)
+    without_length = estimate(dataclasses.replace(scene, length=None))
+    plan = tracking_plan(without_length, model.exact_depth)
+    assert plan.tau_adv is None and np.array_equal(plan.records, plan.grid)
+    assert math.isclose(plan.early, plan.dtau, rel_tol=0.0)
+
+
+def test_verify_agrees_with_the_engine_on_the_chute_with_few_particles():
+    """The whole check with 4,096 particles (~1 s): the engine's 𝒟 and the moments' sigma and
+    skewness inside twice the particles' 95 % half-widths (about 4 standard errors)."""
+    scene = load_scenario(SCENARIOS / "chute.toml")
+    report = verify(scene, n_particles=4096, seed=5, threads=2)
+
+    def inside(engine, measured):
+        half = measured.high - measured.value
+        return abs(measured.value - engine) <= 2 * half
+
+    assert inside(report.D_eff, report.D_measured)
+    assert inside(report.sigma_moments, report.sigma_measured)
+    assert inside(report.skewness_moments, report.skewness_measured)
+    assert report.particles == 4096 and report.steps > 1000
+
+
+def test_verify_refuses_a_layer_without_mixing_time():
+    data = {"material": {"d": "10 cm", "chi": 0.04},
+            "flow": {"h": "1 m", "mean_speed": "10 m/s", "length": "2 km",
+                     "profile": {"shape": "power", "alpha": 3.5}},
+            "diffusivity": {"model": "savage-dai"}}
+    with pytest.raises(EstimateError, match="no finite mixing time"):
+        verify(scenario_from_dict(copy.deepcopy(data)), n_particles=256)
+
+
+def test_the_verify_command(tmp_path):
+    """`granudisp verify`: the table and the agreement line, exit 0 (fixed seed, small N); a
+    bad --time-step is a usage error (2); a layer without mixing time is one error line (2)."""
+    from click.testing import CliRunner
+
+    from granudisp.cli import main
+
+    runner = CliRunner()
+    done = runner.invoke(main, ["verify", str(SCENARIOS / "chute.toml"), "-n", "4096", "--seed", "5"])
+    assert done.exit_code == 0, done.output
+    assert "particles (95 % interval)" in done.stdout and "agree with the engine" in done.stdout
+    bad = runner.invoke(main, ["verify", str(SCENARIOS / "chute.toml"), "--time-step", "3 kg"])
+    assert bad.exit_code == 2 and "--time-step" in bad.output
+    text = (SCENARIOS / "landslide.toml").read_text().replace('shape = "bagnold"', 'shape = "power"\nalpha = 3.5')
+    (tmp_path / "s.toml").write_text(text)
+    none = runner.invoke(main, ["verify", str(tmp_path / "s.toml"), "-n", "256"])
+    assert none.exit_code == 2 and "no finite mixing time" in none.output
+
+
