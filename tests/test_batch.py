@@ -475,3 +475,16 @@ def test_a_name_column_labels_the_rows_and_is_echoed(tmp_path):
     assert result.exit_code == 0
     assert [r["name"] for r in rows] == ["  first run ", ""]  # as given
     assert [r["scenario"] for r in rows] == ["first run", "Debris avalanche, fine debris"]  # empty: the base's
+
+
+def test_a_throughput_row_replaces_the_base_speed(tmp_path):
+    # The landslide (mean speed 10 m/s, h 1 m) fed by 15 t/s over 1 m at 2500 kg/m^3 x 0.6:
+    # v = 15000/1500 = 10 m/s again, so the row prints the landslide's speed (to the last digit:
+    # 15000/(2500*0.6*1*1) is exact in binary floating point).
+    text = ("scenario,flow.mass_flow_rate [t/s],flow.width [m],material.density [kg/m^3],material.phi\n"
+            "fed,15,1,2500,0.6\n"
+            "no width,15,,2500,0.6\n")
+    result, rows = run(tmp_path, LANDSLIDE, text)
+    assert result.exit_code == 1
+    assert rows[0]["error"] == "" and rows[0]["v_mean [m/s]"] == "10.0"
+    assert rows[1]["error"].startswith("flow.width: missing (flow.mass_flow_rate needs the width")

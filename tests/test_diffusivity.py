@@ -36,7 +36,10 @@ def test_power_family_scale_is_exact_for_the_pure_models():
 def test_every_input_has_a_unit_and_every_model_a_source():
     for model in MODELS.values():
         assert len(model.units) == len(model.needs) and model.source and model.validity
-    assert MODEL_ONLY_PARAMETERS == ("diffusivity.K", "diffusivity.base", "diffusivity.value", "material.chi")
+        assert len(model.optional_units) == len(model.optional)
+    assert MODEL_ONLY_PARAMETERS == ("diffusivity.K", "diffusivity.base", "diffusivity.floor", "diffusivity.value",
+                                     "material.chi")
+    assert users_of("diffusivity.floor") == ["savage-dai"]
     assert users_of("material.d") == ["savage-dai"]
     assert unused_parameter("diffusivity.value", "savage-dai") == (
         "diffusivity.value: given, but diffusivity model savage-dai does not use it (expected diffusivity.model = "

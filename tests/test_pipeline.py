@@ -104,3 +104,122 @@ def test_paper_landslide_magnitudes():
     assert result.D0 == pytest.approx(2.5 * 0.04 * 0.1**2 * 10 / 1, rel=1e-14)
     assert 1e2 < result.D_eff < 1e4
     assert result.D_eff / result.D0 > 1e4
+
+
+def test_a_throughput_row_runs_as_its_mean_speed():
+    # v_mean = Q/(rho phi W h) = 3 / (2500 * 0.6 * 0.2 * 0.01) = 1 m/s; the arithmetic is four
+    # roundings, so the row agrees with the same scene given v_mean = 1 m/s to 1e-15 relative,
+    # and everything downstream of the speed to a few ulps (1e-14).
+    data = copy.deepcopy(BASE)
+    data["material"].update(phi=0.6, density="2500 kg/m^3")
+    data["flow"].update(h="1 cm", mean_speed="1 m/s", length="2 m")
+    speed = scenario_from_dict(data)
+    del data["flow"]["mean_speed"]
+    data["flow"].update(mass_flow_rate="3 kg/s", width="20 cm")
+    throughput = scenario_from_dict(data)
+    out = run(SceneColumns.from_scenes([throughput, speed]))
+    assert out.error.tolist() == ["", ""]
+    assert abs(out.v_mean[0] - 1.0) <= 1e-15 and abs(out.D_eff[0] / out.D_eff[1] - 1.0) <= 1e-14
+
+
+# ------------------------------------------------------- the distribution, the RTD, warnings
+#: The issue's rock avalanche: 5 m deep at 30 m/s over 8 km, Savage–Dai on Bagnold. d = 10 cm,
+#: chi = 0.04 give D0 = 2.5 chi d^2 v/h = 6e-3 m^2/s, Taylor's sigma 8.53 km, the moments 3.69 km.
+ROCK_AVALANCHE = {
+    "material": {"d": "10 cm", "chi": 0.04},
+    "flow": {"h": "5 m", "mean_speed": "30 m/s", "length": "8 km", "profile": {"shape": "bagnold"}},
+    "diffusivity": {"model": "savage-dai"},
+}
+DISTRIBUTION_COLUMNS = ["x_mean [m]", "x_p05 [m]", "x_p50 [m]", "x_p95 [m]", "rtd_mean [s]", "rtd_sd [s]",
+                        "rtd_p05 [s]", "rtd_p50 [s]", "rtd_p95 [s]", "bodenstein"]
+
+
+def test_the_new_columns_follow_the_skewness_in_the_order_of_the_contract():
+    from granudisp.pipeline import Result
+
+    columns = Result.columns()
+    start = columns.index("skewness") + 1
+    assert columns[start:start + len(DISTRIBUTION_COLUMNS)] == DISTRIBUTION_COLUMNS
+
+
+def test_taylors_width_beyond_the_flows_reach_is_a_warning_with_the_true_spread():
+    """The issue's example: Taylor's sigma 8.5 km, more than half of what the flow can reach
+    ((v_surface - v_bed) t_adv / 2 = (5/3) 8 km / 2 = 6.67 km); the moments give 3.7 km."""
+    columns = SceneColumns.from_scenes([scenario_from_dict(ROCK_AVALANCHE)])
+    out = run(columns, moments=True)
+    assert out.sigma_runout[0] == pytest.approx(8528.0, rel=1e-3)  # 2 D_eff t_adv in closed form, rounded
+    assert out.sigma_moments[0] == pytest.approx(3685.3, rel=1e-4)  # the moments, rounded to 5 digits
+    (note,) = [n for n in out.notes[0] if n.startswith("Taylor's σ")]
+    assert note == ("Taylor's σ (8.528 km) exceeds what the flow can reach ((v_surface − v_bed)·t_adv/2 = "
+                    "6.667 km); the spread at the runout is σ(t_adv) = 3.685 km")
+
+
+def test_no_warning_where_taylors_width_is_within_reach(landslide):
+    out = run(SceneColumns.from_scenes([landslide]), moments=True)  # sigma 1.2 km, reach/2 = 16.7 km
+    assert not any(n.startswith("Taylor's σ") for n in out.notes[0])
+
+
+def test_the_distribution_and_rtd_in_the_taylor_regime(landslide):
+    """128 mixing times at the runout: the positions are Gaussian about l (skewness 0.004, so the
+    5/95 % points sit at 1.645 sigma to 0.5 %), the uniform release is centred on l exactly, and
+    the flux curve's mean is (1 + 1/Bo) t_adv (Taylor's open-open flux, to 1e-4: transients of
+    e^-128 and the skewness's share of the mean are far below that)."""
+    result = estimate(landslide)
+    sigma, length = result.sigma_moments, result.length
+    assert result.x_mean == length
+    assert (length - result.x_p05) / sigma == pytest.approx(1.6449, rel=5e-3)
+    assert (result.x_p95 - length) / sigma == pytest.approx(1.6449, rel=5e-3)
+    assert result.rtd_mean == pytest.approx((1.0 + 1.0 / result.bodenstein) * result.t_advection, rel=1e-4)
+    assert result.bodenstein == pytest.approx(result.v_mean * length / result.D_eff, rel=1e-15)
+    assert result.rtd_p05 < result.rtd_p50 < result.rtd_p95
+    assert result.rtd_tanks == pytest.approx(result.rtd_mean**2 / result.rtd_sd**2, rel=1e-12)
+    assert result.distribution_error < 1e-6 and result.rtd_error < 1e-6
+    assert not [w for w in result.warnings if "good only to" in w]
+
+
+def test_the_positions_stay_where_the_flow_can_carry_them():
+    """Pre-asymptotic (t_adv/t_mix = 0.41): the 5-95 % positions lie between the bed (no travel)
+    and the surface (travel (1 + alpha)/alpha l), and differ from a Gaussian's."""
+    result = estimate(scenario_from_dict(ROCK_AVALANCHE), distribution=True)
+    reach = result.length * (1.0 + 1.5) / 1.5
+    assert 0.0 < result.x_p05 < result.x_p50 < result.x_p95 < reach
+    gaussian_p05 = result.length - 1.6449 * result.sigma_moments
+    assert abs(result.x_p05 - gaussian_p05) > 0.1 * result.sigma_moments  # skewed (moments: -0.21)
+
+
+def test_no_mixing_time_still_gives_the_finite_time_spread():
+    """Savage–Dai with alpha = 3.5 has no mixing time, but the moments at t_adv exist: they are
+    computed and the warning says what they are rather than leaving blanks."""
+    data = copy.deepcopy(BASE)
+    data["flow"]["profile"] = {"shape": "power", "alpha": 3.5}
+    result = estimate(scenario_from_dict(data), distribution=False)
+    assert result.t_mix is None and result.sigma_moments > 0.0 and result.skewness is not None
+    assert any("the spread at a finite time still exists" in w for w in result.warnings)
+
+
+def test_one_row_and_many_give_the_same_moments_with_alpha_varying():
+    """batch and estimate call the same function, so a row alone and among others agree exactly."""
+    scenes = []
+    for alpha in (0.3, 1.1, 2.2, 2.9995, 3.4):
+        data = copy.deepcopy(BASE)
+        data["flow"]["profile"] = {"shape": "power", "alpha": alpha}
+        scenes.append(scenario_from_dict(data))
+    together = run(SceneColumns.from_scenes(scenes), moments=True)
+    for i, scene in enumerate(scenes):
+        alone = run(SceneColumns.from_scenes([scene]), moments=True)
+        for name in ("sigma_moments", "skewness", "moment_error"):
+            assert together[name][i] == alone[name][0], (scene.alpha, name)
+
+
+def test_a_coarse_profile_table_is_a_warning(tmp_path):
+    """Bagnold sampled at 6 heights: the spacing changes D_eff or t_mix by more than 1 %."""
+    z = np.linspace(0.0, 0.02, 6)
+    v = 0.2 * 2.5 / 1.5 * (1.0 - (1.0 - z / 0.02) ** 1.5)
+    D = 0.04 * 1e-6 * np.abs(np.gradient(v, z)) + 1e-8
+    table = tmp_path / "coarse.csv"
+    table.write_text("z [m],v [m/s],D [m^2/s]\n" + "".join(f"{a!r},{b!r},{c!r}\n" for a, b, c in zip(z, v, D)))
+    text = (SCENARIOS / "dem_profile.toml").read_text().replace("profiles/dem_bagnold.csv", str(table))
+    (tmp_path / "s.toml").write_text(text)
+    result = estimate(load_scenario(tmp_path / "s.toml"), distribution=False)
+    (note,) = [w for w in result.warnings if w.startswith("the profile table is coarse")]
+    assert "give more rows" in note

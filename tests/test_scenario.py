@@ -129,7 +129,7 @@ BAD = [
     ("material.chi", 10 ** 400, r"material\.chi: an integer of about 401 digits is too large for a float"),
     ("material.chi", float("nan"), r"material\.chi: nan is not a finite number"),
     ("material.phi", 1.5, r"material\.phi: 1\.5 is not a solids fraction"),
-    ("material.colour", "red", r"material\.colour: unknown key \(expected one of: d, chi, phi\)"),
+    ("material.colour", "red", r"material\.colour: unknown key \(expected one of: d, chi, phi, density\)"),
     ("flow.lenght", "1 km", r"flow\.lenght: unknown key \(expected one of: h, mean_speed"),
     ("flow.profile.shape", "parabolic", r"flow\.profile\.shape: 'parabolic' is not allowed \(expected bagnold"),
     ("flow.profile.alpha", 2.0, r"flow\.profile\.alpha: given with shape = 'bagnold'"),
@@ -363,3 +363,42 @@ def test_huge_integers_anywhere_and_quoted_plain_numbers(path, value, words):
     with pytest.raises(ScenarioError) as caught:
         scenario_from_dict(data, source="s.toml")
     assert words in str(caught.value) and "\n" not in str(caught.value)
+
+
+def _throughput(**changes):
+    """The landslide fed by a throughput instead of a mean speed (every part given)."""
+    data = copy.deepcopy(LANDSLIDE)
+    del data["flow"]["mean_speed"]
+    data["material"].update(phi=0.6, density="2.5 g/cm^3")
+    data["flow"].update(mass_flow_rate="15 t/s", width="1 m")
+    for path, value in changes.items():
+        section, key = path.split("__")
+        if value is None:
+            del data[section][key]
+        else:
+            data[section][key] = value
+    return data
+
+
+def test_throughput_gives_the_mean_speed_and_each_missing_part_is_named():
+    # 15 t/s over 1 m wide, 1 m deep, at 2500 kg/m^3 x 0.6: v = 15000/1500 = 10 m/s, the
+    # landslide's own speed; a couple of roundings in the unit factors (t, g/cm^3), so 1e-12.
+    scene = scenario_from_dict(_throughput())
+    assert scene.mass_flow_rate == 15000.0 and scene.width == 1.0 and math.isclose(scene.density, 2500.0)
+    result = estimate(scene)
+    assert math.isclose(result.v_mean, 10.0, rel_tol=1e-12)
+    assert math.isclose(result.D_eff, estimate(scenario_from_dict(LANDSLIDE)).D_eff, rel_tol=1e-12)
+    assert result.steps[0].startswith("mean speed: from the throughput")
+    for path, message in (("flow__width", "flow.width: missing (flow.mass_flow_rate needs the width"),
+                          ("material__density", "material.density: missing (flow.mass_flow_rate needs the grain"),
+                          ("material__phi", "material.phi: missing (flow.mass_flow_rate needs the solids")):
+        with pytest.raises(ScenarioError) as caught:
+            scenario_from_dict(_throughput(**{path: None}))
+        assert str(caught.value).startswith(f"<dict>: {message}") and "\n" not in str(caught.value)  # one line
+    with pytest.raises(ScenarioError, match="flow.mass_flow_rate: give one speed source, not mean_speed and "
+                                            "mass_flow_rate"):
+        scenario_from_dict(_throughput(flow__mean_speed="10 m/s"))
+    with pytest.raises(ScenarioError, match=r"flow.mass_flow_rate: .*expected a mass flow rate"):
+        scenario_from_dict(_throughput(flow__mass_flow_rate="15 m/s"))
+    unused = scenario_from_dict(_throughput(flow__mass_flow_rate=None, flow__mean_speed="10 m/s"))
+    assert any("flow.width and material.density are not used" in note for note in unused.notes)

@@ -196,7 +196,8 @@ def build_rows(cells: list[pa.Array], header: list[Column], parsers: dict[str, N
     Each row starts as the base scene; a non-empty cell replaces its field. A field given in
     a row also replaces the base's alternatives to it, as a user sweeping it expects:
     ``flow.incline`` replaces the base's mean speed (so the speed comes from the mu(I)
-    rheology) and ``flow.mean_speed`` the base's incline; ``flow.profile.alpha`` makes the
+    rheology) and ``flow.mean_speed`` the base's incline, and each of the two and
+    ``flow.mass_flow_rate`` replaces the base's others; ``flow.profile.alpha`` makes the
     profile the power family; a named shape (bagnold, couette, poiseuille) fixes alpha, and
     ``power`` takes alpha from the row (or from a base that is itself ``power``). A field given
     in a row that the row does not use is an error rather than silently ignored, e.g.
@@ -238,10 +239,11 @@ def build_rows(cells: list[pa.Array], header: list[Column], parsers: dict[str, N
             errors[i] = message(i) if callable(message) else message
         bad[new] = True
 
-    # The speed: a row's incline replaces the base's mean speed, and the other way round.
-    incline, speed = was_given("flow.incline"), was_given("flow.mean_speed")
-    numeric["mean_speed"][incline & ~speed] = np.nan
-    numeric["incline"][speed & ~incline] = np.nan
+    # The speed: a row's source of it (mean speed, incline or throughput) replaces the base's others.
+    sources = {name: was_given(NUMERIC_FIELDS[name]) for name in ("mean_speed", "incline", "mass_flow_rate")}
+    for name, here in sources.items():
+        elsewhere = np.logical_or.reduce([g for other, g in sources.items() if other != name])
+        numeric[name][elsewhere & ~here] = np.nan
 
     # The profile: a named shape fixes alpha; alpha alone means the power family.
     alpha_given, shape_given = was_given("flow.profile.alpha"), was_given("flow.profile.shape")
@@ -282,8 +284,10 @@ def build_rows(cells: list[pa.Array], header: list[Column], parsers: dict[str, N
     rheology_given = [path for path in RHEOLOGY_PARAMETERS if path in given and given[path].any()]
     if rheology_given:
         no_rheology = ~np.isnan(numeric["mean_speed"]) | (profile == "table") | np.isnan(numeric["incline"])
+        # the solids fraction is read by the throughput too
+        throughput = ~np.isnan(numeric["mass_flow_rate"]) & (profile != "table")
         for path in rheology_given:
-            fail(given[path] & no_rheology,
+            fail(given[path] & no_rheology & ~(throughput if path == "material.phi" else False),
                  f"{path}: given, but the mean speed does not come from the mu(I) rheology in this row "
                  "(expected flow.incline, in this row or in the base scenario, and no flow.mean_speed)")
 

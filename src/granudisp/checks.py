@@ -92,6 +92,12 @@ def _values(r: "_Rows") -> None:
     positive("D_base", "a positive base diffusivity")
     positive("I0", "a positive I0, e.g. 0.279")
     positive("g", "a positive gravity")
+    positive("mass_flow_rate", "a positive throughput")
+    positive("width", "a positive width of the flow")
+    positive("density", "a positive grain density")
+    floor = col["D_floor"]
+    fail(_given(floor) & ~((floor >= 0) & np.isfinite(floor)),
+         lambda i: f"diffusivity.floor: {_shown('D_floor', floor[i])} is negative (expected a diffusivity >= 0)")
     K = col["K"]
     fail(_given(K) & ~((K >= 0) & np.isfinite(K)),
          lambda i: f"diffusivity.K: {_shown('K', K[i])} is negative (expected a time >= 0)")
@@ -106,12 +112,23 @@ def _needed(r: "_Rows") -> None:
     columns = r.columns
     fail(power & ~_given(col["h"]), "flow.h: missing (expected the depth of the flowing layer, e.g. \"1 m\")")
     fail(power & ~_given(col["alpha"]), "flow.profile.alpha: missing (shape = 'power' needs alpha, e.g. 1.5)")
-    no_speed = ~_given(col["mean_speed"]) & ~_given(col["incline"])
-    fail(power & no_speed,
-         "flow.mean_speed: missing (expected mean_speed, or incline with a [rheology] table)")
-    both = _given(col["mean_speed"]) & _given(col["incline"])
-    fail(both, "flow.incline: give either mean_speed or incline, not both")
-    fail(is_table & _given(col["incline"]), "flow.incline: not used with a profile table, which gives the speed")
+    speed, incline, throughput = (_given(col[name]) for name in ("mean_speed", "incline", "mass_flow_rate"))
+    fail(power & ~speed & ~incline & ~throughput,
+         "flow.mean_speed: missing (expected mean_speed, or incline with a [rheology] table, or mass_flow_rate "
+         "with flow.width and material.density)")
+    fail(speed & incline, "flow.incline: give either mean_speed or incline, not both")
+    fail(throughput & (speed | incline), lambda i: "flow.mass_flow_rate: give one speed source, not "
+         f"{'mean_speed' if speed[i] else 'incline'} and mass_flow_rate (expected one of mean_speed, incline, "
+         "mass_flow_rate)")
+    fail(is_table & incline, "flow.incline: not used with a profile table, which gives the speed")
+    fail(is_table & throughput, "flow.mass_flow_rate: not used with a profile table, which gives the speed")
+    from_throughput = power & throughput
+    fail(from_throughput & ~_given(col["width"]),
+         "flow.width: missing (flow.mass_flow_rate needs the width of the flow, e.g. \"0.5 m\")")
+    fail(from_throughput & ~_given(col["density"]),
+         "material.density: missing (flow.mass_flow_rate needs the grain density, e.g. \"2500 kg/m^3\")")
+    fail(from_throughput & ~_given(col["phi"]),
+         "material.phi: missing (flow.mass_flow_rate needs the solids fraction, e.g. 0.55)")
     if columns.table is not None:  # a depth or speed given beside a table must agree with it (batch rows)
         for name, from_table in (("h", columns.table.h), ("mean_speed", columns.table.v_mean)):
             x = col[name]

@@ -49,11 +49,15 @@ NUMERIC_FIELDS: dict[str, str] = {
     "h": "flow.h",
     "mean_speed": "flow.mean_speed",
     "incline": "flow.incline",
+    "mass_flow_rate": "flow.mass_flow_rate",
+    "width": "flow.width",
+    "density": "material.density",
     "length": "flow.length",
     "alpha": "flow.profile.alpha",
     "D_value": "diffusivity.value",
     "D_base": "diffusivity.base",
     "K": "diffusivity.K",
+    "D_floor": "diffusivity.floor",
     "I0": "rheology.I0",
     "theta0": "rheology.theta0",
     "theta2": "rheology.theta2",
@@ -66,7 +70,8 @@ FIELD_DIMENSIONS: dict[str, units.Dimension | None] = {
     "d": units.LENGTH, "chi": None, "phi": None, "h": units.LENGTH, "mean_speed": units.SPEED,
     "incline": units.ANGLE, "length": units.LENGTH, "alpha": None, "D_value": units.DIFFUSIVITY,
     "D_base": units.DIFFUSIVITY, "K": units.TIME, "I0": None, "theta0": units.ANGLE,
-    "theta2": units.ANGLE, "g": units.ACCELERATION,
+    "theta2": units.ANGLE, "g": units.ACCELERATION, "mass_flow_rate": units.MASS_FLOW, "width": units.LENGTH,
+    "density": units.DENSITY, "D_floor": units.DIFFUSIVITY,
 }
 
 #: SI unit of each numeric field, for messages ("" for dimensionless).
@@ -101,11 +106,15 @@ class Scene:
     h: float | None = None
     mean_speed: float | None = None
     incline: float | None = None
+    mass_flow_rate: float | None = None  # throughput [kg/s]: v_mean = Q/(density phi width h)
+    width: float | None = None
+    density: float | None = None  # grain (solid) density [kg/m^3]
     length: float | None = None
     alpha: float | None = None
     D_value: float | None = None
     D_base: float | None = None
     K: float | None = None
+    D_floor: float | None = None  # diffusivity floor [m^2/s] (savage-dai: D = max(chi d^2 |dv/dz|, floor))
     I0: float | None = None
     theta0: float | None = None
     theta2: float | None = None
@@ -119,7 +128,7 @@ class Scene:
             return np.nan if x is None else float(x)
 
         return ModelParameters(chi=number(self.chi), d=number(self.d), value=number(self.D_value),
-                               base=number(self.D_base), K=number(self.K))
+                               base=number(self.D_base), K=number(self.K), floor=number(self.D_floor))
 
 
 @dataclass
@@ -139,7 +148,7 @@ class SceneColumns:
         """The diffusivity models' inputs of the rows ``rows`` (a mask or an index)."""
         col = self.numeric
         return ModelParameters(chi=col["chi"][rows], d=col["d"][rows], value=col["D_value"][rows],
-                               base=col["D_base"][rows], K=col["K"][rows])
+                               base=col["D_base"][rows], K=col["K"][rows], floor=col["D_floor"][rows])
 
     @classmethod
     def from_scenes(cls, scenes: list[Scene]) -> "SceneColumns":

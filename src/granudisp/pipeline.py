@@ -64,10 +64,16 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
 
 
 def _mean_speed(out, columns, good, h):
-    """Step 1: the mean speed, given, from the mu(I) rheology (paper Eq. 7, 9), or from the
-    profile table (which gives the depth too: ``h`` is filled for those rows)."""
+    """Step 1: the mean speed, given, from the mu(I) rheology (paper Eq. 7, 9), from the
+    throughput ``v_mean = Q/(rho phi W h)`` (mass flow rate Q [kg/s], grain density rho
+    [kg/m^3], solids fraction phi, width W [m], depth h [m]), or from the profile table (which
+    gives the depth too: ``h`` is filled for those rows)."""
     col = columns.numeric
     v_mean = col["mean_speed"].copy()
+    from_throughput = good & np.isnan(v_mean) & _given(col["mass_flow_rate"])
+    if from_throughput.any():
+        r = {k: col[k][from_throughput] for k in ("mass_flow_rate", "density", "phi", "width", "h")}
+        v_mean[from_throughput] = r["mass_flow_rate"] / (r["density"] * r["phi"] * r["width"] * r["h"])
     from_rheology = good & np.isnan(v_mean) & _given(col["incline"])
     if from_rheology.any():
         r = {k: col[k][from_rheology] for k in ("incline", "d", "phi", "I0", "theta0", "theta2")}
@@ -200,6 +206,8 @@ def _steps(scene: Scene, value: dict, method: Method, check: bool = False):
         yield f"mean speed and depth: from the profile table {scene.table.source} (μ(I) rheology skipped)"
     elif scene.mean_speed is not None:
         yield "mean speed: given in the scenario (μ(I) rheology skipped)"
+    elif scene.mass_flow_rate is not None:
+        yield "mean speed: from the throughput, v̄ = Q/(ρ φ W h) (μ(I) rheology skipped)"
     else:
         inertial = value.get("inertial_number")
         yield ("mean speed: from the μ(I) rheology (paper Eq. 7, 9)"

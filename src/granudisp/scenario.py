@@ -70,6 +70,8 @@ Diffusivity = _quantity(units.DIFFUSIVITY)
 Time = _quantity(units.TIME)
 Acceleration = _quantity(units.ACCELERATION)
 Angle = _quantity(units.ANGLE)
+MassFlow = _quantity(units.MASS_FLOW)
+Density = _quantity(units.DENSITY)
 
 
 class _Strict(BaseModel):
@@ -80,6 +82,7 @@ class MaterialSection(_Strict):
     d: Length | None = Field(None, description='grain diameter, e.g. "10 cm"')
     chi: Number | None = Field(None, description="Savage–Dai coefficient χ, e.g. 0.04")
     phi: Number | None = Field(None, description="solids fraction, e.g. 0.55")
+    density: Density | None = Field(None, description='grain (solid) density, e.g. "2500 kg/m^3"')
 
 
 #: The schema's choices, from the registries (physics.profiles.SHAPES, physics.diffusivity.MODELS).
@@ -116,6 +119,9 @@ class FlowSection(_Strict):
     h: Length | None = Field(None, description='depth of the flowing layer, e.g. "1 m"')
     mean_speed: Speed | None = Field(None, description='mean speed, e.g. "10 m/s"')
     incline: Angle | None = Field(None, description='incline angle, e.g. "28 deg"')
+    mass_flow_rate: MassFlow | None = Field(None, description='throughput (with width and material.density), '
+                                                              'e.g. "2 kg/s"')
+    width: Length | None = Field(None, description='width of the flow (for mass_flow_rate), e.g. "0.5 m"')
     length: Length | None = Field(None, description='runout length, e.g. "10 km"')
     profile: ProfileSection = Field(description='a [flow.profile] table with shape = "bagnold" (or another)')
     release: Release = Field("uniform", description='"uniform", "surface", "bed" or a height z0 above the bed, '
@@ -127,6 +133,8 @@ class DiffusivitySection(_Strict):
     value: Diffusivity | None = Field(None, description='constant diffusivity, e.g. "1e-6 m^2/s"')
     base: Diffusivity | None = Field(None, description='base diffusivity D_b, e.g. "1e-6 m^2/s"')
     K: Time | None = Field(None, description='shear coefficient K, e.g. "0.01 s"')
+    floor: Diffusivity | None = Field(None, description='savage-dai floor, D = max(chi d^2 |dv/dz|, floor), '
+                                                        'e.g. "1e-7 m^2/s"')
 
 
 class RheologySection(_Strict):
@@ -465,18 +473,24 @@ def _to_scene(parsed: ScenarioFile, source: str, base_dir: Path, default_name: s
     for path in MODEL_ONLY_PARAMETERS:
         section, key = path.split(".")
         given = getattr(parsed.material if section == "material" else model, key)
-        if given is not None and path not in MODELS[model.model].needs:
+        if given is not None and path not in MODELS[model.model].inputs:
             field, _, message = unused_parameter(path, model.model).partition(": ")
             raise error(field, message + ")")
     rheo = parsed.rheology
     if rheo is not None and flow.incline is None:
         notes.append("The [rheology] table is not used: the mean speed is given.")
+    unused_throughput = [path for path, value in (("flow.width", flow.width), ("material.density", parsed.material.density))
+                         if value is not None]
+    if unused_throughput and flow.mass_flow_rate is None:
+        notes.append(f"{' and '.join(unused_throughput)} {'is' if len(unused_throughput) == 1 else 'are'} not used: "
+                     "only flow.mass_flow_rate reads them.")
 
     return Scene(
         name=parsed.name or default_name, kind=parsed.kind, source=source, profile=profile.shape,
         diffusivity=model.model, table=table, alpha=alpha, h=h, mean_speed=mean_speed,
-        incline=flow.incline, length=flow.length, d=parsed.material.d, chi=parsed.material.chi,
-        phi=parsed.material.phi, D_value=model.value, D_base=model.base, K=model.K,
+        incline=flow.incline, mass_flow_rate=flow.mass_flow_rate, width=flow.width,
+        density=parsed.material.density, length=flow.length, d=parsed.material.d, chi=parsed.material.chi,
+        phi=parsed.material.phi, D_value=model.value, D_base=model.base, K=model.K, D_floor=model.floor,
         I0=rheo.I0 if rheo else None, theta0=rheo.theta0 if rheo else None,
         theta2=rheo.theta2 if rheo else None, g=rheo.g if rheo else None, notes=tuple(notes),
         release_z=_release_height(flow.release, h),

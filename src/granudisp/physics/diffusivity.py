@@ -36,13 +36,15 @@ import numpy as np
 class ModelParameters:
     """The inputs of the diffusivity models, as floats or arrays (nan where not given):
     ``chi`` [-] Savage–Dai coefficient, ``d`` [m] grain diameter, ``value`` [m^2/s] constant D,
-    ``base`` [m^2/s] Hwang–Hogg D_b, ``K`` [s] Hwang–Hogg shear coefficient."""
+    ``base`` [m^2/s] Hwang–Hogg D_b, ``K`` [s] Hwang–Hogg shear coefficient, ``floor``
+    [m^2/s] the Savage–Dai floor (nan or 0: none)."""
 
     chi: object = np.nan
     d: object = np.nan
     value: object = np.nan
     base: object = np.nan
     K: object = np.nan
+    floor: object = np.nan
 
 
 def _savage_dai(p: ModelParameters):
@@ -64,6 +66,8 @@ class DiffusivityModel:
     maps to ``D = D_c + beta |dv/dz|``, and where it comes from.
 
     ``needs`` are scene fields by their schema path, ``units`` their SI units (same order);
+    ``optional`` the fields the model reads when given (here the Savage–Dai floor), in
+    ``optional_units``;
     ``coefficients(ModelParameters) -> (D_c [m^2/s], beta [m^2])`` is None for a measured D."""
 
     name: str
@@ -74,6 +78,13 @@ class DiffusivityModel:
     source: str
     validity: str
     coefficients: Callable[[ModelParameters], tuple] | None = None
+    optional: tuple[str, ...] = ()
+    optional_units: tuple[str, ...] = ()
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """Every field the model reads: the required ones, then the optional ones."""
+        return self.needs + self.optional
 
     def affine_coefficients(self, parameters: ModelParameters):
         """Return ``(D_c [m^2/s], beta [m^2])`` for ``D = D_c + beta |dv/dz|``.
@@ -91,7 +102,9 @@ MODELS: dict[str, DiffusivityModel] = {
     for model in (
         DiffusivityModel("savage-dai", ("material.chi", "material.d"), ("", "m"), True,
                          "D = chi d^2 |dv/dz| (Savage & Dai)", "paper Eq. (8)",
-                         "dense sheared flow; D vanishes where the shear does", _savage_dai),
+                         "dense sheared flow; D vanishes where the shear does (optional floor: "
+                         "D = max(chi d^2 |dv/dz|, floor), Fan et al. 2015)", _savage_dai,
+                         optional=("diffusivity.floor",), optional_units=("m^2/s",)),
         DiffusivityModel("constant", ("diffusivity.value",), ("m^2/s",), True, "D = constant",
                          "classical Taylor–Aris", "any profile", _constant),
         DiffusivityModel("hwang-hogg", ("diffusivity.base", "diffusivity.K"), ("m^2/s", "s"), False,
@@ -104,12 +117,12 @@ MODELS: dict[str, DiffusivityModel] = {
 
 #: The model parameters (schema paths) that only the diffusivity models read (material.d is
 #: also read by the mu(I) rheology, so it is never "unused").
-MODEL_ONLY_PARAMETERS = tuple(sorted({p for m in MODELS.values() for p in m.needs} - {"material.d"}))
+MODEL_ONLY_PARAMETERS = tuple(sorted({p for m in MODELS.values() for p in m.inputs} - {"material.d"}))
 
 
 def users_of(path: str) -> list[str]:
     """The models that read the parameter at schema path ``path``."""
-    return [name for name, entry in MODELS.items() if path in entry.needs]
+    return [name for name, entry in MODELS.items() if path in entry.inputs]
 
 
 def unused_parameter(path: str, model: str) -> str:
