@@ -200,20 +200,45 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
     valid = errors == ""
     n_valid = int(valid.sum())
 
-    # Invalid samples: counted by the field that judged them.
+    reasons, examples = _invalid_reasons(errors[~valid])
+    meta = _result_metadata()
+    inputs = {dist.field: columns.numeric[attribute] for attribute, dist in uncertain.ranges.items()}
+    bands, sensitivity, undefined = _bands_and_drivers(out, valid, inputs, meta)
+    with_runout = bool(np.any(out.regime[valid] != ""))
+    shares: dict[str, float | None] = {}
+    for regime in SHARES[:-1]:
+        shares[regime] = float(np.count_nonzero(out.regime[valid] == regime)) / samples if with_runout else None
+    shares["invalid"] = (samples - n_valid) / samples
+
+    warnings = list(_warnings(uncertain, columns, out, valid, samples, reasons))
+    for name, count in undefined.items():
+        warnings.append(f"{meta[name]['label']} ({name}) is not defined for {count} valid samples "
+                        f"({_percent(count, samples)}); its band is over the others.")
+    draws = {"inputs": inputs, "outputs": out, "valid": valid}
+    return UncertaintyResult(
+        scenario=scene.name, kind=scene.kind, source=scene.source, samples=samples, seed=seed, method=method,
+        ranges=tuple(uncertain.ranges[a] for a in NUMERIC_FIELDS if a in uncertain.ranges),
+        bands=tuple(bands), regime_shares=shares, invalid=samples - n_valid, invalid_reasons=reasons,
+        invalid_examples=examples, sensitivity=sensitivity, warnings=tuple(warnings), draws=draws)
+
+
+def _invalid_reasons(bad: np.ndarray) -> tuple[dict[str, int], dict[str, str]]:
+    """Invalid samples counted by the field that judged them (most first), with one message each."""
     reasons: dict[str, int] = {}
     examples: dict[str, str] = {}
-    if n_valid < samples:
-        bad = errors[~valid]
+    if bad.size:
         fields_of = np.array([message.partition(": ")[0] for message in bad], dtype=object)
         names, first, counts = np.unique(fields_of, return_index=True, return_counts=True)
         for name, index, count in sorted(zip(names, first, counts), key=lambda item: -item[2]):
             reasons[str(name)] = int(count)
             examples[str(name)] = str(bad[index])
+    return reasons, examples
 
-    meta = _result_metadata()
+
+def _bands_and_drivers(out, valid: np.ndarray, inputs: dict[str, np.ndarray], meta: dict):
+    """Per output quantity: its band over the valid samples that have it, each input's Spearman
+    rho with it (None where the output does not vary), and how many valid samples lack it."""
     bands, sensitivity = [], {}
-    inputs = {dist.field: columns.numeric[attribute] for attribute, dist in uncertain.ranges.items()}
     undefined: dict[str, int] = {}
     for name in QUANTITIES:
         if not hasattr(out, name) or name not in meta:
@@ -236,23 +261,7 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
                                       > CONSTANT_SPREAD * float(np.max(np.abs(finite))))
         sensitivity[name] = {path: (spearman(x[valid][defined], values) if varies else None)
                              for path, x in inputs.items()}
-
-    with_runout = bool(np.any(out.regime[valid] != ""))
-    shares: dict[str, float | None] = {}
-    for regime in SHARES[:-1]:
-        shares[regime] = float(np.count_nonzero(out.regime[valid] == regime)) / samples if with_runout else None
-    shares["invalid"] = (samples - n_valid) / samples
-
-    warnings = list(_warnings(uncertain, columns, out, valid, samples, reasons))
-    for name, count in undefined.items():
-        warnings.append(f"{meta[name]['label']} ({name}) is not defined for {count} valid samples "
-                        f"({_percent(count, samples)}); its band is over the others.")
-    draws = {"inputs": inputs, "outputs": out, "valid": valid}
-    return UncertaintyResult(
-        scenario=scene.name, kind=scene.kind, source=scene.source, samples=samples, seed=seed, method=method,
-        ranges=tuple(uncertain.ranges[a] for a in NUMERIC_FIELDS if a in uncertain.ranges),
-        bands=tuple(bands), regime_shares=shares, invalid=samples - n_valid, invalid_reasons=reasons,
-        invalid_examples=examples, sensitivity=sensitivity, warnings=tuple(warnings), draws=draws)
+    return bands, sensitivity, undefined
 
 
 def _percent(count, total) -> str:
