@@ -206,48 +206,81 @@ def build_rows(cells: list[pa.Array], header: list[Column], parsers: dict[str, N
     :func:`~granudisp.pipeline.row_errors`.
     """
     n = len(cells[0]) if cells else 0
-    errors = _filled("", n) if problems is None else problems.copy()
-    bad = errors != ""
+    verdict = _RowVerdicts(_filled("", n) if problems is None else problems.copy())
     numeric = {a: np.full(n, np.nan if getattr(base, a) is None else float(getattr(base, a))) for a in NUMERIC_FIELDS}
-    given: dict[str, np.ndarray] = {}
     labels, kinds = _filled(base.name, n), _filled(base.kind, n)
     profile, model = _filled(base.profile, n), _filled(base.diffusivity, n)
     targets = {"scenario": labels, "name": labels, "kind": kinds, "flow.profile.shape": profile,
                "diffusivity.model": model}
+    given = _read_cells(cells, header, parsers, numeric, targets, verdict)
+    _speed_sources(numeric, given)
+    _profile_overrides(numeric["alpha"], profile, base, given, verdict)
+    _unused_inputs(numeric, profile, model, base, given, verdict)
+    columns = SceneColumns(profile=profile, diffusivity=model, numeric=numeric, table=base.table)
+    return Rows(columns, labels, kinds, verdict.errors)
+
+
+class _Given(dict):
+    """Schema path -> mask of the rows whose cell gave it (all False for a path not in the header)."""
+
+    def __init__(self, n: int):
+        super().__init__()
+        self.none = np.zeros(n, dtype=bool)
+
+    def of(self, path: str) -> np.ndarray:
+        return self.get(path, self.none)
+
+
+class _RowVerdicts:
+    """The rows' errors: a row keeps the first message that judged it ("" for a good row)."""
+
+    def __init__(self, errors: np.ndarray):
+        self.errors, self.bad = errors, errors != ""
+
+    def fail_one(self, i: int, message: str) -> None:
+        if not self.bad[i]:
+            self.errors[i], self.bad[i] = message, True
+
+    def fail(self, mask, message) -> None:
+        """``message`` (a str, or a callable of the row index) for the rows in ``mask`` not yet bad."""
+        new = np.flatnonzero(mask & ~self.bad)
+        for i in new:
+            self.errors[i] = message(i) if callable(message) else message
+        self.bad[new] = True
+
+
+def _read_cells(cells, header, parsers, numeric, targets, verdict: _RowVerdicts) -> _Given:
+    """Non-empty cells into the numeric columns (through their unit parsers) and the text
+    columns ``targets``; a cell's unit error is its row's error. Returns where each was given."""
+    given = _Given(len(cells[0]) if cells else 0)
     for column, array in zip(header, cells):
         if column.is_number:
             values, mask, cell_errors = parsers[column.path].parse(array)
             numeric[column.attribute][mask] = values[mask]
             for i, message in cell_errors.items():
-                if not bad[i]:
-                    errors[i], bad[i] = message, True
+                verdict.fail_one(i, message)
         else:
             text = pc.utf8_trim_whitespace(array)
             mask = ~_to_numpy_bool(pc.equal(text, ""))
             if mask.any():
                 targets[column.path][mask] = text.filter(pa.array(mask)).to_numpy(zero_copy_only=False)
         given[column.path] = mask
+    return given
 
-    none = np.zeros(n, dtype=bool)
 
-    def was_given(path):
-        return given.get(path, none)
-
-    def fail(mask, message):
-        new = np.flatnonzero(mask & ~bad)
-        for i in new:
-            errors[i] = message(i) if callable(message) else message
-        bad[new] = True
-
-    # The speed: a row's source of it (mean speed, incline or throughput) replaces the base's others.
-    sources = {name: was_given(NUMERIC_FIELDS[name]) for name in ("mean_speed", "incline", "mass_flow_rate")}
+def _speed_sources(numeric, given: _Given) -> None:
+    """A row's source of the speed (mean speed, incline or throughput) replaces the base's others."""
+    sources = {name: given.of(NUMERIC_FIELDS[name]) for name in ("mean_speed", "incline", "mass_flow_rate")}
     for name, here in sources.items():
         elsewhere = np.logical_or.reduce([g for other, g in sources.items() if other != name])
         numeric[name][elsewhere & ~here] = np.nan
 
-    # The profile: a named shape fixes alpha; alpha alone means the power family.
-    alpha_given, shape_given = was_given("flow.profile.alpha"), was_given("flow.profile.shape")
-    alpha = numeric["alpha"]
+
+def _profile_overrides(alpha, profile, base: Scene, given: _Given, verdict: _RowVerdicts) -> None:
+    """A named shape fixes alpha; ``power`` takes alpha from the row or a power base; alpha
+    alone makes the profile the power family (not over a table base)."""
+    alpha_given, shape_given = given.of("flow.profile.alpha"), given.of("flow.profile.shape")
+    fail = verdict.fail
     if shape_given.any():
         for shape, value in NAMED_SHAPES.items():
             rows = shape_given & (profile == shape)
@@ -267,8 +300,10 @@ def build_rows(cells: list[pa.Array], header: list[Column], parsers: dict[str, N
         else:
             profile[switch] = "power"
 
-    # Given, but not read by this row's model or speed: an error, not silently ignored.
-    varies = was_given("diffusivity.model").any()
+
+def _unused_inputs(numeric, profile, model, base: Scene, given: _Given, verdict: _RowVerdicts) -> None:
+    """Given, but not read by this row's diffusivity model or speed: an error, not silently ignored."""
+    varies = given.of("diffusivity.model").any()
     for path in sorted(set(MODEL_ONLY_PARAMETERS) & given.keys()):
         if not given[path].any():
             continue
@@ -280,19 +315,17 @@ def build_rows(cells: list[pa.Array], header: list[Column], parsers: dict[str, N
             continue
         else:
             unused = given[path]
-        fail(unused, lambda i, path=path: unused_parameter(path, model[i]) + ", in this row or in the base scenario)")
+        verdict.fail(unused, lambda i, path=path: unused_parameter(path, model[i])
+                     + ", in this row or in the base scenario)")
     rheology_given = [path for path in RHEOLOGY_PARAMETERS if path in given and given[path].any()]
     if rheology_given:
         no_rheology = ~np.isnan(numeric["mean_speed"]) | (profile == "table") | np.isnan(numeric["incline"])
         # the solids fraction is read by the throughput too
         throughput = ~np.isnan(numeric["mass_flow_rate"]) & (profile != "table")
         for path in rheology_given:
-            fail(given[path] & no_rheology & ~(throughput if path == "material.phi" else False),
-                 f"{path}: given, but the mean speed does not come from the mu(I) rheology in this row "
-                 "(expected flow.incline, in this row or in the base scenario, and no flow.mean_speed)")
-
-    columns = SceneColumns(profile=profile, diffusivity=model, numeric=numeric, table=base.table)
-    return Rows(columns, labels, kinds, errors)
+            verdict.fail(given[path] & no_rheology & ~(throughput if path == "material.phi" else False),
+                         f"{path}: given, but the mean speed does not come from the mu(I) rheology in this row "
+                         "(expected flow.incline, in this row or in the base scenario, and no flow.mean_speed)")
 
 
 # ------------------------------------------------------------------------------ output
