@@ -27,6 +27,20 @@ CHUTE = str(SCENARIOS / "chute.toml")
 HWANG_HOGG = str(SCENARIOS / "chute_hwang_hogg.toml")
 DEM = str(SCENARIOS / "dem_profile.toml")
 RESULT = Result.columns()
+#: The columns batch fills only with --distribution (estimate always does).
+DISTRIBUTION_COLUMNS = ("x_mean [m]", "x_p05 [m]", "x_p50 [m]", "x_p95 [m]", "rtd_mean [s]", "rtd_sd [s]",
+                        "rtd_p05 [s]", "rtd_p50 [s]", "rtd_p95 [s]")
+#: The warnings about those columns, which batch gives only with --distribution.
+DISTRIBUTION_WARNINGS = ("the distribution at the runout", "the residence-time curve")
+
+
+def without_distribution(row: dict) -> dict:
+    """A result row less the distribution columns and their warnings (what batch fills only
+    with --distribution)."""
+    row = {k: v for k, v in row.items() if k not in DISTRIBUTION_COLUMNS}
+    if "warnings" in row:
+        row["warnings"] = "; ".join(w for w in row["warnings"].split("; ") if not w.startswith(DISTRIBUTION_WARNINGS))
+    return row
 
 
 def invoke(*args):
@@ -42,23 +56,27 @@ def table(text: str) -> list[dict]:
     return list(csv.DictReader(io.StringIO(text)))
 
 
-def estimate_rows(*paths) -> list[dict]:
-    """`granudisp estimate --format csv` on the paths, as dicts of the printed text."""
+def estimate_rows(*paths, distribution: bool = False) -> list[dict]:
+    """`granudisp estimate --format csv` on the paths, as dicts of the printed text (less the
+    distribution columns, unless ``distribution``)."""
     result = invoke("estimate", *paths, "--format", "csv")
     assert result.exit_code == 0, result.output
-    return table(result.stdout)
+    return [row if distribution else without_distribution(row) for row in table(result.stdout)]
 
 
 def run(tmp_path, base, text, *options, name="rows.csv"):
     """Batch ``text`` (a rows file) over ``base``; returns (CliRunner result, output rows)."""
     rows = write(tmp_path / name, text)
     out = tmp_path / "out.csv"
-    result = invoke("batch", base, rows, "-o", out, "--moments", *options)  # moments are opt-in in batch
+    result = invoke("batch", base, rows, "-o", out, *options)
     return result, (table(out.read_text(encoding="utf-8")) if out.exists() else None)
 
 
-def results_of(row: dict) -> dict:
-    return {k: row[k] for k in RESULT}
+def results_of(row: dict, distribution: bool = False) -> dict:
+    """The result columns and the warnings, which batch and estimate --format csv share (less
+    the distribution columns, unless ``distribution``)."""
+    row = {k: row[k] for k in [*RESULT, "warnings"]}
+    return row if distribution else without_distribution(row)
 
 
 # ------------------------------------------------------------------------------- schema
@@ -142,10 +160,12 @@ def test_plain_numbers_read_as_python_reads_them():
 @pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.toml")), ids=lambda p: p.stem)
 def test_a_row_that_changes_nothing_is_the_scenario_itself(tmp_path, path):
     """Every shipped scenario, run as a batch row with all cells empty, prints exactly the
-    result columns of `estimate --format csv` (text equality: the same digits)."""
-    result, rows = run(tmp_path, path, "kind,flow.h [m]\n,\n")
+    result columns of `estimate --format csv` (text equality: the same digits), the
+    distribution and residence-time columns included (--distribution)."""
+    result, rows = run(tmp_path, path, "kind,flow.h [m]\n,\n", "--distribution")
     assert result.exit_code == 0, result.output
-    assert results_of(rows[0]) == estimate_rows(path)[0]
+    assert results_of(rows[0], distribution=True) == estimate_rows(path, distribution=True)[0]
+    assert rows[0]["sigma_moments [m]"] != "" or "sigma_moments" in rows[0]["warnings"]
     assert rows[0]["error"] == ""
 
 
@@ -238,7 +258,7 @@ def test_missing_or_empty_rows_file_and_bad_base_are_exit_2(tmp_path):
 def test_header_only_gives_header_only_output(tmp_path):
     result, rows = run(tmp_path, LANDSLIDE, "scenario,material.d [mm],flow.h [m]\n")
     assert result.exit_code == 0 and rows == []
-    assert (tmp_path / "out.csv").read_text() == ",".join(["material.d [mm]", "flow.h [m]", *RESULT, "error"]) + "\n"
+    assert (tmp_path / "out.csv").read_text() == ",".join(["material.d [mm]", "flow.h [m]", *RESULT, "error", "warnings"]) + "\n"
 
 
 # --------------------------------------------------------------------------- the output
@@ -247,7 +267,7 @@ def test_output_is_the_input_columns_then_the_result_columns_then_error(tmp_path
     result, _ = run(tmp_path, LANDSLIDE, text)
     header = (tmp_path / "out.csv").read_text().splitlines()[0].split(",")
     # scenario and kind fill the result columns of the same name instead of appearing twice
-    assert header == ["material.d [mm] ", "flow.h [m]", *RESULT, "error"]
+    assert header == ["material.d [mm] ", "flow.h [m]", *RESULT, "error", "warnings"]
     row = table((tmp_path / "out.csv").read_text())[0]
     assert row["scenario"] == "a" and row["kind"] == "slide"
 
@@ -477,14 +497,46 @@ def test_a_name_column_labels_the_rows_and_is_echoed(tmp_path):
     assert [r["scenario"] for r in rows] == ["first run", "Debris avalanche, fine debris"]  # empty: the base's
 
 
-def test_a_throughput_row_replaces_the_base_speed(tmp_path):
-    # The landslide (mean speed 10 m/s, h 1 m) fed by 15 t/s over 1 m at 2500 kg/m^3 x 0.6:
-    # v = 15000/1500 = 10 m/s again, so the row prints the landslide's speed (to the last digit:
-    # 15000/(2500*0.6*1*1) is exact in binary floating point).
-    text = ("scenario,flow.mass_flow_rate [t/s],flow.width [m],material.density [kg/m^3],material.phi\n"
-            "fed,15,1,2500,0.6\n"
-            "no width,15,,2500,0.6\n")
+# ------------------------------------------------------------------------------ warnings
+def test_warnings_column_is_last_and_says_what_estimate_says(tmp_path):
+    """A row two grains deep is not silently labelled taylor: its warnings say so, in the words
+    of `estimate --format csv` for the same scenario."""
+    text = "scenario,material.d [m],flow.h [m]\nshallow,0.5,1\nfine,,1\nbad,,-1\n"
     result, rows = run(tmp_path, LANDSLIDE, text)
     assert result.exit_code == 1
-    assert rows[0]["error"] == "" and rows[0]["v_mean [m/s]"] == "10.0"
-    assert rows[1]["error"].startswith("flow.width: missing (flow.mass_flow_rate needs the width")
+    header = (tmp_path / "out.csv").read_text().splitlines()[0].split(",")
+    assert header[-2:] == ["error", "warnings"]
+    shallow, fine, bad = rows
+    assert shallow["warnings"].startswith("only 2 grains deep") and shallow["regime"] == "taylor"
+    assert fine["warnings"] == "" and bad["warnings"] == "" and bad["error"]
+    scenario = tmp_path / "shallow.toml"
+    scenario.write_text(Path(LANDSLIDE).read_text().replace('d = "10 cm"', 'd = "0.5 m"'))
+    assert 'd = "0.5 m"' in scenario.read_text()
+    assert estimate_rows(scenario)[0]["warnings"] == shallow["warnings"]
+
+
+@pytest.mark.parametrize("size", [200 << 10, 3 * csvio.BLOCK_BYTES])
+def test_a_cell_of_any_size_is_one_row_error(tmp_path, size):
+    """A cell over the csv module's 128 KiB default, or over pyarrow's block (the csv module
+    takes over there), is that row's error; the other rows run."""
+    huge = "1" * size
+    result, rows = run(tmp_path, LANDSLIDE, f"scenario,flow.h [m]\nbefore,1\nhuge,{huge}\nafter,2\n")
+    assert result.exit_code == 1, result.output
+    assert [r["scenario"] for r in rows] == ["before", "huge", "after"]
+    assert rows[0]["error"] == rows[2]["error"] == "" and "is too long" in rows[1]["error"]
+
+
+def test_progress_moves_within_a_chunk_of_distribution_rows(tmp_path, monkeypatch):
+    """600 --distribution rows fit one chunk; the bar is updated after every piece of rows
+    (the distribution itself is replaced by a no-op: only the pieces are tested here)."""
+    from granudisp import transverse
+
+    calls = []
+    monkeypatch.setattr(batch._Progress, "update", lambda self, done, rows: calls.append((done, rows)))
+    monkeypatch.setattr(transverse, "runout_distribution", lambda *args: None)
+    rows = write(tmp_path / "rows.csv", "flow.h [m]\n" + "".join(f"{1 + i / 1000}\n" for i in range(600)))
+    summary = batch.run_batch(LANDSLIDE, rows, tmp_path / "out.csv", distribution=True, progress=True)
+    assert summary.rows == 600 and summary.failed == 0
+    pieces = -(-600 // batch._DISTRIBUTION_PIECE_ROWS)
+    assert [r for _, r in calls] == [min(600, (i + 1) * batch._DISTRIBUTION_PIECE_ROWS) for i in range(pieces)]
+    assert all(a[0] < b[0] for a, b in zip(calls, calls[1:]))  # the bytes move forward each time

@@ -71,7 +71,7 @@ def test_no_length_leaves_runout_columns_empty(tmp_path):
 
 
 def test_json_carries_value_and_unit():
-    data = json.loads(invoke("estimate", str(SCENARIOS / "chute.toml"), "--format", "json").stdout)
+    data = json.loads(invoke("estimate", str(SCENARIOS / "chute.toml"), "--format", "json").stdout)[0]
     q = data["quantities"]
     assert q["D_eff"]["unit"] == "m^2/s" and q["D_eff"]["value"] > 0
     assert q["t_advection"]["unit"] == "s"
@@ -93,7 +93,7 @@ def test_method_quadrature_and_check_agree():
     assert quad_row["method"] == "quadrature"
     # quadrature agrees with the closed form to 1e-12 (tests/test_dispersion.py)
     assert float(quad_row["D_eff [m^2/s]"]) == pytest.approx(float(closed_row["D_eff [m^2/s]"]), rel=1e-12)
-    data = json.loads(invoke("estimate", LANDSLIDE, "--format", "json", "--check").stdout)
+    data = json.loads(invoke("estimate", LANDSLIDE, "--format", "json", "--check").stdout)[0]
     assert data["check"]["relative_difference"] < 1e-12
     shown = invoke("estimate", LANDSLIDE, "--check").stdout
     assert "check: closed" in shown and "check: quadrature" in shown
@@ -113,8 +113,8 @@ def test_divergent_alpha_prints_inf_and_a_reason(tmp_path):
     assert row["D_eff [m^2/s]"] == "inf" and row["enhancement"] == "inf" and row["sigma_runout [m]"] == "inf"
     shown = invoke("estimate", str(tmp_path / "s.toml")).stdout
     assert "infinite" in shown and "nan" not in shown.lower()
-    data = json.loads(invoke("estimate", str(tmp_path / "s.toml"), "--format", "json").stdout)
-    assert data["quantities"]["D_eff"]["value"] == "inf"
+    data = json.loads(invoke("estimate", str(tmp_path / "s.toml"), "--format", "json").stdout)[0]
+    assert data["quantities"]["D_eff"]["value"] is None and any("written as null" in w for w in data["warnings"])
 
 
 def test_regime_thresholds_are_settable():

@@ -335,7 +335,7 @@ def test_small_peclet_is_the_first_term_of_the_series():
 def test_savage_dai_divergence_is_reported_as_infinite(alpha, method):
     """alpha >= 4 with D ∝ shear: V^2/D ~ s^(3 - alpha) at the surface is not integrable, so
     D_eff, sigma and FWHM are inf (never NaN, never a finite number), with the reason in the
-    warnings, 'inf' in CSV and JSON."""
+    warnings, 'inf' in CSV, null in JSON."""
     data = scene("savage-dai", alpha, 1.0, 10.0, 2e4, d=0.1, chi=0.04)
     result = estimate(scenario_from_dict(data), method=method)
     assert math.isinf(result.enhancement) and math.isinf(result.D_eff)
@@ -345,8 +345,8 @@ def test_savage_dai_divergence_is_reported_as_infinite(alpha, method):
     assert any("infinite" in w for w in result.warnings)
     row = dict(zip(csv_text([result]).splitlines()[0].split(","), csv_text([result]).splitlines()[1].split(",")))
     assert row["D_eff [m^2/s]"] == "inf" and "nan" not in csv_text([result]).lower()
-    quantities = json.loads(json_text([result]))["quantities"]
-    assert quantities["D_eff"]["value"] == "inf"
+    entry = json.loads(json_text([result]))[0]  # strict JSON: null, and the reason in the warnings
+    assert entry["quantities"]["D_eff"]["value"] is None and any("written as null" in w for w in entry["warnings"])
 
 
 def test_extreme_corners_give_no_nan_no_overflow_no_warning():

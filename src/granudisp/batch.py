@@ -6,9 +6,10 @@ Each row of ``rows.csv`` is the base scenario with some fields replaced. The hea
 fields by their dotted path in the scenario schema, with the unit in brackets where the field
 has one (``flow.h [ft]``, parsed once per column); a cell may carry its own unit (``3 cm``),
 which overrides the header; an empty cell keeps the base value. The output is the input
-columns as given, then exactly the columns of ``estimate --format csv``
+columns as given, then the result columns of ``estimate --format csv``
 (:meth:`~granudisp.pipeline.Result.columns`, read from the dataclass, so new result columns
-flow through), then ``error``.
+flow through), then ``error``, then ``warnings`` (last; the column of ``estimate --format
+csv``, from :func:`granudisp.report.warning_column`).
 
 The rows go through the same engine as a single scenario, chunk by chunk: cells become SI
 float columns (:class:`~granudisp.pipeline.SceneColumns`), judged by
@@ -44,6 +45,7 @@ from .physics.profiles import NAMED_SHAPES
 from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, ColumnResults, Result, ScenarioError, Scene,
                     SceneColumns)
 from .pipeline import row_errors, run
+from .report import warning_column
 from .safeio import open_output
 from .scenario import load_scenario
 
@@ -331,9 +333,10 @@ def _unused_inputs(numeric, profile, model, base: Scene, given: _Given, verdict:
 # ------------------------------------------------------------------------------ output
 def output_header(header: list[Column]) -> list[str]:
     """The output header: the input columns as given (less ``scenario`` and ``kind``, which
-    fill the result columns of the same name), the result columns, ``error``."""
+    fill the result columns of the same name), the result columns, ``error``, ``warnings``
+    (last, as in ``estimate --format csv``)."""
     result = Result.columns()
-    return [c.text for c in header if c.path not in result] + result + ["error"]
+    return [c.text for c in header if c.path not in result] + result + ["error", "warnings"]
 
 
 def compose(cells: list[pa.Array], header: list[Column], rows: Rows, out: ColumnResults,
@@ -364,10 +367,19 @@ def compose(cells: list[pa.Array], header: list[Column], rows: Rows, out: Column
     formatted = iter(list(mapper(format_floats, numbers)))
     parts = [quote_text(array) for array in echoed]
     parts += [next(formatted) if kind == "number" else quote_text(values) for kind, values in plan]
-    errors = quote_text(rows.errors)
-    parts.append(pc.binary_join_element_wise(pc.fill_null(errors, ""), "\n", ""))  # the line ends here
+    parts.append(quote_text(rows.errors))
+    values = {name: getattr(out, name) for name in _WARNING_INPUTS}
+    values["d"] = rows.columns.numeric["d"]
+    values["notes"] = out.notes
+    warnings = quote_text(warning_column(values, good))
+    parts.append(pc.binary_join_element_wise(pc.fill_null(warnings, ""), "\n", ""))  # the line ends here
     line = pc.binary_join_element_wise(*parts, ",", null_handling="replace", null_replacement="")
     return [_string_data(line)]
+
+
+#: The :class:`~granudisp.model.ColumnResults` arrays the warnings column reads.
+_WARNING_INPUTS = ("h", "length", "alpha", "inertial_number", "v_mean", "D0", "D_mean", "Pe", "enhancement", "D_eff",
+                   "t_diffusion", "t_advection", "time_ratio", "sigma_runout", "t_mix", "moment_error")
 
 
 def _from_run(out: ColumnResults, rows: Rows, name: str):
@@ -388,7 +400,7 @@ def read_header_cells(path: Path, source: str) -> list[str]:
 # ---------------------------------------------------------------------------------- run
 def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | BinaryIO, method: str = "auto",
               taylor_ratio: float = spreading.TAYLOR_RATIO, marginal_ratio: float = spreading.MARGINAL_RATIO,
-              progress: bool = False, moments: bool = False) -> BatchSummary:
+              progress: bool = False, moments: bool = True, distribution: bool = False) -> BatchSummary:
     """Run every row of ``rows`` (CSV) as the ``base`` scenario with the row's fields replaced.
 
     ``output`` is a path or ``"-"`` (standard output), written through
@@ -398,9 +410,11 @@ def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | B
     rows file or header, and :class:`~granudisp.scenario.ScenarioError` for the base file; an
     output that cannot be written raises :class:`~granudisp.safeio.OutputError`.
     ``progress`` shows a progress bar on stderr once the run is projected to be long.
-    ``moments`` fills ``sigma_moments`` and ``skewness`` (Aris's moments at the runout):
-    about 5-10 ms per distinct profile shape and release plus ~0.5 ms per row, so it is off by
-    default and those columns are then empty.
+    ``sigma_moments`` and ``skewness`` (Aris's moments at the runout) are filled on every row
+    (a uniform release on the power family: a table look-up, tens of thousands of rows/s with
+    alpha varying; otherwise milliseconds per unique shape and release); ``moments=False``
+    leaves them empty (a parameter kept for old callers). ``distribution`` adds the distribution
+    at t_adv and the residence-time curve (``x_*``, ``rtd_*``), ~0.1-1 s per row.
 
     >>> import tempfile, pathlib
     >>> folder = pathlib.Path(tempfile.mkdtemp())
@@ -415,17 +429,17 @@ def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | B
     header = parse_header(header_cells, source)
     if not isinstance(output, (str, Path)):
         return _run(scene, rows_path, source, header_cells, header, output, method, taylor_ratio, marginal_ratio,
-                    progress, moments)
+                    progress, moments, distribution)
     try:
         with open_output(str(output), "wb") as handle:
             return _run(scene, rows_path, source, header_cells, header, handle, method, taylor_ratio,
-                        marginal_ratio, progress, moments)
+                        marginal_ratio, progress, moments, distribution)
     except OSError as error:  # reading the rows file failed mid-way (writes fail as OutputError)
         raise BatchError(source, None, f"cannot be read ({error.strerror or error})") from None
 
 
 def _run(scene, rows_path, source, header_cells, header, handle, method, taylor_ratio, marginal_ratio,
-         progress, moments=False) -> BatchSummary:
+         progress, moments=True, distribution=False) -> BatchSummary:
     """Read, compute and write chunk by chunk. The physics of one chunk runs while a writer
     thread formats and writes the one before (pyarrow releases the GIL); at most
     ``_IN_FLIGHT`` chunks wait, so memory stays flat."""
@@ -440,20 +454,30 @@ def _run(scene, rows_path, source, header_cells, header, handle, method, taylor_
             for buffer in compose(cells, header, rows, out, formatters):
                 handle.write(buffer)
 
+        shown = {"bytes": 0}  # bytes the progress bar has reached
+
         def emit(cells, problems=None):
-            if not len(cells[0]):
-                return
-            rows = build_rows(cells, header, parsers, scene, problems)
-            errors = row_errors(rows.columns, method)
-            fill = (rows.errors == "") & (errors != "")
-            rows.errors[fill] = errors[fill]
-            out = run(rows.columns, method, taylor_ratio, marginal_ratio, rows.errors, moments=moments)
-            waiting.append(writer.submit(write, cells, rows, out))
-            while len(waiting) > _IN_FLIGHT:
-                waiting.popleft().result()
-            state["rows"] += len(rows.errors)
-            state["failed"] += int(np.count_nonzero(rows.errors != ""))
-            bar.update(state["bytes"], state["rows"])
+            n = len(cells[0])
+            # The distribution costs ~0.1-1 s a row: compute a chunk in pieces, so the progress
+            # bar moves within it (the moments of a uniform release are a table look-up: whole chunks).
+            step = _DISTRIBUTION_PIECE_ROWS if distribution else max(n, 1)
+            before, after = shown["bytes"], state["bytes"]
+            for start in range(0, n, step):
+                piece = [array.slice(start, step) for array in cells]
+                rows = build_rows(piece, header, parsers, scene,
+                                  None if problems is None else problems[start:start + step])
+                errors = row_errors(rows.columns, method)
+                fill = (rows.errors == "") & (errors != "")
+                rows.errors[fill] = errors[fill]
+                out = run(rows.columns, method, taylor_ratio, marginal_ratio, rows.errors, moments=moments,
+                          distribution=distribution)
+                waiting.append(writer.submit(write, piece, rows, out))
+                while len(waiting) > _IN_FLIGHT:
+                    waiting.popleft().result()
+                state["rows"] += len(rows.errors)
+                state["failed"] += int(np.count_nonzero(rows.errors != ""))
+                shown["bytes"] = before + (after - before) * min(start + step, n) // n
+                bar.update(shown["bytes"], state["rows"])
 
         try:
             try:
@@ -476,3 +500,7 @@ def _run(scene, rows_path, source, header_cells, header, handle, method, taylor_
 
 #: Chunks computed but not yet written, at most (memory stays at a few chunks).
 _IN_FLIGHT = 1
+
+#: Rows computed at a time with --distribution (about 0.1-1 s a row), so progress shows within a
+#: chunk of thousands of rows; the per-shape work is cached across pieces.
+_DISTRIBUTION_PIECE_ROWS = 16

@@ -22,6 +22,7 @@ import io
 import os
 import re
 import stat
+import sys
 import time
 from pathlib import Path
 from typing import Iterator
@@ -46,6 +47,10 @@ class CsvError(ValueError):
 #: 11,000 rows of five numbers). Larger blocks gain nothing measurable and cost memory
 #: (1 MiB: 270 MB peak for a million rows against 225 MB at 512 KiB).
 BLOCK_BYTES = 1 << 19
+
+# The csv module refuses a field over 128 KiB by default; a cell of any size must be read (and
+# judged, as that row's error) rather than failing the whole file after rows already ran.
+csv.field_size_limit(sys.maxsize)
 #: Rows per chunk when the csv module reads (files pyarrow cannot read, e.g. ragged rows).
 FALLBACK_CHUNK_ROWS = 20_000
 #: A run projected to take longer than this (seconds) shows a progress bar on a terminal.

@@ -2,7 +2,13 @@
 
 CSV numbers are ``repr(float)``: the shortest string that reads back as the same float, so
 nothing is lost between granudisp, a spreadsheet and a script. Infinite values (𝒟 for D ∝
-|dv/dz| with alpha >= 4) are written ``inf``; a value that was not computed is empty.
+|dv/dz| with alpha >= 4) are written ``inf``; a value that was not computed is empty. The
+last CSV column, ``warnings``, says why a row's numbers are doubtful or missing (the same
+column, from the same function, in ``estimate --format csv`` and ``batch``); with ``--check``
+the check columns come just before it.
+
+JSON is strict (``allow_nan=False``) and always a list, one object per scenario file: a
+non-finite value is ``null`` and its reason is in that object's ``warnings``.
 """
 
 from __future__ import annotations
@@ -13,8 +19,105 @@ import json
 import math
 from dataclasses import fields
 
-from .display import DISPLAY_UNITS, format_number, json_value, readable  # noqa: F401
-from .model import Result
+import numpy as np
+
+from .checks import doubtful
+from .display import DISPLAY_UNITS, format_number, readable  # noqa: F401
+from .model import MIN_GRAINS_DEEP, MOMENT_WARN_ERROR, Result
+from .physics import rheology
+
+#: Separates the warnings of one row in the CSV ``warnings`` column.
+WARNING_SEPARATOR = "; "
+
+#: Results every valid row has, and those it has when a runout length is given: a non-finite
+#: or zero value there means a float overflowed or underflowed, which the row must say.
+_ALWAYS = ("v_mean", "D0", "D_mean", "Pe", "enhancement", "D_eff")
+_WITH_LENGTH = ("t_diffusion", "t_advection", "time_ratio", "sigma_runout")
+_POSITIVE = ("v_mean", "D0", "D_mean", "D_eff", "t_diffusion", "t_advection", "sigma_runout")
+
+
+def json_value(value):
+    """A number for strict JSON: None for absent, nan or an infinity (JSON has none of them;
+    the reason is in the warnings), else the value."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return None
+    return value
+
+
+def warning_column(values: dict, good) -> np.ndarray:
+    """The ``warnings`` CSV column: per row, why its numbers are doubtful or missing, joined by
+    :data:`WARNING_SEPARATOR` (``""`` for none, and for a row with an error).
+
+    ``values``: arrays by :class:`~granudisp.model.ColumnResults` name (``h``, ``length``,
+    ``D_eff``, ``t_mix``, ...) plus ``d`` (grain diameter, nan when not given); ``good``: the
+    rows without an error. The rules are :func:`granudisp.checks.doubtful`'s (what a single
+    estimate warns about), plus a missing mixing time, a loose moment method and any result
+    that overflowed or underflowed.
+    """
+    good = np.asarray(good, dtype=bool)
+    n = good.size
+
+    def col(name):
+        value = values.get(name)
+        return np.full(n, np.nan) if value is None else np.asarray(value, dtype=float).reshape(n)
+
+    h, d, length, D_eff, alpha = col("h"), col("d"), col("length"), col("D_eff"), col("alpha")
+    inertial = col("inertial_number")
+    flags = doubtful(h, d, length, inertial, D_eff)
+    low, high = rheology.DENSE_INERTIAL_RANGE
+    texts: dict[int, list[str]] = {}  # only the rows with a warning (most rows have none)
+    moment_error = col("moment_error")
+    with np.errstate(all="ignore"):
+        rules = [
+            (flags["shallow"], lambda i: f"only {h[i] / d[i]:.3g} grains deep (a continuum needs at least about "
+                                         f"{MIN_GRAINS_DEEP:g}; numbers are an order of magnitude)"),
+            (flags["thick"], lambda i: f"h/length = {h[i] / length[i]:.3g}: the layer is not thin compared with the "
+                                       "runout (Taylor's theory needs h << length)"),
+            (flags["not_dense"], lambda i: f"inertial number I = {inertial[i]:.3g} outside the dense-flow range "
+                                           f"{low:g} to {high:g} (the mu(I) speed is doubtful)"),
+            (flags["infinite"], lambda i: f"D_eff is infinite (D proportional to |dv/dz| with alpha = {alpha[i]:g} "
+                                          ">= 4: Taylor-Aris dispersion does not apply)"),
+            (np.isnan(col("t_mix")) & np.isfinite(col("D0")),
+             lambda i: "no finite mixing time (no spectral gap): t_mix is empty and the regime pre-asymptotic; the "
+                       "moments and the distribution at t_adv are finite-time results (their errors are checked)"),
+            (moment_error > MOMENT_WARN_ERROR,
+             lambda i: f"the moment method converged only to about {moment_error[i]:.1g} (relative)"),
+        ]
+        has_length = np.isfinite(length)
+        for name in (*_ALWAYS, *_WITH_LENGTH):
+            value = col(name)
+            expected = np.ones(n, dtype=bool) if name in _ALWAYS else has_length
+            bad = expected & ~np.isfinite(value) & ~flags["infinite"]
+            if name in _POSITIVE:
+                bad |= expected & (value == 0.0)
+            rules.append((bad, lambda i, name=name, value=value: f"{name} is {_what(value[i])}: a float overflowed "
+                                                                   "or underflowed (inputs too extreme)"))
+        for mask, text in rules:
+            for i in np.flatnonzero(np.asarray(mask, dtype=bool) & good).tolist():
+                texts.setdefault(i, []).append(text(i))
+    computed = values.get("notes")  # the engine's own warnings (ColumnResults.notes: a tuple per row)
+    if computed is not None:
+        for i in np.flatnonzero(good).tolist():
+            if computed[i]:
+                texts.setdefault(i, []).extend(computed[i])
+    column = np.full(n, "", dtype=object)
+    for i, row in texts.items():
+        column[i] = WARNING_SEPARATOR.join(row)
+    return column
+
+
+def _what(value: float) -> str:
+    return "infinite" if np.isinf(value) else "not a number" if np.isnan(value) else "zero"
+
+
+def result_warnings(result: Result, d=None) -> str:
+    """The ``warnings`` cell of one result (see :func:`warning_column`)."""
+    values = {f.name: getattr(result, f.name) for f in fields(result) if "unit" in f.metadata}
+    values = {k: (np.nan if v is None else v) for k, v in values.items() if not isinstance(v, str) or v is None}
+    values["d"] = np.nan if d is None else d
+    values = {k: np.array([v], dtype=float) for k, v in values.items()}
+    values["notes"] = [result.notes]
+    return str(warning_column(values, [True])[0])
 
 REGIME_WORDS = {
     "taylor": "Taylor regime: the runout comes after many mixing times t_mix, so the layer has mixed "
@@ -33,19 +136,41 @@ def format_cell(value) -> str:
     return value if isinstance(value, str) else format_number(value)
 
 
+#: The ``--check`` columns of ``estimate --format csv`` (before ``warnings``): name, (method, key).
+CHECK_COLUMNS = {
+    "check_closed_enhancement": ("closed", "enhancement"), "check_closed_D_eff [m^2/s]": ("closed", "D_eff"),
+    "check_quadrature_enhancement": ("quadrature", "enhancement"),
+    "check_quadrature_D_eff [m^2/s]": ("quadrature", "D_eff"), "check_relative_difference": ("relative_difference", None),
+}
+
+
+def _check_cells(check: dict | None) -> list[str]:
+    cells = []
+    for method, key in CHECK_COLUMNS.values():
+        entry = None if check is None else check.get(method)
+        value = entry.get(key) if isinstance(entry, dict) else entry if key is None else None
+        cells.append(format_cell(value))
+    return cells
+
+
 def csv_text(results: list[Result], header: bool = True) -> str:
+    """The CSV of ``results``: :meth:`Result.columns`, the check columns when any result has a
+    check (``--check``), then ``warnings`` (last)."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
+    checked = any(r.check is not None for r in results)
     if header:
-        writer.writerow(Result.columns())
+        writer.writerow([*Result.columns(), *(CHECK_COLUMNS if checked else ()), "warnings"])
     for result in results:
-        writer.writerow([format_cell(v) for v in result.row()])
+        d = result.h / result.grains_deep if result.grains_deep else None  # the Result keeps h/d
+        writer.writerow([format_cell(v) for v in result.row()] + (_check_cells(result.check) if checked else [])
+                        + [result_warnings(result, d)])
     return buffer.getvalue()
 
 
 def as_dict(result: Result) -> dict:
     """Plain-data form of a result: each quantity as ``{"value", "unit"}`` (JSON-ready)."""
-    quantities, labels = {}, {}
+    quantities, labels, infinite = {}, {}, []
     for f in fields(result):
         meta = f.metadata
         if "unit" not in meta:
@@ -56,7 +181,13 @@ def as_dict(result: Result) -> dict:
         else:
             quantities[f.name] = {"value": json_value(value), "unit": meta["unit"] or "1",
                                   "symbol": meta["symbol"], "label": meta["label"]}
-    data = {**labels, "quantities": quantities, "warnings": list(result.warnings), "steps": list(result.steps)}
+            if isinstance(value, float) and math.isinf(value):
+                infinite.append(f.name)
+    warnings = list(result.warnings)
+    if infinite:
+        warnings.append(f"{', '.join(infinite)} {'is' if len(infinite) == 1 else 'are'} infinite, written as null "
+                        "(JSON has no infinity; the reason is above)")
+    data = {**labels, "quantities": quantities, "warnings": warnings, "steps": list(result.steps)}
     if result.check is not None:
         data["check"] = {key: ({k: json_value(v) for k, v in entry.items()} if isinstance(entry, dict)
                                else json_value(entry)) for key, entry in result.check.items()}
@@ -64,8 +195,8 @@ def as_dict(result: Result) -> dict:
 
 
 def json_text(results: list[Result]) -> str:
-    data = [as_dict(r) for r in results]
-    return json.dumps(data[0] if len(data) == 1 else data, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+    """Strict JSON, always a list (one object per result, whatever their number)."""
+    return json.dumps([as_dict(r) for r in results], indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
 def print_table(result: Result, console, verbose: bool = False) -> None:
@@ -85,7 +216,9 @@ def print_table(result: Result, console, verbose: bool = False) -> None:
         table.add_row("release across the depth", "", result.release)
     shown = ("h", "length", "v_mean", "inertial_number", "D0", "D_mean", "Pe", "enhancement", "D_eff",
              "t_diffusion", "t_mix", "t_advection", "time_ratio", "mixing_ratio", "sigma_runout", "fwhm_runout",
-             "sigma_moments", "sigma_ratio", "skewness", "mean_shift_moments", "grains_deep", "aspect_ratio")
+             "sigma_moments", "sigma_ratio", "skewness", "mean_shift_moments", "x_mean", "x_p05", "x_p50", "x_p95",
+             "rtd_mean", "rtd_sd", "rtd_p05", "rtd_p50", "rtd_p95", "rtd_tanks", "bodenstein", "grains_deep",
+             "aspect_ratio")
     meta = {f.name: f.metadata for f in fields(result)}
     for name in shown:
         value = getattr(result, name)

@@ -223,12 +223,18 @@ def run_guarded(invoke, debug: bool = False):
     A library error (:func:`library_message`) and an unwritable output: ``error: ...`` and exit
     status 2; standard output's reader gone: quietly, 141; Ctrl-C: 130; anything else is a bug:
     one line with a hint to report it, exit status 3 (with ``debug``: the traceback instead).
-    click's own exceptions (usage errors, ``sys.exit``) pass through.
+    click's own exceptions (usage errors, ``sys.exit``) pass through. Python RuntimeWarnings
+    (numpy's floating-point warnings) are not shown unless ``debug``.
     """
     import sys
+    import warnings
 
     try:
-        return invoke()
+        with warnings.catch_warnings():
+            if not debug:  # floating-point warnings are not for the user: a result that overflowed,
+                # underflowed or is not finite says so in its warnings column (report.warning_column)
+                warnings.simplefilter("ignore", RuntimeWarning)
+            return invoke()
     except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
         raise
     except KeyboardInterrupt:
