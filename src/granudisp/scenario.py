@@ -529,8 +529,27 @@ def read_profile_table(path: Path, source: str) -> TableProfile:
         raise error(f"is not valid CSV ({exc})") from None
     if not rows:
         raise error("is empty (expected a header `z [m], v [m/s]` and rows)")
+    names, factors = _table_header(rows[0], error)
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(names):
+            raise error(f"row {line} has {len(row)} values (expected {len(names)})")
+    values = _table_values(rows[1:], names, factors, error)
+    table = TableProfile(values["z"], values["v"], values.get("D"), source=path.name)
+    problem = table.check()
+    if problem:
+        problem = re.sub(r"np\.float64\(([^()]*)\)", r"\1", problem)  # the number, not numpy's repr
+        if problem.startswith("must start at the bed"):
+            problem += ("; a table of bin centres (e.g. from a DEM) needs a row at the bed: add a first row "
+                        "with z = 0 and v = 0 (no slip)" + (" and the bed's D" if "D" in names else ""))
+        raise error(problem)
+    return table
+
+
+def _table_header(cells: list[str], error) -> tuple[list[str], dict[str, str]]:
+    """The profile table's columns in order and each one's header unit (z and v required, D
+    optional, every unit of the right dimension); ``error(message)`` makes the exception."""
     factors: dict[str, str] = {}  # column name -> its header unit
-    for position, cell in enumerate(rows[0]):
+    for cell in cells:
         match = HEADER.match(cell)
         if not match or match["name"] not in _TABLE_COLUMNS:
             raise error(f"unknown column {cell.strip()!r} (expected z [unit], v [unit] and optionally D [unit])")
@@ -547,14 +566,16 @@ def read_profile_table(path: Path, source: str) -> TableProfile:
     for needed in ("z", "v"):
         if needed not in factors:
             raise error(f"no {needed} column (expected a header `z [m], v [m/s]`, optionally `D [m^2/s]`)")
-    names = list(factors)
-    for line, row in enumerate(rows[1:], start=2):
-        if len(row) != len(names):
-            raise error(f"row {line} has {len(row)} values (expected {len(names)})")
-    # the reader of scenario fields and batch cells: a bare number takes the header's unit
+    return list(factors), factors
+
+
+def _table_values(rows: list[list[str]], names: list[str], factors: dict[str, str], error) -> dict[str, list[float]]:
+    """Each column's cells in SI through the reader of scenario fields and batch cells (a bare
+    number takes the header's unit); the first bad or empty cell is the error (row numbers
+    count the header as row 1)."""
     values: dict[str, list[float]] = {}
     for position, name in enumerate(names):
-        cells = [row[position] for row in rows[1:]]
+        cells = [row[position] for row in rows]
         column, problems = units.to_si_many(cells, _TABLE_COLUMNS[name], header_unit=factors[name])
         empty = next((i for i, cell in enumerate(cells) if not cell.strip(" \t")), None)
         if problems or empty is not None:
@@ -562,16 +583,99 @@ def read_profile_table(path: Path, source: str) -> TableProfile:
             reason = problems[first] if first in problems else "is empty (expected a number)"
             raise error(f"row {first + 2}: column {name}: {reason}")
         values[name] = column.tolist()
-    table = TableProfile(values["z"], values["v"], values.get("D"), source=path.name)
-    problem = table.check()
-    if problem:
-        problem = re.sub(r"np\.float64\(([^()]*)\)", r"\1", problem)  # the number, not numpy's repr
-        if problem.startswith("must start at the bed"):
-            problem += ("; a table of bin centres (e.g. from a DEM) needs a row at the bed: add a first row "
-                        "with z = 0 and v = 0 (no slip)" + (" and the bed's D" if "D" in names else ""))
-        raise error(problem)
-    return table
+    return values
 
+
+
+# ------------------------------------------------------------------------- JSON Schema
+#: The JSON Schema dialect: draft-07, the newest one every TOML editor (Taplo, Even Better
+#: TOML) validates fully.
+SCHEMA_DIALECT = "http://json-schema.org/draft-07/schema#"
+#: A quantity as the reader takes it: a plain decimal number, then its unit (units.parse_quantity
+#: judges the unit; the pattern only catches a missing number while typing).
+_QUANTITY_PATTERN = r"^\s*[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?\s*\S"
+#: A plain number quoted as a string (chi = "0.04" is read as 0.04); a pattern applies to strings only.
+_PLAIN_PATTERN = r"^\s*[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?\s*$"
+
+
+def _dimension_word(dimension: units.Dimension) -> str:
+    """"length" for units.LENGTH (its name without the article)."""
+    return dimension.name.split(" ", 1)[1]
+
+
+def _field_schema(model: type[BaseModel], key: str, path: str) -> dict:
+    """The JSON Schema of one field of ``model``: its type, dimension and SI unit, allowed values,
+    default and description; a numeric field also takes a range table."""
+    info = model.model_fields[key]
+    annotation = info.annotation
+    members = [a for a in typing.get_args(annotation) if a is not type(None)] or [annotation]
+    member = members[0] if len(members) == 1 else annotation
+    nested = next((m for m in members if isinstance(m, type) and issubclass(m, BaseModel)), None)
+    if nested is not None:
+        schema = _model_schema(nested, path)
+    elif typing.get_origin(member) is Literal:
+        schema = {"type": "string", "enum": list(typing.get_args(member))}
+    elif path == "flow.release":
+        schema = {"anyOf": [{"type": "string", "enum": list(RELEASES)},
+                            {"type": "string", "pattern": _QUANTITY_PATTERN, "dimension": "length",
+                             "unit": units.LENGTH.si_unit}]}
+    elif path in NUMERIC_FIELDS.values():
+        _, dimension = _field_type(path)
+        value = ({"type": "string", "pattern": _QUANTITY_PATTERN, "dimension": _dimension_word(dimension),
+                  "unit": dimension.si_unit, "examples": [dimension.example.strip('"')]} if dimension is not None
+                 else {"type": ["number", "string"], "pattern": _PLAIN_PATTERN, "dimension": "dimensionless",
+                       "unit": ""})
+        schema = {"anyOf": [value, {"$ref": "#/definitions/range"}], "dimension": value["dimension"],
+                  "unit": value["unit"]}
+    else:
+        schema = {"type": "string"}
+    schema["description"] = info.description or key
+    if not info.is_required() and info.default is not None and nested is None:
+        default = info.default
+        _, dimension = _field_type(path) if path in NUMERIC_FIELDS.values() else (None, None)
+        schema["default"] = f"{default!r} {dimension.si_unit}" if dimension is not None else default
+    return schema
+
+
+def _model_schema(model: type[BaseModel], path: str = "") -> dict:
+    properties = {key: _field_schema(model, key, f"{path}.{key}" if path else key) for key in model.model_fields}
+    required = [key for key, info in model.model_fields.items() if info.is_required()]
+    schema = {"type": "object", "additionalProperties": False, "properties": properties}
+    if required:
+        schema["required"] = required
+    return schema
+
+
+def _range_schema() -> dict:
+    """A range table (ranges.RANGE_MODELS): dist and its two parameters, in the field's unit."""
+    from .ranges import DISTRIBUTIONS
+
+    parameter = {"type": ["string", "number"], "description": "in the field's unit (a string with a unit for a "
+                 "quantity, a number for a plain field)"}
+    choices = []
+    for dist, keys in DISTRIBUTIONS.items():
+        properties = {"dist": {"const": dist}, **{key: dict(parameter) for key in keys}}
+        if dist == "lognormal":
+            properties["gsd"] = {"type": "number", "exclusiveMinimum": 1, "description": "geometric standard "
+                                 "deviation, a factor > 1"}
+        choices.append({"type": "object", "additionalProperties": False, "properties": properties,
+                        "required": ["dist", *keys]})
+    return {"description": "a range instead of a value (estimate --samples draws from it; otherwise its median "
+            "is used), e.g. { dist = \"loguniform\", low = \"1 cm\", high = \"10 cm\" }", "oneOf": choices}
+
+
+def json_schema() -> dict:
+    """The JSON Schema of the scenario format, generated from the pydantic models above: every
+    field with its type, dimension and SI unit (``dimension``, ``unit``), default, description
+    and allowed values; numeric fields also accept a range table (``definitions.range``).
+    Editors with TOML schema support read it through a first line ``#:schema FILE``."""
+    schema = {"$schema": SCHEMA_DIALECT, "$id": "https://granudisp.invalid/granudisp.schema.json",
+              "title": "granudisp scenario", "description": "A scenario file of granudisp (TOML): the material, "
+              "the flow, the diffusivity model and optionally the rheology. Quantities are strings with their "
+              "unit, e.g. h = \"1 m\"."}
+    schema.update(_model_schema(ScenarioFile))
+    schema["definitions"] = {"range": _range_schema()}
+    return schema
 
 __all__ = ["ScenarioError", "load_scenario", "scenario_from_dict", "load_uncertain_scenario",
-           "uncertain_scenario_from_dict", "read_profile_table", "NUMERIC_FIELDS", "MODELS"]
+           "uncertain_scenario_from_dict", "read_profile_table", "json_schema", "NUMERIC_FIELDS", "MODELS"]

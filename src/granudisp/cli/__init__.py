@@ -50,10 +50,12 @@ def main(debug):
     """
 
 
-from . import batch, estimate, plot, table, verify  # noqa: E402  (each registers its command on main)
+from . import batch, estimate, init, plot, schema, table, verify  # noqa: E402  (each registers its command on main)
 
 main.add_command(estimate.estimate)
 main.add_command(batch.batch)
 main.add_command(table.table)
 main.add_command(plot.plot)
 main.add_command(verify.verify)
+main.add_command(schema.schema)
+main.add_command(init.init)
