@@ -205,6 +205,9 @@ def _closed_form(r: "_Rows") -> None:
     closed = power & np.isin(model, [m for m, e in MODELS.items() if e.has_closed_form])
     fail(~closed, lambda i: f"diffusivity.model: no closed form for {model[i]} with a "
                             f"{profile[i]} profile (expected --method auto or quadrature)")
+    floor = r.col["D_floor"]
+    fail(floor > 0.0, "diffusivity.floor: no closed form for savage-dai with a floor (expected --method auto or "
+                      "quadrature)")
 
 
 def doubtful(h, d, length, inertial_number, D_eff) -> dict[str, np.ndarray]:

@@ -26,7 +26,7 @@ from .model import (FINITE_TIME_ARRAYS, FIELD_DIMENSIONS, MAX_ASPECT_RATIO, METH
                     MOMENT_WARN_ERROR, NUMERIC_FIELDS, PROFILE_SHAPES, RESULT_ARRAYS, SI_UNITS, STANDARD_GRAVITY,
                     TABLE_AGREEMENT, ColumnResults, EstimateError, Method, Result, Scene, SceneColumns)
 from .physics import dispersion, rheology, spreading
-from .physics.diffusivity import MODELS, power_family_mean_ratio, power_family_scale
+from .physics.diffusivity import MODELS, floor_ratio, power_family_mean_ratio, power_family_scale
 
 __all__ = ["run", "estimate", "row_errors", "ColumnResults", "Result", "Scene", "SceneColumns", "EstimateError",
            "NUMERIC_FIELDS", "FIELD_DIMENSIONS", "SI_UNITS", "METHODS", "PROFILE_SHAPES"]
@@ -132,7 +132,7 @@ def _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments):
     out.regime[with_runout] = spreading.regime(mixing_ratio, taylor_ratio, marginal_ratio)
     sigma, fwhm = spreading.gaussian_width(out.D_eff[with_runout], t_adv)
     out.sigma_runout[with_runout], out.fwhm_runout[with_runout] = sigma, fwhm
-    with_moments = with_runout & _given(out.t_mix) & np.isfinite(out.D_eff)
+    with_moments = with_runout & _given(out.t_mix) & np.isfinite(out.D_eff) & ~(col["D_floor"] > 0.0)
     if moments and with_moments.any():
         release_z = col.get("release_z", np.full(len(columns), np.nan))
         transverse.runout_moments(out, columns, with_moments, h, release_z)
@@ -149,6 +149,14 @@ def _dispersion_on_power_family(out, rows, name, model, columns, h, v_mean, use_
     else:
         mean_ratio, J = dispersion.power_family_integrals(alpha, c, b)
         enhancement = J / mean_ratio
+    phi = floor_ratio(col["D_floor"][rows], D0)
+    floored = phi > 0.0
+    if floored.any():  # D = max(chi d^2 |dv/dz|, floor): the integral split at the kink
+        mean_ratio = np.array(np.broadcast_to(mean_ratio, alpha.shape), dtype=float)
+        enhancement = np.array(np.broadcast_to(enhancement, alpha.shape), dtype=float)
+        mean_floored, J_floored = dispersion.power_family_floor_integrals(alpha[floored], phi[floored])
+        mean_ratio[floored], enhancement[floored] = mean_floored, J_floored / mean_floored
+        out.method[np.flatnonzero(rows)[floored]] = "quadrature"
     Pe = vr * hr / D0
     D_mean = D0 * mean_ratio
     out.D0[rows], out.D_mean[rows], out.Pe[rows] = D0, D_mean, Pe
@@ -273,6 +281,11 @@ def _with_warnings(result: Result, scene: Scene) -> Result:
             "Tracer near the surface barely mixes across the depth, and Taylor–Aris dispersion does not apply."
         )
     notes += _finite_time_warnings(result)
+    if scene.D_floor:
+        notes.append("With a diffusivity floor, 𝒟, D̄ and the mixing time include it (D = max(χd²|dv/dz|, floor)), "
+                     "but the moments at the runout (σ(t_adv), skewness), the distribution and the particle check "
+                     "are not computed: those methods take D without the floor. Read the spread from Taylor's σ "
+                     "where the runout is many mixing times.")
     return dataclasses.replace(result, warnings=tuple(notes))
 
 

@@ -127,8 +127,11 @@ def mixing_rates(out, columns, good, h):
     mu = np.full(n, np.nan)
     power = good & (columns.profile != "table")
     if power.any():
+        from .physics.diffusivity import floor_ratio
+
         alpha, c, b = power_shapes(columns, power, h, out.v_mean)
-        mu[power] = mixing.mixing_rates(alpha, c, b)
+        mu[power] = mixing.mixing_rates(alpha, c, b, floor=floor_ratio(columns.numeric["D_floor"][power],
+                                                                         out.D0[power]))
     on_table = good & (columns.profile == "table")
     if on_table.any():
         mu[on_table] = [_table_rate(shape).mu for shape in table_shapes(columns, on_table, out.D0)]
@@ -374,8 +377,13 @@ def tracer_model(scene, result):
     """The particle model of a scene, in the units of its D0: ``(TracerModel, shape)`` with
     ``shape`` the power family's ``(alpha, c, b)`` or a :class:`TableShape`. Raises
     :class:`TracerUnsupported` for a table with an affine diffusivity model (D constant on each
-    interval, which the tracker, taking D linear between the table heights, does not support)."""
+    interval, which the tracker, taking D linear between the table heights, does not support),
+    and for a scene with a diffusivity floor (not in the tracker's model)."""
     from .physics import particles
+
+    if scene.D_floor:
+        raise TracerUnsupported("the particle tracker takes D = chi d^2 |dv/dz| without the diffusivity floor "
+                                "(expected a scene without diffusivity.floor)")
 
     columns = SceneColumns.from_scenes([scene])
     good = np.array([True])
@@ -431,9 +439,12 @@ def row_shapes(out, columns, rows, h) -> dict:
 def scene_layer(scene, result):
     """The distribution layer of one estimated scene and its dimensionless runout:
     ``(layer, Pe, tau_adv, X_L)`` with ``tau_adv = t_adv D0/h^2`` and ``X_L = length/h``.
-    Raises ValueError without a runout length."""
+    Raises ValueError without a runout length, or with a diffusivity floor (the distribution
+    takes D without it)."""
     if result.length is None or result.t_advection is None:
         raise ValueError("no runout length (flow.length)")
+    if scene.D_floor:
+        raise ValueError("the distribution is not computed with a diffusivity floor (diffusivity.floor)")
     columns = SceneColumns.from_scenes([scene])
     h = np.array([result.h])
     out = _OneRow(v_mean=np.array([result.v_mean]), D0=np.array([result.D0]))

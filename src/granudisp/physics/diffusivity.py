@@ -152,3 +152,10 @@ def power_family_scale(D_c, beta, h, v_mean, alpha):
 def power_family_mean_ratio(alpha, c, b):
     """Depth mean ``D_mean / D0 = c + b/alpha`` of ``c + b s**(alpha-1)`` (exact)."""
     return c + b / alpha
+
+
+def floor_ratio(floor, D0):
+    """``phi = D_floor/D0`` of the Savage–Dai floor (0 where no floor is given: nan or 0)."""
+    floor, D0 = np.broadcast_arrays(np.asarray(floor, dtype=float), np.asarray(D0, dtype=float))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(floor > 0.0, floor / D0, 0.0)

@@ -52,6 +52,18 @@ at q = 1e28.
 A single scene (arrays of size one) goes through the same arithmetic as a row of a batch, so
 ``estimate`` and a batch give the same float for the same scene.
 
+A diffusivity floor (Savage–Dai with ``floor``, Fan, Umbanhowar, Ottino & Lueptow, PRL 115,
+088001, 2015): ``Dt = max(s**(alpha-1), phi)``, ``phi = floor/D0``, is smooth on either side of
+``s* = phi**(1/(alpha-1))`` (clipped to [0, 1]; the floor holds for s < s* when alpha > 1, for
+s > s* when alpha < 1). :func:`power_family_floor_integrals` splits J there: the piece next to
+the surface by the tanh-sinh rule in ``sigma = s/s*`` (from log s, nothing cancels), the piece
+next to the bed in closed form where that is well conditioned (the power piece for alpha > 1,
+``alpha^2 J = L(4-alpha) - 2 L(4) + L(4+alpha)``, ``L(p) = (1 - s*^p)/p``, loses at most
+``16/alpha^2`` ulps for s* < 1/2), and by 20-point Gauss–Legendre on [s*, 1] for s* >= 1/2
+(the nearest singularity, s = 0, is then 3 half-widths from the centre: error ~5.8^-40). With a
+floor J is finite for every alpha. Measured against scipy's adaptive quadrature split at s*
+(tests/test_floor.py): 1e-13 relative or better over alpha 0.2-8 and phi 1e-12 to 10.
+
 Tables are piecewise linear (see :class:`~granudisp.physics.profiles.TableProfile`), so V is
 piecewise quadratic and each interval is integrated by 8-point Gauss–Legendre.
 """
@@ -220,17 +232,32 @@ def _J_vanishing_at_surface(alpha, b, rule):
     return (1.0 / (4.0 - alpha) - rest) / (alpha * alpha * b)
 
 
-def power_family_integrals(alpha, c, b, nodes=None):
+def power_family_integrals(alpha, c, b, nodes=None, floor=0.0):
     """Quadrature of ``mean(Dt)`` and ``J`` for the power family with ``Dt = c + b s**(alpha-1)``.
 
     Parameters are arrays broadcastable to one shape (one entry per scene): ``alpha > 0``,
-    ``c >= 0``, ``b >= 0``, ``c + b = 1``. Returns ``(mean_ratio, J)`` as arrays of that shape;
-    ``J`` is ``inf`` where the integral diverges (``c == 0`` and ``alpha >= 4``).
+    ``c >= 0``, ``b >= 0``, ``c + b = 1``; ``floor`` the ratio ``phi = D_floor/D0`` (0: none),
+    allowed with ``c == 0`` only (Savage–Dai): rows with ``phi > 0`` take
+    ``Dt = max(s**(alpha-1), phi)`` (:func:`power_family_floor_integrals`). Returns
+    ``(mean_ratio, J)`` as arrays of that shape; ``J`` is ``inf`` where the integral diverges
+    (``c == 0``, no floor and ``alpha >= 4``).
 
     ``nodes=(log_s, log_w)`` (from :func:`tanh_sinh_nodes`) forces one rule for every row, as
     the accuracy benchmark does; by default each row gets the step its diffusivity needs
     (module docstring).
     """
+    floor = np.asarray(floor, dtype=float)
+    if np.any(floor > 0.0):
+        alpha, c, b, floor = (np.asarray(x, dtype=float) for x in np.broadcast_arrays(alpha, c, b, floor))
+        floored = floor > 0.0
+        if np.any(c[floored] != 0.0):
+            raise ValueError("a diffusivity floor needs D vanishing with the shear (c = 0, Savage–Dai)")
+        mean_ratio, J = np.empty(alpha.shape), np.empty(alpha.shape)
+        mean_ratio[floored], J[floored] = power_family_floor_integrals(alpha[floored], floor[floored])
+        if (~floored).any():
+            mean_ratio[~floored], J[~floored] = power_family_integrals(alpha[~floored], c[~floored], b[~floored],
+                                                                       nodes)
+        return mean_ratio, J
     alpha, c, b = (np.asarray(x, dtype=float) for x in np.broadcast_arrays(alpha, c, b))
     shape = alpha.shape
     if alpha.size == 1 and nodes is None:  # one scene: plain floats, no grouping
@@ -262,6 +289,108 @@ def power_family_integrals(alpha, c, b, nodes=None):
         if rows_subtract.any():
             J[rows_subtract] = _J_vanishing_at_surface(alpha[rows_subtract], b[rows_subtract], rule)
     return mean_ratio.reshape(shape), J.reshape(shape)
+
+
+# ------------------------------------------------------------------------ diffusivity floor
+#: Gauss–Legendre points on [s*, 1] when s* >= 1/2 (module docstring: error ~5.8^-40).
+FLOOR_BED_POINTS = 20
+
+
+def floor_depth(alpha, floor):
+    """``log s*`` where ``s**(alpha-1) = phi`` (``phi = D_floor/D0 > 0``), as an array:
+    ``log(phi)/(alpha - 1)``, clipped to <= 0 (s* = 1: the floor holds over the whole depth
+    for alpha > 1, nowhere for alpha < 1); 0 at alpha = 1, where ``Dt = max(1, phi)`` is constant.
+    The floor holds for ``s < s*`` when alpha > 1 and for ``s > s*`` when alpha < 1."""
+    alpha, floor = np.broadcast_arrays(np.asarray(alpha, dtype=float), np.asarray(floor, dtype=float))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_s_star = np.log(floor) / (alpha - 1.0)
+    return np.where(alpha == 1.0, 0.0, np.minimum(log_s_star, 0.0))
+
+
+def _surface_piece(alpha, log_s_star, floor_here, phi):
+    """``int_0^s* Vt^2/Dt ds`` by the tanh-sinh rule in ``sigma = s/s*``: ``Dt = phi`` where
+    ``floor_here``, else ``s**(alpha-1)``. Arrays (m,)."""
+    log_sigma, log_w = tanh_sinh_nodes()
+    log_s = log_s_star[:, None] + log_sigma[None, :]
+    e = np.expm1(alpha[:, None] * log_s)
+    log_D = np.where(floor_here[:, None], np.log(phi)[:, None], (alpha[:, None] - 1.0) * log_s)
+    # s* ds-weight: w s* = exp(log_w + log s*); integrand s^2 e^2 / (alpha^2 Dt)
+    weight = np.exp(log_w[None, :] + log_s_star[:, None] + 2.0 * log_s - log_D)
+    return np.sum(weight * e * e, axis=-1) / (alpha * alpha)
+
+
+def _bed_piece_gauss(alpha, log_s_star, floor_here, phi):
+    """``int_s*^1 Vt^2/Dt ds`` by Gauss–Legendre (for s* >= 1/2), from ``1 - s`` so that
+    ``1 - s**alpha`` keeps its digits at the bed. Arrays (m,)."""
+    x, w = gauss_legendre_01(FLOOR_BED_POINTS)
+    width = -np.expm1(log_s_star)[:, None]  # 1 - s*
+    log_s = np.log1p(-width * (1.0 - x)[None, :])
+    e = np.expm1(alpha[:, None] * log_s)
+    log_D = np.where(floor_here[:, None], np.log(phi)[:, None], (alpha[:, None] - 1.0) * log_s)
+    return np.sum(w[None, :] * width * np.exp(2.0 * log_s - log_D) * e * e, axis=-1) / (alpha * alpha)
+
+
+def _power_bed_piece_closed(alpha, log_s_star):
+    """``int_s*^1 s^(3-alpha) (1 - s^alpha)^2 ds / alpha^2`` in closed form:
+    ``(L(4-alpha) - 2 L(4) + L(4+alpha)) / alpha^2``, ``L(p) = (1 - s*^p)/p`` (``-log s*`` at p = 0)."""
+    def L(p):
+        with np.errstate(over="ignore"):  # alpha > 4 with a tiny floor: J beyond any float is inf
+            ratio = -np.expm1(p * log_s_star) / np.where(p == 0.0, 1.0, p)
+        return np.where(p == 0.0, -log_s_star, ratio)
+
+    with np.errstate(invalid="ignore"):
+        return (L(4.0 - alpha) - 2.0 * L(np.full_like(alpha, 4.0)) + L(4.0 + alpha)) / (alpha * alpha)
+
+
+def _constant_J(alpha):
+    """``int_0^1 Vt^2 ds = 2 / (3 (3 + alpha)(3 + 2 alpha))`` (J for Dt = 1, paper Eq. 17)."""
+    return 2.0 / (3.0 * (3.0 + alpha) * (3.0 + 2.0 * alpha))
+
+
+def power_family_floor_integrals(alpha, floor):
+    """``(mean(Dt), J)`` for Savage–Dai with a floor on the power family, ``Dt = max(s**(alpha-1), phi)``.
+
+    ``alpha > 0`` profile exponent, ``floor`` = ``phi = D_floor/D0 > 0`` (arrays of one shape).
+    J is split at ``s*`` (:func:`floor_depth`; module docstring). Depth mean, exact:
+    alpha > 1: ``phi s* + (1 - s*^alpha)/alpha``; alpha < 1: ``s*^alpha/alpha + phi (1 - s*)``;
+    alpha = 1: ``max(1, phi)``. Finite for every alpha > 0 (the floor keeps D away from 0).
+    Reference: Fan, Umbanhowar, Ottino & Lueptow, PRL 115, 088001 (2015) for the floor; paper
+    Eq. (5) for J.
+    """
+    alpha, phi = (np.asarray(x, dtype=float) for x in np.broadcast_arrays(alpha, floor))
+    shape = alpha.shape
+    alpha, phi = alpha.ravel(), phi.ravel()
+    log_s_star = floor_depth(alpha, phi)
+    s_star = np.exp(log_s_star)
+    one_minus_power = -np.expm1(alpha * log_s_star)  # 1 - s*^alpha
+    mean = np.empty(alpha.shape)
+    J = np.empty(alpha.shape)
+    steep = alpha > 1.0  # the floor is next to the surface
+    shallow = alpha < 1.0  # the floor is next to the bed
+    flat = alpha == 1.0
+    mean[steep] = phi[steep] * s_star[steep] + one_minus_power[steep] / alpha[steep]
+    mean[shallow] = s_star[shallow] ** alpha[shallow] / alpha[shallow] + phi[shallow] * -np.expm1(log_s_star[shallow])
+    mean[flat] = np.maximum(1.0, phi[flat])
+    J[flat] = _constant_J(alpha[flat]) / mean[flat]
+    near_bed = log_s_star >= -math.log(2.0)  # s* >= 1/2
+    for rows, surface_is_floor in ((steep, True), (shallow, False)):
+        if not rows.any():
+            continue
+        a, ls, p = alpha[rows], log_s_star[rows], phi[rows]
+        surface = _surface_piece(a, ls, np.full(a.shape, surface_is_floor), p)
+        bed = np.empty(a.shape)
+        short = near_bed[rows]
+        if short.any():
+            bed[short] = _bed_piece_gauss(a[short], ls[short], np.full(short.sum(), not surface_is_floor), p[short])
+        long = ~short
+        if long.any():
+            if surface_is_floor:  # the power law down to the bed
+                bed[long] = _power_bed_piece_closed(a[long], ls[long])
+            else:  # the floor down to the bed: all of int Vt^2 less the part above s*
+                above = _surface_piece(a[long], ls[long], np.ones(long.sum(), dtype=bool), np.ones(long.sum()))
+                bed[long] = (_constant_J(a[long]) - above) / p[long]
+        J[rows] = surface + bed
+    return mean.reshape(shape), J.reshape(shape)
 
 
 # ------------------------------------------------------------------------------ tables

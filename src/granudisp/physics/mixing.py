@@ -556,19 +556,25 @@ def savage_dai_mixing(alpha):
     return out
 
 
-def mixing_rates(alpha, c, b):
+def mixing_rates(alpha, c, b, floor=0.0):
     """``mu_1`` for each entry of the power family (arrays broadcast together); 0.0 where there
     is no finite mixing time. Constant D and Savage–Dai are vectorised (closed form, interpolant);
     other shapes are solved once per unique (alpha, c, b): one at a time for a few, by the
-    vectorised solver for many (:func:`power_family_mixing_many`)."""
-    alpha, c, b = (np.asarray(v, dtype=float) for v in np.broadcast_arrays(alpha, c, b))
+    vectorised solver for many (:func:`power_family_mixing_many`). ``floor`` (phi = D_floor/D0,
+    0 for none; Savage–Dai rows only) gives ``D/D0 = max(s**(alpha-1), phi)``, solved once per
+    unique (alpha, phi) by :func:`floor_mixing`."""
+    alpha, c, b, floor = (np.asarray(v, dtype=float) for v in np.broadcast_arrays(alpha, c, b, floor))
     out = np.full(alpha.shape, np.nan)
     constant = b == 0.0
     out[constant] = PI2
-    savage_dai = (c == 0.0) & ~constant
+    floored = (c == 0.0) & ~constant & (floor > 0.0)
+    if floored.any():
+        pairs, inverse = np.unique(np.stack([alpha[floored], floor[floored]], axis=1), axis=0, return_inverse=True)
+        out[floored] = np.array([floor_mixing(float(a), float(f)).mu for a, f in pairs])[inverse.ravel()]
+    savage_dai = (c == 0.0) & ~constant & ~floored
     if savage_dai.any():
         out[savage_dai] = savage_dai_mixing(alpha[savage_dai])
-    rest = ~constant & ~savage_dai & np.isfinite(alpha) & np.isfinite(c)
+    rest = ~constant & ~savage_dai & ~floored & np.isfinite(alpha) & np.isfinite(c)
     if rest.any():
         keys = np.stack([alpha[rest], c[rest], b[rest]], axis=1)
         unique, inverse = np.unique(keys, axis=0, return_inverse=True)
@@ -587,3 +593,132 @@ def table_mixing(s_edges, Dt_left, Dt_right, rtol: float = DEFAULT_RTOL) -> Mixi
 
     return _refined(TABLE_DEGREES, lambda p: first_rate(s_edges, Dt_left, Dt_right, p), rtol,
                     "ritz (table)", "ritz (table, not converged)")
+
+
+# ------------------------------------------------------------- Savage–Dai with a floor
+#: Polynomial degrees per element tried for the floored shape, and the ratio of the geometric
+#: elements on the power-law side (D changes by ratio^(alpha-1) across one element).
+FLOOR_DEGREES = (8, 12, 16, 20)
+FLOOR_RATIO = 4.0
+#: Elements graded towards s = 0 on the power-law side when alpha < 1 (D -> infinity there),
+#: as in :func:`geometric_rule`; and the most elements on the side of s* (a floor far below D0).
+FLOOR_SURFACE_LAYERS, FLOOR_MAX_ELEMENTS = 20, 60
+
+
+def floor_shape_log(log_s, alpha, floor):
+    """``log(D/D0) = max((alpha - 1) log s, log phi)``: Savage–Dai with a floor (``phi > 0``),
+    from log s. With ``floor = 0`` the shape of :func:`_log_shape` with c = 0, b = 1."""
+    shear = (alpha - 1.0) * np.asarray(log_s, dtype=float)
+    return shear if floor <= 0.0 else np.maximum(shear, math.log(floor))
+
+
+def floor_element_edges(alpha: float, floor: float) -> np.ndarray:
+    """Element edges in s for ``D/D0 = max(s**(alpha-1), phi)``: an edge at the kink s*
+    (:func:`~granudisp.physics.dispersion.floor_depth`), one element where D is the floor
+    (constant: the eigenfunctions are trigonometric there), and on the power-law side elements
+    growing geometrically away from s* by :data:`FLOOR_RATIO` (alpha > 1), or shrinking
+    geometrically towards s = 0 (alpha < 1, where D -> infinity)."""
+    from .dispersion import floor_depth
+
+    log_s_star = float(floor_depth(alpha, floor))
+    if alpha > 1.0:
+        count = min(FLOOR_MAX_ELEMENTS, max(1, math.ceil(-log_s_star / math.log(FLOOR_RATIO))))
+        power_side = np.exp(log_s_star * (1.0 - np.arange(count + 1) / count))  # s* ... 1
+        return np.concatenate([[0.0], power_side]) if log_s_star < 0.0 else np.array([0.0, 1.0])
+    s_star = math.exp(log_s_star)
+    power_side = np.concatenate([[0.0], s_star * 0.25 ** np.arange(FLOOR_SURFACE_LAYERS, -1, -1, dtype=float)])
+    return power_side if s_star >= 1.0 else np.concatenate([power_side, [1.0]])
+
+
+def floor_spectrum(alpha: float, floor: float, p: int) -> Spectrum:
+    """Ritz spectrum of the flux form for ``D/D0 = max(s**(alpha-1), phi)`` (Savage–Dai with a
+    floor; Fan, Umbanhowar, Ottino & Lueptow, PRL 115, 088001, 2015).
+
+    D has a kink at s*, so the eigenfunctions are smooth on either side but not across: the
+    basis is continuous piecewise polynomials of degree ``p`` (hats and integrated-Legendre
+    bubbles, :func:`_lobatto`) on :func:`floor_element_edges`, which puts an element edge at
+    s*; each element's integrals by Gauss–Legendre with p + 12 points (D is smooth inside
+    each). The Ritz values converge exponentially in p; ``phi_k = -Q_k'`` with the eigenvectors
+    orthonormal in the stiffness ``int Q' Q' ds`` (:class:`Spectrum`). Parameters: ``alpha > 0``,
+    ``floor`` = phi = D_floor/D0 > 0, ``p >= 2``.
+    """
+    alpha, floor = float(alpha), float(floor)
+    edges = floor_element_edges(alpha, floor)
+    E = edges.size - 1
+    xg, wg = gauss_legendre_01(p + 12)
+    xi = 2.0 * xg - 1.0
+    values, slopes = _lobatto(p, xi)  # (q, p + 1): hats (left, right), then bubbles
+    n_dofs = (E - 1) + E * (p - 1)  # interior vertices, then the bubbles of each element
+
+    def dofs(e):
+        hats = [e - 1 if e > 0 else -1, e if e < E - 1 else -1]
+        return np.array(hats + list(range(E - 1 + e * (p - 1), E - 1 + (e + 1) * (p - 1))))
+
+    K = np.zeros((n_dofs, n_dofs))
+    M = np.zeros((n_dofs, n_dofs))
+    s_all, w_all, logD_all, slope_rows = [], [], [], []
+    for e in range(E):
+        a, b = edges[e], edges[e + 1]
+        half = 0.5 * (b - a)
+        s = a + (b - a) * xg
+        w = (b - a) * wg
+        log_D = floor_shape_log(np.log(s), alpha, floor)
+        dQ = slopes / half  # d/ds
+        index = dofs(e)
+        keep = index >= 0
+        local_K = (dQ * w[:, None]).T @ dQ
+        local_M = (values * (w * np.exp(-log_D))[:, None]).T @ values
+        grid = np.ix_(index[keep], index[keep])
+        K[grid] += local_K[np.ix_(keep, keep)]
+        M[grid] += local_M[np.ix_(keep, keep)]
+        s_all.append(s)
+        w_all.append(w)
+        logD_all.append(log_D)
+        row = np.zeros((s.size, n_dofs))
+        row[:, index[keep]] = dQ[:, keep]
+        slope_rows.append(row)
+    from .distribution import _one_blas_thread  # small dense matrices: BLAS threads only cost here
+
+    with _one_blas_thread():
+        L = np.linalg.cholesky(K)
+        L_inv = np.linalg.inv(L)
+        C = L_inv @ M @ L_inv.T
+        theta, Z = np.linalg.eigh(0.5 * (C + C.T))
+    theta, Z = _resolved(theta[::-1], Z[:, ::-1])
+    Y = L_inv.T @ Z  # K-orthonormal: int Q_i' Q_j' ds = delta_ij
+    mu = 1.0 / theta
+    phi = -(np.vstack(slope_rows) @ Y)
+
+    def evaluate(s0, edges=edges, Y=Y):
+        s0 = np.clip(s0, 0.0, 1.0)
+        e = np.clip(np.searchsorted(edges, s0, side="right") - 1, 0, E - 1)
+        out = np.empty((s0.size, Y.shape[1]))
+        for element in np.unique(e):
+            at = e == element
+            a, b = edges[element], edges[element + 1]
+            _, local_slopes = _lobatto(p, 2.0 * (s0[at] - a) / (b - a) - 1.0)
+            index = dofs(element)
+            keep = index >= 0
+            out[at] = -(local_slopes[:, keep] / (0.5 * (b - a))) @ Y[index[keep]]
+        return out
+
+    return Spectrum(mu=mu, s=np.concatenate(s_all), weights=np.concatenate(w_all), phi=phi,
+                    Dt=np.exp(np.concatenate(logD_all)), _evaluate=evaluate)
+
+
+@lru_cache(maxsize=4096)
+def floor_mixing(alpha: float, floor: float, rtol: float = DEFAULT_RTOL) -> MixingRate:
+    """``mu_1`` (units of D0/h^2) for ``D/D0 = max(s**(alpha-1), phi)``, ``phi = floor > 0``:
+    a finite mixing time for every alpha (the floor bounds D below). Constant D where the floor
+    or the shear holds over the whole depth (``pi^2 max(1, phi)`` at alpha = 1, ``pi^2 phi``
+    for alpha > 1 and phi >= 1); the unfloored solver for alpha < 1 and phi <= 1 (D >= D0 >=
+    floor); otherwise :func:`floor_spectrum` with the degree raised until two agree to rtol."""
+    alpha, floor = float(alpha), float(floor)
+    if alpha == 1.0:
+        return MixingRate(PI2 * max(1.0, floor), 0.0, 0, "closed: constant D")
+    if alpha > 1.0 and floor >= 1.0:
+        return MixingRate(PI2 * floor, 0.0, 0, "closed: the floor over the whole depth")
+    if alpha < 1.0 and floor <= 1.0:
+        return power_family_mixing(alpha, 0.0, 1.0, rtol)
+    return _refined(FLOOR_DEGREES, lambda p: floor_spectrum(alpha, floor, p).mu[0], rtol,
+                    "ritz (floor)", "ritz (floor, not converged)")

@@ -1,0 +1,150 @@
+"""The Savage–Dai diffusivity floor, D = max(chi d^2 |dv/dz|, floor) (Fan, Umbanhowar, Ottino &
+Lueptow, PRL 115, 088001, 2015): dispersion, mixing time and moments against independent
+references, and the pipeline's verdicts with and without it."""
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from granudisp import estimate, scenario_from_dict
+from granudisp.physics import mixing
+from granudisp.physics.dispersion import floor_depth, power_family_floor_integrals, power_family_integrals
+from granudisp.physics.moments import MomentModel
+
+#: (alpha, phi = floor/D0): the floor at the surface (alpha > 1) or at the bed (alpha < 1), a
+#: kink deep in the layer or near either end, alpha beyond 4 (no finite D_eff without a floor),
+#: a floor above D0 everywhere, and one that never binds.
+CASES = [(0.3, 5.0), (0.5, 1.5), (0.5, 0.5), (1.0, 2.0), (1.5, 1e-9), (1.5, 0.3), (2.0, 0.9), (3.0, 1e-3),
+         (3.5, 1e-2), (3.99, 1e-6), (4.0, 1e-3), (5.0, 0.05), (8.0, 1e-4), (2.5, 4.0)]
+
+
+def _reference(alpha, phi):
+    """mean(Dt) and J by scipy's adaptive quadrature on each side of s*, from the plain formula
+    (nothing shared with the code under test but the definition of the shape)."""
+    from scipy.integrate import quad
+
+    s_star = min(phi ** (1.0 / (alpha - 1.0)), 1.0) if alpha != 1.0 else 1.0
+    D = lambda s: max(s ** (alpha - 1.0), phi)  # noqa: E731
+    V2 = lambda s: (s * (1.0 - s**alpha) / alpha) ** 2  # noqa: E731
+    mean = J = 0.0
+    for a, b in ((0.0, s_star), (s_star, 1.0)):
+        if b <= a:
+            continue
+        mid = 0.5 * (a + b)
+        power_here = mid ** (alpha - 1.0) > phi
+        if power_here and a == 0.0 and alpha < 1.0:  # s^(alpha-1) is integrably singular at 0
+            mean += quad(lambda s: 1.0, a, b, weight="alg", wvar=(alpha - 1.0, 0.0), epsabs=0, epsrel=5e-14)[0]
+        else:
+            mean += quad(D, a, b, epsabs=0, epsrel=5e-14, limit=200)[0]
+        J += quad(lambda s: V2(s) / D(s), a, b, epsabs=0, epsrel=5e-14, limit=200)[0]
+    return mean, J
+
+
+@pytest.mark.parametrize("alpha, phi", CASES)
+def test_floor_integrals_against_adaptive_quadrature_split_at_the_kink(alpha, phi):
+    # The issue asks 1e-12. scipy's quad at epsrel 5e-14 (its floor is 50 ulps) on each smooth
+    # piece reaches ~1e-15; the code measured 2e-15 at worst on a 165-point grid (alpha 0.2-8, phi 1e-12-10) against
+    # 30-digit mpmath: 1e-12 leaves room for the reference's own error.
+    mean, J = power_family_floor_integrals(np.array([alpha]), np.array([phi]))
+    mean_ref, J_ref = _reference(alpha, phi)
+    assert mean[0] == pytest.approx(mean_ref, rel=1e-12)
+    assert J[0] == pytest.approx(J_ref, rel=1e-12)
+
+
+def test_a_floor_far_below_d0_changes_nothing_and_one_row_equals_many():
+    # phi = 1e-14 at alpha = 1.5 floors only s < 1e-28, whose share of J is ~1e-84 and of the
+    # mean 1e-42: the unfloored closed form to rounding (1e-14).
+    alpha = np.array([1.5, 2.0, 0.5])
+    mean, J = power_family_floor_integrals(alpha, np.full(3, 1e-14))
+    mean0, J0 = power_family_integrals(alpha, 0.0, 1.0)
+    np.testing.assert_allclose(mean, mean0, rtol=1e-14)
+    np.testing.assert_allclose(J, J0, rtol=1e-14)
+    one = power_family_floor_integrals(np.array([3.5]), np.array([1e-2]))
+    many = power_family_integrals(np.array([3.5, 1.5]), 0.0, 1.0, floor=np.array([1e-2, 0.0]))
+    assert (one[0][0], one[1][0]) == (many[0][0], many[1][0])  # the same arithmetic for a row
+    assert float(floor_depth(3.5, 1e-2)) == pytest.approx(math.log(1e-2) / 2.5, rel=1e-15)
+
+
+def _shooting_mu1(alpha, phi, guess):
+    """mu_1 by shooting: (D phi')' = -mu phi from the bed (phi = 1, D phi' = 0) to the surface,
+    the kink crossed by stopping there, and mu the root of the surface flux near ``guess``."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+
+    s_star = min(phi ** (1.0 / (alpha - 1.0)), 1.0)
+    lowest = 1e-300 if alpha < 1.0 else 0.0  # D -> inf at s = 0 for alpha < 1: start just above
+
+    def surface_flux(mu):
+        state = [1.0, 0.0]  # phi, q = D phi'
+        for a, b in ((1.0, s_star), (s_star, lowest)):
+            if a == b:
+                continue
+            def rhs(s, y):
+                D = max(s ** (alpha - 1.0), phi) if s > 0 else phi
+                return [y[1] / D, -mu * y[0]]
+            state = solve_ivp(rhs, (a, b), state, method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
+        return state[1]
+
+    return brentq(surface_flux, 0.8 * guess, 1.2 * guess, xtol=1e-14, rtol=1e-13)
+
+
+@pytest.mark.parametrize("alpha, phi", [(1.5, 1e-2), (3.5, 1e-2), (5.0, 0.05), (0.5, 3.0)])
+def test_mixing_rate_with_a_floor_against_shooting(alpha, phi):
+    # The Ritz values converge exponentially in the degree (elements split at the kink); the
+    # shooting reference at rtol 1e-13 is good to ~1e-10: agreement to 1e-8 relative, the
+    # accuracy the issue asks of the finite-time numbers.
+    rate = mixing.floor_mixing(alpha, phi)
+    assert rate.error <= 1e-10 * rate.mu
+    assert rate.mu == pytest.approx(_shooting_mu1(alpha, phi, rate.mu), rel=1e-8)
+
+
+def test_without_a_floor_alpha_above_3_has_no_gap_and_with_one_it_has():
+    assert mixing.mixing_rates(3.5, 0.0, 1.0)[()] == 0.0
+    with_floor = mixing.mixing_rates(np.array([3.5, 3.5]), 0.0, 1.0, floor=np.array([1e-2, 0.0]))
+    assert with_floor[0] == mixing.floor_mixing(3.5, 1e-2).mu > 0.0 and with_floor[1] == 0.0
+    # a floor far below D0 leaves mu_1 where it is for alpha < 3 (Ritz agreement, 1e-10)
+    assert mixing.floor_mixing(1.5, 1e-9).mu == pytest.approx(mixing.power_family_mixing(1.5, 0.0, 1.0).mu,
+                                                              rel=1e-10)
+
+
+def test_moments_long_time_slope_is_the_floored_dispersivity():
+    # Aris: d var(X)/d tau -> 2 (mean(Dt) + Pe^2 J) once tau >> 1/mu_1 (units of D0 and h). On
+    # the floored spectrum, the slope between tau = 60 and 80 (mu_1 tau > 30: transients below
+    # e^-30) must equal the quadrature's 2 D_eff/D0. The truncation of the mode sum and the
+    # spectrum's own accuracy give ~1e-10; 1e-8 is the issue's finite-time accuracy.
+    alpha, phi, Pe = 3.5, 1e-2, 50.0
+    spectrum = mixing.floor_spectrum(alpha, phi, 16)
+    w = 1.0 / alpha - (1.0 + alpha) / alpha * spectrum.s**alpha  # v/v_mean - 1 (paper Eq. 16)
+    model = MomentModel.from_spectrum(spectrum, w, None)
+    tau = np.array([60.0, 80.0])
+    variance = model.variance(tau, Pe)
+    mean, J = power_family_floor_integrals(np.array([alpha]), np.array([phi]))
+    slope = (variance[1] - variance[0]) / (tau[1] - tau[0])
+    assert slope == pytest.approx(2.0 * (mean[0] + Pe**2 * J[0]), rel=1e-8)
+
+
+SCENE = {"material": {"d": "1 mm", "chi": 0.04},
+         "flow": {"h": "1 cm", "mean_speed": "1 m/s", "length": "20 m", "profile": {"shape": "power", "alpha": 4.5}},
+         "diffusivity": {"model": "savage-dai"}}
+
+
+def test_the_pipeline_with_a_floor_and_todays_verdicts_without():
+    without = estimate(scenario_from_dict(SCENE))
+    assert math.isinf(without.D_eff) and without.t_mix is None  # alpha >= 4: no finite D_eff, no gap
+    data = copy.deepcopy(SCENE)
+    data["diffusivity"]["floor"] = "1e-7 m^2/s"
+    floored = estimate(scenario_from_dict(data))
+    phi = 1e-7 / floored.D0  # D0 = (1 + alpha) chi d^2 v/h = 2.2e-5 m^2/s
+    mean, J = power_family_floor_integrals(np.array([4.5]), np.array([phi]))
+    # the pipeline's arithmetic is the same function's plus D0 (Pe^2 J) products: 1e-13
+    assert floored.D_eff == pytest.approx(floored.D0 * (mean[0] + floored.Pe**2 * J[0]), rel=1e-13)
+    assert floored.method == "quadrature"
+    assert floored.t_mix == pytest.approx(0.01**2 / (floored.D0 * mixing.floor_mixing(4.5, phi).mu), rel=1e-13)
+    assert floored.sigma_moments is None
+    assert any("With a diffusivity floor" in w for w in floored.warnings)
+    data["diffusivity"]["model"] = "constant"
+    data["diffusivity"]["value"] = "1e-6 m^2/s"
+    with pytest.raises(Exception, match="diffusivity.floor: given, but diffusivity model constant does not use it"):
+        scenario_from_dict(data)
