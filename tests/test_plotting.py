@@ -15,13 +15,29 @@ from click.testing import CliRunner
 from granudisp import estimate, load_scenario, scenario_from_dict
 from granudisp.cli import main
 from granudisp.physics.dispersion import enhancement_constant, enhancement_savage_dai
-from granudisp.plotting import (ENHANCEMENT_SIZE, SCENARIO_SIZE, PlotError, depth_profiles, enhancement_curves,
-                                finite_time_overlays, image_format, runout_concentration,
-                                three_moment_density)
+from granudisp import plotting
+from granudisp.plotting import (ENHANCEMENT_SIZE, RTD_SIZE, SCENARIO_SIZE, PlotError, depth_profiles,
+                                enhancement_curves, image_format, runout_concentration, runout_distribution)
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 DPI = 40  # small images keep the tests fast; the size arithmetic is the same at any dpi
+
+
+def quick_estimate(scene):
+    """``estimate(scene)`` without the distribution and residence-time columns, which cost seconds
+    to a minute on the chutes and the DEM table and which the figure functions recompute
+    themselves: the same engine (pipeline.run with the moments), the fields the figures read."""
+    import dataclasses
+
+    from granudisp.model import SceneColumns
+    from granudisp.pipeline import run
+
+    out = run(SceneColumns.from_scenes([scene]), moments=True)
+    values = {f.name: out.value(f.name, 0) for f in dataclasses.fields(out)}
+    values.update(scenario=scene.name, kind=scene.kind, profile=scene.profile, diffusivity=scene.diffusivity,
+                  length=scene.length)
+    return SimpleNamespace(**values)
 
 
 def invoke(*args):
@@ -60,8 +76,10 @@ def test_enhancement_svg_by_extension(tmp_path):
     assert text.count("<path") > 10  # curves, guides, ticks drawn
 
 
-@pytest.mark.parametrize("name", ["landslide", "chute", "powder_dryer", "chute_hwang_hogg", "dem_profile",
-                                  "uncertain/landslide"])
+# The chutes and the DEM table are drawn through their figure functions below (estimate() there
+# computes the residence-time curve too, seconds to a minute each): the command is exercised on
+# the quick scenes.
+@pytest.mark.parametrize("name", ["landslide", "powder_dryer", "uncertain/landslide"])
 def test_scenario_png(tmp_path, name):
     target = tmp_path / "s.png"
     result = invoke(SCENARIOS / f"{name}.toml", "-o", target, "--dpi", DPI)
@@ -75,8 +93,11 @@ def test_scenario_svg_and_default_dpi(tmp_path):
     assert invoke(SCENARIOS / "landslide.toml", "-o", target).exit_code == 0
     assert svg_size(target) == pytest.approx((SCENARIO_SIZE[0] * 72, SCENARIO_SIZE[1] * 72), abs=1e-9)
     target = tmp_path / "s.png"
-    assert invoke(SCENARIOS / "chute.toml", "-o", target).exit_code == 0
+    assert invoke(SCENARIOS / "powder_dryer.toml", "-o", target).exit_code == 0
     assert png_size(target) == pixels(SCENARIO_SIZE, 150)
+    target = tmp_path / "s.pdf"
+    assert invoke(SCENARIOS / "landslide.toml", "-o", target, "--dpi", DPI).exit_code == 0
+    assert target.read_bytes()[:5] == b"%PDF-"
 
 
 SLIDE = """[material]
@@ -108,12 +129,12 @@ def test_scenario_without_runout_or_with_infinite_dispersivity(tmp_path, length,
 
 
 # -------------------------------------------------------------------------------- errors
-@pytest.mark.parametrize("name", ["fig.pdf", "fig", "fig.jpeg"])
+@pytest.mark.parametrize("name", ["fig.eps", "fig", "fig.jpeg"])
 def test_unknown_extension_is_one_line(tmp_path, name):
     result = invoke("enhancement", "-o", tmp_path / name)
     assert result.exit_code == 2
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "expected a file name ending in .png or .svg" in lines[0]
+    assert len(lines) == 1 and "expected a file name ending in .png, .svg or .pdf" in lines[0]
     assert not (tmp_path / name).exists()
     with pytest.raises(PlotError):
         image_format(name)
@@ -183,13 +204,13 @@ def test_convex_profile_has_no_infinite_diffusivity_drawn():
 
 def test_table_profiles_are_the_measured_points_or_steps():
     scene = load_scenario(SCENARIOS / "dem_profile.toml")
-    result = estimate(scene)
+    result = quick_estimate(scene)
     p = depth_profiles(scene, result)
     assert np.array_equal(p["z_v"], scene.table.z) and np.array_equal(p["D"], scene.table.D)
     import dataclasses
 
     affine = dataclasses.replace(scene, diffusivity="savage-dai", chi=0.04)
-    q = depth_profiles(affine, estimate(affine))
+    q = depth_profiles(affine, quick_estimate(affine))
     assert q["z_D"].size == q["D"].size == 2 * (scene.table.z.size - 1)
     assert np.array_equal(q["D"][::2], q["D"][1::2])  # constant on each interval
 
@@ -203,49 +224,12 @@ def test_runout_gaussian_is_normalised_and_centred():
     assert runout_concentration(SimpleNamespace(sigma_runout=None, length=None)) is None
 
 
-def test_finite_time_overlay_appears_when_the_result_has_moments():
-    result = estimate(load_scenario(SCENARIOS / "chute.toml"))
-    # the chute's own moments give one overlay; without them (no sigma_moments) there is none
-    assert result.sigma_moments is not None and len(finite_time_overlays(None, result)) == 1
-    assert finite_time_overlays(None, SimpleNamespace(**{**result.__dict__, "sigma_moments": None})) == []
-    with_moments = SimpleNamespace(**{**result.__dict__, "sigma_moments": 0.5, "skewness": 0.8})
-    overlays = finite_time_overlays(None, with_moments)
-    assert len(overlays) == 1 and "skewness 0.8" in overlays[0].label
-    x, c = overlays[0].x, overlays[0].c
-    # a skewness of 0.8 leaves 1 - P(gamma(6.25) <= 6.25 + 4 * 2.5) ≈ 3e-3 of the mass beyond +4 sigma
-    assert 0.99 < np.trapezoid(c, x) < 1.0
-    assert x[np.argmax(c)] < result.length  # positive skew: the mode lags the mean
-    no_skew = SimpleNamespace(**{**result.__dict__, "sigma_moments": 0.5, "skewness": None,
-                                 "mean_shift_moments": 0.25})
-    (overlay,) = finite_time_overlays(None, no_skew)
-    assert overlay.x[np.argmax(overlay.c)] == pytest.approx(result.length + 0.25, abs=0.01)  # grid step 5e-3
-
-
-@pytest.mark.parametrize("skewness", [-1.5, -0.3, 0.0, 5e-4, 0.3, 1.5])
-def test_three_moment_density_has_the_three_moments(skewness):
-    mean, sigma = 2.0, 0.5
-    x = np.linspace(mean - 30 * sigma, mean + 30 * sigma, 600_001)
-    c = three_moment_density(x, mean, sigma, skewness)
-    mass = np.trapezoid(c, x)
-    m1 = np.trapezoid(x * c, x)
-    var = np.trapezoid((x - m1) ** 2 * c, x)
-    third = np.trapezoid((x - m1) ** 3 * c, x)
-    # a fine trapezoid rule on a smooth density (the gamma cusp at the support edge is of order
-    # y^(k-1), k >= 1.8 here): errors far below the 1e-6 asked
-    assert mass == pytest.approx(1.0, abs=1e-6)
-    assert m1 == pytest.approx(mean, abs=1e-6)
-    assert math.sqrt(var) == pytest.approx(sigma, rel=1e-6)
-    expected = 0.0 if abs(skewness) < 1e-3 else skewness  # below 1e-3 it is drawn as the Gaussian
-    assert third / var**1.5 == pytest.approx(expected, abs=1e-5)
-    assert (c >= 0).all()
-
-
 # ------------------------------------------------------------------- particle overlay
 def test_particle_overlay_in_the_pre_asymptotic_chute_is_the_sheared_streak():
     from granudisp.plotting import particle_overlay
 
     scene = load_scenario(SCENARIOS / "chute.toml")
-    result = estimate(scene)
+    result = quick_estimate(scene)
     overlay, reason = particle_overlay(scene, result, 2000, seed=3)
     assert reason == "" and overlay.histogram
     edges, density = overlay.x, overlay.c
@@ -269,13 +253,13 @@ def test_particle_overlay_gaps_are_stated():
     import dataclasses
 
     affine = dataclasses.replace(dem, diffusivity="savage-dai", chi=0.04)
-    model, reason = tracer_model(affine, estimate(affine))
+    model, reason = tracer_model(affine, quick_estimate(affine))
     assert model is None and "not supported" in reason
     steep = scenario_from_dict({"material": {"d": "1 cm", "chi": 0.04},
                                 "flow": {"h": "1 m", "mean_speed": "1 m/s", "length": "100 m",
                                          "profile": {"shape": "power", "alpha": 3.5}},
                                 "diffusivity": {"model": "savage-dai"}})
-    overlay, reason = particle_overlay(steep, estimate(steep), 500)
+    overlay, reason = particle_overlay(steep, quick_estimate(steep), 500)
     assert overlay is None and "alpha >= 3" in reason
     no_length = scenario_from_dict({"material": {"d": "1 cm", "chi": 0.04},
                                     "flow": {"h": "1 m", "mean_speed": "1 m/s", "profile": {"shape": "bagnold"}},
@@ -285,7 +269,7 @@ def test_particle_overlay_gaps_are_stated():
 
 def test_cli_particles(tmp_path):
     target = tmp_path / "p.png"
-    result = invoke(SCENARIOS / "chute.toml", "-o", target, "--dpi", DPI, "--particles", 1000)
+    result = invoke(SCENARIOS / "landslide.toml", "-o", target, "--dpi", DPI, "--particles", 1000)
     assert result.exit_code == 0, result.output
     assert png_size(target) == pixels(SCENARIO_SIZE, DPI)
     assert invoke("enhancement", "-o", target, "--particles", 1000).exit_code == 2
@@ -301,9 +285,163 @@ def test_particle_overlay_follows_the_release_height():
     from granudisp.plotting import particle_overlay
 
     surface = dataclasses.replace(scene, release_z=0.01)  # at the free surface, z0 = h = 1 cm
-    result = estimate(surface)
+    result = quick_estimate(surface)
     overlay, _ = particle_overlay(surface, result, 2000, seed=2)
     centres, weights = 0.5 * (overlay.x[1:] + overlay.x[:-1]), overlay.c * np.diff(overlay.x)
     # released where the speed is 5/3 v_mean and barely mixed by the runout (t_adv/t_diff = 0.025):
     # the centre runs well ahead of v_mean t_adv = l
     assert np.sum(weights * centres) > 1.2 * result.length
+
+
+# ------------------------------------------------------------- the computed distribution
+@pytest.fixture(scope="module")
+def marginal_chute():
+    """The laboratory chute made long enough (6.25 m instead of 1 m) that t_adv/t_mix ≈ 1: the
+    marginal regime, where the tracer forms two humps (the bed's slow and the surface's fast)."""
+    import dataclasses
+
+    scene = dataclasses.replace(load_scenario(SCENARIOS / "chute.toml"), length=6.25)
+    result = quick_estimate(scene)
+    assert result.regime == "marginal" and 0.9 < result.mixing_ratio < 1.1
+    return scene, result, runout_distribution(scene, result)
+
+
+def drawn(figure, gid):
+    """The artists of ``figure`` with that gid."""
+    return [a for ax in figure.axes for a in ax.get_children() if a.get_gid() == gid]
+
+
+def hump_count(c):
+    """Local maxima above a fifth of the peak (ripples of the series are below 1e-5 of it)."""
+    return int(np.count_nonzero((c[1:-1] > c[:-2]) & (c[1:-1] >= c[2:]) & (c[1:-1] > 0.2 * c.max())))
+
+
+def tail_allowance(result):
+    """Axial diffusion carries tracer beyond the bed and surface travel by a few sqrt(2 D t):
+    the physics' own allowance (9 widths with the largest D, physics/distribution.TAIL_WIDTHS)."""
+    from granudisp.physics.distribution import TAIL_WIDTHS
+
+    return TAIL_WIDTHS * math.sqrt(2.0 * result.D0 * result.t_advection)
+
+
+def test_marginal_chute_panel_draws_two_bounded_humps_that_integrate_to_one(marginal_chute):
+    scene, result, curve = marginal_chute
+    figure = plotting.scenario_figure(scene, result, DPI, curve=curve)
+    (line,) = drawn(figure, plotting.COMPUTED_GID)
+    x, c = (np.asarray(v, dtype=float) for v in line.get_data())  # display units, c x = the same mass
+    # the series' density on its uniform grid of 2J+2 points or more: the trapezoid rule on the
+    # periodic window is spectrally accurate, so 1e-6 is loose against the CDF tolerance 1e-6
+    assert np.trapezoid(c, x) == pytest.approx(1.0, abs=1e-5)
+    assert hump_count(c) == 2
+    # where there is tracer (above 1e-6 of the peak), it lies between the bed travel (x = 0) and
+    # the surface travel 5/3 l (Bagnold, paper Eq. 16), widened by the axial-diffusion tails
+    _, factor = plotting._axis_unit([line.axes.get_xlim()[1]], "m")
+    there = x[c > 1e-6 * c.max()] * factor
+    slack = tail_allowance(result)
+    assert curve.x_bed == 0.0 and curve.x_surface == pytest.approx(5 / 3 * result.length, rel=1e-12)
+    assert there.min() > curve.x_bed - slack and there.max() < curve.x_surface + slack
+    # the computed spread is the moments' σ(t_adv) (the distribution's moments agree to 1e-8 where
+    # converged; 1e-6 allows for the grid-free CDF error of the plotted series)
+    assert curve.sigma == pytest.approx(result.sigma_moments, rel=1e-6)
+    # marginal regime and Taylor's σ within half the reach: drawn as a comparison, not "not valid"
+    (taylor,) = drawn(figure, plotting.TAYLOR_GID)
+    assert "not valid" not in taylor.get_label() and plotting.taylor_applies(result, curve)
+    # the 5/50/95 % marks are the distribution's quantiles
+    (marks,) = drawn(figure, plotting.QUANTILES_GID)
+    positions = sorted(segment[0, 0] * factor for segment in marks.get_segments())
+    assert positions == pytest.approx([curve.x_p05, curve.x_p50, curve.x_p95], rel=1e-12)
+
+
+def test_pre_asymptotic_chute_headline_is_sigma_moments_and_taylor_is_marked_impossible():
+    scene = load_scenario(SCENARIOS / "chute.toml")
+    result = quick_estimate(scene)
+    curve = runout_distribution(scene, result)
+    figure = plotting.scenario_figure(scene, result, DPI, curve=curve)
+    title = figure.get_suptitle()
+    # t_adv/t_mix = 0.16: Taylor's 1.706 m exceeds half of what the flow can reach (5/6 m), and the
+    # headline gives the moments' 48.28 cm
+    assert plotting._readable(result.sigma_moments, "m") in title and "impossible here" in title
+    assert result.sigma_runout > 0.5 * curve.reach and not plotting.taylor_applies(result, curve)
+    (taylor,) = drawn(figure, plotting.TAYLOR_GID)
+    assert "(not valid here)" in taylor.get_label()
+    (line,) = drawn(figure, plotting.COMPUTED_GID)
+    x, c = (np.asarray(v, dtype=float) for v in line.get_data())
+    assert np.trapezoid(c, x) == pytest.approx(1.0, abs=1e-5)  # as above
+
+
+def test_taylor_regime_panel_is_the_gaussian_and_the_headline_names_no_taylor_width():
+    scene = load_scenario(SCENARIOS / "landslide.toml")
+    result = estimate(scene)
+    curve = runout_distribution(scene, result)
+    figure = plotting.scenario_figure(scene, result, DPI, curve=curve)
+    # t_adv/t_mix = 128: the computed spread is within 0.4 % of Taylor's (the t_mix/t_adv
+    # correction), so the headline states σ(t_adv) alone
+    assert abs(result.sigma_runout / result.sigma_moments - 1.0) < plotting.TAYLOR_DIFFERS
+    assert "Taylor" not in figure.get_suptitle()
+    assert hump_count(curve.c) == 1
+    (taylor,) = drawn(figure, plotting.TAYLOR_GID)
+    assert "not valid" not in taylor.get_label()
+
+
+def test_particle_histogram_is_drawn_over_the_computed_curve(marginal_chute):
+    from granudisp.plotting import particle_overlay
+
+    scene, result, curve = marginal_chute
+    overlay, reason = particle_overlay(scene, result, 4000, seed=5)
+    assert reason == ""
+    figure = plotting.scenario_figure(scene, result, DPI, extra_overlays=[overlay], curve=curve)
+    (stairs,) = drawn(figure, plotting.PARTICLES_GID)
+    (line,) = drawn(figure, plotting.COMPUTED_GID)
+    assert stairs.get_zorder() >= line.get_zorder()
+    density, edges = stairs.get_data().values, stairs.get_data().edges
+    _, factor = plotting._axis_unit([line.axes.get_xlim()[1]], "m")
+    # the histogram's bin masses against the computed CDF's: 4000 tracers in ~32 bins, a bin of
+    # mass p has a binomial sd sqrt(p(1-p)/n) <= 0.008; 0.05 is over 6 of them (plus the time
+    # step's bias, far smaller)
+    mass = density * np.diff(edges)
+    x = np.asarray(line.get_data()[0], dtype=float) * factor
+    cdf = np.interp(edges * factor, x, np.r_[0.0, np.cumsum(0.5 * (curve.c[1:] + curve.c[:-1]) * np.diff(x))])
+    assert np.max(np.abs(mass - np.diff(cdf))) < 0.05
+
+
+def test_scenario_without_a_distribution_says_why():
+    scene = load_scenario(SCENARIOS / "landslide.toml")
+    result = estimate(scene)
+    figure = plotting.scenario_figure(scene, result, DPI, curve=None, curve_problem="the tracer never mixes")
+    texts = [t.get_text() for t in figure.axes[2].texts]
+    assert texts == ["no distribution: the tracer never mixes"]
+
+
+# ------------------------------------------------------------------ residence-time figure
+def test_rtd_figure_draws_E_and_F_with_the_marked_times(tmp_path):
+    scene = load_scenario(SCENARIOS / "powder_dryer.toml")
+    result = estimate(scene)
+    curve = plotting.residence_curve(scene, result)
+    figure = plotting.rtd_figure(scene, result, curve, DPI)
+    (E,) = drawn(figure, plotting.E_GID)
+    (F,) = drawn(figure, plotting.F_GID)
+    t, e = (np.asarray(v, dtype=float) for v in E.get_data())
+    tF, f = (np.asarray(v, dtype=float) for v in F.get_data())
+    assert np.array_equal(t, tF)
+    # E and F over the 0.1-99.9 % window of arrivals (400 uniform times; a smooth near-Gaussian
+    # curve, trapezoid error ~1e-5): the area under E is F's rise there, 0.998
+    assert np.trapezoid(e, t) == pytest.approx(f[-1] - f[0], abs=1e-4)
+    assert f[0] == pytest.approx(1e-3, abs=1e-6) and f[-1] == pytest.approx(1 - 1e-3, abs=1e-6)
+    assert np.all(np.diff(f) > -1e-7)  # F rises (to the tolerance of the series, 1e-7)
+    (marks,) = drawn(figure, plotting.RTD_MARKS_GID)
+    times = sorted(segment[0, 0] for segment in marks.get_segments())
+    _, factor = plotting._axis_unit([curve.p95], "s")
+    assert np.array(times) * factor == pytest.approx([curve.p05, curve.p50, curve.p95], rel=1e-12)
+    # F at the marked times is 5/50/95 % (interpolated on the drawn curve: 400 points over ~6 sd)
+    assert np.interp(np.array(times), tF, f) == pytest.approx([0.05, 0.5, 0.95], abs=2e-3)
+    target = plotting.save(figure, tmp_path / "rtd.png", DPI)
+    assert png_size(target) == pixels(RTD_SIZE, DPI)
+
+
+def test_cli_rtd(tmp_path):
+    target = tmp_path / "rtd.svg"
+    result = invoke(SCENARIOS / "powder_dryer.toml", "-o", target, "--rtd", "--points", 50)
+    assert result.exit_code == 0, result.output
+    assert svg_size(target) == pytest.approx((RTD_SIZE[0] * 72, RTD_SIZE[1] * 72), abs=1e-9)
+    assert invoke("enhancement", "-o", target, "--rtd").exit_code == 2
+    assert invoke(SCENARIOS / "powder_dryer.toml", "-o", target, "--rtd", "--particles", 1000).exit_code == 2

@@ -2,12 +2,19 @@
 
 matplotlib is an optional extra (``pip install 'granudisp[plot]'``) and is imported only here,
 inside the functions that draw, through its object-oriented API on the Agg canvas (no pyplot,
-no global backend state). The image format follows the file's extension: ``.png`` or ``.svg``.
-A PNG has ``figure size x dpi`` pixels exactly (:data:`ENHANCEMENT_SIZE`,
-:data:`SCENARIO_SIZE`, in inches); an SVG has the figure size in points (72 per inch).
+no global backend state). The image format follows the file's extension: ``.png``, ``.svg`` or
+``.pdf``. A PNG has ``figure size x dpi`` pixels exactly (:data:`ENHANCEMENT_SIZE`,
+:data:`SCENARIO_SIZE`, :data:`RTD_SIZE`, in inches); an SVG or PDF has the figure size in points
+(72 per inch).
 
-The curves themselves come from pure-numpy helpers (:func:`enhancement_curves`,
-:func:`depth_profiles`, :func:`runout_concentration`), which the tests check without drawing.
+The runout panel draws the computed distribution c̄(x, t_adv)
+(:func:`runout_distribution`, from :mod:`granudisp.physics.distribution`: bounded by the bed
+and surface travel, two humps where they exist), the tracked particles over it when asked, and
+Taylor's Gaussian dashed for comparison (labelled "not valid here" outside the Taylor and
+marginal regimes or where its σ exceeds half of what the flow can reach). ``--rtd`` draws the
+residence-time curve E(t), F(t) at the runout station (:func:`residence_curve`). The curves
+come from helpers the tests check without drawing, and the drawn artists carry a ``gid``
+(:data:`COMPUTED_GID`, ...) so the tests can read back what was plotted.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from .physics.dispersion import enhancement_constant, enhancement_savage_dai
 #: Figure sizes in inches (width, height).
 ENHANCEMENT_SIZE = (6.4, 4.4)
 SCENARIO_SIZE = (12.0, 4.4)
-FORMATS = {".png": "png", ".svg": "svg"}
+FORMATS = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
 MISSING_MATPLOTLIB = "plotting needs matplotlib, which is not installed (pip install 'granudisp[plot]')"
 
 
@@ -33,11 +40,11 @@ class PlotError(ValueError):
 
 
 def image_format(path) -> str:
-    """``png`` or ``svg`` from the file name; raises :class:`PlotError` otherwise."""
+    """``png``, ``svg`` or ``pdf`` from the file name; raises :class:`PlotError` otherwise."""
     suffix = Path(path).suffix.lower()
     if suffix not in FORMATS:
         raise PlotError(f"{path}: cannot tell the image format from {suffix or 'no extension'!r} "
-                        "(expected a file name ending in .png or .svg)")
+                        "(expected a file name ending in .png, .svg or .pdf)")
     return FORMATS[suffix]
 
 
@@ -102,7 +109,7 @@ def enhancement_figure(dpi: int = DEFAULT_DPI):
 
 
 def plot_enhancement(path, dpi: int = DEFAULT_DPI) -> Path:
-    """Draw :func:`enhancement_figure` to ``path`` (.png or .svg)."""
+    """Draw :func:`enhancement_figure` to ``path`` (.png, .svg or .pdf)."""
     image_format(path)
     require_matplotlib()
     return save(enhancement_figure(dpi), path, dpi)
@@ -153,8 +160,8 @@ def gaussian(x, centre, sigma):
 
 
 def runout_concentration(result, n: int = 601):
-    """The depth-averaged concentration along the flow at the runout, from 𝒟: a Gaussian about
-    ``x = length`` with ``sigma = sqrt(2 D_eff t_adv)``, over ``length ± 4 sigma``. Returns
+    """Taylor's long-time answer at the runout, for comparison: a Gaussian about ``x = length``
+    with ``sigma = sqrt(2 D_eff t_adv)`` (paper Eq. 14), over ``length ± 4 sigma``. Returns
     ``(x [m], c [1/m])`` per unit released amount, or None without a finite width."""
     sigma, length = result.sigma_runout, result.length
     if sigma is None or length is None or not math.isfinite(sigma) or sigma <= 0:
@@ -163,63 +170,85 @@ def runout_concentration(result, n: int = 601):
     return x, gaussian(x, length, sigma)
 
 
+#: CDF tolerance of the plotted distribution. The density is the derivative of the Fourier
+#: series, so its truncation ripples near sharp fronts are far larger than the CDF's: measured
+#: on the Bagnold chute (Pe = 4000, t_adv/t_mix = 0.16-1), tolerance 1e-4 leaves ripples of
+#: 0.3-0.5 % of the peak (and spurious humps), 1e-6 leaves them below 1e-5 of the peak.
+PLOT_TOL = 1e-6
+#: The plotted range: between these fractions of the mass, widened by PLOT_MARGIN of its width.
+PLOT_MASS, PLOT_MARGIN = 1e-4, 0.08
+#: Above this estimated CDF error the runout panel says how good the computed curve is (a
+#: thousandth of the mass is about a line width on the panel).
+PLOT_WARN_ERROR = 1e-3
+
+
+@dataclass(frozen=True)
+class RunoutDistribution:
+    """The computed depth-averaged concentration c̄(x, t_adv) of the scene's release, lab frame,
+    x measured from the release point [m], c per unit released amount [1/m].
+
+    ``x_bed``, ``x_surface`` how far the bed and the surface speeds carry a tracer in t_adv
+    (with axial diffusion the tracer stays within a few sqrt(2 D t) of them); ``x_p05 .. x_p95``
+    its 5/50/95 % positions; ``sigma`` its standard deviation; ``method`` and ``error`` as
+    :class:`~granudisp.physics.distribution.Distribution` reports them.
+    """
+
+    x: np.ndarray
+    c: np.ndarray
+    x_bed: float
+    x_surface: float
+    x_p05: float
+    x_p50: float
+    x_p95: float
+    x_mean: float
+    sigma: float
+    view: tuple
+    method: str
+    error: float
+
+    @property
+    def reach(self) -> float:
+        """``(v_surface - v_bed) t_adv`` [m]: how far apart the fastest and slowest tracer can be."""
+        return self.x_surface - self.x_bed
+
+
+def runout_distribution(scene, result, points: int = 1024, tol: float = PLOT_TOL) -> RunoutDistribution:
+    """c̄(x, t_adv) of ``scene`` at its runout from
+    :func:`~granudisp.physics.distribution.concentration` (``x = ℓ + h X``, ``c = density/h``).
+    Raises ValueError (no runout length, or the physics cannot compute it) or LinAlgError."""
+    from .physics.distribution import concentration
+    from .transverse import scene_layer
+
+    layer, Pe, tau, X_L = scene_layer(scene, result)
+    found = concentration(layer, Pe, tau, points=points, tol=tol)
+    h, length = result.h, result.length
+    x05, x50, x95, lo, hi = length + h * found.quantile([0.05, 0.5, 0.95, PLOT_MASS, 1.0 - PLOT_MASS])
+    margin = PLOT_MARGIN * (hi - lo)
+    return RunoutDistribution(x=length + h * found.X, c=found.density / h, x_bed=length * (1.0 + layer.w_min),
+                              x_surface=length * (1.0 + layer.w_max), x_p05=float(x05), x_p50=float(x50),
+                              x_p95=float(x95), x_mean=float(length + h * found.mean),
+                              sigma=float(h * math.sqrt(max(found.variance, 0.0))),
+                              view=(float(lo - margin), float(hi + margin)), method=found.method,
+                              error=float(found.error))
+
+
+def taylor_applies(result, curve: RunoutDistribution | None) -> bool:
+    """Whether Taylor's Gaussian is a fair comparison: the Taylor or marginal regime, and its σ
+    no larger than half of what the flow can reach (beyond that it puts tracer where none can be)."""
+    if result.regime not in ("taylor", "marginal") or result.sigma_runout is None:
+        return False
+    return curve is None or result.sigma_runout <= 0.5 * curve.reach
+
+
 @dataclass(frozen=True)
 class Overlay:
-    """A curve drawn over the Taylor Gaussian in the runout panel."""
+    """A curve drawn over the computed distribution in the runout panel."""
 
     label: str
     x: np.ndarray  # [m]; for a histogram, the bin edges
     c: np.ndarray  # [1/m]; for a histogram, the density in each bin
     style: str = "--"
     histogram: bool = False
-
-
-#: Below this |skewness| the three-moment curve is drawn as the Gaussian it tends to.
-GAUSSIAN_SKEWNESS = 1e-3
-
-
-def three_moment_density(x, mean, sigma, skewness):
-    """The Pearson type III (shifted gamma) density with the given mean, standard deviation
-    and skewness [1/m]: the simplest unimodal curve with exactly the first three moments of
-    the depth-averaged concentration (``scipy.stats.pearson3``: a gamma of shape ``4/skewness^2``,
-    scaled and shifted); zero outside its support; the Gaussian when ``|skewness| < GAUSSIAN_SKEWNESS``.
-    It shows the asymmetry the moments imply; it is not the exact concentration profile.
-    """
-    from scipy import stats
-
-    x = np.asarray(x, dtype=float)
-    if abs(skewness) < GAUSSIAN_SKEWNESS:
-        return gaussian(x, mean, sigma)
-    return stats.pearson3.pdf(x, skewness, loc=mean, scale=sigma)
-
-
-def finite_time_overlays(scene, result) -> list[Overlay]:
-    """Curves beyond Taylor's limit, where the engine provides them.
-
-    Finite-time moments (Aris): when the result carries ``sigma_moments`` (the exact σ at the
-    runout from the moment equations), the curve with that σ and, when the result carries it,
-    its ``skewness`` (:func:`three_moment_density`), centred on the runout shifted by
-    ``mean_shift_moments`` when given (a release that is not uniform over the depth drifts
-    ahead of or behind the mean speed; for a uniform release the shift is zero).
-
-    Particle tracking is not drawn: ``granudisp verify`` runs it (seconds to tens of seconds),
-    too slow for a plot command; its σ is printed beside the moments' by that command.
-    """
-    overlays = []
-    sigma = result.sigma_moments
-    if sigma is None or not math.isfinite(sigma) or sigma <= 0 or result.length is None:
-        return overlays
-    shift = result.mean_shift_moments
-    centre = result.length + (shift if shift is not None and math.isfinite(shift) else 0.0)
-    skewness = result.skewness
-    label = rf"finite-time moments (3-moment curve): $\sigma$ = {_readable(sigma, 'm')}"
-    if skewness is not None and math.isfinite(skewness):
-        label += f", skewness {skewness:.2g}"
-    else:
-        skewness = 0.0
-    x = np.linspace(centre - 4.0 * sigma, centre + 4.0 * sigma, 801)
-    overlays.append(Overlay(label, x, three_moment_density(x, centre, sigma, skewness), "--"))
-    return overlays
 
 
 #: Steps over the advection time for the tracers: at least this many, and dtau <= 0.05 (in units
@@ -289,23 +318,51 @@ def _axis_unit(values, si_unit: str):
     return choices[-1]
 
 
-def _title(scene, result, uncertain: bool) -> str:
+def _head(result, uncertain: bool) -> str:
+    shape = "measured profile" if result.alpha is None else f"{result.profile}, α = {result.alpha:g}"
+    name = result.scenario.replace("$", r"\$")  # a user's $ must not start mathtext
+    return f"{name} ({shape}, {result.diffusivity})" + ("; ranges at their medians" if uncertain else "")
+
+
+#: Taylor's width is named beside σ(t_adv) in the headline when the two differ by more than this.
+TAYLOR_DIFFERS = 0.01
+
+
+def headline_sigma(result, curve: RunoutDistribution | None):
+    """The spread at the runout the headline states: σ(t_adv) from the moments, else the computed
+    distribution's, else None."""
+    sigma = result.sigma_moments
+    if sigma is not None and math.isfinite(sigma):
+        return sigma
+    return None if curve is None else curve.sigma
+
+
+def _title(scene, result, uncertain: bool, curve: RunoutDistribution | None = None) -> str:
     parts = [rf"$\mathcal{{D}}$ = {_readable(result.D_eff, 'm^2/s')}", f"Pe = {result.Pe:.4g}"]
     if result.sigma_runout is not None:
-        parts.append(rf"$\sigma$ at the runout = {_readable(result.sigma_runout, 'm')}")
+        sigma = headline_sigma(result, curve)
+        taylor = result.sigma_runout
+        if sigma is None:
+            parts.append(rf"Taylor's $\sigma$ at the runout = {_readable(taylor, 'm')}")
+        else:
+            parts.append(rf"$\sigma(t_{{adv}})$ = {_readable(sigma, 'm')}")
+            if not math.isfinite(taylor) or abs(taylor / sigma - 1.0) > TAYLOR_DIFFERS:
+                impossible = curve is not None and taylor > 0.5 * curve.reach
+                verdict = ", impossible here" if impossible else ("" if taylor_applies(result, curve)
+                                                                 else ", not valid here")
+                parts.append(rf"(Taylor $\sqrt{{2\mathcal{{D}}t}}$ = {_readable(taylor, 'm')}{verdict})")
         mixing_ratio = result.mixing_ratio  # the regime follows t_adv/t_mix where a mixing time exists
         if mixing_ratio is not None and math.isfinite(mixing_ratio):
             parts.append(rf"$t_{{adv}}/t_{{mix}}$ = {mixing_ratio:.3g} ({result.regime})")
         else:
             parts.append(rf"$t_{{adv}}/t_{{diff}}$ = {result.time_ratio:.3g} ({result.regime})")
-    shape = "measured profile" if result.alpha is None else f"{result.profile}, α = {result.alpha:g}"
-    name = result.scenario.replace("$", r"\$")  # a user's $ must not start mathtext
-    head = f"{name} ({shape}, {result.diffusivity})" + ("; ranges at their medians" if uncertain else "")
-    return head + "\n" + ",  ".join(parts)
+    return _head(result, uncertain) + "\n" + ",  ".join(parts)
 
 
-def scenario_figure(scene, result, dpi: int = DEFAULT_DPI, uncertain: bool = False, extra_overlays=()):
-    """v(z), D(z) and the concentration along the flow at the runout, numbers in the title."""
+def scenario_figure(scene, result, dpi: int = DEFAULT_DPI, uncertain: bool = False, extra_overlays=(),
+                    curve: RunoutDistribution | None = None, curve_problem: str = ""):
+    """v(z), D(z) and the concentration along the flow at the runout (``curve``, from
+    :func:`runout_distribution`; ``curve_problem`` says why it is missing), numbers in the title."""
     figure = _new_figure(SCENARIO_SIZE, dpi)
     ax_v, ax_D, ax_c = figure.subplots(1, 3, gridspec_kw={"width_ratios": [1, 1, 1.6]})
     profiles = depth_profiles(scene, result)
@@ -331,52 +388,146 @@ def scenario_figure(scene, result, dpi: int = DEFAULT_DPI, uncertain: bool = Fal
     ax_D.legend(frameon=False, loc="upper right")
     ax_D.set_title(f"tracer diffusivity ({result.diffusivity})", fontsize=9)
 
-    _runout_panel(ax_c, scene, result, list(extra_overlays))
-    figure.suptitle(_title(scene, result, uncertain), fontsize=9)
+    _runout_panel(ax_c, scene, result, curve, curve_problem, list(extra_overlays))
+    figure.suptitle(_title(scene, result, uncertain, curve), fontsize=9)
     return figure
 
 
-def _runout_panel(ax, scene, result, extra_overlays=()):
+#: gid of the artists the tests look up (matplotlib keeps it on the artist).
+COMPUTED_GID, TAYLOR_GID, PARTICLES_GID, BOUNDS_GID, QUANTILES_GID = (
+    "computed", "taylor", "particles", "flow-bounds", "quantiles")
+
+
+def _runout_panel(ax, scene, result, curve, curve_problem="", extra_overlays=()):
     ax.set_title("depth-averaged concentration at the runout", fontsize=9)
-    curve = runout_concentration(result)
     if curve is None:
-        why = ("no runout length (flow.length) in the scenario" if result.length is None
-               else "𝒟 is infinite (D ∝ γ̇ with α ≥ 4): no Taylor spreading")
-        ax.text(0.5, 0.5, why.replace("𝒟", r"$\mathcal{D}$"), ha="center", va="center", transform=ax.transAxes,
-                fontsize=9, wrap=True)
+        why = curve_problem or "no runout length (flow.length) in the scenario"
+        ax.text(0.5, 0.5, f"no distribution: {why}".replace("𝒟", r"$\mathcal{D}$"), ha="center", va="center",
+                transform=ax.transAxes, fontsize=9, wrap=True)
         ax.set_xticks([])
         ax.set_yticks([])
         return
-    x, c = curve
-    overlays = finite_time_overlays(scene, result) + list(extra_overlays)
-    x_name, x_factor = _axis_unit(np.r_[x, *(o.x for o in overlays)], "m")
-    ax.plot(x / x_factor, c * x_factor, "k-", lw=1.6,
-            label=rf"Taylor: Gaussian from $\mathcal{{D}}$, $\sigma = \sqrt{{2\mathcal{{D}}t}}$")
+    overlays = list(extra_overlays)
+    lo, hi = curve.view
+    for overlay in overlays:  # the histogram may reach further than 1e-4 of the mass
+        lo, hi = min(lo, float(overlay.x[0])), max(hi, float(overlay.x[-1]))
+    x_name, x_factor = _axis_unit([lo, hi], "m")
+    ax.plot(curve.x / x_factor, curve.c * x_factor, "k-", lw=1.6, gid=COMPUTED_GID,
+            label=rf"computed $\bar c(x, t_{{adv}})$: $\sigma$ = {_readable(curve.sigma, 'm')}")
+    peaks = [float(np.max(curve.c))]
     for overlay in overlays:
         if overlay.histogram:
-            ax.stairs(overlay.c * x_factor, overlay.x / x_factor, color="tab:orange", alpha=0.8, lw=1.2,
-                      label=overlay.label)
+            ax.stairs(overlay.c * x_factor, overlay.x / x_factor, color="tab:orange", alpha=0.85, lw=1.2,
+                      label=overlay.label, gid=PARTICLES_GID, zorder=3)  # over the computed curve
         else:
             ax.plot(overlay.x / x_factor, overlay.c * x_factor, overlay.style, lw=1.4, label=overlay.label)
-    ax.axvline(result.length / x_factor, color="0.5", ls=":", lw=1, label=r"runout $\ell = \bar v\,t$")
-    ax.set_xlabel(f"distance along the flow x [{x_name}]")
+        peaks.append(float(np.max(overlay.c)))
+    taylor = runout_concentration(result)
+    if taylor is not None:
+        valid = taylor_applies(result, curve)
+        label = (rf"Taylor's Gaussian, $\sigma = \sqrt{{2\mathcal{{D}}t}}$ = {_readable(result.sigma_runout, 'm')}"
+                 + ("" if valid else " (not valid here)"))
+        ax.plot(taylor[0] / x_factor, taylor[1] * x_factor, "--", color="tab:blue" if valid else "0.55", lw=1.2,
+                label=label, gid=TAYLOR_GID)
+        if valid:
+            peaks.append(float(np.max(taylor[1])))
+    for edge, name in ((curve.x_bed, "bed"), (curve.x_surface, "surface")):
+        if lo <= edge <= hi:
+            ax.axvline(edge / x_factor, color="firebrick", ls=":", lw=1, gid=BOUNDS_GID,
+                       label="travel of the bed and the surface" if name == "bed" else None)
+    ax.vlines([curve.x_p05 / x_factor, curve.x_p50 / x_factor, curve.x_p95 / x_factor], 0,
+              0.12 * max(peaks) * x_factor, colors="k", lw=1.2, gid=QUANTILES_GID, label="5 / 50 / 95 % of the tracer")
+    ax.set_xlim(lo / x_factor, hi / x_factor)
+    ax.set_xlabel(f"distance from the release along the flow x [{x_name}]")
     ax.set_ylabel(f"concentration per unit release [1/{x_name}]")
-    peak = max([float(np.max(c))] + [float(np.max(o.c)) for o in overlays]) * x_factor
-    ax.set_ylim(0, 1.6 * peak)  # room above the peak for the legend and the regime note
-    ax.legend(frameon=False, loc="upper right", fontsize=8)
-    notes = {"pre-asymptotic": ("pre-asymptotic: not yet mixed across the depth;\n"
-                                "the Gaussian is only indicative", "firebrick"),
-             "marginal": ("marginal: the real patch may still be skewed", "darkorange")}
-    if result.regime in notes:
-        text, colour = notes[result.regime]
-        ax.text(0.98, 0.74, text, transform=ax.transAxes, ha="right", va="top", fontsize=8, color=colour)
+    ax.set_ylim(0, 1.6 * max(peaks) * x_factor)  # room above the peak for the legend and the regime note
+    notes = {"pre-asymptotic": "pre-asymptotic: not yet mixed across the depth",
+             "marginal": "marginal: partly mixed across the depth"}
+    title = notes.get(result.regime)
+    if curve.error > PLOT_WARN_ERROR:
+        title = (title + "\n" if title else "") + f"computed curve good to about {curve.error:.1g} of the mass"
+    legend = ax.legend(frameon=False, loc="upper right", fontsize=7, title=title, title_fontsize=7)
+    legend.get_title().set_color("firebrick")
+
+
+# --------------------------------------------------------------------------- residence time
+RTD_SIZE = (7.2, 4.4)
+#: gids of the residence-time figure's artists.
+E_GID, F_GID, RTD_MARKS_GID = "E", "F", "rtd-marks"
+
+
+@dataclass(frozen=True)
+class ResidenceCurve:
+    """The residence-time curve at the runout station in SI units: ``t`` [s], ``E`` [1/s], ``F``;
+    ``mean``, ``sd``, ``p05``, ``p50``, ``p95`` [s]; ``bodenstein``, ``tanks``; ``error`` of F."""
+
+    t: np.ndarray
+    E: np.ndarray
+    F: np.ndarray
+    mean: float
+    sd: float
+    p05: float
+    p50: float
+    p95: float
+    bodenstein: float
+    tanks: float
+    error: float
+
+
+def residence_curve(scene, result, points: int = 400) -> ResidenceCurve:
+    """The net tracer flux through the runout station x = ℓ over time, normalised to unit area
+    (:func:`~granudisp.physics.distribution.residence_time`; times ``t = tau h^2/D0``). Raises
+    ValueError without a runout length or where the tracer never passes the station."""
+    from .physics.distribution import residence_time
+    from .transverse import scene_layer
+
+    layer, Pe, _, X_L = scene_layer(scene, result)
+    D_eff_ratio = result.D_eff / result.D0 if math.isfinite(result.D_eff) else None
+    rtd = residence_time(layer, Pe, X_L, points=points, D_eff_ratio=D_eff_ratio)
+    scale = result.h**2 / result.D0
+    return ResidenceCurve(t=rtd.tau * scale, E=rtd.E / scale, F=rtd.F, mean=rtd.mean * scale, sd=rtd.sd * scale,
+                          p05=rtd.p05 * scale, p50=rtd.p50 * scale, p95=rtd.p95 * scale,
+                          bodenstein=rtd.bodenstein, tanks=rtd.tanks, error=rtd.error)
+
+
+def rtd_figure(scene, result, curve: ResidenceCurve, dpi: int = DEFAULT_DPI, uncertain: bool = False):
+    """E(t) at the runout station (solid, left axis) and F(t) (dashed, right axis), the mean
+    arrival time and the 5/50/95 % times marked, the summary in the title."""
+    figure = _new_figure(RTD_SIZE, dpi)
+    ax = figure.add_subplot()
+    t_name, t_factor = _axis_unit([curve.p95], "s")
+    ax.plot(curve.t / t_factor, curve.E * t_factor, "k-", lw=1.6, gid=E_GID, label="E(t): flux through x = ℓ")
+    ax.set_xlabel(f"time since the release t [{t_name}]")
+    ax.set_ylabel(f"E(t) [1/{t_name}]")
+    ax.set_ylim(bottom=0)
+    top = float(np.max(curve.E)) * t_factor
+    ax.axvline(curve.mean / t_factor, color="tab:blue", lw=1.2, label=f"mean {_readable(curve.mean, 's')}")
+    ax.vlines([curve.p05 / t_factor, curve.p50 / t_factor, curve.p95 / t_factor], 0, 1.05 * top, colors="0.35",
+              linestyles=":", lw=1.2, gid=RTD_MARKS_GID, label="5 / 50 / 95 % passed")
+    ax.axvline(result.t_advection / t_factor, color="0.6", ls="--", lw=0.8, label=r"$t_{adv} = \ell/\bar v$")
+    twin = ax.twinx()
+    twin.plot(curve.t / t_factor, curve.F, "--", color="tab:orange", lw=1.2, gid=F_GID, label="F(t) (right axis)")
+    twin.set_ylim(0, 1.05)
+    twin.set_ylabel("F(t): fraction passed")
+    handles = ax.get_legend_handles_labels()
+    more = twin.get_legend_handles_labels()
+    ax.legend(handles[0] + more[0], handles[1] + more[1], frameon=False, loc="center right", fontsize=8)
+    parts = [f"t̄ = {_readable(curve.mean, 's')}", f"sd {_readable(curve.sd, 's')}",
+             f"5/50/95 %: {', '.join(_readable(v, 's') for v in (curve.p05, curve.p50, curve.p95))}",
+             f"tanks {curve.tanks:.3g}"]
+    if math.isfinite(curve.bodenstein):
+        parts.append(f"Bo = {curve.bodenstein:.3g}")
+    figure.suptitle(_head(result, uncertain) + f"\nresidence time at the runout station ℓ = "
+                    f"{_readable(result.length, 'm')} (net tracer flux, unit area)\n" + ",  ".join(parts), fontsize=9)
+    return figure
 
 
 def plot_scenario(source, path, dpi: int = DEFAULT_DPI, method: str = "auto", particles: int | None = None,
-                  seed: int = PLOT_SEED, notes: list | None = None) -> Path:
+                  seed: int = PLOT_SEED, notes: list | None = None, rtd: bool = False, points: int = 400) -> Path:
     """Load the scenario file ``source`` (ranges at their medians), estimate it and draw
-    :func:`scenario_figure` to ``path``; with ``particles``, overlay that many tracked tracers
-    (a note is appended to ``notes`` where they cannot be tracked). Raises ScenarioError,
+    :func:`scenario_figure` (or, with ``rtd``, :func:`rtd_figure` from ``points`` times) to
+    ``path``; with ``particles``, overlay that many tracked tracers (a note is appended to
+    ``notes`` where they cannot be tracked or a curve cannot be computed). Raises ScenarioError,
     EstimateError or PlotError."""
     from .pipeline import estimate
     from .scenario import load_uncertain_scenario
@@ -386,6 +537,12 @@ def plot_scenario(source, path, dpi: int = DEFAULT_DPI, method: str = "auto", pa
     uncertain = load_uncertain_scenario(source)
     scene = uncertain.at_median()
     result = estimate(scene, method=method)
+    if rtd:
+        try:
+            curve = residence_curve(scene, result, points)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as error:
+            raise PlotError(f"{source}: no residence-time curve: {error}") from None
+        return save(rtd_figure(scene, result, curve, dpi, uncertain=bool(uncertain.ranges)), path, dpi)
     extra = []
     if particles:
         overlay, reason = particle_overlay(scene, result, particles, seed)
@@ -394,5 +551,12 @@ def plot_scenario(source, path, dpi: int = DEFAULT_DPI, method: str = "auto", pa
                 notes.append(f"no particle overlay: {reason}")
         else:
             extra.append(overlay)
-    return save(scenario_figure(scene, result, dpi, uncertain=bool(uncertain.ranges), extra_overlays=extra),
-                path, dpi)
+    curve, problem = None, ""
+    try:
+        curve = runout_distribution(scene, result)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as error:
+        problem = str(error)
+        if notes is not None and result.length is not None:
+            notes.append(f"no computed distribution: {problem}")
+    return save(scenario_figure(scene, result, dpi, uncertain=bool(uncertain.ranges), extra_overlays=extra,
+                                curve=curve, curve_problem=problem), path, dpi)
