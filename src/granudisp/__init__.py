@@ -22,8 +22,14 @@ _EXPORTS = {
     "ColumnResults": "model", "EstimateError": "model", "ScenarioError": "model",
     "load_scenario": "scenario", "scenario_from_dict": "scenario",
     "load_uncertain_scenario": "scenario", "run_uncertainty": "uncertainty",
+    "sweep": "sweeps", "run_batch": "batch", "BatchError": "batch", "json_schema": "scenario",
 }
 __all__ = sorted(_EXPORTS)
+
+
+def __dir__():
+    """The public API (``__all__``) and the module's own names, without importing anything."""
+    return sorted({*__all__, *globals()} - {"import_module"})
 
 
 def __getattr__(name):

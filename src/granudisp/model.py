@@ -267,6 +267,42 @@ class Result:
 #: Text arrays of :class:`ColumnResults` (object arrays of str).
 TEXT_ARRAYS = ("method", "regime", "error")
 
+    def to_dict(self) -> dict:
+        """Every field by name: SI floats (None where not computed), text, lists for the
+        warnings, notes and steps (a plain dict, e.g. for ``json.dumps`` or a DataFrame row).
+
+        >>> from granudisp import Result
+        >>> Result(scenario="s", h=1.0).to_dict()["h"]
+        1.0
+        """
+        return {f.name: list(value) if isinstance(value := getattr(self, f.name), tuple) else
+                dict(value) if isinstance(value, dict) else value for f in fields(self)}
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: one table row per computed quantity (symbol, words, value in a
+        readable unit, SI value), then the warnings."""
+        import html
+
+        from .display import readable
+
+        lines = [f"<table><caption>{html.escape(self.scenario)} — {html.escape(self.regime or 'no regime')}"
+                 "</caption><tr><th>symbol</th><th>quantity</th><th>value</th><th>SI</th></tr>"]
+        for f in fields(self):
+            value, meta = getattr(self, f.name), f.metadata
+            if "label" not in meta or value is None or value == "":
+                continue
+            if meta["unit"] is None:
+                shown, si = html.escape(str(value)), ""
+            else:
+                shown = html.escape(readable(value, meta["unit"]))
+                si = html.escape(f"{value!r} {meta['unit']}".strip())
+            lines.append(f"<tr><td>{html.escape(meta['symbol'])}</td><td>{html.escape(meta['label'])}</td>"
+                         f"<td>{shown}</td><td>{si}</td></tr>")
+        lines.append("</table>")
+        if self.warnings:
+            lines.append("<ul>" + "".join(f"<li>{html.escape(w)}</li>" for w in self.warnings) + "</ul>")
+        return "".join(lines)
+
 
 @dataclass
 class ColumnResults:

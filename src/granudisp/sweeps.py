@@ -1,0 +1,161 @@
+"""Sweeps as tables: a base scenario over the rows of a pandas DataFrame, a pyarrow Table or a
+Parquet file, on this machine or partitioned over a dask.distributed cluster.
+
+    >>> import pyarrow as pa, granudisp
+    >>> rows = pa.table({"flow.h [m]": [0.5, 1.0, -1.0]})
+    >>> out = granudisp.sweep("scenarios/landslide.toml", rows)
+    >>> out.column("regime").to_pylist(), out.column("error").to_pylist()[2]
+    (['taylor', 'taylor', ''], 'flow.h: -1.0 m is not positive (expected a positive depth)')
+
+The rows follow :mod:`granudisp.batch`'s header convention (``flow.h [ft]``: the dotted
+schema path, the unit of a bare number in brackets; a text cell may carry its own unit) and go
+through the same steps (:func:`~granudisp.batch.build_rows`, :func:`~granudisp.pipeline.row_errors`,
+:func:`~granudisp.pipeline.run`), so a row gives the same numbers here as in ``granudisp batch``:
+the result table has the batch output's columns (:func:`~granudisp.batch.output_header`), numbers
+as float64 (null where the CSV has an empty cell), text as strings.
+
+A numeric input cell (float64, int) is read as the text of its shortest round-trip digits
+(pyarrow's cast, exact), which is what the CSV reader would see for the same number.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from . import batch
+from .model import ColumnResults, Result, Scene
+from .physics import spreading
+from .pipeline import row_errors, run
+from .report import warning_column
+from .scenario import load_scenario
+
+#: Rows computed at a time (and rows per task on a cluster): large enough that the per-chunk
+#: overhead (Python, pyarrow calls) is small, small enough that memory stays flat.
+CHUNK_ROWS = 50_000
+#: File suffixes read and written as Parquet (anything else is CSV).
+PARQUET_SUFFIXES = (".parquet", ".pq")
+
+
+def is_parquet(path) -> bool:
+    """Whether ``path`` names a Parquet file (by its suffix, :data:`PARQUET_SUFFIXES`)."""
+    return isinstance(path, (str, Path)) and Path(str(path)).suffix.lower() in PARQUET_SUFFIXES
+
+
+# ------------------------------------------------------------------------------ one chunk
+def string_cells(table: pa.Table) -> list[pa.Array]:
+    """The columns of ``table`` as string arrays (what the batch reader sees): numbers as their
+    shortest round-trip text, nulls and NaN as empty cells."""
+    cells = []
+    for column in table.columns:
+        array = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+        if pa.types.is_floating(array.type):  # NaN (pandas' missing value) is an empty cell, as null
+            array = pc.if_else(pc.is_nan(array), pa.scalar(None, array.type), array)
+        if array.type != pa.string():
+            array = pc.cast(array, pa.string())
+        cells.append(array)
+    return cells
+
+
+def compute(scene: Scene, header: list[batch.Column], cells: list[pa.Array], method: str = "auto",
+            taylor_ratio: float = spreading.TAYLOR_RATIO, marginal_ratio: float = spreading.MARGINAL_RATIO,
+            moments: bool = True, distribution: bool = False, problems: np.ndarray | None = None):
+    """One chunk of rows (string cells in ``header``'s order) through the batch steps:
+    ``(rows, out)`` (:class:`~granudisp.batch.Rows`, :class:`~granudisp.model.ColumnResults`)."""
+    parsers = {c.path: batch.NumberColumn(c) for c in header if c.is_number}
+    rows = batch.build_rows(cells, header, parsers, scene, problems)
+    errors = row_errors(rows.columns, method)
+    fill = (rows.errors == "") & (errors != "")
+    rows.errors[fill] = errors[fill]
+    out = run(rows.columns, method, taylor_ratio, marginal_ratio, rows.errors, moments=moments,
+              distribution=distribution)
+    return rows, out
+
+
+def result_table(echo: list[pa.Array], header: list[batch.Column], rows: batch.Rows,
+                 out: ColumnResults) -> pa.Table:
+    """The batch output of one chunk as a table: the input columns ``echo`` as given (their own
+    types; less ``scenario`` and ``kind``), the result columns, ``error``, ``warnings``. The
+    same cells as :func:`~granudisp.batch.compose` writes, numbers as float64 (null for an empty cell)."""
+    result_names = set(Result.columns())
+    good = rows.errors == ""
+    names, arrays = [], []
+    for column, array in zip(header, echo):
+        if column.path not in result_names:
+            names.append(column.text)
+            arrays.append(array)
+    text_sources = {"scenario": rows.labels, "kind": rows.kinds, "profile": rows.columns.profile,
+                    "diffusivity": rows.columns.diffusivity}
+    for f in fields(Result):
+        if not f.metadata.get("column"):
+            continue
+        names.append(f.metadata["column"])
+        if f.metadata["unit"] is None:
+            values = np.asarray(text_sources[f.name] if f.name in text_sources else getattr(out, f.name), dtype=object)
+            if f.name not in ("scenario", "kind"):
+                values = np.where(good, values, "")
+            arrays.append(pa.array(values, type=pa.string()))
+        else:
+            values = np.where(good, np.asarray(getattr(out, f.name), dtype=float), np.nan)
+            arrays.append(pa.array(values, type=pa.float64(), mask=np.isnan(values)))
+    names.append("error")
+    arrays.append(pa.array(rows.errors, type=pa.string()))
+    values = {name: getattr(out, name) for name in batch._WARNING_INPUTS}
+    values["d"] = rows.columns.numeric["d"]
+    values["notes"] = out.notes
+    names.append("warnings")
+    arrays.append(pa.array(warning_column(values, good), type=pa.string()))
+    return pa.Table.from_arrays(arrays, names=names)
+
+
+def run_table(scene: Scene, table: pa.Table, source: str = "<table>", method: str = "auto",
+              taylor_ratio: float = spreading.TAYLOR_RATIO, marginal_ratio: float = spreading.MARGINAL_RATIO,
+              moments: bool = True, distribution: bool = False) -> pa.Table:
+    """Every row of ``table`` (batch header convention) as ``scene`` with its fields replaced:
+    the result table (:func:`result_table`), chunk by chunk. Raises
+    :class:`~granudisp.batch.BatchError` for a header that cannot be run."""
+    header = batch.parse_header(list(table.column_names), source)
+    pieces = []
+    for start in range(0, max(table.num_rows, 1), CHUNK_ROWS):
+        part = table.slice(start, CHUNK_ROWS)
+        rows, out = compute(scene, header, string_cells(part), method, taylor_ratio, marginal_ratio, moments,
+                            distribution)
+        pieces.append(result_table([c.combine_chunks() for c in part.columns], header, rows, out))
+    return pa.concat_tables(pieces) if len(pieces) > 1 else pieces[0]
+
+
+# ------------------------------------------------------------------------------ public API
+def sweep(base, table, method: str = "auto", taylor_ratio: float = spreading.TAYLOR_RATIO,
+          marginal_ratio: float = spreading.MARGINAL_RATIO, distribution: bool = False):
+    """The base scenario over the rows of ``table``: the same type back with the result columns.
+
+    ``base``: a scenario file or a :class:`~granudisp.model.Scene`; ``table``: a pandas
+    DataFrame or a pyarrow Table of overrides in the batch header convention (``flow.h [m]``,
+    ``material.d`` with cells such as ``"3 cm"``, ``diffusivity.model``, ``scenario`` ...).
+    Returns the input columns, then ``estimate --format csv``'s columns, ``error`` (``""`` for
+    a good row; a bad row keeps its reason and empty results) and ``warnings``, in SI units as
+    the column names say. pandas is imported only for a DataFrame (``pip install granudisp[pandas]``).
+    ``distribution`` adds the distribution at t_adv and the residence-time curve (~0.1-1 s a row).
+    Raises :class:`~granudisp.batch.BatchError` for a column that cannot be run.
+    """
+    scene = base if isinstance(base, Scene) else load_scenario(base)
+    if isinstance(table, pa.RecordBatch):
+        table = pa.Table.from_batches([table])
+    if isinstance(table, pa.Table):
+        return run_table(scene, table, method=method, taylor_ratio=taylor_ratio, marginal_ratio=marginal_ratio,
+                         distribution=distribution)
+    if type(table).__module__.split(".")[0] != "pandas":
+        raise TypeError(f"expected a pandas DataFrame or a pyarrow Table, not {type(table).__name__}")
+    import pandas as pd
+
+    if not isinstance(table, pd.DataFrame):
+        raise TypeError(f"expected a pandas DataFrame or a pyarrow Table, not {type(table).__name__}")
+    arrow = pa.Table.from_pandas(table, preserve_index=False)
+    result = run_table(scene, arrow, "<DataFrame>", method, taylor_ratio, marginal_ratio, distribution=distribution)
+    frame = result.to_pandas()
+    frame.index = table.index
+    return frame
