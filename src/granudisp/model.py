@@ -262,11 +262,6 @@ class Result:
         unit = next(f.metadata["unit"] for f in fields(self) if f.name == name)
         value = getattr(self, name)
         return registry().Quantity(np.nan if value is None else value, unit or "dimensionless")
-
-
-#: Text arrays of :class:`ColumnResults` (object arrays of str).
-TEXT_ARRAYS = ("method", "regime", "error")
-
     def to_dict(self) -> dict:
         """Every field by name: SI floats (None where not computed), text, lists for the
         warnings, notes and steps (a plain dict, e.g. for ``json.dumps`` or a DataFrame row).
@@ -302,6 +297,11 @@ TEXT_ARRAYS = ("method", "regime", "error")
         if self.warnings:
             lines.append("<ul>" + "".join(f"<li>{html.escape(w)}</li>" for w in self.warnings) + "</ul>")
         return "".join(lines)
+
+
+
+#: Text arrays of :class:`ColumnResults` (object arrays of str).
+TEXT_ARRAYS = ("method", "regime", "error")
 
 
 @dataclass
