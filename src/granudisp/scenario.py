@@ -21,6 +21,7 @@ import copy
 import csv
 import dataclasses
 import io
+import json
 import os
 import re
 import stat
@@ -154,6 +155,15 @@ class ScenarioFile(_Strict):
 
 
 # ---------------------------------------------------------------------- error wording
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _key(key: str) -> str:
+    """A TOML key as written in a message: bare when it can be, else quoted with escapes (so a
+    key holding a line break or a control character cannot break the one-line message)."""
+    return key if _BARE_KEY.fullmatch(key) else json.dumps(key)
+
+
 def _model_at(loc: tuple) -> type[BaseModel] | None:
     """The pydantic model class that holds the field at ``loc`` (None if not a model)."""
     model: Any = ScenarioFile
@@ -171,7 +181,7 @@ def _model_at(loc: tuple) -> type[BaseModel] | None:
 
 def _describe(error: dict) -> tuple[str, str]:
     loc = tuple(p for p in error["loc"] if not (isinstance(p, str) and p in ("function-before",)))
-    field = ".".join(str(p) for p in loc) or "(top level)"
+    field = ".".join(_key(p) if isinstance(p, str) else str(p) for p in loc) or "(top level)"
     kind, given = error["type"], error.get("input")
     owner = _model_at(loc)
     info = owner.model_fields.get(loc[-1]) if owner is not None and loc else None
@@ -297,9 +307,10 @@ def _structure_problems(data, source: str) -> list[ScenarioError]:
                 problems.append(ScenarioError(source, where or None, f"arrays or tables nested more than "
                                               f"{MAX_NESTING} deep (expected a value, e.g. h = \"1 m\")"))
                 continue
-            items = node.items() if isinstance(node, dict) else ((f"[{i}]", v) for i, v in enumerate(node))
-            children = [(v, f"{where}.{k}" if where and not k.startswith("[") else f"{where}{k}", depth + 1)
-                        for k, v in items]
+            if isinstance(node, dict):
+                children = [(v, f"{where}.{_key(k)}" if where else _key(k), depth + 1) for k, v in node.items()]
+            else:
+                children = [(v, f"{where}[{i}]", depth + 1) for i, v in enumerate(node)]
             stack.extend(reversed(children))
         elif isinstance(node, int) and not isinstance(node, bool):
             try:
