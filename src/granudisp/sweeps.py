@@ -71,8 +71,8 @@ def compute(scene: Scene, header: list[batch.Column], cells: list[pa.Array], met
     errors = row_errors(rows.columns, method)
     fill = (rows.errors == "") & (errors != "")
     rows.errors[fill] = errors[fill]
-    out = run(rows.columns, method, taylor_ratio, marginal_ratio, rows.errors, moments=moments,
-              distribution=distribution)
+    extra = {"distribution": True} if distribution else {}  # only asked for: the engine's newest step
+    out = run(rows.columns, method, taylor_ratio, marginal_ratio, rows.errors, moments=moments, **extra)
     return rows, out
 
 
@@ -106,7 +106,7 @@ def result_table(echo: list[pa.Array], header: list[batch.Column], rows: batch.R
     arrays.append(pa.array(rows.errors, type=pa.string()))
     values = {name: getattr(out, name) for name in batch._WARNING_INPUTS}
     values["d"] = rows.columns.numeric["d"]
-    values["notes"] = out.notes
+    values["notes"] = getattr(out, "notes", None)  # the engine's own warnings, where it has them
     names.append("warnings")
     arrays.append(pa.array(warning_column(values, good), type=pa.string()))
     return pa.Table.from_arrays(arrays, names=names)
