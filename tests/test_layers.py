@@ -20,7 +20,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("checks", "ranges", "transverse"),  # value rules, ranges, the finite-time step
     ("scenario",),  # TOML -> Scene
     ("pipeline",),  # columns -> results
-    ("batch", "uncertainty", "verify", "plotting", "tables", "report", "sweeps", "sensitivity"),  # applications
+    ("batch", "uncertainty", "verify", "plotting", "tables", "report", "fit", "design", "sweeps", "sensitivity"),  # applications
     ("cli", "__main__", "__init__"),  # the command line and the package's lazy exports
 ]
 
