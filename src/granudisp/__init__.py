@@ -22,7 +22,7 @@ _EXPORTS = {
     "ColumnResults": "model", "EstimateError": "model", "ScenarioError": "model",
     "load_scenario": "scenario", "scenario_from_dict": "scenario",
     "load_uncertain_scenario": "scenario", "run_uncertainty": "uncertainty",
-    "sweep": "sweeps", "run_batch": "batch", "BatchError": "batch", "json_schema": "scenario",
+    "sweep": "sweeps", "run_batch": "sweeps", "BatchError": "batch", "json_schema": "scenario",
 }
 __all__ = sorted(_EXPORTS)
 

@@ -20,6 +20,8 @@ A numeric input cell (float64, int) is read as the text of its shortest round-tr
 
 from __future__ import annotations
 
+import collections
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import fields
 from pathlib import Path
 
@@ -27,11 +29,12 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from . import batch
+from . import batch, csvio
 from .model import ColumnResults, Result, Scene
 from .physics import spreading
 from .pipeline import row_errors, run
 from .report import warning_column
+from .safeio import open_output
 from .scenario import load_scenario
 
 #: Rows computed at a time (and rows per task on a cluster): large enough that the per-chunk
@@ -159,3 +162,196 @@ def sweep(base, table, method: str = "auto", taylor_ratio: float = spreading.TAY
     frame = result.to_pandas()
     frame.index = table.index
     return frame
+
+
+# ------------------------------------------------------------------------ files and clusters
+def _parquet_chunks(path: Path, source: str):
+    """``(header cells, chunks)`` of a Parquet rows file; each chunk ``(echo, cells, None)``."""
+    import pyarrow.parquet as pq
+
+    try:
+        csvio._check_regular(path)
+        handle = pq.ParquetFile(path)
+    except csvio.CsvError as error:
+        raise batch.BatchError(source, None, error.message) from None
+    except (OSError, pa.ArrowException) as error:
+        raise batch.BatchError(source, None, f"is not a Parquet file ({' '.join(str(error).split())[:200]})") from None
+
+    def chunks():
+        with handle:
+            for record_batch in handle.iter_batches(batch_size=CHUNK_ROWS):
+                part = pa.Table.from_batches([record_batch])
+                yield [c.combine_chunks() for c in part.columns], string_cells(part), None
+
+    return list(handle.schema_arrow.names), chunks()
+
+
+def _csv_chunks(path: Path, source: str):
+    """``(header cells, chunks)`` of a CSV rows file (csvio's streaming reader, the csv module
+    from the first row pyarrow cannot read); each chunk ``(echo, cells, problems)``."""
+    header_cells = batch.read_header_cells(path, source)
+
+    def chunks():
+        state = {"rows": 0, "failed": 0, "bytes": 0}
+        try:
+            for cells in csvio._arrow_chunks(path, header_cells, state):
+                state["rows"] += len(cells[0]) if cells else 0
+                yield cells, cells, None
+        except csvio._Fallback:
+            try:
+                for cells, problems in csvio._stdlib_chunks(path, len(header_cells), state["rows"], state):
+                    yield cells, cells, problems
+            except csvio.CsvError as error:
+                raise batch.BatchError(source, None, error.message) from None
+
+    return header_cells, chunks()
+
+
+class _ParquetSink:
+    """Result tables appended to one Parquet file (the schema of the first chunk)."""
+
+    def __init__(self, handle, header):
+        self.handle, self.header, self.writer = handle, header, None
+
+    def write(self, echo, rows, out):
+        import pyarrow.parquet as pq
+
+        table = result_table(echo, self.header, rows, out)
+        if self.writer is None:
+            # dictionary pages for the text columns only (a few distinct words each); on the float
+            # columns, unique in a sweep, trying a dictionary costs 3-4x the writer's CPU time
+            text = [field.name for field in table.schema if pa.types.is_string(field.type)]
+            self.writer = pq.ParquetWriter(self.handle, table.schema, use_dictionary=text)
+        self.writer.write_table(table)
+
+    def close(self):
+        if self.writer is not None:
+            self.writer.close()
+
+
+class _CsvSink:
+    """The lines of ``granudisp batch``'s CSV (:func:`~granudisp.batch.compose`)."""
+
+    def __init__(self, handle, header):
+        self.handle, self.header = handle, header
+        handle.write(csvio._csv_line(batch.output_header(header)))
+
+    def write(self, echo, rows, out):
+        cells = [pc.fill_null(c, "") for c in string_cells(pa.table(echo, names=[f"c{i}" for i in range(len(echo))]))]
+        for buffer in batch.compose(cells, self.header, rows, out):
+            self.handle.write(buffer)
+
+    def close(self):
+        pass
+
+
+def _compute_remote(scene, header_cells, cells, options):
+    """One chunk on a dask worker: the header parsed there, then :func:`compute`."""
+    header = batch.parse_header(header_cells, "<rows>")
+    return compute(scene, header, cells, **options)
+
+
+
+def _client(scheduler: str):
+    """A dask.distributed client of ``scheduler`` (an address such as ``tcp://host:8786``), or of
+    a LocalCluster started here for ``local`` (one single-threaded worker process per core)."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise batch.BatchError("--scheduler", None, "needs dask and distributed (expected pip install "
+                               "'granudisp[dask]')") from None
+    if scheduler == "local":
+        cluster = LocalCluster(threads_per_worker=1, processes=True, dashboard_address=None)
+        return Client(cluster), cluster
+    try:
+        return Client(scheduler, timeout="10s"), None
+    except (OSError, TimeoutError, ValueError) as error:
+        raise batch.BatchError("--scheduler", None, f"cannot reach {scheduler} ({' '.join(str(error).split())[:200]}; "
+                               "expected the address of a running dask scheduler, e.g. tcp://127.0.0.1:8786, "
+                               "or local)") from None
+
+
+def run_batch(base, rows, output, method: str = "auto", taylor_ratio: float = spreading.TAYLOR_RATIO,
+              marginal_ratio: float = spreading.MARGINAL_RATIO, progress: bool = False, moments: bool = True,
+              distribution: bool = False, scheduler: str | None = None) -> batch.BatchSummary:
+    """:func:`granudisp.batch.run_batch`, reading and writing Parquet by extension
+    (:data:`PARQUET_SUFFIXES`; CSV otherwise), here or on a dask.distributed cluster.
+
+    A Parquet output has the CSV output's columns, numbers as float64 (exactly the values whose
+    repr the CSV holds; null for an empty cell), text as strings; a Parquet input may hold
+    numbers (read as their shortest round-trip text, the CSV reader's view) or text cells with
+    units. ``scheduler``: the address of a running dask scheduler (``tcp://host:port``) or
+    ``"local"`` (a LocalCluster for this run): the rows go to the workers in chunks of
+    :data:`CHUNK_ROWS` and come back in order, so the output is the same file, digit for digit,
+    as a run here (needs ``granudisp[dask]``; every worker must import the same granudisp).
+    """
+    if scheduler is None and not is_parquet(rows) and not is_parquet(output):
+        extra = {"distribution": True} if distribution else {}
+        return batch.run_batch(base, rows, output, method=method, taylor_ratio=taylor_ratio,
+                               marginal_ratio=marginal_ratio, progress=progress, moments=moments, **extra)
+    scene = base if isinstance(base, Scene) else load_scenario(base)
+    source, path = str(rows), Path(rows)
+    header_cells, chunks = (_parquet_chunks if is_parquet(rows) else _csv_chunks)(path, source)
+    header = batch.parse_header(header_cells, source)
+    options = {"method": method, "taylor_ratio": taylor_ratio, "marginal_ratio": marginal_ratio,
+               "moments": moments, "distribution": distribution}
+    client = cluster = None
+    if scheduler is not None:
+        client, cluster = _client(scheduler)
+    counts = {"rows": 0, "failed": 0}
+
+    def sink_all(sink, writer):
+        written: collections.deque = collections.deque()
+
+        def take(echo, result):
+            # the writer thread formats and writes this chunk while the next one is computed
+            # (pyarrow releases the GIL); one chunk waits at most, so memory stays flat
+            rows_done, out = result
+            written.append(writer.submit(sink.write, echo, rows_done, out))
+            while len(written) > 1:
+                written.popleft().result()
+            counts["rows"] += len(rows_done.errors)
+            counts["failed"] += int(np.count_nonzero(rows_done.errors != ""))
+
+        try:
+            feed(take)
+            while written:
+                written.popleft().result()
+        finally:
+            for future in written:
+                future.cancel()
+
+    def feed(take):
+        """Each chunk's result, in order, to ``take``: computed here or on the cluster."""
+        if client is None:
+            for echo, cells, problems in chunks:
+                take(echo, compute(scene, header, cells, problems=problems, **options))
+            return
+        # at most two chunks per worker in flight: the cluster stays busy, the client's memory flat
+        in_flight = 2 * max(len(client.scheduler_info().get("workers", {})), 1)
+        waiting: collections.deque = collections.deque()
+        remote_scene = client.scatter(scene, broadcast=True)
+        for echo, cells, problems in chunks:
+            waiting.append((echo, client.submit(_compute_remote, remote_scene, header_cells, cells,
+                                                dict(options, problems=problems), pure=False)))
+            while len(waiting) > in_flight:
+                echo_done, future = waiting.popleft()
+                take(echo_done, future.result())
+        while waiting:
+            echo_done, future = waiting.popleft()
+            take(echo_done, future.result())
+
+    try:
+        with open_output(str(output), "wb") as handle:
+            sink = (_ParquetSink if is_parquet(output) else _CsvSink)(handle, header)
+            try:
+                with ThreadPoolExecutor(max_workers=1) as writer:
+                    sink_all(sink, writer)
+            finally:
+                sink.close()
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    return batch.BatchSummary(counts["rows"], counts["failed"])

@@ -1,0 +1,87 @@
+"""granudisp batch on a million rows: CSV in and out against Parquet in and out, in one run.
+
+    python benchmarks/bench_parquet.py [ROWS]
+
+The same sweep (flow.h, material.d, flow.length varying, a bad row in every thousand) is
+written as rows.csv and rows.parquet, run through ``granudisp.run_batch`` both ways, and the
+outputs are checked to hold the same numbers (every float64 of the Parquet output equals the
+number its CSV cell reads as). Prints wall and CPU time of each and their ratio. The machine may
+be shared: CPU time (process, all threads) is the steadier figure; the load average is printed.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+
+from granudisp.sweeps import run_batch
+
+BASE = Path(__file__).resolve().parents[1] / "scenarios" / "landslide.toml"
+
+
+def rows_table(n: int) -> pa.Table:
+    rng = np.random.default_rng(20140601)
+    h = rng.uniform(0.3, 2.0, n)
+    h[7::1000] = -1.0  # a bad row in every thousand: its reason in the error column
+    return pa.table({"scenario": pa.array([f"row{i}" for i in range(n)]), "flow.h [m]": h,
+                     "material.d [cm]": rng.uniform(0.5, 5.0, n), "flow.length [km]": rng.uniform(5.0, 100.0, n)})
+
+
+def timed(rows: Path, out: Path, moments: bool = True):
+    wall, cpu = time.perf_counter(), time.process_time()
+    summary = run_batch(BASE, rows, out, moments=moments)
+    return time.perf_counter() - wall, time.process_time() - cpu, summary
+
+
+def main(n: int) -> None:
+    folder = Path(tempfile.mkdtemp())
+    table = rows_table(n)
+    pacsv.write_csv(table, folder / "rows.csv")
+    pq.write_table(table, folder / "rows.parquet")
+    run_batch(BASE, folder / "rows.parquet", folder / "warm.parquet") if n > 1000 else None  # imports, tables
+    results = {}
+    for kind, rows, out in (("CSV", "rows.csv", "out.csv"), ("Parquet", "rows.parquet", "out.parquet")):
+        results[kind] = timed(folder / rows, folder / out)
+    parquet = pq.read_table(folder / "out.parquet")
+    names = parquet.column_names
+    text = pacsv.read_csv(folder / "out.csv", convert_options=pacsv.ConvertOptions(
+        column_types={name: pa.string() for name in names}, strings_can_be_null=False))
+    floats = [name for name in names if pa.types.is_float64(parquet.schema.field(name).type)
+              and name not in table.column_names]
+    same = all(np.array_equal(parquet.column(name).to_numpy(zero_copy_only=False),
+                              pc_float(text.column(name)), equal_nan=True) for name in floats)
+    load = os.getloadavg()[0]
+    print(f"{n:,} rows, {len(names)} columns ({len(floats)} float64 result columns); load average {load:.1f} "
+          f"on {os.cpu_count()} cores (a shared machine: wall times are noisy)")
+    print(f"{'':10} {'wall [s]':>9} {'CPU [s]':>9} {'rows/s (wall)':>14} {'output [MB]':>12}")
+    for kind, (wall, cpu, summary) in results.items():
+        size = (folder / ("out.csv" if kind == "CSV" else "out.parquet")).stat().st_size / 1e6
+        print(f"{kind:10} {wall:9.2f} {cpu:9.2f} {summary.rows / wall:14,.0f} {size:12.1f}")
+    (cw, cc, _), (pw, pcpu, _) = results["CSV"], results["Parquet"]
+    print(f"Parquet is {cw / pw:.2f}x faster in wall time, {cc / pcpu:.2f}x in CPU time; "
+          f"same numbers in every result column: {same}")
+    # The engine's share (Aris's moments by table look-up, ~half the CPU time) is the same both
+    # ways; without it the reading and writing show more plainly.
+    quick = {kind: timed(folder / rows, folder / out, moments=False)
+             for kind, rows, out in (("CSV", "rows.csv", "quick.csv"), ("Parquet", "rows.parquet", "quick.parquet"))}
+    (cw, cc, _), (pw, pcpu, _) = quick["CSV"], quick["Parquet"]
+    print(f"--no-moments: CSV {cw:.2f} s wall / {cc:.2f} s CPU, Parquet {pw:.2f} s wall / {pcpu:.2f} s CPU: "
+          f"{cw / pw:.2f}x in wall time, {cc / pcpu:.2f}x in CPU time")
+
+
+def pc_float(column) -> np.ndarray:
+    import pyarrow.compute as pc
+
+    return pc.cast(pc.if_else(pc.equal(column, ""), None, column), pa.float64()).to_numpy(zero_copy_only=False)
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000)

@@ -1,0 +1,78 @@
+"""granudisp batch with Parquet rows and output (by extension): the CSV output's columns, the
+same numbers exactly, the same CSV when the output is CSV."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+import pytest
+from click.testing import CliRunner
+
+from granudisp.batch import BatchError
+from granudisp.cli import main
+from granudisp.sweeps import run_batch
+
+
+@pytest.fixture(scope="module")
+def sweep_files(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("parquet")
+    rng = np.random.default_rng(7)
+    n = 300
+    h = rng.uniform(0.3, 2.0, n)
+    h[[5, 77]] = -1.0  # two bad rows keep their reason
+    table = pa.table({"scenario": [f"r{i}" for i in range(n)], "flow.h [m]": h,
+                      "material.d": pa.array([f"{float(x)!r} cm" for x in rng.uniform(1, 20, n)]),
+                      "flow.length [km]": rng.uniform(5, 100, n)})
+    pq.write_table(table, folder / "rows.parquet")
+    pacsv.write_csv(table, folder / "rows.csv")
+    return folder
+
+
+def csv_text_table(path):
+    names = path.read_text().splitlines()[0].split(",")
+    return pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(
+        column_types={n: pa.string() for n in names}, strings_can_be_null=False))
+
+
+def test_parquet_output_holds_the_csv_numbers(sweep_files, scenarios_dir):
+    base = scenarios_dir / "landslide.toml"
+    assert run_batch(base, sweep_files / "rows.csv", sweep_files / "out.csv").failed == 2
+    assert run_batch(base, sweep_files / "rows.parquet", sweep_files / "out.parquet").failed == 2
+    parquet, text = pq.read_table(sweep_files / "out.parquet"), csv_text_table(sweep_files / "out.csv")
+    assert parquet.column_names == text.column_names
+    for name in parquet.column_names:
+        ours, theirs = parquet.column(name).to_pylist(), text.column(name).to_pylist()
+        if pa.types.is_float64(parquet.schema.field(name).type) and name not in ("flow.h [m]", "flow.length [km]"):
+            # repr digits round-trip: the float64 is exactly the CSV cell's number (no tolerance)
+            assert ours == [None if t == "" else float(t) for t in theirs], name
+        elif pa.types.is_string(parquet.schema.field(name).type):
+            assert [o or "" for o in ours] == theirs, name
+    assert parquet.column("error").to_pylist()[5].startswith("flow.h:")
+
+
+def test_parquet_rows_to_csv_is_the_csv_run(sweep_files, scenarios_dir):
+    base = scenarios_dir / "landslide.toml"
+    run_batch(base, sweep_files / "rows.csv", sweep_files / "a.csv")
+    run_batch(base, sweep_files / "rows.parquet", sweep_files / "b.csv")
+    run_batch(base, sweep_files / "rows.csv", sweep_files / "c.parquet")
+    run_batch(base, sweep_files / "rows.parquet", sweep_files / "d.parquet")
+    csv_in, parquet_in = pq.read_table(sweep_files / "c.parquet"), pq.read_table(sweep_files / "d.parquet")
+    # echoed numbers are text from a CSV, float64 from Parquet; every result column is the same
+    assert csv_in.drop_columns(["flow.h [m]", "flow.length [km]"]).equals(
+        parquet_in.drop_columns(["flow.h [m]", "flow.length [km]"]))
+
+
+def test_cli_by_extension_and_a_file_that_is_not_parquet(sweep_files, scenarios_dir, tmp_path):
+    base = str(scenarios_dir / "landslide.toml")
+    out = tmp_path / "cli.parquet"
+    result = CliRunner().invoke(main, ["batch", base, str(sweep_files / "rows.parquet"), "-o", str(out)])
+    assert result.exit_code == 1 and "2 of 300 rows failed" in result.output  # the two bad rows
+    assert pq.read_table(out).num_rows == 300
+    fake = tmp_path / "fake.parquet"
+    fake.write_text("scenario\nx\n")
+    with pytest.raises(BatchError, match="not a Parquet file"):
+        run_batch(base, fake, tmp_path / "x.parquet")
+    result = CliRunner().invoke(main, ["batch", base, str(fake), "-o", str(tmp_path / "y.parquet")])
+    assert result.exit_code == 2 and "not a Parquet file" in result.output
