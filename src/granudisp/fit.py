@@ -457,10 +457,17 @@ def fit(scene: Scene, data: Data, parameter_specs, time: float | None = None) ->
         raise FitError(f"--time: only for a profile (x, c); {data.source} is {data.kind} data")
     if data.kind == "rtd" and scene.length is None:
         raise FitError("the scenario has no flow.length: a breakthrough curve is recorded at x = length")
+    floor = scene.D_floor is not None or any(p.attribute == "D_floor" for p in parameters)
+    if floor and data.kind != "sigma":
+        raise FitError("with a diffusivity floor the engine's distribution and residence-time curve take D without "
+                       "the floor, so a curve cannot be fitted (expected spreads at stations, x and sigma)")
     objective = _Objective(scene, parameters, data, time)
     lower = np.log([p.low for p in parameters])
     upper = np.log([p.high for p in parameters])
     u0 = _start(objective, scene, parameters, lower, upper)
+    if not np.isfinite(objective.residuals_many(u0[None, :])[1][0]):  # the amplitude is nan without a model
+        raise FitError(f"the engine gives no {data.kind} model for this scene at the starting values "
+                       f"({_why_not(with_values(scene, parameters, np.exp(u0)))})")
     # xtol 1e-5: ln theta to about 1e-5 (far inside any interval); diff_step 1e-3: the engine's
     # curves are good to ~1e-5 of their size, so a finite difference needs a step well above that
     solution = least_squares(objective, u0, bounds=(lower, upper), method="trf", diff_step=1e-3, x_scale=1.0,
@@ -475,9 +482,8 @@ def fit(scene: Scene, data: Data, parameter_specs, time: float | None = None) ->
         curvature = float(solution.jac[:, 0] @ solution.jac[:, 0])
         intervals, flat = _profile_interval(objective, u_best[0], lower[0], upper[0], rss_min, dof, curvature)
         intervals = [intervals]
-        method = (f"profile likelihood: RSS(θ) ≤ RSS_min (1 + F₀.₉₅(1, {dof})/{dof}), Gaussian noise of unknown "
-                  "size, the amplitude re-fitted at every θ" if objective.free_amplitude else
-                  f"profile likelihood: RSS(θ) ≤ RSS_min (1 + F₀.₉₅(1, {dof})/{dof}), Gaussian noise of unknown size")
+        method = (f"profile likelihood: RSS(θ) ≤ RSS_min (1 + F₀.₉₅(1, {dof})/{dof}), Gaussian noise of unknown size"
+                  + (", the amplitude re-fitted at every θ" if objective.free_amplitude else ""))
         flats = [flat]
     else:
         intervals, flats = _jacobian_intervals(objective, u_best, lower, upper, rss_min, dof)
@@ -486,7 +492,8 @@ def fit(scene: Scene, data: Data, parameter_specs, time: float | None = None) ->
     fits = []
     for p, u, (lo, hi), flat in zip(parameters, u_best, intervals, flats):
         value = float(math.exp(u))
-        fits.append(ParameterFit(p.path, value, float(math.exp(lo)), float(math.exp(hi)), p.unit, p.low, p.high))
+        low, high = float(math.exp(lo)), float(math.exp(hi))
+        fits.append(ParameterFit(p.path, value, low, high, p.unit, p.low, p.high))
         if min(u - math.log(p.low), math.log(p.high) - u) < AT_BOUND:
             warnings.append(f"{p.path} = {value:.4g} is at a bound of its search range [{p.low:.4g}, {p.high:.4g}] "
                             "(the data ask for a value beyond it, or cannot tell: widen the range with "
@@ -502,6 +509,18 @@ def fit(scene: Scene, data: Data, parameter_specs, time: float | None = None) ->
     norm = math.sqrt(rss_min)
     return FitResult(tuple(fits), method, norm, norm / math.sqrt(n), n, float(amplitudes[0]), data, fitted,
                      best_scene, regime, mixing_ratio, objective.evaluations, tuple(warnings))
+
+
+def _why_not(scene: Scene) -> str:
+    """The engine's own words for a scene whose spread or curve it does not compute."""
+    from .pipeline import estimate
+
+    try:
+        result = estimate(scene, distribution=False)
+    except (ValueError, ArithmeticError) as error:
+        return str(error)
+    notes = [w for w in result.warnings if "not computed" in w or "could not be computed" in w]
+    return " ".join(notes) or "see granudisp estimate"
 
 
 def _start(objective: _Objective, scene, parameters, lower, upper) -> np.ndarray:
