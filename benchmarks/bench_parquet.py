@@ -1,6 +1,7 @@
 """granudisp batch on a million rows: CSV in and out against Parquet in and out, in one run.
 
     python benchmarks/bench_parquet.py [ROWS]
+    python benchmarks/bench_parquet.py ROWS --dask     # the same Parquet sweep on 1 and 2 dask workers
 
 The same sweep (flow.h, material.d, flow.length varying, a bad row in every thousand) is
 written as rows.csv and rows.parquet, run through ``granudisp.run_batch`` both ways, and the
@@ -83,5 +84,29 @@ def pc_float(column) -> np.ndarray:
     return pc.cast(pc.if_else(pc.equal(column, ""), None, column), pa.float64()).to_numpy(zero_copy_only=False)
 
 
+def dask_scaling(n: int) -> None:
+    """The Parquet sweep on a LocalCluster of 1, then 2 single-threaded worker processes on the
+    loopback (``--scheduler tcp://...``), against the run in this process."""
+    from distributed import LocalCluster
+
+    folder = Path(tempfile.mkdtemp())
+    pq.write_table(rows_table(n), folder / "rows.parquet")
+    here = timed(folder / "rows.parquet", folder / "here.parquet")
+    print(f"{n:,} rows; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machine)")
+    print(f"in this process: {here[0]:.2f} s wall, {n / here[0]:,.0f} rows/s")
+    for workers in (1, 2):
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          dashboard_address=None, silence_logs=40) as cluster:
+            run_batch(BASE, folder / "rows.parquet", folder / "warm.parquet", scheduler=cluster.scheduler_address)
+            wall = time.perf_counter()
+            run_batch(BASE, folder / "rows.parquet", folder / f"dask{workers}.parquet",
+                      scheduler=cluster.scheduler_address)
+            wall = time.perf_counter() - wall
+        same = pq.read_table(folder / f"dask{workers}.parquet").equals(pq.read_table(folder / "here.parquet"))
+        print(f"{workers} worker{'s' if workers > 1 else ' '}: {wall:.2f} s wall, {n / wall:,.0f} rows/s; "
+              f"same file as in this process: {same}")
+
+
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000)
+    rows = int(sys.argv[1]) if len(sys.argv) > 1 and sys.argv[1].isdigit() else 1_000_000
+    dask_scaling(rows) if "--dask" in sys.argv else main(rows)

@@ -42,6 +42,8 @@ from .scenario import load_scenario
 CHUNK_ROWS = 50_000
 #: File suffixes read and written as Parquet (anything else is CSV).
 PARQUET_SUFFIXES = (".parquet", ".pq")
+#: How long to try to reach a dask scheduler before saying it cannot be reached.
+CONNECT_TIMEOUT = "10s"
 
 
 def is_parquet(path) -> bool:
@@ -264,7 +266,7 @@ def _client(scheduler: str):
         cluster = LocalCluster(threads_per_worker=1, processes=True, dashboard_address=None)
         return Client(cluster), cluster
     try:
-        return Client(scheduler, timeout="10s"), None
+        return Client(scheduler, timeout=CONNECT_TIMEOUT), None
     except (OSError, TimeoutError, ValueError) as error:
         raise batch.BatchError("--scheduler", None, f"cannot reach {scheduler} ({' '.join(str(error).split())[:200]}; "
                                "expected the address of a running dask scheduler, e.g. tcp://127.0.0.1:8786, "
