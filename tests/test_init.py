@@ -40,3 +40,47 @@ def test_existing_file_is_kept_without_force(tmp_path):
 def test_template_to_standard_output():
     result = CliRunner().invoke(main, ["init", "chute"])
     assert result.exit_code == 0 and "[rheology]" in result.output
+
+
+# ------------------------------------------------------------- every command's help and formats
+def _commands(group=None, prefix=()):
+    group = group or main
+    for name, command in sorted(group.commands.items()):
+        if hasattr(command, "commands"):
+            yield from _commands(command, prefix + (name,))
+        else:
+            yield prefix + (name,)
+
+
+@pytest.mark.parametrize("argv", list(_commands()), ids=" ".join)
+def test_every_command_has_examples_and_an_output_option(argv):
+    text = CliRunner().invoke(main, [*argv, "--help"], terminal_width=120).output
+    assert "Example" in text, argv
+    assert "-o, --output" in text, argv
+
+
+def test_table_as_json():
+    import json
+
+    result = CliRunner().invoke(main, ["table", "enhancement", "--alpha", "1.5,4", "--format", "json"])
+    rows = json.loads(result.output)
+    assert rows[0]["case"] == "bagnold" and rows[1]["enhancement_savage_dai"] == "inf"
+
+
+def test_verify_record_from_a_report():
+    import json
+    from types import SimpleNamespace
+
+    from granudisp.cli.verify import verify_record
+
+    def interval(value, low, high):
+        return SimpleNamespace(value=value, low=low, high=high, contains=lambda x: low <= x <= high)
+
+    report = SimpleNamespace(scenario="s", particles=400, seed=1, time_step=0.5, steps=10, scheme="euler",
+                             t_mix=2.0, t_advection=None, sigma_taylor=None, regime="taylor", D_eff=1.0,
+                             D_measured=interval(1.1, 0.9, 1.3), sigma_moments=2.0,
+                             sigma_measured=interval(2.5, 2.2, 2.8), skewness_moments=None, skewness_measured=None)
+    record = json.loads(json.dumps(verify_record(report), allow_nan=False))
+    assert [c["quantity"] for c in record["checks"]] == ["D_eff", "sigma_moments"]
+    assert record["checks"][0]["agree"] and not record["checks"][1]["agree"] and record["agree"] is False
+    assert record["t_advection [s]"] is None

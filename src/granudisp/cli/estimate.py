@@ -31,6 +31,14 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
     exit status is 2 if any failed. - reads a scenario from standard input. A field given as a range, e.g.
     d = { dist = "loguniform", low = "1 cm", high = "10 cm" }, is estimated at its median
     unless --samples is given.
+
+    \b
+    Examples:
+      granudisp estimate scenarios/landslide.toml
+      granudisp estimate scenarios/*.toml --format csv -o estimates.csv
+      granudisp estimate scenarios/chute.toml --format json --check
+      granudisp estimate scenarios/uncertain/landslide.toml --samples 10000 --seed 1
+      granudisp init landslide | granudisp estimate -
     """
     from ..pipeline import estimate as run_estimate
     from ..scenario import load_uncertain_scenario

@@ -7,7 +7,7 @@ import sys
 import click
 
 from .. import defaults
-from .options import Quantity, library_errors
+from .options import Quantity, console_for, library_errors, output_option, write_text
 
 #: Exit status when an engine value lies outside its measured interval.
 EXIT_DISAGREES = 1
@@ -24,7 +24,10 @@ EXIT_DISAGREES = 1
                    "t_mix/100 otherwise).")
 @click.option("--threads", type=click.IntRange(min=1, max=64), default=defaults.VERIFY_THREADS, show_default=True,
               help="Threads tracking particles (the result does not depend on it).")
-def verify(scenario, particles, seed, time_step, threads):
+@click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
+              help="table: readable; json: every engine value beside the particles' value and 95 % interval.")
+@output_option
+def verify(scenario, particles, seed, time_step, threads, fmt, output):
     """Check SCENARIO independently by tracking tracer particles (a stochastic form of paper Eq. 1).
 
     Prints the measured effective dispersivity 𝒟 and the spread at the runout, each with a 95 %
@@ -35,6 +38,7 @@ def verify(scenario, particles, seed, time_step, threads):
     Examples:
       granudisp verify scenarios/landslide.toml
       granudisp verify scenarios/chute.toml --particles 40000 --seed 7
+      granudisp verify scenarios/landslide.toml --format json -o check.json
     """
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -53,5 +57,36 @@ def verify(scenario, particles, seed, time_step, threads):
                 scene, n_particles=particles, seed=seed, time_step=time_step, threads=threads,
                 on_start=lambda total: bar.update(task, total=total),
                 progress=lambda done: bar.advance(task, done))
-    agree = report.print_verify(result, Console())
+    if fmt == "json":
+        import json
+
+        record = verify_record(result)
+        write_text(output, json.dumps(record, indent=2, ensure_ascii=False, allow_nan=False) + "\n")
+        agree = record["agree"]
+    else:
+        with console_for(output) as out:
+            agree = report.print_verify(result, out)
     sys.exit(0 if agree else EXIT_DISAGREES)
+
+
+def verify_record(result) -> dict:
+    """A :class:`~granudisp.verify.VerifyReport` as JSON: the run, then per quantity the engine's
+    value, the particles' value and 95 % interval, and whether the interval holds the engine's
+    (``agree``: all of them do). SI units, named in each entry; null where not computed."""
+    from ..display import json_value
+
+    checks = []
+    for quantity, unit, engine, measured in (
+            ("D_eff", "m^2/s", result.D_eff, result.D_measured),
+            ("sigma_moments", "m", result.sigma_moments, result.sigma_measured),
+            ("skewness", "", result.skewness_moments, result.skewness_measured)):
+        if engine is None or measured is None:
+            continue
+        checks.append({"quantity": quantity, "unit": unit, "engine": json_value(float(engine)),
+                       "particles": json_value(float(measured.value)), "low": json_value(float(measured.low)),
+                       "high": json_value(float(measured.high)), "agree": bool(measured.contains(engine))})
+    return {"scenario": result.scenario, "particles": result.particles, "seed": result.seed,
+            "time_step [s]": json_value(result.time_step), "steps": result.steps, "scheme": result.scheme,
+            "t_mix [s]": json_value(result.t_mix), "t_advection [s]": json_value(result.t_advection),
+            "sigma_taylor [m]": json_value(result.sigma_taylor), "regime": result.regime,
+            "agree": all(check["agree"] for check in checks), "checks": checks}
