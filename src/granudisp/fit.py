@@ -666,8 +666,10 @@ def parameters_csv(result: FitResult) -> str:
 
 
 def as_dict(result: FitResult) -> dict:
-    """JSON-ready form of a fit."""
-    return {
+    """JSON-ready form of a fit (strict JSON: a nan or infinite number is null)."""
+    from .display import json_value
+
+    return _strict({
         "data": {"source": result.data.source, "kind": result.data.kind, "points": result.points},
         "parameters": [{"parameter": p.parameter, "value": p.value, "ci_low": p.ci_low, "ci_high": p.ci_high,
                         "unit": p.unit or "1", "search_range": [p.low, p.high]} for p in result.parameters],
@@ -679,7 +681,15 @@ def as_dict(result: FitResult) -> dict:
         "mixing_ratio": result.mixing_ratio,
         "evaluations": result.evaluations,
         "warnings": list(result.warnings),
-    }
+    }, json_value)
+
+
+def _strict(data, json_value):
+    if isinstance(data, dict):
+        return {key: _strict(value, json_value) for key, value in data.items()}
+    if isinstance(data, list):
+        return [_strict(value, json_value) for value in data]
+    return json_value(data) if isinstance(data, float) else data
 
 
 def plot(result: FitResult, path) -> None:

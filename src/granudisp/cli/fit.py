@@ -72,7 +72,7 @@ def fit(scenario, data, parameters, time, fmt, output, curve_path, plot_path):
     elif fmt == "json":
         import json
 
-        write_text(output, json.dumps(as_dict(result), indent=2, ensure_ascii=False) + "\n")
+        write_text(output, json.dumps(as_dict(result), indent=2, ensure_ascii=False, allow_nan=False) + "\n")
     else:
         _print(result, output)
 
