@@ -99,3 +99,22 @@ def test_cli_csv_is_the_estimate_row(lab, scenarios_dir, tmp_path):
     none = runner.invoke(main, ["design", scenario, "--vary", "flow.mean_speed", "--target", "regime=taylor"])
     assert none.exit_code == 2 and len(none.output.splitlines()) == 1 and "no flow.mean_speed" in none.output
 
+
+
+def test_cli_range_limits_the_search(scenarios_dir):
+    scenario = str(scenarios_dir / "lab_chute.toml")
+    runner = CliRunner()
+    inside = runner.invoke(main, ["design", scenario, "--vary", "flow.length", "--target", "regime=taylor",
+                                  "--range", "10 m:1 km", "--format", "json", "--no-distribution"])
+    assert inside.exit_code == 0, inside.output
+    import json
+
+    answer = json.loads(inside.output)
+    assert answer["searched"] == [10.0, 1000.0] and 60 < answer["value"] < 65
+    # the answer (62 m) lies above this range: one error line naming the range searched
+    outside = runner.invoke(main, ["design", scenario, "--vary", "flow.length", "--target", "regime=taylor",
+                                   "--range", "1 m:50 m"])
+    assert outside.exit_code == 2 and "[1, 50] m" in outside.output and len(outside.output.splitlines()) == 1
+    wrong = runner.invoke(main, ["design", scenario, "--vary", "flow.length", "--target", "regime=taylor",
+                                 "--range", "1 s:50 m"])
+    assert wrong.exit_code == 2 and "--range" in wrong.output

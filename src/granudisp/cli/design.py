@@ -21,12 +21,16 @@ VARY_CHOICES = ("flow.length", "flow.h", "flow.mean_speed", "flow.incline", "mat
               help="table: the answer and its estimate; csv: the answer scene's estimate row (the estimate "
                    "columns); json: both.")
 @output_option
+@click.option("--range", "search_range", default=None, metavar="LOW:HIGH",
+              help="Search only this range of --vary, with units (e.g. '1 m:1 km'); default the field's whole "
+                   "valid range. A target on x_p*/rtd_* computes the distribution at every scanned value: a "
+                   "narrow range saves minutes.")
 @click.option("--no-distribution", is_flag=True,
               help="Leave the answer's x_p*/rtd_* columns empty (they take seconds before mixing at large Pe).")
 @method_option
 @ratio_options
 @collector_paused
-def design(scenario, vary, target, fmt, output, no_distribution, method, taylor_ratio, marginal_ratio):
+def design(scenario, vary, target, fmt, output, search_range, no_distribution, method, taylor_ratio, marginal_ratio):
     """The smallest (or largest, as the target requires) value of --vary at which SCENARIO meets --target.
 
     \b
@@ -42,10 +46,14 @@ def design(scenario, vary, target, fmt, output, no_distribution, method, taylor_
     from ..design import DesignError, as_dict, design as run_design, parse_target
     from ..scenario import load_scenario
 
+    low = high = None
+    if search_range is not None:
+        low, high = _range(search_range, vary)
     with library_errors(scenario):
         scene = load_scenario(scenario)
         try:
-            answer = run_design(scene, vary, parse_target(target, taylor_ratio, marginal_ratio), method=method,
+            answer = run_design(scene, vary, parse_target(target, taylor_ratio, marginal_ratio), low, high,
+                                method=method,
                                 taylor_ratio=taylor_ratio, marginal_ratio=marginal_ratio,
                                 distribution=not no_distribution)
         except DesignError as error:
@@ -69,3 +77,22 @@ def design(scenario, vary, target, fmt, output, no_distribution, method, taylor_
         for note in answer.notes:
             console.print(f"note: {note}")
         report.print_table(answer.result, console)
+
+
+def _range(text: str, vary: str):
+    """``LOW:HIGH`` with units -> SI floats (click.BadParameter on a mistake)."""
+    from .. import units
+    from ..design import VARIABLES
+    from ..model import FIELD_DIMENSIONS
+
+    dimension = FIELD_DIMENSIONS[VARIABLES[vary][0]]
+    low_text, sep, high_text = text.partition(":")
+    if not sep:
+        raise click.BadParameter("expected LOW:HIGH, e.g. '1 m:1 km'", param_hint="--range")
+    try:
+        low, high = (units.to_si(part.strip(), dimension) for part in (low_text, high_text))
+    except units.UnitError as error:
+        raise click.BadParameter(str(error), param_hint="--range") from None
+    if not 0 < low < high:
+        raise click.BadParameter("expected 0 < LOW < HIGH", param_hint="--range")
+    return low, high
