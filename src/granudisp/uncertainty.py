@@ -133,6 +133,10 @@ class UncertaintyResult:
     sensitivity: dict
     warnings: tuple[str, ...] = ()
     draws: dict = field(default_factory=dict, repr=False, compare=False)
+    #: ``sobol[quantity][field]``: first-order and total Sobol indices of ln(quantity) with their
+    #: 95 % intervals (:func:`granudisp.sensitivity.sobol_indices`); empty without SALib or
+    #: below :data:`SOBOL_MIN_SAMPLES` samples
+    sobol: dict = field(default_factory=dict, compare=False)
 
     def band(self, name: str) -> Band:
         return next(b for b in self.bands if b.name == name)
@@ -214,12 +218,13 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
     for name, count in undefined.items():
         warnings.append(f"{meta[name]['label']} ({name}) is not defined for {count} valid samples "
                         f"({_percent(count, samples)}); its band is over the others.")
+    sobol = _sobol(uncertain, samples, seed, method, taylor_ratio, marginal_ratio, warnings)
     draws = {"inputs": inputs, "outputs": out, "valid": valid}
     return UncertaintyResult(
         scenario=scene.name, kind=scene.kind, source=scene.source, samples=samples, seed=seed, method=method,
         ranges=tuple(uncertain.ranges[a] for a in NUMERIC_FIELDS if a in uncertain.ranges),
         bands=tuple(bands), regime_shares=shares, invalid=samples - n_valid, invalid_reasons=reasons,
-        invalid_examples=examples, sensitivity=sensitivity, warnings=tuple(warnings), draws=draws)
+        invalid_examples=examples, sensitivity=sensitivity, warnings=tuple(warnings), draws=draws, sobol=sobol)
 
 
 def _invalid_reasons(bad: np.ndarray) -> tuple[dict[str, int], dict[str, str]]:
@@ -320,6 +325,27 @@ def csv_text(result: UncertaintyResult) -> str:
     return buffer.getvalue()
 
 
+#: Sobol indices are computed beside rho when SALib is installed and --samples is at least this:
+#: N (D + 2) extra engine runs with N >= 128 base points for up to 5 ranges, enough for
+#: intervals of about +-0.05 on the larger indices (tests/test_sensitivity.py).
+SOBOL_MIN_SAMPLES = 1000
+
+
+def _sobol(uncertain, samples, seed, method, taylor_ratio, marginal_ratio, warnings) -> dict:
+    """The Sobol indices of the run (see :data:`SOBOL_MIN_SAMPLES`); a note in ``warnings`` when
+    some of their points were invalid."""
+    from . import sensitivity
+
+    if samples < SOBOL_MIN_SAMPLES or len(uncertain.ranges) < 2 or not sensitivity.salib_available():
+        return {}
+    base = sensitivity.base_samples(samples, len(uncertain.ranges))
+    indices, runs, invalid = sensitivity.sobol_indices(uncertain, base, seed, method, taylor_ratio, marginal_ratio)
+    if invalid:
+        warnings.append(f"The Sobol indices are approximate: {invalid} of their {runs} points are invalid inputs "
+                        "(set to the median output).")
+    return indices
+
+
 def as_dict(result: UncertaintyResult) -> dict:
     """Plain-data form (JSON-ready)."""
     from .report import json_value
@@ -336,6 +362,8 @@ def as_dict(result: UncertaintyResult) -> dict:
                     "examples": result.invalid_examples},
         "sensitivity": {"method": "spearman rank correlation",
                         **{q: {f: json_value(r) for f, r in rho.items()} for q, rho in result.sensitivity.items()}},
+        "sobol": {q: {f: {key: json_value(getattr(index, key)) for key in ("S1", "S1_conf", "ST", "ST_conf")}
+                      for f, index in by_field.items()} for q, by_field in result.sobol.items()},
         "warnings": list(result.warnings),
     }
 
@@ -399,5 +427,22 @@ def print_table(result: UncertaintyResult, console) -> None:
                 cells.append("—" if rho is None else f"{rho:+.2f}")
             drivers.add_row(path, *cells)
         console.print(drivers)
+    if result.sobol:
+        sobol = Table(title="Share of the variance of ln(quantity) (Sobol: first-order S1, total ST, ± 95 %)",
+                      title_justify="left", header_style="bold")
+        sobol.add_column("uncertain input")
+        names = [q for q in QUANTITIES if q in result.sobol]
+        meta = {b.name: b for b in result.bands}
+        for name in names:
+            sobol.add_column(f"{meta[name].symbol} S1", justify="right")
+            sobol.add_column(f"{meta[name].symbol} ST", justify="right")
+        for path in result.sobol[names[0]]:
+            cells = []
+            for name in names:
+                index = result.sobol[name].get(path)
+                cells += ["—", "—"] if index is None else [f"{index.S1:.2f} ± {index.S1_conf:.2f}",
+                                                           f"{index.ST:.2f} ± {index.ST_conf:.2f}"]
+            sobol.add_row(path, *cells)
+        console.print(sobol)
     for warning in result.warnings:
         console.print(f"[yellow]warning:[/yellow] {warning}")
