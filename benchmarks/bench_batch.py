@@ -10,6 +10,10 @@ memory of that process, from os.wait4 in a small launcher):
    the landslide scenario, end to end (interpreter start, reading, physics, writing);
 2. the same for the first tenth of those rows, to show memory does not grow with the count;
 3. Hwang–Hogg rows (quadrature), ``--quadrature-rows`` of them;
+   (1-3 with ``--no-moments``: the Taylor columns alone, as these targets were set for them;)
+5. the default batch, Aris's moments on every row (``sigma_moments``, ``skewness``), with alpha
+   varying continuously over the tabulated range (0.3 to 2.99, Savage–Dai, uniform release),
+   ``--moments-rows`` of them: rows/s against the target of 20,000;
 4. the single-scenario API in a Python loop over the first ``--loop-rows`` rows of (1): read
    with the csv module, ``dataclasses.replace`` on the base scene, ``granudisp.estimate``,
    each row printed with ``report.format_cell``. Its per-row time counts the loop only (not
@@ -41,7 +45,8 @@ HWANG_HOGG = ROOT / "scenarios" / "chute_hwang_hogg.toml"
 CLOSED_HEADER = "material.d [mm],material.chi,flow.h [m],flow.mean_speed [m/s],flow.profile.alpha"
 QUADRATURE_HEADER = "diffusivity.K [ms],diffusivity.base [mm^2/s],flow.h [cm],flow.mean_speed [m/s],flow.profile.alpha"
 
-TARGETS = {"closed_seconds": 10.0, "peak_mb": 400.0, "flat": 0.20, "speedup": 50.0, "quadrature_rows_per_s": 20_000}
+TARGETS = {"closed_seconds": 10.0, "peak_mb": 400.0, "flat": 0.20, "speedup": 50.0, "quadrature_rows_per_s": 20_000,
+           "moments_rows_per_s": 20_000}
 
 
 def write_rows(path: Path, header: str, columns: list[np.ndarray]) -> None:
@@ -56,6 +61,12 @@ def write_rows(path: Path, header: str, columns: list[np.ndarray]) -> None:
 def closed_rows(n: int, rng) -> list[np.ndarray]:
     return [rng.uniform(1, 100, n), rng.uniform(0.01, 0.05, n), rng.uniform(0.5, 2, n), rng.uniform(1, 20, n),
             rng.uniform(0.5, 3.5, n)]
+
+
+def moment_rows(n: int, rng) -> list[np.ndarray]:
+    """Like :func:`closed_rows`, alpha over the range the moment tables cover (Savage–Dai up to 2.999)."""
+    return [rng.uniform(1, 100, n), rng.uniform(0.01, 0.05, n), rng.uniform(0.5, 2, n), rng.uniform(1, 20, n),
+            rng.uniform(0.3, 2.99, n)]
 
 
 def quadrature_rows(n: int, rng) -> list[np.ndarray]:
@@ -106,7 +117,7 @@ with open(sys.argv[4], "w", newline="") as out:
             break
         scene = dataclasses.replace(base, d=float(d) * m, chi=float(chi), h=float(h), mean_speed=float(v),
                                     alpha=float(alpha), profile="power")
-        writer.writerow([format_cell(value) for value in estimate(scene).row()])
+        writer.writerow([format_cell(value) for value in estimate(scene, distribution=False).row()])
 print(time.perf_counter() - start)
 '''
 
@@ -171,7 +182,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=1_000_000, help="closed-form rows (default 1,000,000)")
     parser.add_argument("--quadrature-rows", type=int, default=200_000, help="Hwang–Hogg rows (default 200,000)")
-    parser.add_argument("--loop-rows", type=int, default=2_000, help="rows for the Python loop (default 2,000)")
+    parser.add_argument("--loop-rows", type=int, default=500, help="rows for the Python loop (default 500)")
+    parser.add_argument("--moments-rows", type=int, default=200_000,
+                        help="rows of the default batch with the moments (default 200,000)")
     parser.add_argument("--no-write", action="store_true", help="do not write benchmarks/results/batch.md")
     args = parser.parse_args()
     rng = np.random.default_rng(20261212)
@@ -183,18 +196,21 @@ def main():
         write_rows(big, CLOSED_HEADER, columns)
         write_rows(small, CLOSED_HEADER, [c[: args.rows // 10] for c in columns])
         write_rows(quad, QUADRATURE_HEADER, quadrature_rows(args.quadrature_rows, rng))
+        moments_file = folder / "moments.csv"
+        write_rows(moments_file, CLOSED_HEADER, moment_rows(args.moments_rows, rng))
 
         print(f"load average before: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (2 cores; the machine may be shared)")
-        closed = batch(LANDSLIDE, big, folder / "closed_out.csv")
-        tenth = batch(LANDSLIDE, small, folder / "tenth_out.csv")
-        quadrature = batch(HWANG_HOGG, quad, folder / "hh_out.csv")
+        closed = batch(LANDSLIDE, big, folder / "closed_out.csv", "--no-moments")
+        tenth = batch(LANDSLIDE, small, folder / "tenth_out.csv", "--no-moments")
+        quadrature = batch(HWANG_HOGG, quad, folder / "hh_out.csv", "--no-moments")
+        default = batch(LANDSLIDE, moments_file, folder / "moments_out.csv")
         python_loop = loop(LANDSLIDE, big, args.loop_rows, folder / "loop_out.csv")
-        # estimate fills the finite-time moment columns; batch does so only with --moments
-        # (5-10 ms per distinct profile shape), so the digits are compared on a --moments run
-        # over the loop's rows, and its speed is reported beside the loop's.
+        # estimate fills the moment columns, as the default batch does (the loop's rows include
+        # alpha up to 3.5, above the tables: those rows are solved one by one, in both), so the
+        # digits are compared on a default run over the loop's rows, its speed beside the loop's.
         first = folder / "first.csv"
         write_rows(first, CLOSED_HEADER, [c[: args.loop_rows] for c in columns])
-        with_moments = batch(LANDSLIDE, first, folder / "first_out.csv", "--moments")
+        with_moments = batch(LANDSLIDE, first, folder / "first_out.csv")
         identical = same_digits(folder / "loop_out.csv", folder / "first_out.csv", args.loop_rows)
         spent = stages(LANDSLIDE, big)
         load_after = os.getloadavg()
@@ -207,6 +223,7 @@ def main():
         "flat": abs(closed["peak_mb"] - tenth["peak_mb"]) / closed["peak_mb"],
         "speedup": per_row_loop / per_row_batch,
         "quadrature_rows_per_s": args.quadrature_rows / quadrature["seconds"],
+        "moments_rows_per_s": args.moments_rows / default["seconds"],
     }
     ok = {
         "closed_seconds": figures["closed_seconds"] <= TARGETS["closed_seconds"],
@@ -214,6 +231,7 @@ def main():
         "flat": figures["flat"] <= TARGETS["flat"],
         "speedup": figures["speedup"] >= TARGETS["speedup"],
         "quadrature_rows_per_s": figures["quadrature_rows_per_s"] >= TARGETS["quadrature_rows_per_s"],
+        "moments_rows_per_s": figures["moments_rows_per_s"] >= TARGETS["moments_rows_per_s"],
     }
     mark = {True: "met", False: "MISSED"}
     lines = [
@@ -235,13 +253,17 @@ def main():
         f"| Python loop over `granudisp.estimate`, {args.loop_rows:,} rows | {per_row_loop * 1e6:.0f} µs/row "
         f"(batch: {per_row_batch * 1e6:.2f} µs/row) | | |",
         f"| batch speed-up per row | {figures['speedup']:.0f}× | ≥ {TARGETS['speedup']:.0f}× | {mark[ok['speedup']]} |",
-        f"| batch `--moments`, the loop's {args.loop_rows:,} rows (each a distinct shape) | "
+        f"| default batch (moments on every row), {args.moments_rows:,} rows, alpha varying in 0.3-2.99 | "
+        f"{figures['moments_rows_per_s']:,.0f} rows/s ({default['seconds']:.2f} s end to end, "
+        f"{default['peak_mb']:.0f} MB) | ≥ {TARGETS['moments_rows_per_s']:,} rows/s | "
+        f"{mark[ok['moments_rows_per_s']]} |",
+        f"| default batch, the loop's {args.loop_rows:,} rows (alpha to 3.5: above 2.999 solved row by row) | "
         f"{with_moments['seconds'] / args.loop_rows * 1e6:.0f} µs/row, "
         f"{per_row_loop / (with_moments['seconds'] / args.loop_rows):.1f}× the loop (start-up included) | | |",
         f"| {args.quadrature_rows:,} Hwang–Hogg rows (quadrature) | {figures['quadrature_rows_per_s']:,.0f} rows/s "
         f"({quadrature['seconds']:.2f} s, {quadrature['peak_mb']:.0f} MB) | ≥ "
         f"{TARGETS['quadrature_rows_per_s']:,} rows/s | {mark[ok['quadrature_rows_per_s']]} |",
-        f"| loop and batch `--moments` print the same digits, every column ({args.loop_rows:,} rows) | {'yes' if identical else 'NO'} | "
+        f"| loop and the default batch print the same digits, every column ({args.loop_rows:,} rows) | {'yes' if identical else 'NO'} | "
         "identical | " + mark[identical] + " |",
         "",
         f"Where the time goes for the {args.rows:,} closed-form rows in one process, serially (the command "

@@ -49,7 +49,10 @@ def loaded(modules, prefixes):
     ["estimate", "scenarios/landslide.toml"],
     ["estimate", "scenarios/landslide.toml", "--format", "csv"],
     ["estimate", "scenarios/landslide.toml", "--format", "json", "--check"],  # runs the quadrature too
-    ["estimate", "scenarios/chute_hwang_hogg.toml", "--format", "csv"],  # quadrature only
+    # quadrature only for 𝒟; its finite-time moments (no tables for Hwang–Hogg's shape) come from
+    # the graded-mesh Laplace solver (scipy.linalg) and its distribution may take the short-time
+    # kernel (scipy.special.ndtr): those two, nothing else
+    ["estimate", "scenarios/chute_hwang_hogg.toml", "--format", "csv"],
     ["estimate", "scenarios/chute.toml", "--format", "csv"],  # speed from the mu(I) rheology
     # ranges read by pydantic, the median estimate in closed form (sampling is --samples' business)
     ["estimate", "scenarios/uncertain/landslide.toml", "--format", "csv"],
@@ -57,7 +60,8 @@ def loaded(modules, prefixes):
 def test_estimates_import_no_scipy_numerics(argv):
     modules = modules_after(argv)
     assert "granudisp.pipeline" in modules  # the probe really ran an estimate
-    assert loaded(modules, SCIPY_NUMERICS) == []
+    allowed = ("scipy.linalg", "scipy.special") if "chute_hwang_hogg" in argv[1] else ()
+    assert [m for m in loaded(modules, SCIPY_NUMERICS) if not m.startswith(allowed)] == []
     if "--format" in argv:  # rich tables only for the table format
         assert loaded(modules, ("rich.table",)) == []
 

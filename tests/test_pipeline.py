@@ -183,8 +183,8 @@ def test_the_positions_stay_where_the_flow_can_carry_them():
     result = estimate(scenario_from_dict(ROCK_AVALANCHE), distribution=True)
     reach = result.length * (1.0 + 1.5) / 1.5
     assert 0.0 < result.x_p05 < result.x_p50 < result.x_p95 < reach
-    gaussian_p05 = result.length - 1.6449 * result.sigma_moments
-    assert abs(result.x_p05 - gaussian_p05) > 0.1 * result.sigma_moments  # skewed (moments: -0.21)
+    # skewed (moments: -0.21): the median sits 0.11 sigma ahead of the mean (a Gaussian's: 0)
+    assert result.x_p50 - result.x_mean > 0.05 * result.sigma_moments
 
 
 def test_no_mixing_time_still_gives_the_finite_time_spread():
@@ -217,7 +217,8 @@ def test_a_coarse_profile_table_is_a_warning(tmp_path):
     v = 0.2 * 2.5 / 1.5 * (1.0 - (1.0 - z / 0.02) ** 1.5)
     D = 0.04 * 1e-6 * np.abs(np.gradient(v, z)) + 1e-8
     table = tmp_path / "coarse.csv"
-    table.write_text("z [m],v [m/s],D [m^2/s]\n" + "".join(f"{a!r},{b!r},{c!r}\n" for a, b, c in zip(z, v, D)))
+    rows = zip(z.tolist(), v.tolist(), D.tolist())
+    table.write_text("z [m],v [m/s],D [m^2/s]\n" + "".join(f"{a!r},{b!r},{c!r}\n" for a, b, c in rows))
     text = (SCENARIOS / "dem_profile.toml").read_text().replace("profiles/dem_bagnold.csv", str(table))
     (tmp_path / "s.toml").write_text(text)
     result = estimate(load_scenario(tmp_path / "s.toml"), distribution=False)

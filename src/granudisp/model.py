@@ -37,6 +37,11 @@ MAX_ASPECT_RATIO = 0.05
 #: method reaches ~1e-12 on the power family, tests/test_moments.py; 1e-6 is far below any
 #: use of sigma and far above its usual error, so the warning marks a real loss).
 MOMENT_WARN_ERROR = 1e-6
+#: Above this estimated error of the distribution's CDF (a fraction of the released mass, so a
+#: percentile is off by about this fraction of the patch) or of the residence-time curve's F,
+#: a warning says so: the methods reach 1e-8 and better where converged
+#: (benchmarks/results/distribution.md), the issue's accuracy target is 1e-6 of the patch.
+DISTRIBUTION_WARN_ERROR = 1e-6
 #: A depth or mean speed given beside a profile table may differ from the table's by this
 #: relative amount (a value rounded to two or three digits in a scenario file still agrees).
 TABLE_AGREEMENT = 0.01
@@ -189,6 +194,12 @@ RESULT_ARRAYS = (
 #: for every good row; the moments only with ``run(..., moments=True)``.
 FINITE_TIME_ARRAYS = ("t_mix", "sigma_moments", "skewness", "mixing_ratio", "sigma_ratio", "mean_shift_moments",
                       "moment_error")
+#: The distribution at the runout and the residence-time curve at the runout station
+#: (:func:`~granudisp.transverse.runout_distribution`): CSV columns after ``skewness``, then the
+#: error estimates (table and JSON only). Computed with ``run(..., distribution=True)``, which
+#: :func:`~granudisp.pipeline.estimate` does; ``bodenstein`` is closed form and always filled.
+DISTRIBUTION_ARRAYS = ("x_mean", "x_p05", "x_p50", "x_p95", "rtd_mean", "rtd_sd", "rtd_p05", "rtd_p50", "rtd_p95",
+                       "bodenstein", "rtd_tanks", "distribution_error", "rtd_error")
 
 
 # ------------------------------------------------------------------------------- result
@@ -233,6 +244,18 @@ class Result:
     t_mix: float | None = _q("s", "1/λ₁", "true transverse mixing time", "t_mix [s]")
     sigma_moments: float | None = _q("m", "σ(t_adv)", "spread at the runout, moments", "sigma_moments [m]")
     skewness: float | None = _q("", "γ₁", "skewness at the runout (moments)", "skewness")
+    # the distribution at t_adv (positions from the release point) and the residence-time curve
+    # at the runout station (net tracer flux through x = ℓ against time)
+    x_mean: float | None = _q("m", "x̄(t_adv)", "mean position at t_adv, from the release", "x_mean [m]")
+    x_p05: float | None = _q("m", "x₅(t_adv)", "5 % position at t_adv", "x_p05 [m]")
+    x_p50: float | None = _q("m", "x₅₀(t_adv)", "median position at t_adv", "x_p50 [m]")
+    x_p95: float | None = _q("m", "x₉₅(t_adv)", "95 % position at t_adv", "x_p95 [m]")
+    rtd_mean: float | None = _q("s", "t̄", "mean arrival time at ℓ (flux)", "rtd_mean [s]")
+    rtd_sd: float | None = _q("s", "σ_t", "spread of the arrival time", "rtd_sd [s]")
+    rtd_p05: float | None = _q("s", "t₅", "time when 5 % has passed ℓ", "rtd_p05 [s]")
+    rtd_p50: float | None = _q("s", "t₅₀", "time when 50 % has passed ℓ", "rtd_p50 [s]")
+    rtd_p95: float | None = _q("s", "t₉₅", "time when 95 % has passed ℓ", "rtd_p95 [s]")
+    bodenstein: float | None = _q("", "Bo", "Bodenstein number v̄ℓ/𝒟", "bodenstein")
     # not in the CSV contract
     inertial_number: float | None = _q("", "I", "inertial number")
     grains_deep: float | None = _q("", "h/d", "grains across the depth")
@@ -241,8 +264,12 @@ class Result:
     sigma_ratio: float | None = _q("", "σ/√(2𝒟t)", "moments over Taylor")
     mean_shift_moments: float | None = _q("m", "Δx̄", "centre ahead of v̄ t_adv (moments)")
     moment_error: float | None = _q("", "ε_σ", "estimated relative error of σ(t_adv)")
+    rtd_tanks: float | None = _q("", "N", "tanks in series, t̄²/σ_t²")
+    distribution_error: float | None = _q("", "ε_x", "estimated error of the distribution's CDF")
+    rtd_error: float | None = _q("", "ε_t", "estimated error of the residence-time curve F")
     release: str = _text("release across the depth")
     warnings: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()  # the computed warnings (also in ``warnings``), as the CSV column words them
     steps: tuple[str, ...] = ()
     check: dict | None = None  # closed form and quadrature side by side (estimate(check=True))
 
@@ -262,6 +289,7 @@ class Result:
         unit = next(f.metadata["unit"] for f in fields(self) if f.name == name)
         value = getattr(self, name)
         return registry().Quantity(np.nan if value is None else value, unit or "dimensionless")
+
     def to_dict(self) -> dict:
         """Every field by name: SI floats (None where not computed), text, lists for the
         warnings, notes and steps (a plain dict, e.g. for ``json.dumps`` or a DataFrame row).
@@ -299,9 +327,12 @@ class Result:
         return "".join(lines)
 
 
+#: Joins the engine's warnings of one row in :attr:`ColumnResults.notes` (the CSV ``warnings``
+#: column's separator).
+NOTE_SEPARATOR = "; "
 
 #: Text arrays of :class:`ColumnResults` (object arrays of str).
-TEXT_ARRAYS = ("method", "regime", "error")
+TEXT_ARRAYS = ("method", "regime", "error", "notes")
 
 
 @dataclass
@@ -309,9 +340,12 @@ class ColumnResults:
     """What :func:`~granudisp.pipeline.run` computed for every row: one array per quantity.
 
     Float arrays (SI units, nan where not computed): :data:`RESULT_ARRAYS`,
-    :data:`FINITE_TIME_ARRAYS`, ``inertial_number`` (nan unless the speed came from the
+    :data:`FINITE_TIME_ARRAYS`, :data:`DISTRIBUTION_ARRAYS`, ``inertial_number`` (nan unless the speed came from the
     rheology), ``alpha`` (nan for a table), ``h`` and ``length`` (as given). Text arrays: ``method`` (closed or
-    quadrature), ``regime`` ("" where there is no runout) and ``error`` ("" for a good row).
+    quadrature), ``regime`` ("" where there is no runout), ``error`` ("" for a good row) and
+    ``notes`` (per row a tuple of the engine's warnings that only the computation can tell,
+    such as an impossible Taylor width or an unconverged distribution; :meth:`note_column`
+    joins them by :data:`NOTE_SEPARATOR` for the CSV ``warnings`` column).
     The float fields carry the same names as :class:`Result`'s, which is how one scene's
     :class:`Result` and a batch row read the same numbers.
     """
@@ -334,6 +368,19 @@ class ColumnResults:
     sigma_ratio: np.ndarray
     mean_shift_moments: np.ndarray
     moment_error: np.ndarray
+    x_mean: np.ndarray
+    x_p05: np.ndarray
+    x_p50: np.ndarray
+    x_p95: np.ndarray
+    rtd_mean: np.ndarray
+    rtd_sd: np.ndarray
+    rtd_p05: np.ndarray
+    rtd_p50: np.ndarray
+    rtd_p95: np.ndarray
+    bodenstein: np.ndarray
+    rtd_tanks: np.ndarray
+    distribution_error: np.ndarray
+    rtd_error: np.ndarray
     inertial_number: np.ndarray
     alpha: np.ndarray
     h: np.ndarray
@@ -341,13 +388,29 @@ class ColumnResults:
     method: np.ndarray
     regime: np.ndarray
     error: np.ndarray
+    notes: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.notes is None:
+            self.notes = _no_notes(len(self.error))
+
+    def add_note(self, rows, text) -> None:
+        """Add a warning to the ``notes`` of ``rows`` (a mask or indices); ``text`` a str or a
+        callable of the row index giving it."""
+        rows = np.asarray(rows)
+        for i in (np.flatnonzero(rows) if rows.dtype == bool else rows.astype(int).ravel()):
+            self.notes[i] = (*self.notes[i], text(int(i)) if callable(text) else text)
+
+    def note_column(self) -> np.ndarray:
+        """``notes`` as text: each row's warnings joined by :data:`NOTE_SEPARATOR` ("" for none)."""
+        return np.array([NOTE_SEPARATOR.join(row) for row in self.notes], dtype=object)
 
     @classmethod
     def empty(cls, n: int, errors: np.ndarray) -> "ColumnResults":
         """nan everywhere, "" for the text, ``errors`` as the error column."""
         numbers = {f.name: np.full(n, np.nan) for f in fields(cls) if f.name not in TEXT_ARRAYS}
         return cls(**numbers, method=np.full(n, "", dtype=object), regime=np.full(n, "", dtype=object),
-                   error=errors)
+                   error=errors, notes=_no_notes(n))
 
     def __len__(self) -> int:
         return len(self.error)
@@ -361,10 +424,16 @@ class ColumnResults:
     def value(self, name: str, i: int):
         """Row ``i`` of array ``name`` as one :class:`Result` holds it: a float or None (nan), or a str."""
         x = getattr(self, name)[i]
-        if isinstance(x, str):
+        if isinstance(x, (str, tuple)):
             return x
         x = float(x)
         return None if np.isnan(x) else x
+
+
+def _no_notes(n: int) -> np.ndarray:
+    notes = np.empty(n, dtype=object)
+    notes[:] = [()] * n
+    return notes
 
 
 _COLUMN_RESULT_NAMES = frozenset(f.name for f in fields(ColumnResults))

@@ -11,7 +11,12 @@ The steps, and when each runs (the pipeline decides; ``Result.steps`` says what 
    profile table;
 2. diffusivity scale D0, depth mean and enhancement factor: closed form (power family with
    Savage–Dai or constant D) or quadrature (Hwang–Hogg, tables, or when asked);
-3. time scales, regime and the width at the runout: only with a runout length.
+3. the true mixing time 1/lambda_1 (and, on a profile table, whether its rows are fine enough);
+4. with a runout length: time scales, regime, Taylor's width, Aris's moments at the runout (on
+   request: ``estimate`` and ``batch`` always ask), and on request the distribution at the
+   runout and the residence-time curve at the runout station (``estimate`` always, ``batch``
+   with ``--distribution``); and the warning where Taylor's width is more than the flow can
+   reach.
 """
 
 from __future__ import annotations
@@ -22,9 +27,11 @@ import numpy as np
 
 from . import transverse
 from .checks import _given, doubtful, row_errors
-from .model import (FINITE_TIME_ARRAYS, FIELD_DIMENSIONS, MAX_ASPECT_RATIO, METHODS, MIN_GRAINS_DEEP,  # noqa: F401
-                    MOMENT_WARN_ERROR, NUMERIC_FIELDS, PROFILE_SHAPES, RESULT_ARRAYS, SI_UNITS, STANDARD_GRAVITY,
-                    TABLE_AGREEMENT, ColumnResults, EstimateError, Method, Result, Scene, SceneColumns)
+from .display import readable
+from .model import (DISTRIBUTION_ARRAYS, DISTRIBUTION_WARN_ERROR, FINITE_TIME_ARRAYS, FIELD_DIMENSIONS,  # noqa: F401
+                    MAX_ASPECT_RATIO, METHODS, MIN_GRAINS_DEEP, MOMENT_WARN_ERROR, NUMERIC_FIELDS, PROFILE_SHAPES,
+                    RESULT_ARRAYS, SI_UNITS, STANDARD_GRAVITY, TABLE_AGREEMENT, ColumnResults, EstimateError, Method,
+                    Result, Scene, SceneColumns)
 from .physics import dispersion, rheology, spreading
 from .physics.diffusivity import MODELS, floor_ratio, power_family_mean_ratio, power_family_scale
 
@@ -34,14 +41,17 @@ __all__ = ["run", "estimate", "row_errors", "ColumnResults", "Result", "Scene", 
 
 def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = spreading.TAYLOR_RATIO,
         marginal_ratio: float = spreading.MARGINAL_RATIO, errors: np.ndarray | None = None,
-        moments: bool = False) -> ColumnResults:
+        moments: bool = False, distribution: bool = False) -> ColumnResults:
     """Estimate every valid row of ``columns``; rows with an error get nan results.
 
     Returns a :class:`~granudisp.model.ColumnResults`: SI float arrays, ``method``,
     ``regime`` (str, "" where there is no runout; from t_adv/t_mix) and ``error`` (str, ""
-    for good rows). ``t_mix`` is nan where no finite mixing time exists. The moments at the
-    runout (``sigma_moments``, ``skewness``, ...) are computed only with ``moments=True``
-    (about 5 ms per unique profile shape and release, then O(n) per row): nan otherwise.
+    for good rows), ``notes`` (the row's computed warnings). ``t_mix`` is nan where no finite
+    mixing time exists. The moments at the runout (``sigma_moments``, ``skewness``, ...) are
+    computed only with ``moments=True`` (a uniform release on the power family: a table look-up,
+    ~20,000 rows/s and more; otherwise milliseconds per unique shape and release), the
+    distribution and residence-time columns (``x_*``, ``rtd_*``) only with ``distribution=True``
+    (~0.1-1 s a row): nan otherwise.
     """
     if method not in METHODS:
         raise EstimateError(f"method {method!r} is not one of {', '.join(METHODS)}")
@@ -58,7 +68,7 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
     v_mean = _mean_speed(out, columns, good, h)  # fills h for table rows
     _dispersion(out, columns, good, h, v_mean, method)
     _mixing_time(out, columns, good, h)
-    _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments)
+    _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments, distribution)
     out.h = h
     return out
 
@@ -111,11 +121,21 @@ def _mixing_time(out, columns, good, h):
         mu = transverse.mixing_rates(out, columns, good, h)
         with np.errstate(divide="ignore"):
             out.t_mix = np.where(good & (mu > 0.0), h**2 / (out.D0 * mu), np.nan)
+        on_table = good & (columns.profile == "table")
+        if on_table.any():
+            from .physics.table_modes import COARSE_TABLE
+
+            error = transverse.table_resolution(columns, on_table)
+            coarse = on_table & (error > COARSE_TABLE)
+            out.add_note(coarse, lambda i: f"the profile table is coarse: its row spacing changes 𝒟 or t_mix by about "
+                                           f"{error[i]:.1%}; give more rows (estimate)")
 
 
-def _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments):
+def _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments, distribution=False):
     """Step 4, rows with a runout length: time scales, regime (from t_adv/t_mix), Taylor's
-    width and, with ``moments``, Aris's moments at the runout."""
+    width, the Bodenstein number v̄ℓ/𝒟, with ``moments`` Aris's moments at the runout, with
+    ``distribution`` the distribution at t_adv and the residence-time curve at the runout; and
+    the warning where Taylor's width exceeds what the flow can reach."""
     col = columns.numeric
     with_runout = good & _given(col["length"])
     if not with_runout.any():
@@ -132,10 +152,53 @@ def _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments):
     out.regime[with_runout] = spreading.regime(mixing_ratio, taylor_ratio, marginal_ratio)
     sigma, fwhm = spreading.gaussian_width(out.D_eff[with_runout], t_adv)
     out.sigma_runout[with_runout], out.fwhm_runout[with_runout] = sigma, fwhm
-    with_moments = with_runout & _given(out.t_mix) & np.isfinite(out.D_eff) & ~(col["D_floor"] > 0.0)
-    if moments and with_moments.any():
-        release_z = col.get("release_z", np.full(len(columns), np.nan))
-        transverse.runout_moments(out, columns, with_moments, h, release_z)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out.bodenstein[with_runout] = np.where(np.isfinite(out.D_eff[with_runout]), v * L / out.D_eff[with_runout],
+                                               np.nan)
+    release_z = col.get("release_z", np.full(len(columns), np.nan))
+    # the moments at a finite time exist without a mixing time too (Savage–Dai alpha > 3)
+    unfloored = with_runout & ~(col["D_floor"] > 0.0)  # the finite-time methods take D without a floor
+    if moments:
+        transverse.runout_moments(out, columns, unfloored, h, release_z)
+    if distribution:
+        transverse.runout_distribution(out, columns, unfloored, h, release_z, DISTRIBUTION_WARN_ERROR)
+    _flow_reach_warning(out, columns, with_runout, moments)
+
+
+def flow_reach(out, columns, rows):
+    """``(v_surface - v_bed) t_adv`` [m] for the rows (mask; nan elsewhere): how far apart the
+    fastest and the slowest tracer can be at the runout without axial diffusion. Power family:
+    ``v_surface = v̄ (1 + α)/α``, ``v_bed = 0`` (paper Eq. 16); a table: its values at the surface
+    and at the bed."""
+    reach = np.full(len(columns), np.nan)
+    on_table = rows & (columns.profile == "table")
+    power = rows & ~on_table
+    reach[power] = out.v_mean[power] * (1.0 + out.alpha[power]) / out.alpha[power] * out.t_advection[power]
+    if on_table.any():
+        table = columns.table
+        reach[on_table] = abs(float(table.v[-1] - table.v[0])) * out.t_advection[on_table]
+    return reach
+
+
+def _flow_reach_warning(out, columns, rows, moments):
+    """Note rows where Taylor's σ = √(2𝒟t_adv) exceeds half of what the flow can reach: the
+    Gaussian there puts tracer where no tracer can be, so its width is not the spread."""
+    reach = flow_reach(out, columns, rows)
+    with np.errstate(invalid="ignore"):
+        impossible = rows & (out.sigma_runout > 0.5 * reach)
+    sigma, taylor = out.sigma_moments, out.sigma_runout
+
+    def text(i):
+        if np.isfinite(sigma[i]):
+            spread = f"the spread at the runout is σ(t_adv) = {readable(float(sigma[i]), 'm')}"
+        elif moments:
+            spread = "σ(t_adv) could not be computed here (see the other warnings)"
+        else:
+            spread = "the spread at the runout is σ(t_adv), computed by the moment method (not run here)"
+        return (f"Taylor's σ ({readable(float(taylor[i]), 'm')}) exceeds what the flow can reach "
+                f"((v_surface − v_bed)·t_adv/2 = {readable(float(0.5 * reach[i]), 'm')}); {spread}")
+
+    out.add_note(impossible, text)
 
 
 def _dispersion_on_power_family(out, rows, name, model, columns, h, v_mean, use_closed):
@@ -181,14 +244,15 @@ def _dispersion_on_table(out, rows, name, model, columns):
 
 def estimate(scene: Scene, method: Method = "auto", check: bool = False,
              taylor_ratio: float = spreading.TAYLOR_RATIO,
-             marginal_ratio: float = spreading.MARGINAL_RATIO) -> Result:
+             marginal_ratio: float = spreading.MARGINAL_RATIO, distribution: bool = True) -> Result:
     """Estimate one scene. Raises :class:`EstimateError` if the scene cannot be estimated
-    with ``method`` (e.g. ``closed`` for Hwang–Hogg)."""
+    with ``method`` (e.g. ``closed`` for Hwang–Hogg). ``distribution=False`` skips the
+    distribution and residence-time fields (``x_*``, ``rtd_*``; the slow part, ~0.1-1 s)."""
     columns = SceneColumns.from_scenes([scene])
     errors = row_errors(columns, method)
     if errors[0]:
         raise EstimateError(errors[0])
-    out = run(columns, method, taylor_ratio, marginal_ratio, errors, moments=True)
+    out = run(columns, method, taylor_ratio, marginal_ratio, errors, moments=True, distribution=distribution)
     value = {f.name: out.value(f.name, 0) for f in dataclasses.fields(out)}
 
     d, length, h = scene.d, scene.length, value["h"]
@@ -196,13 +260,14 @@ def estimate(scene: Scene, method: Method = "auto", check: bool = False,
         scenario=scene.name, kind=scene.kind, profile=scene.profile, alpha=value["alpha"],
         diffusivity=scene.diffusivity, method=value["method"], h=h, length=length,
         **{k: value[k] for k in RESULT_ARRAYS}, regime=value["regime"],
-        **{k: value[k] for k in FINITE_TIME_ARRAYS}, release=_release_words(scene, h),
+        **{k: value[k] for k in FINITE_TIME_ARRAYS}, **{k: value[k] for k in DISTRIBUTION_ARRAYS},
+        release=_release_words(scene, h),
         inertial_number=value["inertial_number"],
         grains_deep=None if d is None else h / d,
         aspect_ratio=None if length is None else h / length,
-        steps=tuple(_steps(scene, value, method, check)),
+        steps=tuple(_steps(scene, value, method, check)), notes=tuple(value["notes"]),
     )
-    result = _with_warnings(result, scene)
+    result = _with_warnings(result, scene, value["notes"])
     if check:
         result = _with_check(result, columns)
     return result
@@ -243,12 +308,20 @@ def _steps(scene: Scene, value: dict, method: Method, check: bool = False):
     else:
         yield "time scales, regime (t_adv/t_mix) and Taylor's runout width: from flow.length"
         if value.get("sigma_moments") is None:
-            yield "moments at the runout: skipped (no finite mixing time or infinite 𝒟)"
-        else:
+            yield "moments at the runout: not computed (see the warnings)"
+        elif scene.table is not None:
             yield "moments at the runout: Aris's method, exact E-function sums (σ) and a Talbot contour (skewness)"
+        elif scene.release_z is None:
+            yield ("moments at the runout: Aris's method for a uniform release (tabulated in α and time for "
+                   "Savage–Dai and constant D, else the graded-mesh Laplace solver)")
+        else:
+            yield "moments at the runout: Aris's method, the graded-mesh Laplace solver (mean, σ, skewness)"
+        if value.get("x_p50") is not None:
+            yield ("distribution at the runout and residence-time curve: Fourier series over the modes of transverse "
+                   "mixing (short-time shear kernel where that is more accurate)")
 
 
-def _with_warnings(result: Result, scene: Scene) -> Result:
+def _with_warnings(result: Result, scene: Scene, computed: tuple[str, ...] = ()) -> Result:
     notes = list(scene.notes)
     flags = doubtful(result.h, scene.d, result.length, result.inertial_number, result.D_eff)
     if flags["shallow"]:
@@ -286,6 +359,7 @@ def _with_warnings(result: Result, scene: Scene) -> Result:
                      "but the moments at the runout (σ(t_adv), skewness), the distribution and the particle check "
                      "are not computed: those methods take D without the floor. Read the spread from Taylor's σ "
                      "where the runout is many mixing times.")
+    notes += list(computed)
     return dataclasses.replace(result, warnings=tuple(notes))
 
 
@@ -306,9 +380,12 @@ def _finite_time_warnings(result: Result) -> list[str]:
             f"No finite mixing time. With D ∝ |dv/dz| and α = {result.alpha:g} > 3 the diffusivity vanishes at "
             "the free surface faster than the square of the distance to it, so in diffusion time the surface "
             "is infinitely far away: the spectrum of transverse mixing has no gap and depth differences decay "
-            "slower than any exponential. The regime is reported as pre-asymptotic, and the moment method "
-            "(which needs the gap) is not run: t_mix and σ(t_adv) are left empty."
+            "slower than any exponential. The regime is reported as pre-asymptotic and t_mix is left empty; "
+            "the spread at a finite time still exists: σ(t_adv), the skewness and the distribution come from "
+            "the finite-time solvers, with the accuracy their error estimates give."
         )
+    if result.sigma_moments is None and result.length is not None:
+        notes.append("σ(t_adv) and the skewness could not be computed for this scene (see the other warnings).")
     if result.moment_error is not None and result.moment_error > MOMENT_WARN_ERROR:
         notes.append(
             f"The moment method has converged only to about {result.moment_error:.1g} (relative) for this "

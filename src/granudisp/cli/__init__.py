@@ -38,6 +38,7 @@ def main(debug):
       granudisp estimate s.toml --check
       granudisp batch scenarios/landslide.toml sweep.csv -o results.csv
       granudisp verify scenarios/chute.toml
+      granudisp rtd scenarios/chute.toml --format csv -o rtd.csv
       granudisp fit scenarios/lab_chute.toml scenarios/data/lab_chute_rtd.csv --parameter material.chi
       granudisp design scenarios/lab_chute.toml --vary flow.length --target regime=taylor
 
@@ -52,13 +53,14 @@ def main(debug):
     """
 
 
-from . import batch, design, estimate, fit, init, plot, schema, table, verify  # noqa: E402  (each registers its command on main)
+from . import batch, design, estimate, fit, init, plot, rtd, schema, table, verify  # noqa: E402  (each registers its command on main)
 
 main.add_command(estimate.estimate)
 main.add_command(batch.batch)
 main.add_command(table.table)
 main.add_command(plot.plot)
 main.add_command(verify.verify)
+main.add_command(rtd.rtd)
 main.add_command(fit.fit)
 main.add_command(design.design)
 main.add_command(schema.schema)
