@@ -84,3 +84,16 @@ def test_verify_record_from_a_report():
     assert [c["quantity"] for c in record["checks"]] == ["D_eff", "sigma_moments"]
     assert record["checks"][0]["agree"] and not record["checks"][1]["agree"] and record["agree"] is False
     assert record["t_advection [s]"] is None
+
+
+def test_documented_completion_command_prints_a_script():
+    import os
+    import shutil
+    import subprocess
+
+    program = shutil.which("granudisp")
+    if program is None:
+        pytest.skip("the granudisp entry point is not installed")
+    done = subprocess.run([program], env={**os.environ, "_GRANUDISP_COMPLETE": "bash_source"}, capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 0 and "complete -o nosort -F" in done.stdout and "_granudisp_completion" in done.stdout
