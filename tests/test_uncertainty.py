@@ -15,6 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 import granudisp.pipeline as pipeline
+import granudisp.uncertainty as uncertainty_module
 from granudisp import estimate, scenario_from_dict
 from granudisp.cli import main
 from granudisp.scenario import ScenarioError, load_scenario, load_uncertain_scenario, uncertain_scenario_from_dict
@@ -52,6 +53,14 @@ def uncertain(**paths):
 
 
 LOG_D = {"dist": "loguniform", "low": "1 cm", "high": "10 cm"}
+
+
+@pytest.fixture(autouse=True)
+def few_position_samples(monkeypatch):
+    """The 5/95 % positions cost up to seconds a sample (the distribution before mixing at large
+    Pe); the tests that are about them ask for their subsample explicitly, the others (and the
+    CLI tests, through the default) use a handful."""
+    monkeypatch.setattr(uncertainty_module, "POSITION_SAMPLES", 6)
 
 
 # ------------------------------------------------------------------------------ schema
@@ -315,13 +324,13 @@ def test_cli_csv_layout():
     assert result.exit_code == 0, result.output
     rows = list(csv.reader(io.StringIO(result.stdout)))
     assert tuple(rows[0]) == CSV_COLUMNS
-    assert [r[0] for r in rows[1:]] == ["D_eff", "sigma_runout", "time_ratio", "share:taylor", "share:marginal",
-                                        "share:pre-asymptotic", "share:invalid"]
-    assert [r[1] for r in rows[1:4]] == ["m^2/s", "m", "1"]
-    for r in rows[1:4]:
+    assert [r[0] for r in rows[1:]] == ["D_eff", "sigma_runout", "time_ratio", "sigma_moments", "x_p05", "x_p95",
+                                        "share:taylor", "share:marginal", "share:pre-asymptotic", "share:invalid"]
+    assert [r[1] for r in rows[1:7]] == ["m^2/s", "m", "1", "m", "m", "m"]
+    for r in rows[1:7]:
         assert float(r[3]) < float(r[2]) < float(r[4])
-    shares = [float(r[2]) for r in rows[4:]]
-    assert sum(shares) == pytest.approx(1.0, abs=1e-12) and all(r[3] == r[4] == "" for r in rows[4:])
+    shares = [float(r[2]) for r in rows[7:]]
+    assert sum(shares) == pytest.approx(1.0, abs=1e-12) and all(r[3] == r[4] == "" for r in rows[7:])
     again = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "2000", "--seed", "1", "--format", "csv")
     assert again.stdout == result.stdout
 
@@ -330,7 +339,11 @@ def test_cli_json_and_table():
     result = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "1000", "--seed", "3", "--format", "json")
     data = json.loads(result.stdout)
     assert data["samples"] == 1000 and data["seed"] == 3
-    assert set(data["quantities"]) == {"D_eff", "sigma_runout", "time_ratio"}
+    assert list(data["quantities"]) == ["D_eff", "sigma_runout", "time_ratio", "sigma_moments", "x_p05", "x_p95"]
+    assert data["quantities"]["x_p05"]["subsample"] == 6  # the fixture's subsample
+    low, high = data["quantities"]["x_p95"]["p95_interval"]
+    assert low <= data["quantities"]["x_p95"]["p95"] <= high
+    assert 0.0 <= data["quantities"]["sigma_runout"]["impossible_share"] <= 1.0
     assert data["inputs"]["material.d"] == {"dist": "loguniform", "low": "1 cm", "high": "30 cm",
                                             "median_si": pytest.approx(math.sqrt(0.01 * 0.3), rel=1e-15)}
     assert data["inputs"]["material.chi"]["low"] == 0.01  # a dimensionless parameter stays a number
@@ -404,3 +417,80 @@ def test_sampling_imports_scipy_stats_only_when_run_and_never_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert "BEFORE False" in out
     assert out.strip().splitlines()[-1] == "IMPORTED []"
+
+
+# ------------------------------------------------- the spread at the runout, true at every time
+ROCK_AVALANCHE = {"material.d": {"dist": "loguniform", "low": "5 cm", "high": "50 cm"},
+                  "flow.h": "5 m", "flow.mean_speed": "30 m/s", "flow.length": "8 km"}
+
+
+def test_sigma_moments_band_is_the_engines_moments_and_never_exceeds_what_the_flow_can_reach():
+    # A rock avalanche 5 m deep at 30 m/s over 8 km (the case of the issue): Taylor's width is far
+    # beyond what a Bagnold flow can spread in t_adv for the coarse grains, the moments' is not.
+    u = uncertain(**ROCK_AVALANCHE)
+    result = run_uncertainty(u, 400, seed=3, position_samples=0)
+    out, valid = result.draws["outputs"], result.draws["valid"]
+    band = result.band("sigma_moments")
+    assert (band.median, band.p05, band.p95) == tuple(quantiles(out.sigma_moments[valid], (0.5, 0.05, 0.95))[[0, 1, 2]])
+    # one sample against a single estimate of the same scene (the same engine, one row)
+    i = int(np.flatnonzero(valid)[0])
+    single = estimate(dataclasses.replace(u.scene, d=float(result.draws["inputs"]["material.d"][i])))
+    assert out.sigma_moments[i] == pytest.approx(single.sigma_moments, rel=1e-12)
+    # the tracer lies between the bed (x = 0) and the surface travel 5/3 l (paper Eq. 16), so its
+    # standard deviation is at most half of that reach; axial diffusion adds sqrt(2 D t) ~ 0.1 % here
+    reach = 5.0 / 3.0 * 8000.0
+    assert band.p95 < 0.5 * reach * 1.01
+    taylor = result.band("sigma_runout")
+    assert taylor.p95 > 0.5 * reach  # Taylor's band reaches the impossible
+    impossible = np.count_nonzero(out.sigma_runout[valid] > 0.5 * reach)
+    assert impossible > 0 and taylor.impossible_share == impossible / np.count_nonzero(valid)
+    assert any("exceeds what the flow can reach" in w and f"in {impossible} of" in w for w in result.warnings)
+
+
+def test_positions_in_the_taylor_regime_are_the_moments_gaussian_with_its_skew():
+    # A 20 km slide with h in 0.5-1.5 m: t_adv/t_mix from ~40 to ~400, so the distribution is
+    # Gaussian up to its skewness g: x_q = l + sigma (z_q + g (z_q^2 - 1)/6) (Cornish-Fisher) to
+    # the excess-kurtosis term kappa (z^3 - 3 z)/24 ~ 0.02 kappa sigma with kappa ~ t_mix/t_adv:
+    # 1e-2 sigma is loose for that and for the CDF tolerance (1e-3 of the mass ~ 3e-3 sigma).
+    u = uncertain(**{"flow.h": {"dist": "uniform", "low": "0.5 m", "high": "1.5 m"}})
+    result = run_uncertainty(u, 300, seed=4, position_samples=12)
+    out, positions, subsample = result.draws["outputs"], result.draws["positions"], result.draws["subsample"]
+    assert subsample.size == 12 and np.all(np.isfinite(positions["x_p05"][subsample]))
+    off = np.setdiff1d(np.arange(300), subsample)
+    assert np.all(np.isnan(positions["x_p05"][off]))  # nothing computed off the subsample
+    z = -Z05
+    sigma, g, ell = out.sigma_moments[subsample], out.skewness[subsample], out.length[subsample]
+    assert np.all(out.mixing_ratio[subsample] > 30)
+    for name, zq in (("x_p05", -z), ("x_p95", z)):
+        expected = ell + sigma * (zq + g * (zq**2 - 1.0) / 6.0)
+        assert np.max(np.abs(positions[name][subsample] - expected) / sigma) < 1e-2
+    band = result.band("x_p05")
+    assert band.subsample == 12
+    assert band.median == quantiles(positions["x_p05"][subsample], 0.5)[0]
+    assert band.p05_interval[0] <= band.p05 <= band.p05_interval[1]
+    assert any("random subsample of 12 of the 300" in w for w in result.warnings)
+    again = run_uncertainty(u, 300, seed=4, position_samples=12)  # the subsample follows the seed
+    assert np.array_equal(again.draws["subsample"], subsample) and again.bands == result.bands
+
+
+def test_positions_before_mixing_lie_between_the_bed_and_the_surface_travel():
+    # the laboratory chute of the issue (h = 1 cm, l = 1 m, Pe ~ 4000 for d = 0.5 mm): tracers are
+    # carried at their own speed, so the 5/95 % positions are inside [0, 5/3 l], give or take
+    # the axial diffusion sqrt(2 D0 t) < 1 mm; Taylor's width there is impossible (the headline case)
+    chute = {"material.d": {"dist": "uniform", "low": "0.4 mm", "high": "0.6 mm"}, "flow.h": "1 cm",
+             "flow.mean_speed": "16 cm/s", "flow.length": "1 m"}
+    result = run_uncertainty(uncertain(**chute), 50, seed=8, position_samples=3)
+    positions, subsample = result.draws["positions"], result.draws["subsample"]
+    low, high = positions["x_p05"][subsample], positions["x_p95"][subsample]
+    assert np.all(low > -1e-3) and np.all(high < 5.0 / 3.0 + 1e-3) and np.all(high - low > 1.0)
+    assert result.band("sigma_runout").impossible_share == 1.0
+    assert result.band("sigma_moments").p95 < 0.5 * 5.0 / 3.0
+
+
+def test_positions_can_be_skipped_and_the_rows_stay():
+    result = run_uncertainty(uncertain(**{"material.d": LOG_D}), 50, seed=1, position_samples=0)
+    assert result.band("x_p05").median is None and result.band("x_p95").p95 is None
+    text = uncertainty_module.csv_text(result)
+    assert "\nx_p05,m,,,\nx_p95,m,,,\n" in text
+    cli = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--position-samples", "3")
+    assert cli.exit_code == 2 and "only applies with --samples" in cli.stderr

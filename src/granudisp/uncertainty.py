@@ -49,9 +49,25 @@ import numpy as np
 from .ranges import DISTRIBUTIONS, Distribution, RangeError, UncertainScene, parse_range  # noqa: F401
 
 #: The reported quantities, by :class:`granudisp.pipeline.Result` field name (CSV order).
-#: (The finite-time moments are not sampled: they cost ~5 ms per distinct profile shape, and a
-#: range on alpha or on the Hwang–Hogg coefficients makes every sample a distinct shape.)
-QUANTITIES = ("D_eff", "sigma_runout", "time_ratio")
+#: ``sigma_runout`` is Taylor's √(2𝒟t_adv), kept for comparison (marked where it exceeds what
+#: the flow can reach); ``sigma_moments`` is the spread at the runout σ(t_adv), from the moments
+#: on every sample (a uniform release on the power family: a table look-up, ~20,000 samples/s;
+#: otherwise milliseconds per distinct shape and release); ``x_p05``, ``x_p95`` the 5 % and 95 %
+#: positions of the tracer at t_adv, on a random subsample (:data:`POSITION_SAMPLES`).
+QUANTITIES = ("D_eff", "sigma_runout", "time_ratio", "sigma_moments", "x_p05", "x_p95")
+#: The quantities computed on a random subsample of the valid samples: the distribution costs
+#: ~0.02-1 s a sample (more at large Pe before mixing; benchmarks/results/distribution.md).
+SUBSAMPLED = ("x_p05", "x_p95")
+#: Size of that subsample. The band edges of a quantity from n samples are order statistics
+#: whose own 95 % interval spans about ±1.96 sqrt(n q (1 - q)) ranks: ±6 ranks of 200 at q = 5 %
+#: (reported with each band, :attr:`Band.p05_interval`).
+POSITION_SAMPLES = 200
+#: CDF tolerance of each subsampled distribution: its 5/95 % positions are then good to about
+#: 1e-3 of the patch length, far inside the sampling error of the band edges from 200 samples
+#: (several per cent). Measured: at Pe = 9e5 before mixing 1.8 s a sample at 1e-3, 5.6 s at 1e-4.
+POSITION_TOL = 1e-3
+#: z of a two-sided 95 % interval (the sampling error of the subsampled band edges).
+Z95 = 1.959963984540054
 #: Regime shares, in CSV order; ``invalid`` counts samples outside the valid range.
 SHARES = ("taylor", "marginal", "pre-asymptotic", "invalid")
 #: CSV header of ``granudisp estimate --samples`` (the contract).
@@ -105,6 +121,14 @@ class Band:
     median: float | None
     p05: float | None
     p95: float | None
+    #: Samples the band is over when it comes from a random subsample (None: all valid samples).
+    subsample: int | None = None
+    #: Approximate 95 % intervals (order statistics) of the p05 and p95 edges when subsampled.
+    p05_interval: tuple | None = None
+    p95_interval: tuple | None = None
+    #: Share of the valid samples where this width is impossible (Taylor's σ above half of what
+    #: the flow can reach, (v_surface − v_bed) t_adv / 2); None where not judged.
+    impossible_share: float | None = None
 
 
 @dataclass(frozen=True)
@@ -179,8 +203,13 @@ def sample_columns(uncertain: UncertainScene, samples: int, seed: int):
 
 
 def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = None, method: str = "auto",
-                    taylor_ratio: float | None = None, marginal_ratio: float | None = None) -> UncertaintyResult:
+                    taylor_ratio: float | None = None, marginal_ratio: float | None = None,
+                    position_samples: int | None = None) -> UncertaintyResult:
     """Sample the ranges of ``uncertain`` and summarise the outputs (see the module docstring).
+
+    The moments at the runout (σ(t_adv)) run on every sample; the 5 % and 95 % positions on a
+    random subsample of ``position_samples`` (default :data:`POSITION_SAMPLES`) valid samples
+    with a runout (all of them when fewer; 0 skips them: empty bands), drawn from the seed.
 
     Raises :class:`~granudisp.pipeline.EstimateError` when the central scene cannot be
     estimated with ``method`` (e.g. ``closed`` for Hwang–Hogg) or ``samples`` < 2.
@@ -203,11 +232,19 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
     out = run(columns, method, taylor_ratio, marginal_ratio, errors)
     valid = errors == ""
     n_valid = int(valid.sum())
+    position_samples = POSITION_SAMPLES if position_samples is None else int(position_samples)
+    candidates = valid & np.isfinite(out.t_advection) & np.isfinite(out.D0)
+    subsample = _subsample(candidates, position_samples, seed)
+    moments_subsampled = _runout_moments(out, columns, candidates, subsample)
 
     reasons, examples = _invalid_reasons(errors[~valid])
     meta = _result_metadata()
     inputs = {dist.field: columns.numeric[attribute] for attribute, dist in uncertain.ranges.items()}
-    bands, sensitivity, undefined = _bands_and_drivers(out, valid, inputs, meta)
+    positions, worst = runout_positions(out, columns, subsample)
+    if moments_subsampled:
+        positions["sigma_moments"] = np.where(np.isin(np.arange(samples), subsample), out.sigma_moments, np.nan)
+    bands, sensitivity, undefined = _bands_and_drivers(out, valid, inputs, meta, positions, subsample)
+    bands, impossible = _mark_impossible_taylor(bands, out, columns, valid)
     with_runout = bool(np.any(out.regime[valid] != ""))
     shares: dict[str, float | None] = {}
     for regime in SHARES[:-1]:
@@ -216,10 +253,27 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
 
     warnings = list(_warnings(uncertain, columns, out, valid, samples, reasons))
     for name, count in undefined.items():
+        if name in SUBSAMPLED:
+            warnings.append(f"{meta[name]['label']} ({name}) could not be computed for {count} of the "
+                            f"{subsample.size} subsampled samples; its band is over the others.")
+            continue
         warnings.append(f"{meta[name]['label']} ({name}) is not defined for {count} valid samples "
                         f"({_percent(count, samples)}); its band is over the others.")
+    if impossible:
+        with_width = int(np.count_nonzero(valid & np.isfinite(out.sigma_runout)))
+        warnings.append(f"Taylor's σ = √(2𝒟t_adv) exceeds what the flow can reach ((v_surface − v_bed)·t_adv/2) in "
+                        f"{impossible} of {with_width} valid samples ({_percent(impossible, with_width)}): there its "
+                        "band (sigma_runout) is impossible; the spread at the runout is σ(t_adv) (sigma_moments).")
+    if subsample.size:
+        which = "σ(t_adv) (sigma_moments) and the" if moments_subsampled else "The"
+        warnings.append(f"{which} 5 % and 95 % positions (x_p05, x_p95) are computed on a random subsample of "
+                        f"{subsample.size} of the {n_valid} valid samples (the distribution costs up to ~1 s a "
+                        "sample); the table gives the approximate 95 % interval of each band edge.")
+        if worst > 1e-3:
+            warnings.append(f"The distribution of some subsampled samples is good only to about {worst:.1g} of the "
+                            "mass; read x_p05 and x_p95 to that accuracy.")
     sobol = _sobol(uncertain, samples, seed, method, taylor_ratio, marginal_ratio, warnings)
-    draws = {"inputs": inputs, "outputs": out, "valid": valid}
+    draws = {"inputs": inputs, "outputs": out, "valid": valid, "positions": positions, "subsample": subsample}
     return UncertaintyResult(
         scenario=scene.name, kind=scene.kind, source=scene.source, samples=samples, seed=seed, method=method,
         ranges=tuple(uncertain.ranges[a] for a in NUMERIC_FIELDS if a in uncertain.ranges),
@@ -240,33 +294,166 @@ def _invalid_reasons(bad: np.ndarray) -> tuple[dict[str, int], dict[str, str]]:
     return reasons, examples
 
 
-def _bands_and_drivers(out, valid: np.ndarray, inputs: dict[str, np.ndarray], meta: dict):
+def _bands_and_drivers(out, valid: np.ndarray, inputs: dict[str, np.ndarray], meta: dict, positions=None,
+                       subsample=None):
     """Per output quantity: its band over the valid samples that have it, each input's Spearman
-    rho with it (None where the output does not vary), and how many valid samples lack it."""
+    rho with it (None where the output does not vary), and how many valid samples lack it.
+    ``positions`` holds the subsampled quantities (nan off the subsample rows ``subsample``);
+    their bands and rhos are over the subsample, their band edges carry their sampling error."""
     bands, sensitivity = [], {}
     undefined: dict[str, int] = {}
+    positions = positions or {}
     for name in QUANTITIES:
-        if not hasattr(out, name) or name not in meta:
-            continue  # not computed by this engine
-        values = getattr(out, name)[valid]
-        defined = ~np.isnan(values)
-        computed = bool(defined.any())
-        if computed and not defined.all():
-            # e.g. sigma_moments without a finite mixing time: the band is over the samples
-            # that have the quantity, and the others are counted in the warnings
-            undefined[name] = int(np.count_nonzero(~defined))
-            values = values[defined]
-        low, mid, high = quantiles(values, (LOW_Q, 0.5, HIGH_Q)) if computed else (np.nan,) * 3
-        bands.append(Band(name, meta[name]["unit"], meta[name]["symbol"], meta[name]["label"],
-                          *(None if np.isnan(v) else float(v) for v in (mid, low, high))))
-        if not computed:
-            continue
-        finite = values[np.isfinite(values)]
-        varies = finite.size > 0 and (finite.size < values.size or float(finite.max() - finite.min())
-                                      > CONSTANT_SPREAD * float(np.max(np.abs(finite))))
-        sensitivity[name] = {path: (spearman(x[valid][defined], values) if varies else None)
-                             for path, x in inputs.items()}
+        if name in positions:
+            if subsample is None or subsample.size < 2:  # no runout length, or skipped: an empty row
+                bands.append(Band(name, meta[name]["unit"], meta[name]["symbol"], meta[name]["label"], None, None,
+                                  None))
+                continue
+            rows = np.zeros(valid.shape, dtype=bool)
+            rows[subsample] = True
+            values = positions[name][rows]
+            band, rho, missing = _band(name, values, {p: x[rows] for p, x in inputs.items()}, meta)
+            n = int(np.count_nonzero(~np.isnan(values)))
+            band = replace(band, subsample=n, p05_interval=_edge_interval(values, LOW_Q),
+                           p95_interval=_edge_interval(values, HIGH_Q))
+        else:
+            if not hasattr(out, name) or name not in meta:
+                continue  # not computed by this engine
+            band, rho, missing = _band(name, getattr(out, name)[valid], {p: x[valid] for p, x in inputs.items()},
+                                       meta)
+        bands.append(band)
+        if rho is not None:
+            sensitivity[name] = rho
+        if missing:
+            undefined[name] = missing
     return bands, sensitivity, undefined
+
+
+def _edge_interval(values, q):
+    """Approximate 95 % interval of the sample q-quantile (distribution-free: the order
+    statistics ``n q ± 1.96 sqrt(n q (1 - q))`` ranks either side), or None with fewer than 2."""
+    x = np.sort(values[~np.isnan(values)])
+    n = x.size
+    if n < 2:
+        return None
+    half = Z95 * math.sqrt(n * q * (1.0 - q))
+    lo = int(min(max(math.floor(q * (n - 1) - half), 0), n - 1))
+    hi = int(min(max(math.ceil(q * (n - 1) + half), 0), n - 1))
+    return float(x[lo]), float(x[hi])
+
+
+def _band(name, values, inputs, meta):
+    """The band of ``values`` (samples, nan where undefined), the inputs' rhos (None where it
+    is not computed), and the number of undefined samples."""
+    missing = 0
+    defined = ~np.isnan(values)
+    computed = bool(defined.any())
+    if computed and not defined.all():
+        # e.g. sigma_moments without a finite mixing time: the band is over the samples
+        # that have the quantity, and the others are counted in the warnings
+        missing = int(np.count_nonzero(~defined))
+        values = values[defined]
+    low, mid, high = quantiles(values, (LOW_Q, 0.5, HIGH_Q)) if computed else (np.nan,) * 3
+    band = Band(name, meta[name]["unit"], meta[name]["symbol"], meta[name]["label"],
+                *(None if np.isnan(v) else float(v) for v in (mid, low, high)))
+    if not computed:
+        return band, None, 0
+    finite = values[np.isfinite(values)]
+    varies = finite.size > 0 and (finite.size < values.size or float(finite.max() - finite.min())
+                                  > CONSTANT_SPREAD * float(np.max(np.abs(finite))))
+    rho = {path: (spearman(x[defined], values) if varies else None) for path, x in inputs.items()}
+    return band, rho, missing
+
+
+def _subsample(candidates, size: int, seed: int) -> np.ndarray:
+    """Sorted row indices of a random subsample (without replacement, from the seed's own
+    stream) of ``size`` of the candidate rows (mask); all of them when fewer."""
+    index = np.flatnonzero(candidates)
+    if size <= 0 or index.size == 0:
+        return np.zeros(0, dtype=int)
+    rng = _generator(seed, "subsample:positions")
+    return np.sort(rng.choice(index, size=min(size, index.size), replace=False))
+
+
+def tabulated_moments(columns) -> np.ndarray:
+    """Rows whose moments at the runout are a table look-up
+    (:func:`~granudisp.physics.moments.uniform_release_moments`: a uniform release on the power
+    family with Savage–Dai up to alpha = 3 or constant D); the others need a direct solve of
+    milliseconds to ~0.1 s per distinct shape and release (a release height, a table,
+    Hwang–Hogg, alpha > 3)."""
+    alpha = columns.numeric["alpha"]
+    release_z = columns.numeric.get("release_z", np.full(len(columns), np.nan))
+    model = columns.diffusivity
+    with np.errstate(invalid="ignore"):
+        shape_ok = ((model == "savage-dai") & (alpha <= 3.0)) | (model == "constant")
+    return (columns.profile != "table") & np.isnan(release_z) & shape_ok
+
+
+def _runout_moments(out, columns, candidates, subsample) -> bool:
+    """σ(t_adv) and the other moments at the runout (:func:`granudisp.transverse.runout_moments`,
+    the engine's step): on every candidate row when all are table look-ups, else on the random
+    subsample only (returns True then)."""
+    from . import transverse
+
+    release_z = columns.numeric.get("release_z", np.full(len(columns), np.nan))
+    everywhere = not np.any(candidates & ~tabulated_moments(columns))
+    rows = candidates.copy()
+    if not everywhere:
+        rows[:] = False
+        rows[subsample] = True
+    if rows.any():
+        transverse.runout_moments(out, columns, rows, out.h, release_z)
+    return not everywhere
+
+
+def runout_positions(out, columns, chosen):
+    """The 5 % and 95 % positions of the tracer at t_adv, measured from the release point [m], on
+    the subsample rows ``chosen``: ``({"x_p05": array, "x_p95": array} (nan off the subsample
+    and where the distribution fails), largest estimated CDF error)``, from
+    :func:`~granudisp.physics.distribution.concentration` at :data:`POSITION_TOL`
+    (``x = ℓ + h X_q``)."""
+    from . import transverse
+    from .physics.distribution import concentration
+
+    n = len(columns)
+    positions = {name: np.full(n, np.nan) for name in SUBSAMPLED}
+    if chosen.size == 0:
+        return positions, 0.0
+    rows = np.zeros(n, dtype=bool)
+    rows[chosen] = True
+    h = out.h
+    shapes = transverse.row_shapes(out, columns, rows, h)
+    release_z = columns.numeric.get("release_z", np.full(n, np.nan))
+    worst = 0.0
+    for i in chosen:
+        hi, D0 = float(h[i]), float(out.D0[i])
+        s0 = None if np.isnan(release_z[i]) else transverse.release_s(float(release_z[i]), hi)
+        try:
+            layer = transverse.distribution_layer(shapes[int(i)], s0)
+            found = concentration(layer, float(out.Pe[i]), float(out.t_advection[i]) * D0 / hi**2, tol=POSITION_TOL)
+            x05, x95 = found.quantile([LOW_Q, HIGH_Q])
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            continue  # counted as undefined in the subsample
+        worst = max(worst, found.error)
+        positions["x_p05"][i] = float(out.length[i]) + hi * x05
+        positions["x_p95"][i] = float(out.length[i]) + hi * x95
+    return positions, worst
+
+
+def _mark_impossible_taylor(bands, out, columns, valid):
+    """Mark the ``sigma_runout`` band with the share of valid samples where Taylor's σ exceeds
+    half of what the flow can reach (:func:`granudisp.pipeline.flow_reach`); returns the bands
+    and that number of samples."""
+    from .pipeline import flow_reach
+
+    rows = valid & np.isfinite(out.sigma_runout)
+    if not rows.any():
+        return bands, 0
+    reach = flow_reach(out, columns, rows)
+    with np.errstate(invalid="ignore"):
+        impossible = int(np.count_nonzero(rows & (out.sigma_runout > 0.5 * reach)))
+    share = impossible / int(np.count_nonzero(rows))
+    return [replace(b, impossible_share=share) if b.name == "sigma_runout" else b for b in bands], impossible
 
 
 def _percent(count, total) -> str:
@@ -354,9 +541,7 @@ def as_dict(result: UncertaintyResult) -> dict:
         "scenario": result.scenario, "kind": result.kind, "samples": result.samples, "seed": result.seed,
         "method": result.method,
         "inputs": {d.field: {"dist": d.dist, **dict(d.given), "median_si": d.median} for d in result.ranges},
-        "quantities": {b.name: {"unit": b.unit or "1", "symbol": b.symbol, "label": b.label,
-                                "median": json_value(b.median), "p05": json_value(b.p05),
-                                "p95": json_value(b.p95)} for b in result.bands},
+        "quantities": {b.name: _band_dict(b, json_value) for b in result.bands},
         "regime_shares": {k: json_value(v) for k, v in result.regime_shares.items()},
         "invalid": {"count": result.invalid, "by_field": result.invalid_reasons,
                     "examples": result.invalid_examples},
@@ -366,6 +551,21 @@ def as_dict(result: UncertaintyResult) -> dict:
                       for f, index in by_field.items()} for q, by_field in result.sobol.items()},
         "warnings": list(result.warnings),
     }
+
+
+def _band_dict(band: Band, json_value) -> dict:
+    """A band as plain data; a subsampled band adds ``subsample`` and the 95 % intervals of its
+    edges, Taylor's width the share of samples where it is impossible."""
+    data = {"unit": band.unit or "1", "symbol": band.symbol, "label": band.label, "median": json_value(band.median),
+            "p05": json_value(band.p05), "p95": json_value(band.p95)}
+    if band.subsample is not None:
+        data["subsample"] = band.subsample
+        for key in ("p05_interval", "p95_interval"):
+            interval = getattr(band, key)
+            data[key] = None if interval is None else [json_value(v) for v in interval]
+    if band.impossible_share is not None:
+        data["impossible_share"] = band.impossible_share
+    return data
 
 
 def json_text(results: list[UncertaintyResult]) -> str:
@@ -396,12 +596,25 @@ def print_table(result: UncertaintyResult, console) -> None:
     for name, justify in (("quantity", "left"), ("symbol", "center"), ("median", "right"), ("5 %", "right"),
                           ("95 %", "right")):
         bands.add_column(name, justify=justify)
+    notes = []
     for band in result.bands:
+        label = band.label
+        if band.impossible_share:
+            label += f" (impossible in {100 * band.impossible_share:.3g} % of the samples)"
+        if band.subsample is not None:
+            label += f" ({band.subsample} subsampled)"
+            for edge, interval in (("5 %", band.p05_interval), ("95 %", band.p95_interval)):
+                if interval is not None:
+                    notes.append(f"{band.name}: the {edge} edge lies within {readable(interval[0], band.unit)} .. "
+                                 f"{readable(interval[1], band.unit)} (approximate 95 % interval, subsample of "
+                                 f"{band.subsample})")
         if band.median is None:
-            bands.add_row(band.label, band.symbol, "—", "—", "—")
+            bands.add_row(label, band.symbol, "—", "—", "—")
             continue
-        bands.add_row(band.label, band.symbol, *(readable(v, band.unit) for v in (band.median, band.p05, band.p95)))
+        bands.add_row(label, band.symbol, *(readable(v, band.unit) for v in (band.median, band.p05, band.p95)))
     console.print(bands)
+    for note in notes:
+        console.print(f"  {note}")
 
     shares = result.regime_shares
     if shares["taylor"] is None:

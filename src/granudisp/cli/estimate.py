@@ -23,8 +23,12 @@ from .options import (EXIT_BAD_INPUT, collector_paused, console_for, each_scenar
               help="Sample the scenario's ranges this many times: median, 5–95 % band, regime shares, drivers.")
 @click.option("--seed", type=click.IntRange(min=0), default=None,
               help="Seed for --samples (default: fresh, and reported so the run can be repeated).")
+@click.option("--position-samples", type=click.IntRange(min=0), default=None, metavar="N",
+              help="With --samples: compute the 5 %/95 % positions at the runout on a random subsample of N "
+                   "samples (default 200; 0 skips them; up to ~1 s a sample before mixing at large Pe).")
 @collector_paused
-def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio, verbose, samples, seed):
+def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio, verbose, samples, seed,
+             position_samples):
     """Estimate the effective dispersivity of each SCENARIO file (TOML).
 
     Files that fail give one error line per mistake; the others are still estimated, and the
@@ -45,9 +49,10 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
 
     if samples is not None:
         sys.exit(_estimate_samples(scenarios, fmt, output, method, check, samples, seed, taylor_ratio,
-                                   marginal_ratio, verbose))
-    if seed is not None:
-        raise click.BadParameter("only applies with --samples", param_hint="--seed")
+                                   marginal_ratio, verbose, position_samples))
+    for name, given in (("--seed", seed), ("--position-samples", position_samples)):
+        if given is not None:
+            raise click.BadParameter("only applies with --samples", param_hint=name)
 
     def estimate_one(path):
         uncertain = load_uncertain_scenario(path)
@@ -81,7 +86,7 @@ def _write(results, fmt, output, verbose):
 
 
 def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, taylor_ratio, marginal_ratio,
-                      verbose) -> int:
+                      verbose, position_samples=None) -> int:
     """``estimate --samples``: Monte Carlo over each scenario's ranges. Returns the exit status."""
     from ..scenario import load_uncertain_scenario
     from ..uncertainty import run_uncertainty
@@ -97,7 +102,8 @@ def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, tayl
         uncertain = load_uncertain_scenario(path)
         if not uncertain.ranges:
             click.echo(f"note: {path}: no field is given as a range, so every sample is the same scene", err=True)
-        return run_uncertainty(uncertain, samples, seed, method, taylor_ratio, marginal_ratio)
+        return run_uncertainty(uncertain, samples, seed, method, taylor_ratio, marginal_ratio,
+                               position_samples=position_samples)
 
     results, failed = each_scenario(scenarios, sample_one)
     for result in results:
