@@ -230,9 +230,10 @@ def test_the_dryer_becomes_taylor_once_the_true_mixing_time_is_used():
     assert result.regime == "taylor"
 
 
-def test_no_finite_mixing_time_is_said_and_left_empty():
+def test_no_finite_mixing_time_is_said_and_the_finite_time_answers_still_given():
     """Savage–Dai with alpha = 3.5: 𝒟 is finite, but there is no mixing time: warning, empty
-    t_mix and moment cells, regime pre-asymptotic; never a number."""
+    t_mix, regime pre-asymptotic; the moments at the runout exist at every finite time (issue 9:
+    "keep today's verdicts and still give the finite-time answers"), so sigma_moments is given."""
     import copy
 
     from granudisp import report
@@ -241,12 +242,17 @@ def test_no_finite_mixing_time_is_said_and_left_empty():
     data["flow"]["profile"] = {"shape": "power", "alpha": 3.5}
     result = estimate(scenario_from_dict(data))
     assert np.isfinite(result.D_eff)
-    assert result.t_mix is None and result.sigma_moments is None and result.skewness is None
+    assert result.t_mix is None
     assert result.regime == "pre-asymptotic"
     assert any("No finite mixing time" in w for w in result.warnings)
+    # The patch cannot be wider than the flow reaches: sigma <= (v_surface - v_bed) t_adv / 2.
+    reach = (1.0 + 3.5) / 3.5 * result.v_mean * result.t_advection / 2.0
+    assert 0.0 < result.sigma_moments <= reach
     row = dict(zip(result.columns(), report.csv_text([result]).splitlines()[1].split(",")))
-    assert row["t_mix [s]"] == "" and row["sigma_moments [m]"] == "" and row["skewness"] == ""
-    assert json.loads(report.json_text([result]))["quantities"]["t_mix"]["value"] is None
+    assert row["t_mix [s]"] == "" and float(row["sigma_moments [m]"]) == result.sigma_moments
+    document = json.loads(report.json_text([result]))
+    document = document[0] if isinstance(document, list) else document
+    assert document["quantities"]["t_mix"]["value"] is None
 
 
 def test_a_closed_form_scene_with_mixing_time_and_moments_imports_no_scipy_numerics():
