@@ -173,11 +173,16 @@ BASE = {"material": {"d": "10 cm", "chi": 0.04},
         "diffusivity": {"model": "savage-dai"}}
 
 
-def test_the_csv_contract_gains_three_columns_at_the_end_and_nothing_else_changes():
+def test_the_csv_contract_gains_columns_at_the_end_and_nothing_else_changes():
+    """The original columns keep their order; the finite-time columns (t_mix, sigma_moments,
+    skewness) and then issue 9's distribution and residence-time columns follow, in that order."""
     original = ("scenario,kind,profile,alpha,diffusivity,method,h [m],length [m],v_mean [m/s],D0 [m^2/s],"
                 "D_mean [m^2/s],Pe,enhancement,D_eff [m^2/s],t_diffusion [s],t_advection [s],time_ratio,regime,"
                 "sigma_runout [m],fwhm_runout [m]").split(",")
-    assert Result.columns() == original + ["t_mix [s]", "sigma_moments [m]", "skewness"]
+    finite_time = ["t_mix [s]", "sigma_moments [m]", "skewness"]
+    distribution = ["x_mean [m]", "x_p05 [m]", "x_p50 [m]", "x_p95 [m]", "rtd_mean [s]", "rtd_sd [s]",
+                    "rtd_p05 [s]", "rtd_p50 [s]", "rtd_p95 [s]", "bodenstein"]
+    assert Result.columns() == original + finite_time + distribution
 
 
 def test_taylor_regime_moments_approach_taylor_and_the_chute_does_not():
@@ -191,7 +196,11 @@ def test_taylor_regime_moments_approach_taylor_and_the_chute_does_not():
     shear_only = math.sqrt(var_w) * chute.v_mean * chute.t_advection
     assert chute.sigma_moments < 0.5 * chute.sigma_runout
     assert chute.sigma_moments == pytest.approx(shear_only, rel=0.1)
-    assert chute.moment_error < 1e-9 and landslide.moment_error < 1e-9
+    # Uniform releases on Savage–Dai now come from the stored tables, whose stated error bound is
+    # uniform_moments.TABLE_ERROR (1e-8, the accuracy issue 9 asks of the moments; measured max
+    # 2.5e-10 in sigma against the direct solver, benchmarks/results/moments.md).
+    from granudisp.physics.uniform_moments import TABLE_ERROR
+    assert chute.moment_error <= TABLE_ERROR['savage-dai'] and landslide.moment_error <= TABLE_ERROR['savage-dai']
 
 
 @pytest.mark.parametrize("release, words, sign", [("surface", "at the free surface", 1), ("bed", "at the bed", -1),
