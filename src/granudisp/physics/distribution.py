@@ -361,11 +361,13 @@ class _Transform:
 
     def _decay(self, tau, J):
         """``exp(-tau lam)`` (J+1, n, len(tau)), the real part of the exponent floored at -700 so
-        that decayed modes cost no underflow (their terms are below 1e-300)."""
+        that decayed modes cost no underflow (their terms are below 1e-300), and at 0 from above:
+        the problem is dissipative (Re lam >= 0), so a real part a rounding error below zero must
+        not grow over very long times (tau ~ 1e9 would overflow)."""
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
         n = self._live(tau, J)
         z = -self.lam[:J + 1, :n, None] * tau[None, None, :]
-        return np.exp(np.maximum(z.real, -700.0) + 1j * z.imag), n
+        return np.exp(np.clip(z.real, -700.0, 0.0) + 1j * z.imag), n
 
     def at(self, tau, J: int):
         """Coefficients (J+1, len(tau)) at times tau."""
