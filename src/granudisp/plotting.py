@@ -478,14 +478,11 @@ def residence_curve(scene, result, points: int = 400) -> ResidenceCurve:
     """The net tracer flux through the runout station x = ℓ over time, normalised to unit area
     (:func:`~granudisp.physics.distribution.residence_time`; times ``t = tau h^2/D0``). Raises
     ValueError without a runout length or where the tracer never passes the station."""
-    from .physics.distribution import residence_time
-    from .transverse import scene_layer
+    from .transverse import residence_curve as scene_residence_curve
 
-    layer, Pe, _, X_L = scene_layer(scene, result)
-    D_eff_ratio = result.D_eff / result.D0 if math.isfinite(result.D_eff) else None
-    rtd = residence_time(layer, Pe, X_L, points=points, D_eff_ratio=D_eff_ratio)
+    t, E, F, rtd = scene_residence_curve(scene, result, points)
     scale = result.h**2 / result.D0
-    return ResidenceCurve(t=rtd.tau * scale, E=rtd.E / scale, F=rtd.F, mean=rtd.mean * scale, sd=rtd.sd * scale,
+    return ResidenceCurve(t=t, E=E, F=F, mean=rtd.mean * scale, sd=rtd.sd * scale,
                           p05=rtd.p05 * scale, p50=rtd.p50 * scale, p95=rtd.p95 * scale,
                           bodenstein=rtd.bodenstein, tanks=rtd.tanks, error=rtd.error)
 

@@ -330,7 +330,8 @@ def residence_curve(scene, result, points: int = 400):
     from .physics import distribution
 
     layer, Pe, _, X_L = scene_layer(scene, result)
-    rtd = distribution.residence_time(layer, Pe, X_L, points=points, D_eff_ratio=result.D_eff / result.D0)
+    D_eff_ratio = result.D_eff / result.D0 if np.isfinite(result.D_eff) else None  # no Bo without a finite 𝒟
+    rtd = distribution.residence_time(layer, Pe, X_L, points=points, D_eff_ratio=D_eff_ratio)
     scale = result.h**2 / result.D0
     return rtd.tau * scale, rtd.E / scale, rtd.F, rtd
 
