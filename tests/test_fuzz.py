@@ -123,7 +123,9 @@ def test_random_batch_cells_give_one_row_each_and_the_verdict_of_a_scenario_file
     with tempfile.TemporaryDirectory() as folder:
         rows_path, out_path = Path(folder) / "rows.csv", Path(folder) / "out.csv"
         buffer = io.StringIO()
-        writer = csv.writer(buffer, lineterminator="\n")
+        # "\r\n" so that the writer quotes a cell holding a bare CR: with "\n" alone it leaves it
+        # unquoted, and every CSV reader (the csv module too) then reads a line break there.
+        writer = csv.writer(buffer, lineterminator="\r\n")
         writer.writerow(header)
         writer.writerows(cells)
         rows_path.write_text(buffer.getvalue(), encoding="utf-8")
@@ -160,3 +162,16 @@ def test_random_batch_cells_give_one_row_each_and_the_verdict_of_a_scenario_file
         assert row[0]["error"].startswith("flow.h: "), (h_text, row[0]["error"])
     else:
         assert row[0]["error"] == "" and float(row[0]["h [m]"]) == scene.h, (h_text, row[0])
+
+
+def test_a_bare_carriage_return_in_an_unquoted_cell_is_a_line_break_in_both_readers():
+    # What the csv module itself reads: ",,,\r0" is two records, the second one value wide.
+    text = "flow.h,material.chi,flow.profile.alpha,flow.mean_speed [km/h]\n,,,\n,,,\r0\n"
+    assert len([r for r in csv.reader(io.StringIO(text, newline="")) if r]) == 4
+    with tempfile.TemporaryDirectory() as folder:
+        rows_path, out_path = Path(folder) / "rows.csv", Path(folder) / "out.csv"
+        rows_path.write_bytes(text.encode())
+        summary = run_batch(LANDSLIDE_FILE, rows_path, out_path)
+        out = list(csv.DictReader(io.StringIO(out_path.read_text(encoding="utf-8"))))
+    assert summary.rows == len(out) == 3
+    assert "1 values, but the header has 4 columns" in out[-1]["error"], out[-1]["error"]

@@ -1,3 +1,4 @@
+import math
 """The pipeline: the same arithmetic for one scene and for columns of many, and its warnings."""
 
 import copy
@@ -143,15 +144,28 @@ def test_the_new_columns_follow_the_skewness_in_the_order_of_the_contract():
 
 
 def test_taylors_width_beyond_the_flows_reach_is_a_warning_with_the_true_spread():
-    """The issue's example: Taylor's sigma 8.5 km, more than half of what the flow can reach
-    ((v_surface - v_bed) t_adv / 2 = (5/3) 8 km / 2 = 6.67 km); the moments give 3.7 km."""
+    """The issue's example: Taylor's sigma 8.5 km, more than what the flow can reach: the shear
+    part (v_surface - v_bed) t_adv / 2 = (5/3) 8 km / 2 = 6.667 km, with axial diffusion
+    sqrt(2 D_mean t_adv) in quadrature (6.670 km); the moments give 3.7 km."""
     columns = SceneColumns.from_scenes([scenario_from_dict(ROCK_AVALANCHE)])
     out = run(columns, moments=True)
     assert out.sigma_runout[0] == pytest.approx(8528.0, rel=1e-3)  # 2 D_eff t_adv in closed form, rounded
     assert out.sigma_moments[0] == pytest.approx(3685.3, rel=1e-4)  # the moments, rounded to 5 digits
     (note,) = [n for n in out.notes[0] if n.startswith("Taylor's σ")]
-    assert note == ("Taylor's σ (8.528 km) exceeds what the flow can reach ((v_surface − v_bed)·t_adv/2 = "
-                    "6.667 km); the spread at the runout is σ(t_adv) = 3.685 km")
+    largest = math.hypot(5.0 / 3.0 * 8000.0 / 2.0, math.sqrt(2.0 * out.D_mean[0] * out.t_advection[0]))
+    assert note == ("Taylor's σ (8.528 km) exceeds what the flow can reach (√(((v_surface − v_bed)·t_adv/2)² + "
+                    f"2D̄·t_adv) = {largest / 1000:.4g} km); the spread at the runout is σ(t_adv) = 3.685 km")
+
+
+def test_taylors_width_from_axial_diffusion_alone_is_not_called_impossible():
+    """At Pe << 1 the spread is axial diffusion, sqrt(2 D_mean t), which no shear bound limits:
+    Taylor's width is right there (it equals the moments'), so no 'impossible' warning."""
+    data = {"flow": {"h": "1 m", "mean_speed": "1 m/s", "length": "1 m", "profile": {"shape": "power", "alpha": 0.015625}},
+            "diffusivity": {"model": "hwang-hogg", "base": "1 m^2/s", "K": "100 s"}}
+    out = run(SceneColumns.from_scenes([scenario_from_dict(data)]), moments=True)
+    assert out.sigma_runout[0] > 0.5 * 65.0 * 1.0  # beyond the shear reach (v_surface = 65 m/s) ...
+    assert out.sigma_moments[0] == pytest.approx(out.sigma_runout[0], rel=1e-6)  # ... and right
+    assert not any(n.startswith("Taylor's σ") for n in out.notes[0])
 
 
 def test_no_warning_where_taylors_width_is_within_reach(landslide):

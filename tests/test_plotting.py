@@ -358,7 +358,7 @@ def test_pre_asymptotic_chute_headline_is_sigma_moments_and_taylor_is_marked_imp
     curve = runout_distribution(scene, result)
     figure = plotting.scenario_figure(scene, result, DPI, curve=curve)
     title = figure.get_suptitle()
-    # t_adv/t_mix = 0.16: Taylor's 1.706 m exceeds half of what the flow can reach (5/6 m), and the
+    # t_adv/t_mix = 0.16: Taylor's 1.706 m exceeds what the flow can reach (5/6 m with ~1 mm of axial diffusion), and the
     # headline gives the moments' 48.28 cm
     assert plotting._readable(result.sigma_moments, "m") in title and "impossible here" in title
     assert result.sigma_runout > 0.5 * curve.reach and not plotting.taylor_applies(result, curve)

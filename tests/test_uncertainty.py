@@ -442,7 +442,8 @@ def test_sigma_moments_band_is_the_engines_moments_and_never_exceeds_what_the_fl
     assert band.p95 < 0.5 * reach * 1.01
     taylor = result.band("sigma_runout")
     assert taylor.p95 > 0.5 * reach  # Taylor's band reaches the impossible
-    impossible = np.count_nonzero(out.sigma_runout[valid] > 0.5 * reach)
+    largest = np.sqrt((0.5 * reach) ** 2 + 2.0 * out.D_mean[valid] * out.t_advection[valid])  # + axial diffusion
+    impossible = np.count_nonzero(out.sigma_runout[valid] > largest)
     assert impossible > 0 and taylor.impossible_share == impossible / np.count_nonzero(valid)
     assert any("exceeds what the flow can reach" in w and f"in {impossible} of" in w for w in result.warnings)
 

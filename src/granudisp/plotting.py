@@ -11,7 +11,7 @@ The runout panel draws the computed distribution c̄(x, t_adv)
 (:func:`runout_distribution`, from :mod:`granudisp.physics.distribution`: bounded by the bed
 and surface travel, two humps where they exist), the tracked particles over it when asked, and
 Taylor's Gaussian dashed for comparison (labelled "not valid here" outside the Taylor and
-marginal regimes or where its σ exceeds half of what the flow can reach). ``--rtd`` draws the
+marginal regimes or where its σ exceeds what the flow can reach). ``--rtd`` draws the
 residence-time curve E(t), F(t) at the runout station (:func:`residence_curve`). The curves
 come from helpers the tests check without drawing, and the drawn artists carry a ``gid``
 (:data:`COMPUTED_GID`, ...) so the tests can read back what was plotted.
@@ -234,10 +234,18 @@ def runout_distribution(scene, result, points: int = 1024, tol: float = PLOT_TOL
 
 def taylor_applies(result, curve: RunoutDistribution | None) -> bool:
     """Whether Taylor's Gaussian is a fair comparison: the Taylor or marginal regime, and its σ
-    no larger than half of what the flow can reach (beyond that it puts tracer where none can be)."""
+    no larger than what the flow can reach (beyond that it puts tracer where none can be; see
+    :func:`granudisp.pipeline.largest_spread`)."""
     if result.regime not in ("taylor", "marginal") or result.sigma_runout is None:
         return False
-    return curve is None or result.sigma_runout <= 0.5 * curve.reach
+    return curve is None or not taylor_impossible(result, curve)
+
+
+def taylor_impossible(result, curve: RunoutDistribution) -> bool:
+    """Taylor's σ above the largest spread the flow allows: the shear reach's half and axial
+    diffusion √(2 D̄ t_adv) in quadrature (as :func:`granudisp.pipeline.largest_spread`)."""
+    largest = math.sqrt((0.5 * curve.reach) ** 2 + 2.0 * result.D_mean * result.t_advection)
+    return result.sigma_runout > largest
 
 
 @dataclass(frozen=True)
@@ -347,7 +355,7 @@ def _title(scene, result, uncertain: bool, curve: RunoutDistribution | None = No
         else:
             parts.append(rf"$\sigma(t_{{adv}})$ = {_readable(sigma, 'm')}")
             if not math.isfinite(taylor) or abs(taylor / sigma - 1.0) > TAYLOR_DIFFERS:
-                impossible = curve is not None and taylor > 0.5 * curve.reach
+                impossible = curve is not None and taylor_impossible(result, curve)
                 verdict = ", impossible here" if impossible else ("" if taylor_applies(result, curve)
                                                                  else ", not valid here")
                 parts.append(rf"(Taylor $\sqrt{{2\mathcal{{D}}t}}$ = {_readable(taylor, 'm')}{verdict})")

@@ -261,7 +261,7 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
                         f"({_percent(count, samples)}); its band is over the others.")
     if impossible:
         with_width = int(np.count_nonzero(valid & np.isfinite(out.sigma_runout)))
-        warnings.append(f"Taylor's σ = √(2𝒟t_adv) exceeds what the flow can reach ((v_surface − v_bed)·t_adv/2) in "
+        warnings.append(f"Taylor's σ = √(2𝒟t_adv) exceeds what the flow can reach (√(((v_surface − v_bed)·t_adv/2)² + 2D̄·t_adv)) in "
                         f"{impossible} of {with_width} valid samples ({_percent(impossible, with_width)}): there its "
                         "band (sigma_runout) is impossible; the spread at the runout is σ(t_adv) (sigma_moments).")
     if subsample.size:
@@ -442,16 +442,16 @@ def runout_positions(out, columns, chosen):
 
 def _mark_impossible_taylor(bands, out, columns, valid):
     """Mark the ``sigma_runout`` band with the share of valid samples where Taylor's σ exceeds
-    half of what the flow can reach (:func:`granudisp.pipeline.flow_reach`); returns the bands
+    what the flow can reach (:func:`granudisp.pipeline.largest_spread`); returns the bands
     and that number of samples."""
-    from .pipeline import flow_reach
+    from .pipeline import largest_spread
 
     rows = valid & np.isfinite(out.sigma_runout)
     if not rows.any():
         return bands, 0
-    reach = flow_reach(out, columns, rows)
+    largest = largest_spread(out, columns, rows)
     with np.errstate(invalid="ignore"):
-        impossible = int(np.count_nonzero(rows & (out.sigma_runout > 0.5 * reach)))
+        impossible = int(np.count_nonzero(rows & (out.sigma_runout > largest)))
     share = impossible / int(np.count_nonzero(rows))
     return [replace(b, impossible_share=share) if b.name == "sigma_runout" else b for b in bands], impossible
 

@@ -356,7 +356,8 @@ class _Transform:
     def _live(self, tau, J):
         """Number of leading modes still alive at the earliest of the times: the others have
         decayed below e^-60 of their amplitude (|amp| <= ~1 away from exceptional points)."""
-        alive = self.lam[:J + 1].real * float(np.min(tau)) < 60.0
+        # compared as rates, not as products: a padded mode's 1e300 times tau would overflow
+        alive = self.lam[:J + 1].real < 60.0 / max(float(np.min(tau)), 1e-300)
         return max(1, int(np.max(np.sum(alive, axis=1))))
 
     def _decay(self, tau, J):
@@ -366,8 +367,12 @@ class _Transform:
         not grow over very long times (tau ~ 1e9 would overflow)."""
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
         n = self._live(tau, J)
-        z = -self.lam[:J + 1, :n, None] * tau[None, None, :]
-        return np.exp(np.clip(z.real, -700.0, 0.0) + 1j * z.imag), n
+        lam = self.lam[:J + 1, :n, None]
+        # a rate above 700 / min(tau) decays below e^-700 at every tau: capped there, the product
+        # with tau cannot overflow (padded modes carry 1e300) and the clip below gives the same
+        rate = np.minimum(lam.real, 700.0 / max(float(np.min(tau)), 1e-300))
+        decay = np.clip(-rate * tau[None, None, :], -700.0, 0.0)
+        return np.exp(decay - 1j * (lam.imag * tau[None, None, :])), n
 
     def at(self, tau, J: int):
         """Coefficients (J+1, len(tau)) at times tau."""
