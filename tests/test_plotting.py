@@ -159,7 +159,26 @@ def test_bad_scenario_is_one_line(tmp_path):
 
 def test_unwritable_output_is_one_line(tmp_path):
     result = invoke("enhancement", "-o", tmp_path / "no" / "such" / "dir" / "f.png", "--dpi", DPI)
-    assert result.exit_code == 2 and "cannot be written" in result.stderr and len(result.stderr.splitlines()) == 1
+    assert result.exit_code == 2 and "cannot write: No such file or directory (the folder" in result.stderr
+    assert len(result.stderr.splitlines()) == 1
+
+
+def test_a_failed_plot_leaves_the_previous_image_whole(tmp_path, monkeypatch):
+    """The image goes to a temporary file renamed over the target (safeio): a savefig that dies
+    half-way leaves the previous file byte for byte, and no temporary file behind."""
+    target = tmp_path / "f.png"
+    assert invoke("enhancement", "-o", target, "--dpi", DPI).exit_code == 0
+    before = target.read_bytes()
+    import matplotlib.figure
+
+    def half_then_fail(self, handle, **options):
+        handle.write(b"\x89PNG half an image")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", half_then_fail)
+    result = invoke("enhancement", "-o", target, "--dpi", DPI)
+    assert result.stderr == f"error: {target}: cannot write: No space left on device\n" and result.exit_code == 2
+    assert target.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["f.png"]
 
 
 def test_help_does_not_import_matplotlib():

@@ -292,40 +292,11 @@ def rtd_model(scene: Scene, parameters, values, times) -> np.ndarray:
 
 def station_flux(layer, Pe: float, X_L: float, tau: np.ndarray, tol: float = CURVE_TOL,
                  piece_ratio: float = 1.5) -> np.ndarray:
-    """E(tau) = dF/dtau at the station ``X_L`` (units of h) for the times ``tau`` (units of
-    h^2/D0), from the same lab-frame Fourier series as
-    :func:`~granudisp.physics.distribution.residence_time` (its pieces, windows and crossings),
-    evaluated at the given times only: no percentiles, mean or spread, which a fit does not need
-    and which cost that function most of its time. 0 outside the window of arrivals."""
-    from .physics import distribution as dist
+    """E(tau) at the station for the fit's tolerance :data:`CURVE_TOL`:
+    :func:`granudisp.physics.distribution.station_flux`."""
+    from .physics import distribution
 
-    tau_adv = X_L / Pe
-    upper = lambda t: dist._lab_windows(layer, Pe, np.array([t]))[1][0]  # noqa: E731
-    lower = lambda t: dist._lab_windows(layer, Pe, np.array([t]))[0][0]  # noqa: E731
-    # 40 geometric halvings of a 1e12 range: the window's ends to 1e-11 relative
-    start = dist._crossing(upper, X_L, tau_adv * 1e-12, tau_adv, iterations=40)
-    late = tau_adv * 2.0
-    while lower(late) < X_L:
-        late *= 2.0
-        if late > 1e12 * tau_adv:
-            raise ValueError("the tracer never passes the station (no mixing time?)")
-    end = dist._crossing(lower, X_L, tau_adv * 1e-3, late, iterations=40)
-    inside = (tau > start) & (tau < end)
-    E = np.zeros(tau.shape)
-    if not inside.any():
-        return E
-    t_in = tau[inside]
-    # pieces only where there are data times
-    pieces = max(1, math.ceil(math.log(end / start) / math.log(piece_ratio)))
-    bounds = np.geomspace(start, end, pieces + 1)
-    piece = np.clip(np.searchsorted(bounds, t_in, side="right") - 1, 0, pieces - 1)
-    values = np.empty(t_in.shape)
-    for i in np.unique(piece):
-        rows = piece == i
-        series = dist._LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol)
-        values[rows] = series(t_in[rows])[1]
-    E[inside] = values
-    return E
+    return distribution.station_flux(layer, Pe, X_L, tau, tol=tol, piece_ratio=piece_ratio)
 
 
 def profile_model(scene: Scene, parameters, values, positions, time: float) -> np.ndarray:

@@ -67,11 +67,18 @@ def _new_figure(size, dpi):
 
 
 def save(figure, path, dpi: int = DEFAULT_DPI) -> Path:
-    """Write ``figure`` to ``path`` in the format of its extension, at exactly its size."""
+    """Write ``figure`` to ``path`` in the format of its extension, at exactly its size, whole or
+    not at all (:func:`granudisp.safeio.open_output`: a temporary file renamed over the target,
+    so a failure or an interruption leaves the previous image intact)."""
+    from .safeio import OutputError, open_output
+
     path = Path(path)
     fmt = image_format(path)
     try:
-        figure.savefig(path, format=fmt, dpi=dpi)
+        with open_output(path, "wb") as handle:
+            figure.savefig(handle, format=fmt, dpi=dpi)
+    except OutputError as error:
+        raise PlotError(str(error)) from None
     except OSError as error:
         raise PlotError(f"{path}: cannot be written ({error.strerror or error})") from None
     return path

@@ -135,9 +135,12 @@ FALLBACK_BELOW = 0.1
 #: truncation estimate of 1e-7).
 CHECK_BELOW = 0.3
 #: Basis sizes on the power family (working, check) for a uniform release and a release at one
-#: height; degrees per interval on a table, likewise.
+#: height; degrees per interval on a table, likewise. A table's uniform release takes degrees 3
+#: and 4 (measured on scenarios/dem_profile.toml at t_adv, 21 rows, Pe = 6e3, tau mu_1 = 0.16:
+#: its 5/50/95 % positions agree with degree 4 to 3e-8 of the spread, degree 2 to 5e-6; degree 3
+#: costs 2.2 times less than 4, the eigendecompositions being cubic in the 20 (p) modes).
 POWER_SIZES = {"uniform": (24, 32), "point": (32, 40)}
-TABLE_DEGREES = {"uniform": (4, 5), "point": (7, 8)}
+TABLE_DEGREES = {"uniform": (3, 4), "point": (7, 8)}
 #: Wavenumbers per eigendecomposition batch handed to each of the threads.
 THREADS = 2
 
@@ -318,12 +321,27 @@ def _eig_amplitudes(A, g):
     with _one_blas_thread():
         if THREADS < 2 or A.shape[0] < 32:
             return one(slice(None))
-        from concurrent.futures import ThreadPoolExecutor
-
         parts = np.array_split(np.arange(A.shape[0]), THREADS)
-        with ThreadPoolExecutor(max_workers=THREADS) as pool:
-            results = list(pool.map(one, parts))
+        results = list(_pool().map(one, parts))
     return np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results])
+
+
+_POOL: dict = {}
+
+
+def _pool():
+    """One thread pool per process: starting threads per batch cost ~4 ms a call (measured:
+    0.85 s of 9.5 s on scenarios/chute.toml, 208 batches). Keyed by the process id, because a
+    forked worker (dask, multiprocessing) inherits the pool object but not its threads, and
+    would wait on it for ever."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    pid = os.getpid()
+    if pid not in _POOL:
+        _POOL.clear()
+        _POOL[pid] = ThreadPoolExecutor(max_workers=THREADS, thread_name_prefix="granudisp-eig")
+    return _POOL[pid]
 
 
 @dataclass
@@ -734,6 +752,73 @@ class _LabSeries:
         return 1.0 - cdf, -(2.0 / P) * np.real(self.weight @ dphi)
 
 
+def arrival_window(layer: Layer, Pe: float, X_L: float, iterations: int = 80) -> tuple[float, float]:
+    """``(start, end)``: from when the front of the tracer's extent (:func:`_lab_windows`) reaches
+    the station ``X_L`` to when its rear has passed it (geometric bisection, ``iterations``
+    halvings of a 1e12 range). Raises ValueError where the rear never passes (no mixing time)."""
+    tau_adv = X_L / Pe
+    upper = lambda t: _lab_windows(layer, Pe, np.array([t]))[1][0]  # noqa: E731
+    lower = lambda t: _lab_windows(layer, Pe, np.array([t]))[0][0]  # noqa: E731
+    start = _crossing(upper, X_L, tau_adv * 1e-12, tau_adv, iterations)
+    late = tau_adv * 2.0
+    while lower(late) < X_L:
+        late *= 2.0
+        if late > 1e12 * tau_adv:
+            raise ValueError("the tracer never passes the station (no mixing time?)")
+    return start, _crossing(lower, X_L, tau_adv * 1e-3, late, iterations)
+
+
+def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
+                 piece_ratio: float = PIECE_RATIO) -> np.ndarray:
+    """E(tau) = dF/dtau at the station ``X_L`` (units of h) for the times ``tau`` (units of
+    h^2/D0): the same lab-frame series as :func:`residence_time`, evaluated at the given times
+    only (no percentiles, mean or spread, which a curve fit does not need and which cost that
+    function most of its time); each piece of the window is built only where there are times.
+    0 outside the window of arrivals."""
+    tau = np.asarray(tau, dtype=float)
+    # 40 geometric halvings of a 1e12 range: the window's ends to 1e-11 relative
+    start, end = arrival_window(layer, Pe, X_L, iterations=40)
+    inside = (tau > start) & (tau < end)
+    E = np.zeros(tau.shape)
+    if not inside.any():
+        return E
+    t_in = tau[inside]
+    pieces = max(1, math.ceil(math.log(end / start) / math.log(piece_ratio)))
+    bounds = np.geomspace(start, end, pieces + 1)
+    piece = np.clip(np.searchsorted(bounds, t_in, side="right") - 1, 0, pieces - 1)
+    values = np.empty(t_in.shape)
+    for i in np.unique(piece):
+        rows = piece == i
+        values[rows] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol)(t_in[rows])[1]
+    E[inside] = values
+    return E
+
+
+#: Pieces of the arrival window are computed outwards from the one holding the advection time
+#: and stop where the mass still to pass (or already passed) at the piece's outer edge is below
+#: this: the window from the flow bounds and 16 moment spreads is far wider than the arrivals
+#: (measured on scenarios/chute.toml: 11 of 18 pieces had less than 1e-10 still to pass).
+NEGLIGIBLE_MASS = 1e-12
+
+
+def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float, tol: float):
+    """The series of the pieces ``[bounds[i], bounds[i+1]]`` that the arrivals need: from the
+    piece holding tau_adv outwards, earlier ones until F at a piece's start is below
+    :data:`NEGLIGIBLE_MASS`, later ones until 1 - F at its end is. Returns the bounds kept and
+    their series."""
+    centre = int(np.clip(np.searchsorted(bounds, tau_adv, side="right") - 1, 0, bounds.size - 2))
+    series = {centre: _LabSeries(layer, Pe, X_L, bounds[centre], bounds[centre + 1], tol)}
+    first = centre
+    while first > 0 and abs(float(series[first](np.array([bounds[first]]))[0][0])) > NEGLIGIBLE_MASS:
+        first -= 1
+        series[first] = _LabSeries(layer, Pe, X_L, bounds[first], bounds[first + 1], tol)
+    last = centre
+    while last < bounds.size - 2 and abs(1.0 - float(series[last](np.array([bounds[last + 1]]))[0][0])) > NEGLIGIBLE_MASS:
+        last += 1
+        series[last] = _LabSeries(layer, Pe, X_L, bounds[last], bounds[last + 1], tol)
+    return bounds[first:last + 2], [series[i] for i in range(first, last + 1)]
+
+
 def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff_ratio: float | None = None,
                    tol: float = RTD_TOL) -> ResidenceTime:
     """The residence-time curve of the release at the station ``X_L = ell/h`` (> 0).
@@ -749,20 +834,11 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
     if not (X_L > 0.0 and Pe > 0.0):
         raise ValueError("the station and the Péclet number must be positive")
     tau_adv = X_L / Pe
-    # the window of arrivals: from when the front (upper edge) reaches the station to when the
-    # rear (lower edge) has passed it
-    upper = lambda t: _lab_windows(layer, Pe, np.array([t]))[1][0]  # noqa: E731
-    lower = lambda t: _lab_windows(layer, Pe, np.array([t]))[0][0]  # noqa: E731
-    start = _crossing(upper, X_L, tau_adv * 1e-12, tau_adv)
-    late = tau_adv * 2.0
-    while lower(late) < X_L:
-        late *= 2.0
-        if late > 1e12 * tau_adv:
-            raise ValueError("the tracer never passes the station (no mixing time?)")
-    end = _crossing(lower, X_L, tau_adv * 1e-3, late)
+    start, end = arrival_window(layer, Pe, X_L)
     pieces = max(1, math.ceil(math.log(end / start) / math.log(PIECE_RATIO)))
     bounds = np.geomspace(start, end, pieces + 1)
-    series = [_LabSeries(layer, Pe, X_L, t0, t1, tol) for t0, t1 in zip(bounds[:-1], bounds[1:])]
+    bounds, series = _arrival_pieces(layer, Pe, X_L, bounds, tau_adv, tol)
+    start, end, pieces = float(bounds[0]), float(bounds[-1]), len(series)
 
     def F_and_E(t):
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -784,8 +860,9 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
         return 0.5 * (lo_t + hi_t)
 
     # mean and spread: int (1 - F) and 2 int tau (1 - F) over [start, end] (F ~ 0 before, ~1 after)
+    # on panels inside the pieces (geometric, like the pieces: the curve's features scale with time)
     xg, wg = gauss_legendre_01(16)
-    edges = np.linspace(start, end, 33)
+    edges = np.geomspace(start, end, 8 * pieces + 1)
     t_nodes = (edges[:-1, None] + np.diff(edges)[:, None] * xg[None, :]).ravel()
     w_nodes = (np.diff(edges)[:, None] * wg[None, :]).ravel()
     rest = 1.0 - F_and_E(t_nodes)[0]
