@@ -52,12 +52,25 @@ def test_csv_numbers_are_full_precision_and_match_the_library():
 def test_one_row_per_scenario_and_output_file(tmp_path):
     paths = sorted(str(p) for p in SCENARIOS.glob("*.toml"))
     out = tmp_path / "out.csv"
-    result = invoke("estimate", *paths, "--format", "csv", "-o", str(out))
+    # --no-distribution: this is about rows and the output file (the DEM table's distribution alone
+    # takes tens of seconds); the next test shows the option changes nothing else
+    result = invoke("estimate", *paths, "--format", "csv", "-o", str(out), "--no-distribution")
     assert result.exit_code == 0 and result.stdout == ""
     table = rows(out.read_text())
     assert len(table) == len(paths)
     dem = next(r for r in table if r["profile"] == "table")
     assert dem["alpha"] == "" and dem["method"] == "quadrature"
+
+
+def test_no_distribution_leaves_exactly_the_distribution_columns_empty():
+    full = rows(invoke("estimate", LANDSLIDE, "--format", "csv").stdout)[0]
+    quick = rows(invoke("estimate", LANDSLIDE, "--format", "csv", "--no-distribution").stdout)[0]
+    assert list(quick) == list(full)
+    skipped = {name for name in full if name.startswith(("x_", "rtd_"))}
+    assert len(skipped) == 9 and all(full[name] != "" for name in skipped)
+    assert all(quick[name] == "" for name in skipped)
+    assert {n: v for n, v in quick.items() if n not in skipped | {"warnings"}} == \
+        {n: v for n, v in full.items() if n not in skipped | {"warnings"}}
 
 
 def test_no_length_leaves_runout_columns_empty(tmp_path):

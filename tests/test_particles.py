@@ -25,7 +25,7 @@ SIGMAS = 4.0
 
 def dem_model():
     scene = load_scenario(SCENARIOS / "dem_profile.toml")
-    result = estimate(scene)
+    result = estimate(scene, distribution=False)  # the tracer model needs the scales only
     model, _ = transverse.tracer_model(scene, result)
     return model, result
 

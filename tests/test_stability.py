@@ -270,8 +270,10 @@ def test_savage_dai_pipeline_over_the_whole_range(alpha, grains, Pe, d, v, lengt
     h = grains * d
     chi = grains**2 / ((1 + alpha) * Pe)
     data = scene("savage-dai", alpha, h, v, length, d=d, chi=chi, units=units)
-    closed = estimate(scenario_from_dict(data))
-    quadrature = estimate(scenario_from_dict(data), method="quadrature")
+    # distribution=False: the dispersivity pipeline is under test here (the distribution over the
+    # same range: test_the_distribution_over_the_whole_range_is_ordered_and_inside_the_flow)
+    closed = estimate(scenario_from_dict(data), distribution=False)
+    quadrature = estimate(scenario_from_dict(data), method="quadrature", distribution=False)
     for result in (closed, quadrature):
         check_sane(result)
         assert result.Pe == pytest.approx(Pe, rel=UNIT_TOL)
@@ -291,7 +293,8 @@ def test_hwang_hogg_pipeline_over_the_whole_range(alpha, h, v, base, K, length, 
     """D = D_b (1 + K |dv/dz|) with every value from 1e-9 to 1e9 in its unit, so q = K shear at
     the bed spans ~1e-27 to ~1e28: finite, D_eff >= D_mean, and f between the two closed models
     (see test_hwang_hogg_lies_between_the_two_closed_models_and_is_monotone_in_q)."""
-    result = estimate(scenario_from_dict(scene("hwang-hogg", alpha, h, v, length, base=base, K=K, units=units)))
+    result = estimate(scenario_from_dict(scene("hwang-hogg", alpha, h, v, length, base=base, K=K, units=units)),
+                      distribution=False)
     check_sane(result)
     assert result.method == "quadrature"
     J = result.enhancement * result.D_mean / result.D0
@@ -309,13 +312,44 @@ def test_constant_pipeline_over_the_whole_range(alpha, Pe, h, length, units):
     value = min(max(h / Pe, 1e-9), 1e9)
     v = Pe * value / h
     data = scene("constant", alpha, h, v, length, value=value, units=units)
-    closed = estimate(scenario_from_dict(data))
-    quadrature = estimate(scenario_from_dict(data), method="quadrature")
+    closed = estimate(scenario_from_dict(data), distribution=False)
+    quadrature = estimate(scenario_from_dict(data), method="quadrature", distribution=False)
     for result in (closed, quadrature):
         check_sane(result)
         assert result.Pe == pytest.approx(Pe, rel=UNIT_TOL)
         assert result.D_mean == result.D0
     assert quadrature.enhancement == pytest.approx(closed.enhancement, rel=QUAD_TOL)
+
+
+@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(model=st.sampled_from(["savage-dai", "constant", "hwang-hogg"]), alpha=st.floats(0.05, 3.5),
+       h=log_uniform(1e-3, 1e3), v=log_uniform(1e-3, 1e3), length=log_uniform(1e-2, 1e5),
+       D=log_uniform(1e-9, 1e1), units=st.integers(0, 11))
+def test_the_distribution_over_the_whole_range_is_ordered_and_inside_the_flow(model, alpha, h, v, length, D, units):
+    """Where the distribution is computed at its stated accuracy (no note), its 5/50/95 % positions
+    are ordered and lie where tracer can be: between the bed's and the surface's travel, widened
+    by 9 axial-diffusion widths (the support bound of physics/distribution.flow_bounds); the
+    residence-time percentiles are ordered and positive. Elsewhere a note says why."""
+    if model == "savage-dai":
+        data = scene(model, alpha, h, v, length, d=h / 100.0, chi=D / (h / 100.0) ** 2 * h / v, units=units)
+    elif model == "constant":
+        data = scene(model, alpha, h, v, length, value=D, units=units)
+    else:
+        data = scene(model, alpha, h, v, length, base=D, K=h / v, units=units)
+    result = estimate(scenario_from_dict(data))
+    notes = " ".join(result.notes)
+    if result.x_p05 is None:
+        assert "distribution at the runout could not be computed" in notes or "moments" in notes, notes
+    elif result.distribution_error <= 1e-6:
+        assert result.x_p05 <= result.x_p50 <= result.x_p95
+        D_top = max(result.D_mean, result.D0) * 1e3  # D/D0 up to 1e3 near a surface where it diverges
+        tail = 9.0 * math.sqrt(2.0 * D_top * result.t_advection)
+        surface = result.v_mean * (1.0 + alpha) / alpha * result.t_advection
+        assert -tail <= result.x_p05 and result.x_p95 <= surface + tail
+    else:
+        assert "distribution at the runout" in notes and "good only to about" in notes, notes
+    if result.rtd_p50 is not None and (result.rtd_error or 0.0) <= 1e-6:
+        assert 0.0 < result.rtd_p05 <= result.rtd_p50 <= result.rtd_p95
 
 
 def test_small_peclet_is_the_first_term_of_the_series():
@@ -364,7 +398,8 @@ def test_extreme_corners_give_no_nan_no_overflow_no_warning():
                 scene("hwang-hogg", alpha, h, v, length, base=1e9, K=1e-12),
             ):
                 for method in ("auto", "quadrature"):
-                    check_sane(estimate(scenario_from_dict(data), method=method))
+                    # the distribution once per corner (it does not depend on how D_eff is computed)
+                    check_sane(estimate(scenario_from_dict(data), method=method, distribution=method == "auto"))
                     count += 1
     assert count == 3 * 4 * 6 * 2
 

@@ -19,5 +19,10 @@ DPI = 150
 #: particles of ``granudisp plot --particles``.
 VERIFY_SEED = 20140601
 PLOT_SEED = 1
+#: ``estimate --samples``: the 5 %/95 % positions at the runout are computed on a random subsample
+#: of this many valid samples. The band edges of a quantity from n samples are order statistics
+#: whose own 95 % interval spans about ±1.96 sqrt(n q (1 - q)) ranks: ±6 ranks of 200 at q = 5 %
+#: (reported with each band, :attr:`granudisp.uncertainty.Band.p05_interval`).
+POSITION_SAMPLES = 200
 #: Threads tracking particles in ``granudisp verify`` (the machine's two cores).
 VERIFY_THREADS = 2

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from . import defaults
 from .ranges import DISTRIBUTIONS, Distribution, RangeError, UncertainScene, parse_range  # noqa: F401
 
 #: The reported quantities, by :class:`granudisp.pipeline.Result` field name (CSV order).
@@ -58,10 +59,8 @@ QUANTITIES = ("D_eff", "sigma_runout", "time_ratio", "sigma_moments", "x_p05", "
 #: The quantities computed on a random subsample of the valid samples: the distribution costs
 #: ~0.02-1 s a sample (more at large Pe before mixing; benchmarks/results/distribution.md).
 SUBSAMPLED = ("x_p05", "x_p95")
-#: Size of that subsample. The band edges of a quantity from n samples are order statistics
-#: whose own 95 % interval spans about ±1.96 sqrt(n q (1 - q)) ranks: ±6 ranks of 200 at q = 5 %
-#: (reported with each band, :attr:`Band.p05_interval`).
-POSITION_SAMPLES = 200
+#: Size of that subsample (:data:`granudisp.defaults.POSITION_SAMPLES`, shown by the CLI).
+POSITION_SAMPLES = defaults.POSITION_SAMPLES
 #: CDF tolerance of each subsampled distribution: its 5/95 % positions are then good to about
 #: 1e-3 of the patch length, far inside the sampling error of the band edges from 200 samples
 #: (several per cent). Measured: at Pe = 9e5 before mixing 1.8 s a sample at 1e-3, 5.6 s at 1e-4.

@@ -6,6 +6,7 @@ import sys
 
 import click
 
+from .. import defaults
 from .options import (EXIT_BAD_INPUT, collector_paused, console_for, each_scenario, echo_error, method_option,
                       output_option, ratio_options, write_text)
 
@@ -19,16 +20,20 @@ from .options import (EXIT_BAD_INPUT, collector_paused, console_for, each_scenar
 @click.option("--check", is_flag=True, help="Compute 𝒟 by closed form and by quadrature, side by side.")
 @ratio_options
 @click.option("-v", "--verbose", is_flag=True, help="Say which steps ran and which were skipped.")
+@click.option("--distribution/--no-distribution", default=True, show_default=True,
+              help="The distribution at the runout and the residence-time curve (x_p*, rtd_*, bodenstein stays): "
+                   "the slow part, seconds a scenario before mixing at large Pe.")
 @click.option("--samples", type=click.IntRange(min=2), default=None,
               help="Sample the scenario's ranges this many times: median, 5–95 % band, regime shares, drivers.")
 @click.option("--seed", type=click.IntRange(min=0), default=None,
               help="Seed for --samples (default: fresh, and reported so the run can be repeated).")
 @click.option("--position-samples", type=click.IntRange(min=0), default=None, metavar="N",
               help="With --samples: compute the 5 %/95 % positions at the runout on a random subsample of N "
-                   "samples (default 200; 0 skips them; up to ~1 s a sample before mixing at large Pe).")
+                   f"samples (default {defaults.POSITION_SAMPLES}; 0 skips them; up to ~1 s a sample before mixing "
+                   "at large Pe).")
 @collector_paused
-def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio, verbose, samples, seed,
-             position_samples):
+def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio, verbose, distribution, samples,
+             seed, position_samples):
     """Estimate the effective dispersivity of each SCENARIO file (TOML).
 
     Files that fail give one error line per mistake; the others are still estimated, and the
@@ -41,6 +46,7 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
       granudisp estimate scenarios/landslide.toml
       granudisp estimate scenarios/*.toml --format csv -o estimates.csv
       granudisp estimate scenarios/chute.toml --format json --check
+      granudisp estimate scenarios/*.toml --no-distribution --format csv
       granudisp estimate scenarios/uncertain/landslide.toml --samples 10000 --seed 1
       granudisp init landslide | granudisp estimate -
     """
@@ -48,6 +54,9 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
     from ..scenario import load_uncertain_scenario
 
     if samples is not None:
+        if not distribution:
+            raise click.BadParameter("does not apply with --samples (use --position-samples 0)",
+                                     param_hint="--no-distribution")
         sys.exit(_estimate_samples(scenarios, fmt, output, method, check, samples, seed, taylor_ratio,
                                    marginal_ratio, verbose, position_samples))
     for name, given in (("--seed", seed), ("--position-samples", position_samples)):
@@ -60,7 +69,7 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
             click.echo(f"note: {path}: {', '.join(d.field for d in uncertain.ranges.values())} given as "
                        "ranges; estimated at their medians (add --samples 10000 for bands)", err=True)
         return run_estimate(uncertain.at_median(), method=method, check=check, taylor_ratio=taylor_ratio,
-                            marginal_ratio=marginal_ratio)
+                            marginal_ratio=marginal_ratio, distribution=distribution)
 
     results, failed = each_scenario(scenarios, estimate_one)
     if results:
