@@ -252,3 +252,64 @@ def test_residence_time_in_the_taylor_regime():
     assert R.sd == pytest.approx(math.sqrt(2.0 / R.bodenstein) * t_adv, rel=1e-2)
     assert R.p05 < R.p50 < R.p95
     assert R.p50 == pytest.approx(t_adv, rel=3.0 / R.bodenstein)
+
+
+# ------------------------------------------------------------------- the slowest branch
+BRANCH_CASES = [(1.5, 0.0, 1.0, None), (0.5, 0.0, 1.0, None), (1.5, 1.0, 0.0, None), (2.5, 0.5, 0.5, 0.9),
+                (1.5, 0.0, 1.0, 0.3)]
+
+
+@pytest.mark.parametrize("alpha, c, b, s0", BRANCH_CASES)
+@pytest.mark.parametrize("Pe", [1e-4, 1.0, 1e3, 1e6])
+def test_branch_series_cumulants_are_the_aris_moments(alpha, c, b, s0, Pe):
+    """kappa_1 and kappa_2 of the Rayleigh–Schrödinger series (no eigendecomposition) against
+    the exact Aris mean and variance of the same basis at tau mu_1 = 40 and 1e6, where every
+    other mode has decayed below e^-40: to 1e-12 (rounding of sums over ~25 modes)."""
+    layer = dist.power_family_layer(alpha, c, b, s0)
+    scale, lam, ell = dist._branch_coefficients(layer.model, Pe)
+    for tau_mu1 in (40.0, 1e6):
+        tau = tau_mu1 / layer.mu1
+        m1, S2, Sd = layer.model.parts(np.array([tau]))
+        mean, variance = Pe * m1[0], Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0]
+        assert (ell[1] - tau * lam[1]) / scale == pytest.approx(mean, rel=1e-12, abs=1e-12 * math.sqrt(variance))
+        assert 2.0 * (ell[2] - tau * lam[2]) / scale**2 == pytest.approx(variance, rel=1e-12)
+
+
+@pytest.mark.parametrize("alpha, c, b, s0", BRANCH_CASES)
+def test_branch_and_modal_transforms_agree_after_mixing(alpha, c, b, s0):
+    """At tau mu_1 = 60 both transforms apply: the branch (where its series converges; the modal
+    terms beyond) and the eigendecompositions. Same percentiles to 1e-9 of the spread (both
+    are good to ~1e-10 here)."""
+    layer = dist.power_family_layer(alpha, c, b, s0)
+    tau = 60.0 / layer.mu1
+    for Pe in (1e-4, 1.0):
+        branch = dist.concentration(layer, Pe, tau)
+        modal = dist._series_distribution  # the modal transform alone, through the same series
+        a, b_ = dist._window(layer, Pe, tau)
+        transform = dist._Transform(layer.model, Pe, b_ - a, tau)
+        transform.extend(branch.terms)
+        phi = transform.at(tau, branch.terms)[:, 0]
+        psi = phi * np.exp(1j * 2.0 * np.pi * np.arange(branch.terms + 1) / (b_ - a) * (a + 0.5 * (b_ - a)))
+        reference = modal(psi, a, b_ - a, tau, Pe, 1024, 0.0)
+        spread = reference.quantile([0.95])[0] - reference.quantile([0.05])[0]
+        assert np.max(np.abs(branch.quantile(Q) - reference.quantile(Q))) < 1e-9 * spread
+
+
+@pytest.mark.parametrize("alpha, c, b", [(1.5, 0.0, 1.0), (0.5, 0.0, 1.0), (2.9, 0.0, 1.0), (1.5, 1.0, 0.0)])
+@pytest.mark.parametrize("Pe", [1e-4, 1e2, 1e6])
+def test_far_past_mixing_the_distribution_is_cornish_fisher(alpha, c, b, Pe):
+    """At tau mu_1 = 1e9 (a runout a billion mixing times long: eigenvalue rounding times tau
+    ruined the modal series there) the distribution is Gaussian with the Aris variance and its
+    small skewness: the Cornish–Fisher quantiles ``mean + sd (z + gamma_1 (z^2 - 1)/6)`` are
+    right to O(gamma_1^2, gamma_2) ~ 1/(tau mu_1) = 1e-9 sd; checked to 1e-8 sd, the variance
+    to 1e-10."""
+    layer = dist.power_family_layer(alpha, c, b)
+    tau = 1e9 / layer.mu1
+    found = dist.concentration(layer, Pe, tau)
+    variance = layer.model.variance(np.array([tau]), Pe)[0]
+    assert found.variance == pytest.approx(variance, rel=1e-10) and found.error < 1e-9
+    sd, skew = math.sqrt(variance), found.skewness
+    assert abs(skew) < 1e-3
+    z = np.array([-1.6448536269514729, -0.6744897501960817, 0.0, 0.6744897501960817, 1.6448536269514729])
+    expected = found.mean + sd * (z + skew * (z**2 - 1.0) / 6.0)
+    assert np.max(np.abs(found.quantile(Q) - expected)) < 1e-8 * sd

@@ -405,6 +405,123 @@ class _Transform:
         return value, rate
 
 
+# ------------------------------------------------------------------- the slowest branch
+#: Once tau mu_1 >= BRANCH_FROM every mode but the slowest branch has decayed below e^-40 (4e-18)
+#: of its amplitude, so the transform is that branch alone: ``amp0(k) exp(-tau lam0(k))``.
+BRANCH_FROM = 40.0
+#: Terms of the power series in k of lam0 and log amp0 (Rayleigh–Schrödinger, exact recursion).
+BRANCH_ORDER = 96
+#: A wavenumber's series is converged when its last terms are below this (absolute, in the
+#: exponent: the coefficient's relative error), or when the coefficient it gives is far below any
+#: tolerance (exponent below BRANCH_NEGLIGIBLE with the last terms counted ten times over).
+BRANCH_TERM_TOL = 1e-13
+BRANCH_NEGLIGIBLE = -46.0  # e^-46 = 1e-20
+#: |k|/scale beyond which the series is not tried (its radius of convergence is near 1, and y^96
+#: would overflow far beyond it).
+BRANCH_REACH = 2.0
+
+
+def _branch_coefficients(model: MomentModel, Pe: float, order: int = BRANCH_ORDER):
+    """``(scale, lam, ell)``: the slowest eigenvalue of ``A(k) = diag(rates) + i k Pe W + k^2 Dm``
+    and the log of its amplitude as power series in ``y = -i k / scale``:
+    ``lam0 = sum lam[m] y^m``, ``log amp0 = sum ell[m] y^m``, so that the cumulant generating
+    function of the distribution at tau (every other mode decayed) is ``ell(y) - tau lam(y)``:
+    the cumulants are ``kappa_m = m! (ell[m] - tau lam[m]) / scale^m``, the Aris moments' long-time
+    form to every order.
+
+    Rayleigh–Schrödinger recursion about the rate-0 mode (simple, ``mu_1 > 0``), no
+    eigendecomposition: with ``A = A0 + y A1 + y^2 A2`` (``A0 = diag(rates)``, ``A1 = -scale Pe W``,
+    ``A2 = -scale^2 Dm``) and ``v = sum y^m v_m`` normalised by ``v[0] = 1``, order m gives
+    ``lam[m] = (A1 v_(m-1) + A2 v_(m-2))[0]`` and ``v_m = (sum_j lam[j] v_(m-j) - A1 v_(m-1) -
+    A2 v_(m-2)) / rates`` on the other modes. A is symmetric for every k, so the left eigenvector
+    is v itself and ``amp0 = (v^T g)(e0^T v)/(v^T v)``. Everything is real. ``scale`` puts the
+    radius of convergence near 1 (a first pass of 16 orders measures the growth of the
+    coefficients), so they neither overflow nor underflow at Pe from 1e-8 to 1e12."""
+    mu1 = float(model.rates[1])
+    scale = mu1 / max(Pe * float(np.linalg.norm(model.W[0])), math.sqrt(mu1 * abs(float(model.Dm[0, 0]))))
+    lam, _ = _branch_recursion(model, Pe, scale, 16)
+    m = np.arange(8, 17)
+    growth = np.max(np.abs(lam[8:17]) ** (1.0 / m))  # ~ 1 / (radius of convergence in y)
+    if np.isfinite(growth) and growth > 0.0:
+        scale /= growth
+    lam, ell = _branch_recursion(model, Pe, scale, order)
+    return scale, lam, ell
+
+
+def _branch_recursion(model: MomentModel, Pe: float, scale: float, order: int):
+    rates = model.rates
+    A1 = -(scale * Pe) * model.W
+    A2 = -(scale * scale) * model.Dm
+    inverse = np.zeros(rates.size)
+    inverse[1:] = 1.0 / rates[1:]
+    v = np.zeros((order + 1, rates.size))
+    v[0, 0] = 1.0
+    lam = np.zeros(order + 1)
+    for m in range(1, order + 1):
+        r = A1 @ v[m - 1] + (A2 @ v[m - 2] if m >= 2 else 0.0)
+        lam[m] = r[0]
+        rhs = np.einsum("j,jn->n", lam[1:m + 1], v[m - 1::-1][:m]) - r
+        v[m, 1:] = rhs[1:] * inverse[1:]
+    p = v @ model.g  # v^T g, term by term
+    q = np.array([np.dot(v[:m + 1, :].ravel(), v[m::-1, :].ravel()) for m in range(order + 1)])  # v^T v
+    return lam, _series_log(p) - _series_log(q)
+
+
+def _series_log(f):
+    """Power-series coefficients of ``log f`` for ``f[0] = 1`` (from ``L' f = f'``)."""
+    L = np.zeros(f.size)
+    for m in range(1, f.size):
+        L[m] = f[m] - np.dot(np.arange(1, m) * L[1:m], f[m - 1:0:-1]) / m
+    return L
+
+
+class _BranchTransform(_Transform):
+    """The transform of the slowest branch alone (valid for tau >= BRANCH_FROM/mu_1), from the
+    power series of :func:`_branch_coefficients`: one term per wavenumber, ``lam[j, 0]`` and
+    ``amp[j, 0]``. ``converged`` turns False when a wavenumber is beyond what the series can give;
+    the caller then takes the modal transform."""
+
+    converged: bool = True
+
+    def extend(self, J: int):
+        """The branch's terms up to j = J; from the first wavenumber where its series has not
+        converged on, the modal terms (the same function of k: mixing the two is exact)."""
+        start = self.lam.shape[0]
+        if J + 1 <= start:
+            return
+        if self.converged:
+            scale, lam_c, ell_c = _branch_coefficients(self.model, self.Pe)
+            y = -1j * (2.0 * np.pi * np.arange(start, J + 1) / self.period) / scale
+            if np.max(np.abs(y)) > BRANCH_REACH:  # past the radius of convergence: the modal terms
+                self.converged = False
+                super().extend(J)
+                return
+            powers = y[:, None] ** np.arange(lam_c.size)[None, :]
+            # the exponent at tau_min, and the size of its last terms up to 2 tau_min (a piece of
+            # the residence-time window spans at most PIECE_RATIO)
+            exponent = powers @ (ell_c - self.tau_min * lam_c)
+            last = np.max(np.abs(powers[:, -4:] * ell_c[-4:]), axis=1) \
+                + 2.0 * self.tau_min * np.max(np.abs(powers[:, -4:] * lam_c[-4:]), axis=1)
+            negligible = exponent.real + 10.0 * last < BRANCH_NEGLIGIBLE  # below 1e-20: 0
+            if np.all((last <= BRANCH_TERM_TOL) | negligible):
+                lam = (powers @ lam_c)[:, None]
+                amp = np.where(negligible, 0.0, np.exp(powers @ ell_c))[:, None]
+                lam[negligible] = 0.0
+                self.lam = np.concatenate([self.lam, lam]) if start else lam
+                self.amp = np.concatenate([self.amp, amp]) if start else amp
+                return
+            self.converged = False
+        super().extend(J)
+
+
+def _transform(model: MomentModel, Pe: float, period: float, tau_min: float) -> _Transform:
+    """The branch transform where every time is past :data:`BRANCH_FROM` mixing times (cheap:
+    no eigendecomposition while its series converges), else the modal one."""
+    if tau_min * float(model.rates[1]) >= BRANCH_FROM:
+        return _BranchTransform(model, Pe, period, tau_min)
+    return _Transform(model, Pe, period, tau_min)
+
+
 def _tail(coefficients):
     """CDF truncation error estimate: ``sum |c_j|/(pi j)`` over the last octave of terms
     (an upper bound of the rest when the coefficients decay), per column."""
@@ -526,7 +643,7 @@ def _series_distribution(psi, a, P, tau, Pe, points, error, method="modal"):
 def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: bool):
     a, b = _window(layer, Pe, tau)
     P = b - a
-    transform = _Transform(layer.model, Pe, P, tau)
+    transform = _transform(layer.model, Pe, P, tau)
     for J in TERMS:
         transform.extend(J)
         phi = transform.at(tau, J)[:, 0]
@@ -535,7 +652,7 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
             break
     error = tail
     if check and layer.check is not None:
-        fine = _Transform(layer.check, Pe, P, tau)
+        fine = _transform(layer.check, Pe, P, tau)
         fine.extend(J)
         difference = np.abs(fine.at(tau, J)[:, 0] - phi)[1:]
         error += float(np.sum(difference / (np.pi * np.arange(1, J + 1))))
@@ -728,7 +845,7 @@ class _LabSeries:
         lo, hi = _lab_windows(layer, Pe, probe)
         a, b = float(np.min(lo)), float(np.max(hi))
         P = b - a
-        transform = _Transform(layer.model, Pe, P, t0)
+        transform = _transform(layer.model, Pe, P, t0)
         for J in TERMS:
             transform.extend(J)
             k_all = 2.0 * np.pi * np.arange(J + 1) / P
