@@ -53,7 +53,7 @@ def test_rows_with_errors_do_not_stop_the_others():
 def test_measured_table_reproduces_the_bagnold_closed_form():
     """scenarios/dem_profile.toml samples Bagnold with Savage–Dai D at 21 heights (4 digits):
     the table path must land within 0.1 % of Eq. (11) for the same flow (measured: 0.02 %)."""
-    table = estimate(load_scenario(SCENARIOS / "dem_profile.toml"))
+    table = estimate(load_scenario(SCENARIOS / "dem_profile.toml"), distribution=False)  # 𝒟 is under test
     h, v, d, chi = 0.02, 0.2, 1e-3, 0.04
     D0 = 2.5 * chi * d**2 * v / h
     closed = D0 / 1.5 * (1 + float(enhancement_savage_dai(1.5)) * (v * h / D0) ** 2)
@@ -67,7 +67,7 @@ def test_savage_dai_computed_from_a_table_profile(tmp_path):
     text = text.replace('[material]\nd = "1 mm"', '[material]\nd = "1 mm"\nchi = 0.04')
     text = text.replace('file = "profiles/dem_bagnold.csv"', f'file = "{SCENARIOS / "profiles/dem_bagnold.csv"}"')
     (tmp_path / "s.toml").write_text(text)
-    result = estimate(load_scenario(tmp_path / "s.toml"))
+    result = estimate(load_scenario(tmp_path / "s.toml"), distribution=False)  # 𝒟 is under test
     assert any("D column is not used" in w for w in result.warnings)
     D0 = 2.5 * 0.04 * 1e-6 * 0.2 / 0.02
     closed = D0 / 1.5 * (1 + 3 / 55 * (0.2 * 0.02 / D0) ** 2)

@@ -273,53 +273,70 @@ def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
     moments' mean where they ran. About 0.1-1 s a row, seconds at Pe >~ 1e4 (a layer per unique
     shape and release, cached).
     """
-    from .physics import distribution
-
     shapes = row_shapes(out, columns, rows, h)
     s0_all = _release_s_column(release_z, h)
     for i, shape in shapes.items():
         s0 = None if np.isnan(s0_all[i]) else float(s0_all[i])
-        hi, D0, ell = float(h[i]), float(out.D0[i]), float(out.length[i])
+        try:
+            layer = distribution_layer(shape, s0)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+            out.add_note([i], f"the distribution at the runout could not be computed ({problem}): x_mean, "
+                              "x_p05..x_p95 and rtd_* are empty")
+            continue
+        hi, D0 = float(h[i]), float(out.D0[i])
         tau = float(out.t_advection[i]) * D0 / hi**2
         Pe = float(out.v_mean[i]) * hi / D0
-        try:
-            layer = distribution_layer(shape, s0)
-            found = distribution.concentration(layer, Pe, tau)
-            x05, x50, x95 = found.quantile([0.05, 0.5, 0.95])
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
-            out.add_note([i], f"the distribution at the runout could not be computed ({problem}): x_mean and "
-                              "x_p05..x_p95 are empty")
-        else:
-            error = found.error
-            sigma = out.sigma_moments[i]
-            if np.isfinite(sigma) and sigma > 0.0:
-                error = max(error, abs(hi * math.sqrt(max(found.variance, 0.0)) / sigma - 1.0))
-            # the mean from the moments where they ran (exact; a uniform release stays centred on
-            # v_mean t), else the distribution's own
-            shift = out.mean_shift_moments[i]
-            moments_ran = np.isfinite(sigma)
-            out.x_mean[i] = ell + (float(shift) if np.isfinite(shift) else 0.0 if moments_ran else hi * found.mean)
-            out.x_p05[i], out.x_p50[i], out.x_p95[i] = ell + hi * x05, ell + hi * x50, ell + hi * x95
-            out.distribution_error[i] = error
-            if not error <= warn_error:
-                out.add_note([i], f"the distribution at the runout ({found.method}) is good only to about {error:.1g} "
-                                  "(of the released mass, or its spread against the moments'): read x_p05..x_p95 to "
-                                  "that accuracy")
-        try:
-            layer = distribution_layer(shape, s0)
-            rtd = distribution.residence_time(layer, Pe, ell / hi, D_eff_ratio=float(out.D_eff[i]) / D0)
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
-            out.add_note([i], f"the residence-time curve at the runout could not be computed ({problem}): rtd_* are "
-                              "empty")
-            continue
-        scale = hi**2 / D0
-        out.rtd_mean[i], out.rtd_sd[i] = rtd.mean * scale, rtd.sd * scale
-        out.rtd_p05[i], out.rtd_p50[i], out.rtd_p95[i] = rtd.p05 * scale, rtd.p50 * scale, rtd.p95 * scale
-        out.rtd_tanks[i] = rtd.tanks
-        out.rtd_error[i] = rtd.error
-        if not rtd.error <= warn_error:
-            out.add_note([i], f"the residence-time curve is good only to about {rtd.error:.1g} (of F): read rtd_* to "
-                              "that accuracy")
+        _fill_positions(out, i, layer, Pe, tau, hi, warn_error)
+        _fill_residence_time(out, i, layer, Pe, hi, D0, warn_error)
+
+
+def _fill_positions(out, i, layer, Pe, tau, hi, warn_error):
+    """Row i's x_mean, x_p05..x_p95 and distribution_error (see :func:`runout_distribution`)."""
+    from .physics import distribution
+
+    ell = float(out.length[i])
+    try:
+        found = distribution.concentration(layer, Pe, tau)
+        x05, x50, x95 = found.quantile([0.05, 0.5, 0.95])
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+        out.add_note([i], f"the distribution at the runout could not be computed ({problem}): x_mean and "
+                          "x_p05..x_p95 are empty")
+        return
+    error = found.error
+    sigma = out.sigma_moments[i]
+    if np.isfinite(sigma) and sigma > 0.0:
+        error = max(error, abs(hi * math.sqrt(max(found.variance, 0.0)) / sigma - 1.0))
+    # the mean from the moments where they ran (exact; a uniform release stays centred on
+    # v_mean t), else the distribution's own
+    shift = out.mean_shift_moments[i]
+    moments_ran = np.isfinite(sigma)
+    out.x_mean[i] = ell + (float(shift) if np.isfinite(shift) else 0.0 if moments_ran else hi * found.mean)
+    out.x_p05[i], out.x_p50[i], out.x_p95[i] = ell + hi * x05, ell + hi * x50, ell + hi * x95
+    out.distribution_error[i] = error
+    if not error <= warn_error:
+        out.add_note([i], f"the distribution at the runout ({found.method}) is good only to about {error:.1g} "
+                          "(of the released mass, or its spread against the moments'): read x_p05..x_p95 to "
+                          "that accuracy")
+
+
+def _fill_residence_time(out, i, layer, Pe, hi, D0, warn_error):
+    """Row i's rtd_* columns and rtd_error (see :func:`runout_distribution`)."""
+    from .physics import distribution
+
+    try:
+        rtd = distribution.residence_time(layer, Pe, float(out.length[i]) / hi, D_eff_ratio=float(out.D_eff[i]) / D0)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+        out.add_note([i], f"the residence-time curve at the runout could not be computed ({problem}): rtd_* are "
+                          "empty")
+        return
+    scale = hi**2 / D0
+    out.rtd_mean[i], out.rtd_sd[i] = rtd.mean * scale, rtd.sd * scale
+    out.rtd_p05[i], out.rtd_p50[i], out.rtd_p95[i] = rtd.p05 * scale, rtd.p50 * scale, rtd.p95 * scale
+    out.rtd_tanks[i] = rtd.tanks
+    out.rtd_error[i] = rtd.error
+    if not rtd.error <= warn_error:
+        out.add_note([i], f"the residence-time curve is good only to about {rtd.error:.1g} (of F): read rtd_* to "
+                          "that accuracy")
 
 
 def residence_curve(scene, result, points: int = 400):

@@ -45,6 +45,19 @@ not needed there; and one eigendecomposition per k gives every time at once, whi
 residence-time curve needs (a Laplace-Talbot inversion, not tried, would need 16-32 solves per
 k and per time).
 
+*The slowest branch* (inside ``"modal"``). Once ``tau mu_1 >= 40`` (:data:`BRANCH_FROM`) every
+mode but the slowest has decayed below e^-40 of its amplitude, so ``cbar_hat = amp0(k)
+exp(-tau lam0(k))``. Both come as power series in k from an exact Rayleigh–Schrödinger
+recursion in real arithmetic (:func:`_branch_coefficients`; their Taylor coefficients are the
+long-time Aris cumulants to every order), evaluated wherever the series has converged (its
+radius is where the branch meets the next, ``k Pe |W|`` or ``k^2 D`` ~ ``mu_1``) and the modal
+eigendecompositions beyond. It matters far past mixing: the eigenvalue of a decomposition is
+good to ``eps`` times the matrix, and ``tau`` multiplies that (at ``tau mu_1 = 1e9`` the modal
+series' variance was 100 times too large); the series' is exact to rounding there (variance to
+1e-14 of Aris's, quantiles to 1e-8 sd of Cornish–Fisher's, tests/test_distribution.py), and
+costs no eigendecomposition. Where the needed wavenumbers reach its radius (large Pe at
+``tau mu_1`` ~ 40-500) the modal terms take over and nothing is gained.
+
 *Short-time kernel* (``method = "shear-kernel"``, uniform release on the power family). Each
 tracer stays near its depth; its position is a Gaussian with mean ``Pe (tau w + tau^2/2 (Dt
 w')')`` (Ito drift of w along the depth walk) and variance ``2 Dt tau + (2/3) Pe^2 Dt w'^2
@@ -936,6 +949,24 @@ def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float,
     return bounds[first:last + 2], [series[i] for i in range(first, last + 1)]
 
 
+def _arrival_moments(F, start: float, end: float, pieces: int, bodenstein: float | None):
+    """Mean and standard deviation of the arrival time: ``int (1 - F)`` and ``2 int tau (1 - F)``
+    over [start, end] (F ~ 0 before, ~1 after), on 8 geometric Gauss–Legendre panels a piece
+    (like the pieces: the curve's features scale with time)."""
+    xg, wg = gauss_legendre_01(16)
+    edges = np.geomspace(start, end, 8 * pieces + 1)
+    t_nodes = (edges[:-1, None] + np.diff(edges)[:, None] * xg[None, :]).ravel()
+    w_nodes = (np.diff(edges)[:, None] * wg[None, :]).ravel()
+    rest = 1.0 - F(t_nodes)
+    mean = start + float(np.sum(w_nodes * rest))
+    second = start**2 + 2.0 * float(np.sum(w_nodes * t_nodes * rest))
+    if not second - mean**2 > 0.0:
+        raise ValueError(f"the arrival times are not resolved (Bodenstein number {bodenstein:.2g}: axial "
+                         "diffusion carries the tracer back and forth across the station)" if bodenstein else
+                         "the arrival times are not resolved")
+    return mean, math.sqrt(second - mean**2)
+
+
 def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff_ratio: float | None = None,
                    tol: float = RTD_TOL) -> ResidenceTime:
     """The residence-time curve of the release at the station ``X_L = ell/h`` (> 0).
@@ -976,16 +1007,8 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
             lo_t, hi_t = np.where(below, mid, lo_t), np.where(below, hi_t, mid)
         return 0.5 * (lo_t + hi_t)
 
-    # mean and spread: int (1 - F) and 2 int tau (1 - F) over [start, end] (F ~ 0 before, ~1 after)
-    # on panels inside the pieces (geometric, like the pieces: the curve's features scale with time)
-    xg, wg = gauss_legendre_01(16)
-    edges = np.geomspace(start, end, 8 * pieces + 1)
-    t_nodes = (edges[:-1, None] + np.diff(edges)[:, None] * xg[None, :]).ravel()
-    w_nodes = (np.diff(edges)[:, None] * wg[None, :]).ravel()
-    rest = 1.0 - F_and_E(t_nodes)[0]
-    mean = start + float(np.sum(w_nodes * rest))
-    second = start**2 + 2.0 * float(np.sum(w_nodes * t_nodes * rest))
-    sd = math.sqrt(max(second - mean**2, 0.0))
+    mean, sd = _arrival_moments(lambda t: F_and_E(t)[0], start, end, pieces, Pe * X_L / D_eff_ratio
+                                if D_eff_ratio else None)
     t_first, t_last, p05, p50, p95 = when([1e-3, 1.0 - 1e-3, 0.05, 0.5, 0.95])
     t = np.linspace(t_first, t_last, points)
     F, E = F_and_E(t)
