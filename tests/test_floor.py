@@ -142,9 +142,36 @@ def test_the_pipeline_with_a_floor_and_todays_verdicts_without():
     assert floored.D_eff == pytest.approx(floored.D0 * (mean[0] + floored.Pe**2 * J[0]), rel=1e-13)
     assert floored.method == "quadrature"
     assert floored.t_mix == pytest.approx(0.01**2 / (floored.D0 * mixing.floor_mixing(4.5, phi).mu), rel=1e-13)
-    assert floored.sigma_moments is None
-    assert any("With a diffusivity floor" in w for w in floored.warnings)
+    # the finite-time answers take the floor too: sigma(t_adv) against the floored hierarchy on a
+    # finer basis (degree 16, as in the slope test above; the pipeline's 8/12 pair states
+    # ~1e-12), and the distribution is there, ordered, with its accuracy stated
+    spectrum = mixing.floor_spectrum(4.5, phi, 16)
+    model = MomentModel.from_spectrum(spectrum, 1.0 / 4.5 - 5.5 / 4.5 * spectrum.s**4.5, None)
+    tau = floored.t_advection * floored.D0 / 0.01**2
+    exact = 0.01 * math.sqrt(model.variance(np.array([tau]), floored.Pe)[0])
+    assert floored.sigma_moments == pytest.approx(exact, rel=1e-9) and floored.moment_error < 1e-9
+    assert floored.x_p05 < floored.x_p50 < floored.x_p95 and floored.distribution_error is not None
+    assert floored.rtd_p05 < floored.rtd_p50 < floored.rtd_p95
+    assert not any("With a diffusivity floor" in w for w in floored.warnings)
     data["diffusivity"]["model"] = "constant"
     data["diffusivity"]["value"] = "1e-6 m^2/s"
     with pytest.raises(Exception, match="diffusivity.floor: given, but diffusivity model constant does not use it"):
         scenario_from_dict(data)
+
+
+def test_a_floor_that_never_binds_gives_the_unfloored_finite_time_answers():
+    """Bagnold (alpha = 1.5) with a floor 1e-12 of D0: it binds only where s < 1e-24, so the
+    moments and the distribution on the floored basis (piecewise polynomials with an edge at the
+    kink) equal those of the power-family basis (Jacobi functions) to their stated accuracies:
+    sigma(t_adv) to 1e-8, the 5/50/95 % positions to 1e-6 of the spread (the issue's targets)."""
+    data = copy.deepcopy(SCENE)
+    data["flow"]["profile"]["alpha"] = 1.5
+    data["flow"]["length"] = "5 m"
+    plain = estimate(scenario_from_dict(data))
+    data["diffusivity"]["floor"] = f"{1e-12 * plain.D0!r} m^2/s"
+    floored = estimate(scenario_from_dict(data))
+    assert floored.sigma_moments == pytest.approx(plain.sigma_moments, rel=1e-8)
+    assert floored.skewness == pytest.approx(plain.skewness, rel=1e-6)
+    spread = plain.x_p95 - plain.x_p05
+    for name in ("x_p05", "x_p50", "x_p95"):
+        assert abs(getattr(floored, name) - getattr(plain, name)) < 1e-6 * spread, name

@@ -413,7 +413,8 @@ def test_results_do_not_depend_on_the_units_written(model, magnitude):
     h, v, length = 0.7 * magnitude, 3.0 * magnitude, 900.0 * magnitude
     kwargs = {"savage-dai": {"d": h / 50, "chi": 0.04}, "constant": {"value": 2e-3 * magnitude},
               "hwang-hogg": {"base": 2e-3 * magnitude, "K": 0.05}}[model]
-    results = [estimate(scenario_from_dict(scene(model, 1.5, h, v, length, units=u, **kwargs))) for u in range(12)]
+    results = [estimate(scenario_from_dict(scene(model, 1.5, h, v, length, units=u, **kwargs)), distribution=False)
+               for u in range(12)]  # the distribution reads the same dimensionless numbers
     for other in results[1:]:
         for name in NUMBERS:
             if getattr(results[0], name) is not None:
@@ -428,9 +429,9 @@ def test_rheology_speed_in_other_units():
                 "diffusivity": {"model": "savage-dai"},
                 "rheology": {"I0": 0.279, "theta0": theta0, "theta2": theta2, "g": g}}
     si = estimate(scenario_from_dict(data("0.5 mm", "0.01 m", "9.81 m/s^2", "0.4363323129985824 rad",
-                                          "20.9 deg", "32.76 deg", "1 m")))
+                                          "20.9 deg", "32.76 deg", "1 m")), distribution=False)
     other = estimate(scenario_from_dict(data("500 µm", "10 mm", f"{9.81 / 0.3048!r} ft/s^2", "25 deg",
-                                             f"{math.radians(20.9)!r} rad", "32.76 deg", "100 cm")))
+                                             f"{math.radians(20.9)!r} rad", "32.76 deg", "100 cm")), distribution=False)
     check_sane(si)
     for name in NUMBERS + ("inertial_number",):
         assert getattr(other, name) == pytest.approx(getattr(si, name), rel=UNIT_TOL), name
@@ -445,7 +446,7 @@ def test_rheology_at_the_edges_of_the_steady_range(incline):
             "flow": {"h": "1 cm", "incline": incline, "length": "1 m", "profile": {"shape": "bagnold"}},
             "diffusivity": {"model": "savage-dai"},
             "rheology": {"I0": 0.279, "theta0": "20.9 deg", "theta2": "32.76 deg"}}
-    result = estimate(scenario_from_dict(data))
+    result = estimate(scenario_from_dict(data), distribution=False)  # the speed is under test
     check_sane(result)
     assert math.isfinite(result.inertial_number) and result.inertial_number > 0
     if not 1e-3 <= result.inertial_number <= 1e-1:

@@ -157,11 +157,12 @@ def _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments, distri
                                                np.nan)
     release_z = col.get("release_z", np.full(len(columns), np.nan))
     # the moments at a finite time exist without a mixing time too (Savage–Dai alpha > 3)
-    unfloored = with_runout & ~(col["D_floor"] > 0.0)  # the finite-time methods take D without a floor
+    # the finite-time methods take the floor on the power family (its own basis, transverse.FloorShape)
+    supported = with_runout & ~((col["D_floor"] > 0.0) & (columns.profile == "table"))
     if moments:
-        transverse.runout_moments(out, columns, unfloored, h, release_z)
+        transverse.runout_moments(out, columns, supported, h, release_z)
     if distribution:
-        transverse.runout_distribution(out, columns, unfloored, h, release_z, DISTRIBUTION_WARN_ERROR)
+        transverse.runout_distribution(out, columns, supported, h, release_z, DISTRIBUTION_WARN_ERROR)
     _flow_reach_warning(out, columns, with_runout, moments)
 
 
@@ -366,11 +367,9 @@ def _with_warnings(result: Result, scene: Scene, computed: tuple[str, ...] = ())
             "Tracer near the surface barely mixes across the depth, and Taylor–Aris dispersion does not apply."
         )
     notes += _finite_time_warnings(result)
-    if scene.D_floor:
-        notes.append("With a diffusivity floor, 𝒟, D̄ and the mixing time include it (D = max(χd²|dv/dz|, floor)), "
-                     "but the moments at the runout (σ(t_adv), skewness), the distribution and the particle check "
-                     "are not computed: those methods take D without the floor. Read the spread from Taylor's σ "
-                     "where the runout is many mixing times.")
+    if scene.D_floor and scene.profile == "table":
+        notes.append("With a diffusivity floor on a profile table, the moments at the runout (σ(t_adv), skewness) "
+                     "and the distribution are not computed: the table's methods take D without the floor.")
     notes += list(computed)
     return dataclasses.replace(result, warnings=tuple(notes))
 

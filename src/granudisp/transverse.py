@@ -36,6 +36,9 @@ MOMENT_SIZES = {"uniform": (32, 48), "point": (40, 56)}
 #: Polynomial degrees per table interval for the moments, likewise (the DEM table: 3e-12 for a
 #: uniform release at degree 4, ~1e-10 for a release at one height at degree 8).
 MOMENT_TABLE_DEGREES = {"uniform": (4, 5), "point": (7, 8)}
+#: Degrees per element (coarse, fine) of the floored Savage–Dai moments; their difference is the
+#: stated moment error (the Ritz values converge exponentially in the degree, mixing.FLOOR_DEGREES).
+MOMENT_FLOOR_DEGREES = {"uniform": (8, 12), "point": (10, 14)}
 
 
 def release_s(release_z: float | None, h: float) -> float | None:
@@ -83,6 +86,15 @@ class TableShape:
     w_nodes: tuple
     Dt_left: tuple
     Dt_right: tuple
+
+
+@dataclass(frozen=True)
+class FloorShape:
+    """Savage–Dai with a floor on the power family: ``D/D0 = max(s^(alpha-1), phi)``,
+    ``phi = D_floor/D0`` (the profile of paper Eq. 16)."""
+
+    alpha: float
+    phi: float
 
 
 def table_shape(table, name, D0, D_c=None, beta=None) -> TableShape:
@@ -165,7 +177,18 @@ def moment_models(shape, release_s):
     kind = "uniform" if release_s is None else "point"
     if isinstance(shape, TableShape):
         return tuple(table_moment_model(shape, release_s, p) for p in MOMENT_TABLE_DEGREES[kind])
+    if isinstance(shape, FloorShape):
+        return tuple(floor_moment_model(shape, release_s, p) for p in MOMENT_FLOOR_DEGREES[kind])
     return moment_method.power_moment_models(*shape, release_s)
+
+
+@lru_cache(maxsize=256)
+def floor_moment_model(shape: FloorShape, release_s, degree: int) -> moment_method.MomentModel:
+    """The moment hierarchy of Savage–Dai with a floor (cached): the floored spectrum
+    (:func:`~granudisp.physics.mixing.floor_spectrum`) with the profile of paper Eq. 16."""
+    spectrum = mixing.floor_spectrum(shape.alpha, shape.phi, degree)
+    w = 1.0 / shape.alpha - (1.0 + shape.alpha) / shape.alpha * np.power(spectrum.s, shape.alpha)
+    return moment_method.MomentModel.from_spectrum(spectrum, w, release_s)
 
 
 def _release_s_column(release_z, h):
@@ -184,7 +207,8 @@ def runout_moments(out, columns, rows, h, release_z):
     :func:`~granudisp.physics.moments.uniform_release_moments` (vectorised, a table look-up for
     Savage–Dai and constant D); a release at one height through
     :func:`~granudisp.physics.moments.power_runout_moments` once per unique shape and height;
-    a table through its moment models (E-function sums for sigma, Talbot for the third moment).
+    a table, or Savage–Dai with a floor, through its moment models (E-function sums for sigma,
+    Talbot for the third moment).
     The moments at a finite time exist without a mixing time too (Savage–Dai alpha > 3), so
     those rows are computed as well; their error estimates say how far to trust them. A row
     the solver refuses gets a note and empty moments.
@@ -195,8 +219,9 @@ def runout_moments(out, columns, rows, h, release_z):
         tau_all[rows] = out.t_advection[rows] * out.D0[rows] / h[rows] ** 2
         Pe_all[rows] = out.v_mean[rows] * h[rows] / out.D0[rows]
     s0_all = _release_s_column(release_z, h)
-    table_rows = rows & (columns.profile == "table")
-    power_rows = rows & ~table_rows
+    floored = rows & (columns.profile != "table") & (columns.numeric["D_floor"] > 0.0)
+    model_rows = rows & ((columns.profile == "table") | floored)  # through their moment models
+    power_rows = rows & ~model_rows
     if power_rows.any():
         alpha, c, b = power_shapes(columns, power_rows, h, out.v_mean)
         index = np.flatnonzero(power_rows)
@@ -223,9 +248,9 @@ def runout_moments(out, columns, rows, h, release_z):
                 continue
             _store_moments(out, i, h[i], r.variance, r.third, np.maximum(r.sigma_error, r.skewness_error),
                            h[i] * r.mean)
-    if table_rows.any():
+    if model_rows.any():
         groups = {}
-        for i, shape in zip(np.flatnonzero(table_rows), table_shapes(columns, table_rows, out.D0)):
+        for i, shape in row_shapes(out, columns, model_rows, h).items():
             s0 = None if np.isnan(s0_all[i]) else float(s0_all[i])
             groups.setdefault((shape, s0), []).append(i)
         for (shape, s0), members in groups.items():
@@ -435,19 +460,27 @@ def distribution_layer(shape, release_s):
 
     if isinstance(shape, TableShape):
         return _table_layer(shape, release_s)
+    if isinstance(shape, FloorShape):
+        return distribution.floor_layer(shape.alpha, shape.phi, release_s)
     return distribution.power_family_layer(*(float(v) for v in shape), release_s)
 
 
 def row_shapes(out, columns, rows, h) -> dict:
     """``{row index: shape}`` for the rows (mask) with a result: ``(alpha, c, b)`` on the power
-    family, a :class:`TableShape` on a table (the shapes the moments use)."""
+    family (a :class:`FloorShape` with a diffusivity floor), a :class:`TableShape` on a table
+    (the shapes the moments use)."""
+    from .physics.diffusivity import floor_ratio
+
     shapes = {}
     table_rows = rows & (columns.profile == "table")
     power_rows = rows & ~table_rows
     if power_rows.any():
         alpha, c, b = power_shapes(columns, power_rows, h, out.v_mean)
-        for i, key in zip(np.flatnonzero(power_rows), zip(alpha.tolist(), c.tolist(), b.tolist())):
-            shapes[int(i)] = key
+        index = np.flatnonzero(power_rows)
+        phi = floor_ratio(columns.numeric["D_floor"][index], out.D0[index])
+        for i, key, floor in zip(index, zip(alpha.tolist(), c.tolist(), b.tolist()), phi.tolist()):
+            # the floor is Savage–Dai's (c = 0, b = 1 on the power family)
+            shapes[int(i)] = FloorShape(key[0], floor) if floor > 0.0 else key
     if table_rows.any():
         for i, shape in zip(np.flatnonzero(table_rows), table_shapes(columns, table_rows, out.D0)):
             shapes[int(i)] = shape
@@ -457,12 +490,9 @@ def row_shapes(out, columns, rows, h) -> dict:
 def scene_layer(scene, result):
     """The distribution layer of one estimated scene and its dimensionless runout:
     ``(layer, Pe, tau_adv, X_L)`` with ``tau_adv = t_adv D0/h^2`` and ``X_L = length/h``.
-    Raises ValueError without a runout length, or with a diffusivity floor (the distribution
-    takes D without it)."""
+    Raises ValueError without a runout length."""
     if result.length is None or result.t_advection is None:
         raise ValueError("no runout length (flow.length)")
-    if scene.D_floor:
-        raise ValueError("the distribution is not computed with a diffusivity floor (diffusivity.floor)")
     columns = SceneColumns.from_scenes([scene])
     h = np.array([result.h])
     out = _OneRow(v_mean=np.array([result.v_mean]), D0=np.array([result.D0]))

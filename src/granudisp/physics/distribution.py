@@ -234,6 +234,33 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
                  Dt_tail=Dt_tail, release_s=release_s, profile=_PowerProfile(alpha, c, b))
 
 
+#: Degrees per element (working, check) of the floored Savage–Dai basis
+#: (:func:`~granudisp.physics.mixing.floor_spectrum`).
+FLOOR_DEGREES = {"uniform": (8, 10), "point": (10, 12)}
+
+
+@lru_cache(maxsize=128)
+def floor_layer(alpha: float, phi: float, release_s=None, degrees=None, check: bool = True) -> Layer:
+    """The :class:`Layer` of Savage–Dai with a floor on the power family: ``v/v_mean = (1 +
+    alpha)/alpha (1 - s^alpha)`` (paper Eq. 16), ``D/D0 = max(s^(alpha - 1), phi)`` (Fan et al.
+    2015), on the piecewise-polynomial basis with an element edge at the kink
+    (:func:`~granudisp.physics.mixing.floor_spectrum`). No short-time kernel. Cached."""
+    from .mixing import floor_spectrum
+
+    alpha, phi = float(alpha), float(phi)
+    kind = "uniform" if release_s is None else "point"
+    degrees = FLOOR_DEGREES[kind] if degrees is None else degrees
+
+    def model(p):
+        spectrum = floor_spectrum(alpha, phi, p)
+        w = 1.0 / alpha - (1.0 + alpha) / alpha * np.power(spectrum.s, alpha)
+        return MomentModel.from_spectrum(spectrum, w, release_s)
+
+    Dt_tail = max(phi, 1.0, 1e-3 ** (alpha - 1.0))  # D/D0's largest value on [1e-3, 1]
+    return Layer(model(degrees[0]), model(degrees[1]) if check else None, w_min=-1.0, w_max=1.0 / alpha,
+                 Dt_tail=Dt_tail, release_s=release_s)
+
+
 def table_layer(s_nodes, w_nodes, Dt_left, Dt_right, release_s=None, degrees=None, check: bool = True) -> Layer:
     """The :class:`Layer` of a profile table: nodes ``s_nodes`` (0 surface to 1 bed), ``w_nodes``
     (``v/v_mean - 1``, piecewise linear), D/D0 at the two ends of each interval. No short-time
