@@ -59,7 +59,7 @@ def section_cost(lines):
         for release in (None, 1.0):
             lay = dist.power_family_layer(*shape, release_s=release)  # as a caller gets it (with check basis)
             ref = dist.power_family_layer(*shape, release_s=release, sizes=(48, 56), check=False)
-            for tau_mu in (1e-5, 1e-3, 0.03, 0.3, 1.0, 10.0):
+            for tau_mu in (1e-5, 1e-3, 0.03, 0.3, 1.0, 10.0, 100.0, 1e6):
                 for Pe in (100.0, 1e4):
                     tau = tau_mu / lay.mu1
                     seconds, D = timed(lambda: dist.concentration(lay, Pe, tau))

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from granudisp import fit as F
+from granudisp import estimate, fit as F
 from granudisp.cli import main
 from granudisp.scenario import load_scenario
 
@@ -166,11 +166,19 @@ def test_cli_formats(lab, tmp_path, scenarios_dir):
     assert wrong.exit_code == 2 and wrong.output.startswith("error: ") and len(wrong.output.splitlines()) == 1
 
 
-def test_a_scene_without_the_forward_model_is_refused(lab):
+def test_a_floor_has_every_forward_model(lab):
+    """Savage–Dai with a floor (issue 9): the moments and the curves take it on the power family.
+    sigma(x) at stations is the pipeline's sigma_moments there (same engine, 1e-12)."""
     floored = dataclasses.replace(lab, D_floor=1e-5)
-    spreads = F.Data("sigma", np.array([1.0, 2.0, 3.0]), np.array([0.1, 0.2, 0.3]), "x", "sigma", "m")
-    with pytest.raises(F.FitError, match="no sigma model"):
-        F.fit(floored, spreads, ["diffusivity.floor"])
-    curve = F.Data("rtd", np.array([1.0, 2.0, 3.0]), np.array([0.1, 0.2, 0.1]), "t", "c", "")
-    with pytest.raises(F.FitError, match="without the floor"):
-        F.fit(floored, curve, ["material.chi"])
+    stations = np.array([2.0, 5.0, 10.0])
+    sigma = np.ravel(F.sigma_model(floored, [], [], stations))
+    for x, s in zip(stations, sigma):
+        assert s == pytest.approx(estimate(dataclasses.replace(floored, length=float(x)),
+                                           distribution=False).sigma_moments, rel=1e-12)
+    # the curves take the floor on the power family (issue 9's floor in the distribution): a
+    # residence-time model exists, finite, zero before the front, a unit-area flux after
+    result = estimate(floored, distribution=False)
+    times = np.linspace(0.02, 6.0, 600) * result.t_advection
+    E = F.rtd_model(floored, [], [], times)
+    assert np.all(np.isfinite(E)) and E[0] == 0.0
+    assert np.sum(E) * (times[1] - times[0]) == pytest.approx(1.0, abs=1e-3)

@@ -429,9 +429,10 @@ def fit(scene: Scene, data: Data, parameter_specs, time: float | None = None) ->
     if data.kind == "rtd" and scene.length is None:
         raise FitError("the scenario has no flow.length: a breakthrough curve is recorded at x = length")
     floor = scene.D_floor is not None or any(p.attribute == "D_floor" for p in parameters)
-    if floor and data.kind != "sigma":
-        raise FitError("with a diffusivity floor the engine's distribution and residence-time curve take D without "
-                       "the floor, so a curve cannot be fitted (expected spreads at stations, x and sigma)")
+    if floor and data.kind != "sigma" and scene.profile == "table":
+        raise FitError("with a diffusivity floor on a profile table the engine's distribution and residence-time "
+                       "curve take D without the floor, so a curve cannot be fitted (expected spreads at stations, "
+                       "x and sigma)")
     objective = _Objective(scene, parameters, data, time)
     lower = np.log([p.low for p in parameters])
     upper = np.log([p.high for p in parameters])
