@@ -59,7 +59,9 @@ def table(text: str) -> list[dict]:
 def estimate_rows(*paths, distribution: bool = False) -> list[dict]:
     """`granudisp estimate --format csv` on the paths, as dicts of the printed text (less the
     distribution columns, unless ``distribution``)."""
-    result = invoke("estimate", *paths, "--format", "csv")
+    # --no-distribution where the distribution is not compared: it would be computed and dropped
+    # (tests/test_cli.py shows the option changes no other column)
+    result = invoke("estimate", *paths, "--format", "csv", *(() if distribution else ("--no-distribution",)))
     assert result.exit_code == 0, result.output
     return [row if distribution else without_distribution(row) for row in table(result.stdout)]
 

@@ -17,7 +17,10 @@ def test_each_template_estimates(kind, tmp_path):
     assert result.exit_code == 0, result.output
     assert target.read_text(encoding="utf-8").startswith("# granudisp scenario template")
     load_scenario(target)  # the loader's verdict on every field
-    result = CliRunner().invoke(main, ["estimate", str(target), "--format", "json"])
+    # the table template's distribution takes tens of seconds (tests/test_scenario.py runs the
+    # shipped DEM scenario's in full); here the template's verdict is under test
+    quick = ["--no-distribution"] if kind == "table" else []
+    result = CliRunner().invoke(main, ["estimate", str(target), "--format", "json", *quick])
     assert result.exit_code == 0, result.output
 
 

@@ -55,7 +55,7 @@ def test_long_times_grow_as_two_D_eff_t_with_the_engines_D_eff(shape, release):
 def test_long_times_on_the_measured_table():
     """The same on the DEM table (piecewise linear v and D), against the table quadrature."""
     scene = load_scenario(SCENARIOS / "dem_profile.toml")
-    result = estimate(scene)
+    result = estimate(scene, distribution=False)  # the scales and D_eff only
     shape = transverse.table_shapes(SceneColumns.from_scenes([scene]), np.array([True]), np.array([result.D0]))[0]
     t_mix = result.t_mix * result.D0 / result.h**2
     tau = np.array([40.0, 80.0]) * t_mix

@@ -35,7 +35,7 @@ def test_columns_of_many_give_exactly_what_single_scenes_give():
         scenes.append(scenario_from_dict(data))
     out = run(SceneColumns.from_scenes(scenes))
     for i, scene in enumerate(scenes):
-        single = estimate(scene)
+        single = estimate(scene, distribution=False)  # the dispersion columns are compared
         for name in ("D0", "D_mean", "Pe", "enhancement", "D_eff", "sigma_runout"):
             assert out[name][i] == getattr(single, name), (i, name)
 

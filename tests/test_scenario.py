@@ -62,7 +62,8 @@ def test_incline_in_degrees_or_radians():
     path = Path(__file__).parent / "_tmp_chute_rad.toml"
     try:
         path.write_text(text)
-        _assert_same(estimate(chute), estimate(load_scenario(path)))
+        # the speed from the incline is under test (the distribution reads the same scales)
+        _assert_same(estimate(chute, distribution=False), estimate(load_scenario(path), distribution=False))
     finally:
         path.unlink()
 
