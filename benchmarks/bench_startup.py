@@ -5,7 +5,9 @@
 
 Measured side by side, interleaved run by run so that load on a shared machine hits all alike:
 
-- ``granudisp estimate scenarios/landslide.toml`` (the console script; a rich table);
+- ``granudisp estimate scenarios/landslide.toml --no-distribution`` (the console script; a rich
+  table; the start-up the target is about), and the default estimate beside it, which adds the
+  distribution at the runout and the residence-time curve (about 0.1-0.3 s of numerics here);
 - the floor: ``python -c "import numpy, pint, pydantic, click, rich"`` plus building the pint
   registry as granudisp does (``pint.UnitRegistry(cache_folder=":auto:")``), the target's
   reference; the issue asks for the first to take at most 1.3 times the second;
@@ -42,7 +44,8 @@ PYTHON = sys.executable
 FLOOR_IMPORTS = "import numpy, pint, pydantic, click, rich"
 
 COMMANDS = {
-    "estimate": [shutil.which("granudisp") or "granudisp", "estimate", SCENARIO],
+    "estimate": [shutil.which("granudisp") or "granudisp", "estimate", SCENARIO, "--no-distribution"],
+    "estimate, with the distribution (default)": [shutil.which("granudisp") or "granudisp", "estimate", SCENARIO],
     "floor (imports + registry, disk cache)": [PYTHON, "-c", FLOOR_IMPORTS + "; pint.UnitRegistry(cache_folder=':auto:')"],
     "imports + registry, no disk cache": [PYTHON, "-c", FLOOR_IMPORTS + "; pint.UnitRegistry()"],
     "imports only": [PYTHON, "-c", FLOOR_IMPORTS],
@@ -183,7 +186,7 @@ def main():
     commit = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT, capture_output=True,
                             text=True).stdout.strip() or "unknown"
 
-    lines = [f"# Start-up: `granudisp estimate {SCENARIO}` against its floor", "",
+    lines = [f"# Start-up: `granudisp estimate {SCENARIO} --no-distribution` against its floor", "",
              f"Measured by `benchmarks/bench_startup.py --runs {args.runs}` at commit {commit} "
              f"(Python {sys.version.split()[0]}, "
              f"{os.cpu_count()} cores, load average {load:.2f} at the end); commands interleaved run by run. "

@@ -530,7 +530,9 @@ class _BranchTransform(_Transform):
         if J + 1 <= start:
             return
         if self.converged:
-            scale, lam_c, ell_c = _branch_coefficients(self.model, self.Pe)
+            if not hasattr(self, "_coefficients"):  # once per transform (its stages share them)
+                self._coefficients = _branch_coefficients(self.model, self.Pe)
+            scale, lam_c, ell_c = self._coefficients
             y = -1j * (2.0 * np.pi * np.arange(start, J + 1) / self.period) / scale
             if np.max(np.abs(y)) > BRANCH_REACH:  # past the radius of convergence: the modal terms
                 self.converged = False
@@ -864,12 +866,21 @@ def _lab_windows(layer: Layer, Pe: float, tau):
     return lo, hi
 
 
-def _crossing(edge, target, tau_lo, tau_hi, iterations=80):
-    """The tau in [tau_lo, tau_hi] (geometric bisection) where the increasing edge(tau) reaches target."""
-    lo, hi = tau_lo, tau_hi
+def _crossing(edge, target, tau_lo, tau_hi, iterations=12, grid=64):
+    """The tau in [tau_lo, tau_hi] where the increasing ``edge(tau)`` (vectorised in tau) reaches
+    target: the bracket from one call on ``grid`` geometric points, then ``iterations`` geometric
+    bisections in it (a 1e12 range: to 4e-4 relative, far inside the 16 moment spreads of margin
+    the edges carry; each call of the edge costs a moment sum, ~1 ms)."""
+    t = np.geomspace(tau_lo, tau_hi, grid + 1)
+    above = np.flatnonzero(np.asarray(edge(t)) >= target)
+    if above.size == 0:
+        return float(tau_hi)
+    if above[0] == 0:
+        return float(tau_lo)
+    lo, hi = float(t[above[0] - 1]), float(t[above[0]])
     for _ in range(iterations):
         mid = math.sqrt(lo * hi)
-        if edge(mid) < target:
+        if edge(np.array([mid]))[0] < target:
             lo = mid
         else:
             hi = mid
@@ -909,20 +920,19 @@ class _LabSeries:
         return 1.0 - cdf, -(2.0 / P) * np.real(self.weight @ dphi)
 
 
-def arrival_window(layer: Layer, Pe: float, X_L: float, iterations: int = 80) -> tuple[float, float]:
+def arrival_window(layer: Layer, Pe: float, X_L: float) -> tuple[float, float]:
     """``(start, end)``: from when the front of the tracer's extent (:func:`_lab_windows`) reaches
-    the station ``X_L`` to when its rear has passed it (geometric bisection, ``iterations``
-    halvings of a 1e12 range). Raises ValueError where the rear never passes (no mixing time)."""
+    the station ``X_L`` to when its rear has passed it (:func:`_crossing`). Raises ValueError
+    where the rear never passes (no mixing time)."""
     tau_adv = X_L / Pe
-    upper = lambda t: _lab_windows(layer, Pe, np.array([t]))[1][0]  # noqa: E731
-    lower = lambda t: _lab_windows(layer, Pe, np.array([t]))[0][0]  # noqa: E731
-    start = _crossing(upper, X_L, tau_adv * 1e-12, tau_adv, iterations)
-    late = tau_adv * 2.0
-    while lower(late) < X_L:
-        late *= 2.0
-        if late > 1e12 * tau_adv:
-            raise ValueError("the tracer never passes the station (no mixing time?)")
-    return start, _crossing(lower, X_L, tau_adv * 1e-3, late, iterations)
+    upper = lambda t: _lab_windows(layer, Pe, t)[1]  # noqa: E731
+    lower = lambda t: _lab_windows(layer, Pe, t)[0]  # noqa: E731
+    start = _crossing(upper, X_L, tau_adv * 1e-12, tau_adv)
+    late = 2.0 ** np.arange(1, 41) * tau_adv  # up to 1e12 t_adv
+    passed = np.flatnonzero(lower(late) >= X_L)
+    if passed.size == 0:
+        raise ValueError("the tracer never passes the station (no mixing time?)")
+    return start, _crossing(lower, X_L, tau_adv * 1e-3, float(late[passed[0]]))
 
 
 def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
@@ -933,8 +943,7 @@ def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
     function most of its time); each piece of the window is built only where there are times.
     0 outside the window of arrivals."""
     tau = np.asarray(tau, dtype=float)
-    # 40 geometric halvings of a 1e12 range: the window's ends to 1e-11 relative
-    start, end = arrival_window(layer, Pe, X_L, iterations=40)
+    start, end = arrival_window(layer, Pe, X_L)
     inside = (tau > start) & (tau < end)
     E = np.zeros(tau.shape)
     if not inside.any():
