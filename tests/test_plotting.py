@@ -1,5 +1,6 @@
 """Figures: Fig. 2 and scenario plots render at the stated size; the curves behind them are right."""
 
+import dataclasses
 import math
 import re
 import struct
@@ -211,6 +212,14 @@ def test_power_family_profiles():
     assert np.trapezoid(D, z) / result.h == pytest.approx(result.D_mean, rel=2e-5)
     assert D[0] == pytest.approx(result.D0, rel=1e-14)  # bed value is the scale D0 (Eq. 16)
     assert D[-1] == 0.0  # Savage–Dai: D ∝ shear vanishes at the free surface for alpha > 1
+    # with a floor the panel draws D = max(chi d^2 |dv/dz|, floor): the floor at the surface, the
+    # shear's D where it is larger, and the floored mean D̄ of the engine
+    floored = dataclasses.replace(scene, D_floor=0.2 * result.D0)
+    floored_result = estimate(floored, distribution=False)
+    q = depth_profiles(floored, floored_result, n=2001)
+    assert q["D"][-1] == 0.2 * result.D0 and q["D"][0] == pytest.approx(result.D0, rel=1e-14)
+    assert np.all(q["D"] >= 0.2 * result.D0)
+    assert np.trapezoid(q["D"], z) / result.h == pytest.approx(floored_result.D_mean, rel=1e-5)
 
 
 def test_convex_profile_has_no_infinite_diffusivity_drawn():

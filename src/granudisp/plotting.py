@@ -131,7 +131,7 @@ def depth_profiles(scene, result, n: int = 401) -> dict:
     """v(z) and D(z) across the layer, SI units: ``{"z_v", "v", "z_D", "D"}``.
 
     Power family: paper Eq. (16) with the result's depth and mean speed, and ``D = D_c + beta
-    |dv/dz|`` of the scene's model (nan where D is infinite, at the surface of a convex
+    |dv/dz|`` of the scene's model, at least the floor where one is given (nan where D is infinite, at the surface of a convex
     profile with D ∝ γ̇). Table: the measured points; an affine model's D is piecewise
     constant there (the table is piecewise linear), drawn as steps.
     """
@@ -155,6 +155,8 @@ def depth_profiles(scene, result, n: int = 401) -> dict:
     D_c, beta = model.affine_coefficients(coefficients)
     with np.errstate(invalid="ignore"):
         D = D_c + beta * shear
+    if scene.D_floor:  # Savage–Dai with a floor: D = max(chi d^2 |dv/dz|, floor)
+        D = np.maximum(D, scene.D_floor)
     D = np.where(np.isfinite(D), D, np.nan)
     return {"z_v": z, "v": power_velocity(z, h, v_mean, alpha), "z_D": z, "D": D}
 
