@@ -70,6 +70,40 @@ def test_verify_agrees_with_the_engine_on_the_chute_with_few_particles():
     assert report.particles == 4096 and report.steps > 1000
 
 
+def test_verify_with_a_floor_agrees_where_without_it_there_is_nothing_to_mix():
+    """Savage–Dai at alpha = 3.5 has no mixing time; with a floor (Fan et al. 2015) it mixes, and
+    the tracker (Lamperti steps on D = max(s^(alpha-1), phi), a grid node at the kink) agrees with
+    the engine's floored 𝒟 and moments within twice the particles' 95 % half-widths."""
+    data = {"material": {"d": "1 mm", "chi": 0.04},
+            "flow": {"h": "1 cm", "mean_speed": "1 m/s", "length": "50 m", "profile": {"shape": "power", "alpha": 3.5}},
+            "diffusivity": {"model": "savage-dai", "floor": "1e-6 m^2/s"}}
+    report = verify(scenario_from_dict(data), n_particles=2048, seed=3, threads=2)
+
+    def inside(engine, measured):
+        return abs(measured.value - engine) <= 2 * (measured.high - measured.value)
+
+    assert inside(report.D_eff, report.D_measured)
+    assert inside(report.sigma_moments, report.sigma_measured)
+    assert inside(report.skewness_moments, report.skewness_measured)
+
+
+def test_floored_tracer_means_are_the_integrals_of_its_diffusivity():
+    """The tracer model's mean D/D0 and mean (D/D0)^2 in closed form (split at the kink) against
+    adaptive quadrature of max(s^(alpha-1), phi) and its square, either side of alpha = 1."""
+    from scipy import integrate
+
+    from granudisp.physics import particles
+
+    for alpha, phi in ((3.5, 1e-2), (1.5, 0.3), (0.8, 1.5), (0.8, 0.5), (2.0, 2.0)):
+        model = particles.TracerModel.floored(alpha, phi)
+        s_star = phi ** (1.0 / (alpha - 1.0))
+        points = [min(max(s_star, 0.0), 1.0)]
+        D = lambda s: max(s ** (alpha - 1.0), phi)  # noqa: E731
+        mean = integrate.quad(D, 0.0, 1.0, points=points, epsabs=0, epsrel=1e-13)[0]
+        square = integrate.quad(lambda s: D(s) ** 2, 0.0, 1.0, points=points, epsabs=0, epsrel=1e-13)[0]
+        assert model.mean_Dt == pytest.approx(mean, rel=1e-11) and model.mean_square_Dt == pytest.approx(square, rel=1e-11)
+
+
 def test_verify_refuses_a_layer_without_mixing_time():
     data = {"material": {"d": "10 cm", "chi": 0.04},
             "flow": {"h": "1 m", "mean_speed": "10 m/s", "length": "2 km",

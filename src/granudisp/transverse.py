@@ -420,15 +420,15 @@ def tracer_model(scene, result):
     """The particle model of a scene, in the units of its D0: ``(TracerModel, shape)`` with
     ``shape`` the power family's ``(alpha, c, b)`` or a :class:`TableShape`. Raises
     :class:`TracerUnsupported` for a table with an affine diffusivity model (D constant on each
-    interval, which the tracker, taking D linear between the table heights, does not support),
-    and for a scene with a diffusivity floor (not in the tracker's model)."""
+    interval, which the tracker, taking D linear between the table heights, does not support).
+    Savage–Dai with a floor: :meth:`~granudisp.physics.particles.TracerModel.floored`."""
     from .physics import particles
 
-    if scene.D_floor:
-        raise TracerUnsupported("the particle tracker takes D = chi d^2 |dv/dz| without the diffusivity floor "
-                                "(expected a scene without diffusivity.floor)")
-
     columns = SceneColumns.from_scenes([scene])
+    if scene.D_floor and scene.profile != "table":
+        shape = row_shapes(_OneRow(v_mean=np.array([result.v_mean]), D0=np.array([result.D0])), columns,
+                           np.array([True]), np.array([result.h]))[0]
+        return particles.TracerModel.floored(shape.alpha, shape.phi), shape
     good = np.array([True])
     if scene.profile == "table":
         if scene.diffusivity != "table":

@@ -124,7 +124,7 @@ def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_
 
     from .physics import particles
 
-    result = estimate(scene)
+    result = estimate(scene, distribution=False)  # the check compares D_eff, sigma and skewness
     if result.t_mix is None:
         raise EstimateError("no finite mixing time: the tracers never mix over the depth, there is no 𝒟 to measure")
     model, _ = tracer_model(scene, result)

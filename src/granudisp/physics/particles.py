@@ -132,6 +132,32 @@ class TracerModel:
         return _with_means(model, c + b / alpha, _mean_square(alpha, c, b))
 
     @classmethod
+    def floored(cls, alpha: float, phi: float) -> "TracerModel":
+        """Savage–Dai with a floor on the power family: ``D/D0 = max(s^(alpha-1), phi)`` (Fan et
+        al. 2015). D stays positive at the surface for alpha > 1 (the floor), so the depth steps
+        are the Lamperti scheme with regular ends and a grid node at the kink s*, where the drift
+        ``dDt/ds`` jumps (to 0 on the floor's side)."""
+        alpha, phi = float(alpha), float(phi)
+        s_star = phi ** (1.0 / (alpha - 1.0)) if alpha != 1.0 else (0.0 if phi <= 1.0 else 1.0)
+        shear_side = (lambda s: s > s_star) if alpha > 1.0 else (lambda s: s < s_star)  # noqa: E731
+
+        def w(s):
+            return 1.0 / alpha - (1.0 + alpha) / alpha * np.power(s, alpha)
+
+        def Dt(s):
+            with np.errstate(divide="ignore"):
+                return np.maximum(np.power(s, alpha - 1.0), phi)
+
+        def dDt(s):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return np.where(shear_side(s), (alpha - 1.0) * np.power(s, alpha - 2.0), 0.0)
+
+        m_surface = min(alpha - 1.0, 0.0)  # D ~ s^m at the surface (diverging for alpha < 1)
+        breaks = [s_star] if 0.0 < s_star < 1.0 else None
+        model = cls._lamperti(w, Dt, dDt, m_surface, 0.0, breaks=breaks)
+        return _with_means(model, *_floored_means(alpha, phi, min(max(s_star, 0.0), 1.0)))
+
+    @classmethod
     def table(cls, s_nodes, w_nodes, Dt_nodes) -> "TracerModel":
         """Piecewise-linear ``w`` and ``Dt`` on table nodes ``s_nodes`` (increasing from 0 to 1).
         D may vanish at the surface or the bed (linearly: a Bessel part of dimension 2)."""
@@ -263,6 +289,22 @@ def _mean_square(alpha: float, c: float, b: float) -> float:
     if alpha <= 0.5:
         return math.inf
     return c * c + 2.0 * c * b / alpha + b * b / (2.0 * alpha - 1.0)
+
+
+def _floored_means(alpha: float, phi: float, s_star: float) -> tuple[float, float]:
+    """``int_0^1 Dt ds`` and ``int_0^1 Dt^2 ds`` for ``Dt = max(s^(alpha-1), phi)``, split at s*:
+    the floor on [0, s*] for alpha > 1 (on [s*, 1] for alpha < 1), the power law on the rest
+    (its square not integrable at the surface for alpha <= 1/2)."""
+    def power(k, a, b):  # int_a^b s^k ds
+        return math.log(b / a) if k == -1.0 else (b ** (k + 1.0) - a ** (k + 1.0)) / (k + 1.0)
+
+    if alpha > 1.0:
+        return (phi * s_star + power(alpha - 1.0, s_star, 1.0) if s_star < 1.0 else phi,
+                phi * phi * s_star + power(2.0 * alpha - 2.0, s_star, 1.0) if s_star < 1.0 else phi * phi)
+    mean = (1.0 / alpha if s_star >= 1.0 else s_star**alpha / alpha + phi * (1.0 - s_star))
+    square = math.inf if alpha <= 0.5 else (s_star ** (2.0 * alpha - 1.0) / (2.0 * alpha - 1.0)
+                                             + phi * phi * (1.0 - min(s_star, 1.0)))
+    return mean, square
 
 
 def _with_means(model: TracerModel, mean: float, mean_square: float) -> TracerModel:
