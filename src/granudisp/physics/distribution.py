@@ -113,7 +113,8 @@ from functools import cache, lru_cache
 
 import numpy as np
 
-from .mixing import Spectrum, moment_map_exponent, power_family_spectrum, table_spectrum
+from .mixing import Spectrum, moment_map_exponent, power_family_spectrum
+from .table_modes import table_spectrum as graded_table_spectrum
 from .moments import MomentModel
 from .quadrature import gauss_legendre_01
 
@@ -154,6 +155,13 @@ CHECK_BELOW = 0.3
 #: costs 2.2 times less than 4, the eigendecompositions being cubic in the 20 (p) modes).
 POWER_SIZES = {"uniform": (24, 32), "point": (32, 40)}
 TABLE_DEGREES = {"uniform": (3, 4), "point": (7, 8)}
+#: Macro elements of a table's basis for the distribution (table_modes.element_edges): at most
+#: 1/12 wide, growing twice as fast from the ends as the moments' (grading 1, not 0.5). Measured on
+#: the bench_tables Bagnold table (800 and 60 rows, Pe = 6e3): 75 modes instead of 177 (5.6x
+#: faster, the eigendecompositions being cubic), percentiles within 2.4e-9 of the spread where
+#: converged (tau mu_1 = 3) and within the reference's own 1.7e-6 at tau mu_1 = 0.16; the check
+#: basis (one degree more) still states the error.
+TABLE_ELEMENTS, TABLE_GRADING = 12, 1.0
 #: Wavenumbers per eigendecomposition batch handed to each of the threads.
 THREADS = 2
 
@@ -271,7 +279,8 @@ def table_layer(s_nodes, w_nodes, Dt_left, Dt_right, release_s=None, degrees=Non
     degrees = TABLE_DEGREES[kind] if degrees is None else degrees
 
     def model(p):
-        spectrum: Spectrum = table_spectrum(s_nodes, np.asarray(Dt_left, float), np.asarray(Dt_right, float), p)
+        spectrum: Spectrum = graded_table_spectrum(s_nodes, np.asarray(Dt_left, float), np.asarray(Dt_right, float), p,
+                                                   elements=TABLE_ELEMENTS, grading=TABLE_GRADING)
         return MomentModel.from_spectrum(spectrum, np.interp(spectrum.s, s_nodes, w_nodes), release_s)
 
     Dt_tail = float(max(np.max(Dt_left), np.max(Dt_right)))

@@ -100,12 +100,13 @@ class _Discretisation:
     interval when grouped.
     """
 
-    def __init__(self, s_edges, Dt_left, Dt_right, p: int, elements: int | None = None, focus=None):
+    def __init__(self, s_edges, Dt_left, Dt_right, p: int, elements: int | None = None, focus=None,
+                 grading: float | None = None):
         s_edges = np.asarray(s_edges, dtype=float)
         Dl, Dr = np.asarray(Dt_left, dtype=float), np.asarray(Dt_right, dtype=float)
         if p < 2:
             raise ValueError("degree p must be at least 2")
-        cuts = element_edges(s_edges, elements, focus=focus)
+        cuts = element_edges(s_edges, elements, grading, focus=focus)
         M = cuts.size - 1
         grouped = bool(np.any(np.diff(cuts) > 1))
         n_mass = p + (EXTRA_POINTS_GROUPED if grouped else EXTRA_POINTS_SINGLE)
@@ -185,18 +186,20 @@ def first_rate(s_edges, Dt_left, Dt_right, p: int, elements: int | None = None) 
     return float(mu[0])
 
 
-def table_spectrum(s_edges, Dt_left, Dt_right, p: int, elements: int | None = None, focus=None) -> Spectrum:
+def table_spectrum(s_edges, Dt_left, Dt_right, p: int, elements: int | None = None, focus=None,
+                   grading: float | None = None) -> Spectrum:
     """Ritz spectrum of the flux form for a piecewise-linear D/D0 on a table's intervals.
 
     Parameters: ``s_edges`` (K+1,) increasing from 0 (surface) to 1 (bed); ``Dt_left``,
     ``Dt_right`` (K,) D/D0 at the two ends of each interval; ``p`` polynomial degree per macro
     element (>= 2); ``elements`` the interior width limit of the macro elements, 1/elements
     (default :data:`MAX_ELEMENTS`; see :func:`element_edges`); ``focus`` a release height s0 to
-    grade the elements towards (the moments of a release at one height converge much faster).
+    grade the elements towards (the moments of a release at one height converge much faster);
+    ``grading`` the growth of the elements away from the ends (default :data:`GRADING`).
     Returns every Ritz mode (``p * (macro elements) - 1`` of them), with quadrature nodes on each table
     interval: ``(p + 8) K`` nodes on the table's own intervals, ``(p + 2) K`` on macro elements.
     """
-    disc = _Discretisation(s_edges, Dt_left, Dt_right, p, elements, focus)
+    disc = _Discretisation(s_edges, Dt_left, Dt_right, p, elements, focus, grading)
     mu, Y = disc.ritz()
     # phi_k = -Q_k': y^T B y = int Q'^2 ds = 1, so the phi_k are orthonormal in int . ds
     # (the mixing module's convention; the sign is arbitrary).
