@@ -164,6 +164,10 @@ TABLE_DEGREES = {"uniform": (3, 4), "point": (7, 8)}
 TABLE_ELEMENTS, TABLE_GRADING = 12, 1.0
 #: Wavenumbers per eigendecomposition batch handed to each of the threads.
 THREADS = 2
+#: Complex decay factors held at once when evaluating a transform at many times (2^22: 64 MB).
+DECAY_ELEMENTS = 1 << 22
+#: Wavenumbers whose matrices are built and decomposed at once.
+EIG_BLOCK = 128
 
 
 # ------------------------------------------------------------------------------ layers
@@ -409,9 +413,14 @@ class _Transform:
         start = self.lam.shape[0]
         if J + 1 <= start:
             return
-        k = 2.0 * np.pi * np.arange(start, J + 1) / self.period
-        lam, amp = _modal_terms(self.model, self.Pe, k, self.tau_min)
-        if start:  # the number of slow modes may differ between stages: pad with decayed terms
+        # in blocks of wavenumbers: the matrices of one block are (block, modes, modes) complex
+        # (measured: 650 MB at once for 512 wavenumbers on a 100-mode table basis)
+        for first in range(start, J + 1, EIG_BLOCK):
+            k = 2.0 * np.pi * np.arange(first, min(first + EIG_BLOCK, J + 1)) / self.period
+            self._append(*_modal_terms(self.model, self.Pe, k, self.tau_min))
+
+    def _append(self, lam, amp):
+        if self.lam.shape[0]:  # the number of slow modes may differ between stages: pad with decayed terms
             width = max(lam.shape[1], self.lam.shape[1])
             pad = lambda x, n, v: np.pad(x, ((0, 0), (0, n - x.shape[1])), constant_values=v)  # noqa: E731
             lam = np.concatenate([pad(self.lam, width, 1e300), pad(lam, width, 1e300)])
@@ -443,15 +452,22 @@ class _Transform:
 
     def at(self, tau, J: int):
         """Coefficients (J+1, len(tau)) at times tau."""
-        e, n = self._decay(tau, J)
-        return np.matmul(self.amp[:J + 1, None, :n], e)[:, 0, :]
+        return self.with_rate(tau, J, rate=False)[0]
 
-    def with_rate(self, tau, J: int):
-        """The coefficients and their derivatives in tau, each (J+1, len(tau))."""
-        e, n = self._decay(tau, J)
-        value = np.matmul(self.amp[:J + 1, None, :n], e)[:, 0, :]
-        rate = np.matmul((-self.amp[:J + 1, :n] * self.lam[:J + 1, :n])[:, None, :], e)[:, 0, :]
-        return value, rate
+    def with_rate(self, tau, J: int, rate: bool = True):
+        """The coefficients and their derivatives in tau, each (J+1, len(tau)); the times in
+        chunks so that the decay factors (J+1, modes, chunk) stay below :data:`DECAY_ELEMENTS`
+        (measured: 400 times at J = 1024 on a 75-mode table basis held 490 MB at once)."""
+        tau = np.atleast_1d(np.asarray(tau, dtype=float))
+        modes = self._live(tau, J)
+        chunk = max(1, DECAY_ELEMENTS // ((J + 1) * modes))
+        values, rates = [], []
+        for start in range(0, tau.size, chunk):
+            e, n = self._decay(tau[start:start + chunk], J)
+            values.append(np.matmul(self.amp[:J + 1, None, :n], e)[:, 0, :])
+            if rate:
+                rates.append(np.matmul((-self.amp[:J + 1, :n] * self.lam[:J + 1, :n])[:, None, :], e)[:, 0, :])
+        return np.concatenate(values, axis=1), (np.concatenate(rates, axis=1) if rate else None)
 
 
 # ------------------------------------------------------------------- the slowest branch
