@@ -3,7 +3,9 @@
 The table is the power family alpha = 3/2 (v_mean = 0.2 m/s, h = 2 cm) with the Savage–Dai
 D = 0.04 d^2 |dv/dz| (d = 1 mm) sampled at N equally spaced heights, as a DEM run would report
 it. Each size runs in a fresh interpreter (peak memory is its maximum resident set), through
-the whole pipeline with the moments (what `granudisp estimate` does), once with a uniform
+the whole pipeline with the moments (`granudisp estimate --no-distribution`; the distribution and
+the residence-time curve on a table take seconds to tens of seconds before mixing, on a basis of
+at most ~100 modes whatever the rows, README), once with a uniform
 release and once released at mid-depth. Also printed: mu_1 against the exact Bessel value of
 the continuous profile (the table's own discretisation error, piecewise-linear v and D).
 
@@ -48,7 +50,7 @@ def one(rows: int, release: str | None) -> dict:
     with tempfile.TemporaryDirectory() as folder:
         scene = load_scenario(write_table(Path(folder), rows, release))
         start = time.perf_counter()
-        result = pipeline.estimate(scene, "auto", False)
+        result = pipeline.estimate(scene, "auto", False, distribution=False)
         seconds = time.perf_counter() - start
     from scipy.optimize import brentq
     from scipy.special import jv
