@@ -81,12 +81,18 @@ def test_rtd_curve_recovered_within_interval(coarse):
 
     result = estimate(coarse, distribution=False)
     t, E, _, _ = residence_curve(coarse, result, points=200)
-    # station_flux is the same series as residence_time at given times: same curve to 1e-5 of
-    # its peak (the series' tolerance CURVE_TOL is 1e-5 of F)
+    # station_flux is the same series as residence_time at given times: at the residence-time
+    # curve's tolerance (RTD_TOL, 1e-7 of F) the same curve to 1e-5 of its peak; at the fit's
+    # CURVE_TOL (1e-4 of F) to 1e-3 of it (E is F's derivative: a window of ~1/10 of the curve
+    # turns an F error into ten times that of E's peak), a tenth of the 2 % noise below
     sc = F._scales(coarse, _chi(), [CHI])
     scale = sc.h**2 / sc.D0
+    from granudisp.physics import distribution
+
+    E_same = distribution.station_flux(sc.layer, sc.Pe, coarse.length / sc.h, t / scale) / scale
+    assert np.max(np.abs(E_same - E)) < 1e-5 * E.max()
     E_fit = F.station_flux(sc.layer, sc.Pe, coarse.length / sc.h, t / scale) / scale
-    assert np.max(np.abs(E_fit - E)) < 1e-4 * E.max()
+    assert np.max(np.abs(E_fit - E)) < 1e-3 * E.max()
     rng = np.random.default_rng(3)
     y = 50.0 * (E + 0.02 * E.max() * rng.standard_normal(E.size))
     fitted = F.fit(dataclasses.replace(coarse, chi=0.06), F.Data("rtd", t, y, "t", "c", ""), ["material.chi"])

@@ -69,8 +69,10 @@ LEVEL = 0.95
 SENSITIVITY_FLOOR = 0.01
 #: A best value within this distance of a bound, in ln(parameter), is "at the bound".
 AT_BOUND = 1e-3
-#: Tolerance of the residence-time series for fitting (a fraction of F; data noise is >= 1e-3).
-CURVE_TOL = 1e-5
+#: Tolerance of the residence-time series for fitting, a fraction of F: a tenth of the smallest
+#: noise a measured tracer curve has (1e-3 of F). Measured (benchmarks/bench_fit.py, the Pe = 4000
+#: lab chute): the fit takes half the time of 1e-5 and gives the same chi and interval to 4 digits.
+CURVE_TOL = 1e-4
 
 #: A rate (the unit of E).
 RATE = units.Dimension("a rate", "1 / [time]", "1/s", '"1 1/s"')
