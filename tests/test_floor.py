@@ -4,9 +4,12 @@ references, and the pipeline's verdicts with and without it."""
 
 import copy
 import math
+import warnings
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from granudisp import estimate, scenario_from_dict
 from granudisp.physics import mixing
@@ -175,3 +178,25 @@ def test_a_floor_that_never_binds_gives_the_unfloored_finite_time_answers():
     spread = plain.x_p95 - plain.x_p05
     for name in ("x_p05", "x_p50", "x_p95"):
         assert abs(getattr(floored, name) - getattr(plain, name)) < 1e-6 * spread, name
+
+
+@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(alpha=st.floats(0.3, 6.0), log_phi=st.floats(-6.0, 1.0), log_Pe=st.floats(0.0, 4.0),
+       log_tau_mu1=st.floats(-1.0, 3.0))
+def test_the_floored_distribution_over_its_range_is_sane(alpha, log_phi, log_Pe, log_tau_mu1):
+    """distribution.floor_layer wherever a floor can be (alpha 0.3-6, phi 1e-6-10): no warning, a
+    CDF from 0 to 1, percentiles ordered, and the series' variance equal to the Aris variance of
+    the same basis to its own stated error (or the error says it is not)."""
+    from granudisp.physics import distribution
+
+    phi, Pe = 10.0**log_phi, 10.0**log_Pe
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        layer = distribution.floor_layer(alpha, phi)
+        tau = 10.0**log_tau_mu1 / layer.mu1
+        found = distribution.concentration(layer, Pe, tau)
+        q = found.quantile([0.05, 0.5, 0.95])
+    assert q[0] <= q[1] <= q[2]
+    assert found.cdf_at([found.X[0] - 1.0])[0] == 0.0 and found.cdf_at([found.X[-1] + 1.0])[0] == 1.0
+    variance = layer.model.variance(np.array([tau]), Pe)[0]
+    assert abs(found.variance / variance - 1.0) <= max(found.error, 1e-8)
