@@ -574,9 +574,19 @@ def json_text(results: list[UncertaintyResult]) -> str:
 
 def print_table(result: UncertaintyResult, console) -> None:
     """Inputs, bands, regime shares and drivers as rich tables, then the warnings in words."""
-    from rich.table import Table
+    _print_inputs(result, console)
+    _print_bands(result, console)
+    _print_shares(result, console)
+    if result.sensitivity and result.ranges:
+        _print_drivers(result, console)
+    if result.sobol:
+        _print_sobol(result, console)
+    for warning in result.warnings:
+        console.print(f"[yellow]warning:[/yellow] {warning}")
 
-    from .report import readable
+
+def _print_inputs(result: UncertaintyResult, console) -> None:
+    from rich.table import Table
 
     title = f"{result.scenario}" + (f"  ({result.kind})" if result.kind else "")
     title += f": {result.samples} samples, seed {result.seed}"
@@ -590,6 +600,12 @@ def print_table(result: UncertaintyResult, console) -> None:
         console.print(inputs)
     else:
         console.print(f"[bold]{title}[/bold]\nNo input is given as a range: every sample is the same scene.")
+
+
+def _print_bands(result: UncertaintyResult, console) -> None:
+    from rich.table import Table
+
+    from .report import readable
 
     bands = Table(header_style="bold")
     for name, justify in (("quantity", "left"), ("symbol", "center"), ("median", "right"), ("5 %", "right"),
@@ -615,46 +631,53 @@ def print_table(result: UncertaintyResult, console) -> None:
     for note in notes:
         console.print(f"  {note}")
 
+
+def _print_shares(result: UncertaintyResult, console) -> None:
     shares = result.regime_shares
     if shares["taylor"] is None:
         console.print("No runout length given (flow.length): no regime shares.")
-    else:
-        text = ", ".join(f"{regime} {100 * shares[regime]:.1f} %" for regime in SHARES[:-1])
-        console.print(f"[bold]Regime of the samples:[/bold] {text}"
-                      + (f", invalid {100 * shares['invalid']:.1f} %" if result.invalid else ""))
+        return
+    text = ", ".join(f"{regime} {100 * shares[regime]:.1f} %" for regime in SHARES[:-1])
+    console.print(f"[bold]Regime of the samples:[/bold] {text}"
+                  + (f", invalid {100 * shares['invalid']:.1f} %" if result.invalid else ""))
 
-    if result.sensitivity and result.ranges:
-        drivers = Table(title="What drives the spread (Spearman rank correlation, −1 to 1)", title_justify="left",
-                        header_style="bold")
-        drivers.add_column("uncertain input")
-        meta = {b.name: b for b in result.bands}
-        names = [q for q in QUANTITIES if q in result.sensitivity]
+
+def _print_drivers(result: UncertaintyResult, console) -> None:
+    from rich.table import Table
+
+    drivers = Table(title="What drives the spread (Spearman rank correlation, −1 to 1)", title_justify="left",
+                    header_style="bold")
+    drivers.add_column("uncertain input")
+    meta = {b.name: b for b in result.bands}
+    names = [q for q in QUANTITIES if q in result.sensitivity]
+    for name in names:
+        drivers.add_column(meta[name].symbol, justify="right")
+    order = [f for f, _ in result.drivers(names[0])] + [d.field for d in result.ranges]
+    for path in dict.fromkeys(order):
+        cells = []
         for name in names:
-            drivers.add_column(meta[name].symbol, justify="right")
-        order = [f for f, _ in result.drivers(names[0])] + [d.field for d in result.ranges]
-        for path in dict.fromkeys(order):
-            cells = []
-            for name in names:
-                rho = result.sensitivity[name].get(path)
-                cells.append("—" if rho is None else f"{rho:+.2f}")
-            drivers.add_row(path, *cells)
-        console.print(drivers)
-    if result.sobol:
-        sobol = Table(title="Share of the variance of ln(quantity) (Sobol: first-order S1, total ST, ± 95 %)",
-                      title_justify="left", header_style="bold")
-        sobol.add_column("uncertain input")
-        names = [q for q in QUANTITIES if q in result.sobol]
-        meta = {b.name: b for b in result.bands}
+            rho = result.sensitivity[name].get(path)
+            cells.append("—" if rho is None else f"{rho:+.2f}")
+        drivers.add_row(path, *cells)
+    console.print(drivers)
+
+
+def _print_sobol(result: UncertaintyResult, console) -> None:
+    from rich.table import Table
+
+    sobol = Table(title="Share of the variance of ln(quantity) (Sobol: first-order S1, total ST, ± 95 %)",
+                  title_justify="left", header_style="bold")
+    sobol.add_column("uncertain input")
+    names = [q for q in QUANTITIES if q in result.sobol]
+    meta = {b.name: b for b in result.bands}
+    for name in names:
+        sobol.add_column(f"{meta[name].symbol} S1", justify="right")
+        sobol.add_column(f"{meta[name].symbol} ST", justify="right")
+    for path in result.sobol[names[0]]:
+        cells = []
         for name in names:
-            sobol.add_column(f"{meta[name].symbol} S1", justify="right")
-            sobol.add_column(f"{meta[name].symbol} ST", justify="right")
-        for path in result.sobol[names[0]]:
-            cells = []
-            for name in names:
-                index = result.sobol[name].get(path)
-                cells += ["—", "—"] if index is None else [f"{index.S1:.2f} ± {index.S1_conf:.2f}",
-                                                           f"{index.ST:.2f} ± {index.ST_conf:.2f}"]
-            sobol.add_row(path, *cells)
-        console.print(sobol)
-    for warning in result.warnings:
-        console.print(f"[yellow]warning:[/yellow] {warning}")
+            index = result.sobol[name].get(path)
+            cells += ["—", "—"] if index is None else [f"{index.S1:.2f} ± {index.S1_conf:.2f}",
+                                                       f"{index.ST:.2f} ± {index.ST_conf:.2f}"]
+        sobol.add_row(path, *cells)
+    console.print(sobol)
