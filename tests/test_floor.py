@@ -200,3 +200,16 @@ def test_the_floored_distribution_over_its_range_is_sane(alpha, log_phi, log_Pe,
     assert found.cdf_at([found.X[0] - 1.0])[0] == 0.0 and found.cdf_at([found.X[-1] + 1.0])[0] == 1.0
     variance = layer.model.variance(np.array([tau]), Pe)[0]
     assert abs(found.variance / variance - 1.0) <= max(found.error, 1e-8)
+
+
+def test_a_floor_below_a_convex_profiles_diffusivity_is_the_unfloored_scene_exactly():
+    """alpha <= 1: D/D0 = s^(alpha-1) >= 1 everywhere, so a floor up to D0 binds nowhere and the
+    finite-time answers are the unfloored ones to the last digit (the same power-family path)."""
+    data = copy.deepcopy(SCENE)
+    data["flow"]["profile"]["alpha"] = 0.7
+    data["flow"]["length"] = "5 m"
+    plain = estimate(scenario_from_dict(data), distribution=False)
+    data["diffusivity"]["floor"] = f"{0.9 * plain.D0!r} m^2/s"
+    floored = estimate(scenario_from_dict(data), distribution=False)
+    assert (floored.sigma_moments, floored.skewness) == (plain.sigma_moments, plain.skewness)
+    assert floored.D_eff == pytest.approx(plain.D_eff, rel=1e-13)

@@ -220,6 +220,12 @@ def runout_moments(out, columns, rows, h, release_z):
         Pe_all[rows] = out.v_mean[rows] * h[rows] / out.D0[rows]
     s0_all = _release_s_column(release_z, h)
     floored = rows & (columns.profile != "table") & (columns.numeric["D_floor"] > 0.0)
+    if floored.any():  # a floor that binds nowhere (alpha <= 1, phi <= 1) leaves the power-family path
+        from .physics.diffusivity import floor_ratio
+
+        phi = floor_ratio(columns.numeric["D_floor"], out.D0)
+        with np.errstate(invalid="ignore"):
+            floored &= ~((columns.numeric["alpha"] <= 1.0) & (phi <= 1.0))
     model_rows = rows & ((columns.profile == "table") | floored)  # through their moment models
     power_rows = rows & ~model_rows
     if power_rows.any():
@@ -479,8 +485,10 @@ def row_shapes(out, columns, rows, h) -> dict:
         index = np.flatnonzero(power_rows)
         phi = floor_ratio(columns.numeric["D_floor"][index], out.D0[index])
         for i, key, floor in zip(index, zip(alpha.tolist(), c.tolist(), b.tolist()), phi.tolist()):
-            # the floor is Savage–Dai's (c = 0, b = 1 on the power family)
-            shapes[int(i)] = FloorShape(key[0], floor) if floor > 0.0 else key
+            # the floor is Savage–Dai's (c = 0, b = 1 on the power family); for alpha <= 1 and
+            # phi <= 1 it binds nowhere (s^(alpha-1) >= 1 >= phi): the unfloored shape, exactly
+            binds = floor > 0.0 and not (key[0] <= 1.0 and floor <= 1.0)
+            shapes[int(i)] = FloorShape(key[0], floor) if binds else key
     if table_rows.any():
         for i, shape in zip(np.flatnonzero(table_rows), table_shapes(columns, table_rows, out.D0)):
             shapes[int(i)] = shape

@@ -630,6 +630,7 @@ def floor_element_edges(alpha: float, floor: float) -> np.ndarray:
     return power_side if s_star >= 1.0 else np.concatenate([power_side, [1.0]])
 
 
+@lru_cache(maxsize=64)  # the mixing time and the moments of one row build the same degrees
 def floor_spectrum(alpha: float, floor: float, p: int) -> Spectrum:
     """Ritz spectrum of the flux form for ``D/D0 = max(s**(alpha-1), phi)`` (Savage–Dai with a
     floor; Fan, Umbanhowar, Ottino & Lueptow, PRL 115, 088001, 2015).
