@@ -188,3 +188,26 @@ def test_a_floor_has_every_forward_model(lab):
     E = F.rtd_model(floored, [], [], times)
     assert np.all(np.isfinite(E)) and E[0] == 0.0
     assert np.sum(E) * (times[1] - times[0]) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_the_quadratic_edge_is_the_profile_edge_to_its_stated_accuracy():
+    """The profile interval's edge from at most two evaluations: exact for an RSS quadratic in
+    ln theta (one evaluation), within 2 % of w for a mildly non-quadratic one (the same accuracy
+    as brentq's xtol), and None where the trial leaves the bounds (the caller brackets)."""
+    import math
+
+    rss_min, excess_rss, w = 1.0, 0.5, 0.1
+    calls = []
+
+    def quadratic(u):
+        calls.append(u)
+        return rss_min + excess_rss * (u / w) ** 2 - (rss_min + excess_rss)
+
+    assert F._quadratic_edge(quadratic, 0.0, w, 10.0, excess_rss, 0.04 * excess_rss) == pytest.approx(w, rel=1e-12)
+    assert len(calls) == 1
+    # RSS = rss_min + e (x^2 + 0.3 x^3), x = u/w: the true edge solves x^2 + 0.3 x^3 = 1
+    true_x = next(x for x in np.linspace(0.5, 1.0, 500001) if x**2 + 0.3 * x**3 >= 1.0)
+    cubic = lambda u: rss_min + excess_rss * ((u / w) ** 2 + 0.3 * (u / w) ** 3) - (rss_min + excess_rss)  # noqa: E731
+    edge = F._quadratic_edge(cubic, 0.0, w, 10.0, excess_rss, 0.04 * excess_rss)
+    assert edge is not None and abs(edge / w - true_x) < 0.02
+    assert F._quadratic_edge(quadratic, 0.0, w, 0.5 * w, excess_rss, 0.04 * excess_rss) is None

@@ -532,8 +532,18 @@ def _profile_interval(objective: _Objective, u_best, lower, upper, rss_min, dof,
     def excess(u):
         return float(objective.rss(np.array([[u]]))[0]) - threshold
 
+    # an edge is accepted where the RSS is within this of the threshold: for an RSS quadratic in
+    # ln theta, 2 % of w in ln theta (brentq's xtol below)
+    close = 0.04 * excess_rss
     edges, flat = [], False
     for bound, sign in ((lower, -1.0), (upper, 1.0)):
+        # first the edge of the quadratic through the minimum with the curvature measured there,
+        # then once more with the curvature of that trial (two evaluations where the RSS is near
+        # quadratic, as it is around a well-determined minimum); else bracket and brentq
+        edge = _quadratic_edge(excess, u_best, sign * w, bound, excess_rss, close)
+        if edge is not None:
+            edges.append(edge)
+            continue
         inner, step, found = u_best, w, None
         while True:
             trial = u_best + sign * step
@@ -552,6 +562,25 @@ def _profile_interval(objective: _Objective, u_best, lower, upper, rss_min, dof,
         else:
             edges.append(brentq(excess, inner, found, xtol=0.02 * w))
     return (edges[0], edges[1]), flat
+
+
+def _quadratic_edge(excess, u_best, delta, bound, excess_rss, close):
+    """The profile interval's edge from at most two evaluations, or None: ``excess`` (RSS minus
+    the threshold) at ``u_best + delta``; if not within ``close`` of zero, the curvature of the
+    quadratic through the minimum and that point gives a second trial. Trials past ``bound`` or
+    an RSS that is not convex there give None (the caller brackets)."""
+    for _ in range(2):
+        trial = u_best + delta
+        if (trial - bound) * delta >= 0.0:
+            return None
+        value = excess(trial)
+        if abs(value) <= close:
+            return trial
+        rise = value + excess_rss  # RSS(trial) - RSS_min
+        if not rise > 0.0:
+            return None
+        delta *= math.sqrt(excess_rss / rise)
+    return None
 
 
 def _jacobian_intervals(objective: _Objective, u_best, lower, upper, rss_min, dof):
