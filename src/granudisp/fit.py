@@ -69,6 +69,11 @@ LEVEL = 0.95
 SENSITIVITY_FLOOR = 0.01
 #: A best value within this distance of a bound, in ln(parameter), is "at the bound".
 AT_BOUND = 1e-3
+#: Basis of the curves' depth problem for a uniform release on the power family (working, check):
+#: 16 functions instead of the distribution's 24. Measured on the lab chute (Pe = 4000, before
+#: mixing): E(t) within 3.6e-5 of its peak of the 24-function curve, a thirtieth of the series'
+#: own tolerance and far below any curve's noise, at half the cost (benchmarks/bench_fit.py).
+FIT_BASIS = (16, 24)
 #: Tolerance of the residence-time series for fitting, a fraction of F: a tenth of the smallest
 #: noise a measured tracer curve has (1e-3 of F). Measured (benchmarks/bench_fit.py, the Pe = 4000
 #: lab chute): the fit takes half the time of 1e-5 and gives the same chi and interval to 4 digits.
@@ -278,7 +283,12 @@ def _scales(scene: Scene, parameters, values) -> _Scales:
     h = out.h
     shape = transverse.row_shapes(out, columns, np.array([True]), h)[0]
     s0 = transverse.release_s(scene.release_z, float(h[0]))
-    layer = transverse.distribution_layer(shape, s0)
+    if isinstance(shape, tuple) and s0 is None:  # the power family, a uniform release
+        from .physics import distribution
+
+        layer = distribution.power_family_layer(*shape, None, sizes=FIT_BASIS, check=False)
+    else:
+        layer = transverse.distribution_layer(shape, s0)
     return _Scales(layer, float(out.Pe[0]), float(h[0]), float(out.D0[0]), float(out.v_mean[0]), float(out.D_eff[0]))
 
 
