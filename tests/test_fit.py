@@ -211,3 +211,20 @@ def test_the_quadratic_edge_is_the_profile_edge_to_its_stated_accuracy():
     edge = F._quadratic_edge(cubic, 0.0, w, 10.0, excess_rss, 0.04 * excess_rss)
     assert edge is not None and abs(edge / w - true_x) < 0.02
     assert F._quadratic_edge(quadratic, 0.0, w, 0.5 * w, excess_rss, 0.04 * excess_rss) is None
+
+
+def test_the_rtd_commands_own_csv_is_fit_data(tmp_path, scenarios_dir):
+    """`granudisp rtd --format csv` writes `t [s],E [1/s],F`; `fit` reads that file as it is (the
+    unit 1/s included) and recovers the scenario's own chi from the noiseless curve (to 1e-3:
+    the curves' tolerance, CURVE_TOL, sets how flat the RSS is at its minimum)."""
+    scenario = str(scenarios_dir / "lab_chute.toml")
+    runner = CliRunner()
+    curve = tmp_path / "rtd.csv"
+    made = runner.invoke(main, ["rtd", scenario, "--format", "csv", "-o", str(curve), "--points", "120"])
+    assert made.exit_code == 0, made.output
+    assert curve.read_text().splitlines()[0] == "t [s],E [1/s],F"
+    data = F.read_data(curve)
+    assert data.kind == "rtd"
+    scene = load_scenario(scenario)
+    fitted = F.fit(dataclasses.replace(scene, chi=0.06), data, ["material.chi"])
+    assert fitted.parameters[0].value == pytest.approx(scene.chi, rel=1e-3)

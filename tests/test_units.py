@@ -56,6 +56,18 @@ def test_quantities_that_are_read(text, dimension, expected):
     assert to_si(text, dimension) == parse_quantity(text, dimension)
 
 
+def test_a_reciprocal_unit_is_read_as_granudisp_writes_it():
+    """`1/s` is the SI unit granudisp writes for a rate (`rtd`'s `E [1/s]`); `1/(...)` is read as
+    a reciprocal, while a number anywhere else in a unit stays an error."""
+    from granudisp.fit import RATE
+
+    assert units.to_si("2 1/s", RATE) == 2.0
+    assert units.to_si("3 1/min", RATE) == pytest.approx(0.05, rel=1e-15)
+    for text in ("2 2/s", "2 m/1", "2 s 1/s"):
+        with pytest.raises(UnitError, match="a number belongs before the unit"):
+            units.to_si(text, RATE)
+
+
 def test_number_times_factor_exactly():
     """A quantity is its number times the unit's factor, bit for bit (batch multiplies a column
     of numbers by one header factor and must agree with a cell that carries the unit)."""

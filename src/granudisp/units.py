@@ -197,6 +197,10 @@ def _check_unit_syntax(unit: str) -> str | None:
         return None
 
     def expression() -> str | None:
+        # "1/s", "1/(m s)": a reciprocal (the unit granudisp itself writes for a rate)
+        if peek() == ("number", "1") and state["i"] + 1 < len(tokens) and tokens[state["i"] + 1] == ("op", "/"):
+            take()
+            take()
         problem = term()
         while not problem:
             kind, text = peek()
