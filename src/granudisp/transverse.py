@@ -229,54 +229,70 @@ def runout_moments(out, columns, rows, h, release_z):
     model_rows = rows & ((columns.profile == "table") | floored)  # through their moment models
     power_rows = rows & ~model_rows
     if power_rows.any():
-        alpha, c, b = power_shapes(columns, power_rows, h, out.v_mean)
-        index = np.flatnonzero(power_rows)
-        uniform = np.isnan(s0_all[index])
-        if uniform.any():
-            i = index[uniform]
-            try:
-                variance, third, error = moment_method.uniform_release_moments(
-                    alpha[uniform], c[uniform], b[uniform], tau_all[i], Pe_all[i])
-            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
-                out.add_note(i, f"the moments at the runout could not be computed ({problem})")
-            else:
-                _store_moments(out, i, h[i], variance, third, error, None)
-        groups: dict = {}
-        for j in np.flatnonzero(~uniform):
-            key = (float(alpha[j]), float(c[j]), float(b[j]), float(s0_all[index[j]]))
-            groups.setdefault(key, []).append(index[j])
-        for (a, cc, bb, s0), members in groups.items():
-            i = np.array(members)
-            try:
-                r = moment_method.power_runout_moments(a, cc, bb, s0, tau_all[i], Pe_all[i])
-            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
-                out.add_note(i, f"the moments at the runout could not be computed ({problem})")
-                continue
-            _store_moments(out, i, h[i], r.variance, r.third, np.maximum(r.sigma_error, r.skewness_error),
-                           h[i] * r.mean)
+        _power_family_moments(out, columns, power_rows, h, tau_all, Pe_all, s0_all)
     if model_rows.any():
-        groups = {}
-        for i, shape in row_shapes(out, columns, model_rows, h).items():
-            s0 = None if np.isnan(s0_all[i]) else float(s0_all[i])
-            groups.setdefault((shape, s0), []).append(i)
-        for (shape, s0), members in groups.items():
-            i = np.array(members)
-            try:
-                coarse, fine = moment_models(shape, s0)
-                tau, Pe = tau_all[i], Pe_all[i]
-                variance = fine.variance(tau, Pe)
-                rough = coarse.variance(tau, Pe)
-                mean, third = np.empty(i.size), np.empty(i.size)
-                for j in range(i.size):  # the Talbot contour is per time
-                    M1, _, third_j = fine.central_moments(tau[j:j + 1], Pe[j])
-                    mean[j], third[j] = M1[0], third_j[0]
-            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
-                out.add_note(i, f"the moments at the runout could not be computed ({problem})")
-                continue
-            error = np.abs(np.sqrt(rough / variance) - 1.0)
-            _store_moments(out, i, h[i], variance, third, error, None if s0 is None else h[i] * mean)
+        _model_moments(out, columns, model_rows, h, tau_all, Pe_all, s0_all)
     with np.errstate(invalid="ignore", divide="ignore"):
         out.sigma_ratio[rows] = out.sigma_moments[rows] / out.sigma_runout[rows]
+
+
+_REFUSED = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+
+def _power_family_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
+    """The power-family rows: a uniform release vectorised (a table look-up for Savage–Dai and
+    constant D), a release at one height once per unique shape and height."""
+    alpha, c, b = power_shapes(columns, rows, h, out.v_mean)
+    index = np.flatnonzero(rows)
+    uniform = np.isnan(s0_all[index])
+    if uniform.any():
+        i = index[uniform]
+        try:
+            variance, third, error = moment_method.uniform_release_moments(
+                alpha[uniform], c[uniform], b[uniform], tau_all[i], Pe_all[i])
+        except _REFUSED as problem:
+            out.add_note(i, f"the moments at the runout could not be computed ({problem})")
+        else:
+            _store_moments(out, i, h[i], variance, third, error, None)
+    groups: dict = {}
+    for j in np.flatnonzero(~uniform):
+        key = (float(alpha[j]), float(c[j]), float(b[j]), float(s0_all[index[j]]))
+        groups.setdefault(key, []).append(index[j])
+    for (a, cc, bb, s0), members in groups.items():
+        i = np.array(members)
+        try:
+            r = moment_method.power_runout_moments(a, cc, bb, s0, tau_all[i], Pe_all[i])
+        except _REFUSED as problem:
+            out.add_note(i, f"the moments at the runout could not be computed ({problem})")
+            continue
+        _store_moments(out, i, h[i], r.variance, r.third, np.maximum(r.sigma_error, r.skewness_error),
+                       h[i] * r.mean)
+
+
+def _model_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
+    """Table rows and floored rows, through their (coarse, fine) moment models once per unique
+    shape and release: sigma from the fine model's E-function sums, its error the coarse one's
+    difference, the mean and third moment by Talbot (one contour per time)."""
+    groups: dict = {}
+    for i, shape in row_shapes(out, columns, rows, h).items():
+        s0 = None if np.isnan(s0_all[i]) else float(s0_all[i])
+        groups.setdefault((shape, s0), []).append(i)
+    for (shape, s0), members in groups.items():
+        i = np.array(members)
+        try:
+            coarse, fine = moment_models(shape, s0)
+            tau, Pe = tau_all[i], Pe_all[i]
+            variance = fine.variance(tau, Pe)
+            rough = coarse.variance(tau, Pe)
+            mean, third = np.empty(i.size), np.empty(i.size)
+            for j in range(i.size):
+                M1, _, third_j = fine.central_moments(tau[j:j + 1], Pe[j])
+                mean[j], third[j] = M1[0], third_j[0]
+        except _REFUSED as problem:
+            out.add_note(i, f"the moments at the runout could not be computed ({problem})")
+            continue
+        error = np.abs(np.sqrt(rough / variance) - 1.0)
+        _store_moments(out, i, h[i], variance, third, error, None if s0 is None else h[i] * mean)
 
 
 def _store_moments(out, index, h, variance, third, error, mean_shift):
