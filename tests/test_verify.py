@@ -132,3 +132,20 @@ def test_the_verify_command(tmp_path):
     assert none.exit_code == 2 and "no finite mixing time" in none.output
 
 
+
+
+def test_a_floor_that_binds_nowhere_tracks_the_unfloored_model():
+    """alpha = 0.7 with a floor below D0: s^(alpha-1) >= 1 everywhere, so the floor binds nowhere
+    and the tracker is the power family's own (the shape transverse.row_shapes gives), not the
+    floored one (this crashed: the floored constructor was called on the unfloored shape)."""
+    data = {"material": {"d": "1 mm", "chi": 0.04},
+            "flow": {"h": "1 cm", "mean_speed": "1 m/s", "length": "5 m", "profile": {"shape": "power", "alpha": 0.7}},
+            "diffusivity": {"model": "savage-dai"}}
+    plain_scene = scenario_from_dict(copy.deepcopy(data))
+    plain = estimate(plain_scene, distribution=False)
+    data["diffusivity"]["floor"] = f"{0.5 * plain.D0!r} m^2/s"
+    floored_scene = scenario_from_dict(data)
+    model, shape = transverse.tracer_model(floored_scene, estimate(floored_scene, distribution=False))
+    plain_model, plain_shape = transverse.tracer_model(plain_scene, plain)
+    assert shape == plain_shape and model.kind == plain_model.kind
+    assert (model.mean_Dt, model.mean_square_Dt) == (plain_model.mean_Dt, plain_model.mean_square_Dt)

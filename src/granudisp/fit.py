@@ -302,13 +302,12 @@ def rtd_model(scene: Scene, parameters, values, times) -> np.ndarray:
     return station_flux(sc.layer, sc.Pe, scene.length / sc.h, np.asarray(times, dtype=float) / scale) / scale
 
 
-def station_flux(layer, Pe: float, X_L: float, tau: np.ndarray, tol: float = CURVE_TOL,
-                 piece_ratio: float = 1.5) -> np.ndarray:
+def station_flux(layer, Pe: float, X_L: float, tau: np.ndarray, tol: float = CURVE_TOL) -> np.ndarray:
     """E(tau) at the station for the fit's tolerance :data:`CURVE_TOL`:
     :func:`granudisp.physics.distribution.station_flux`."""
     from .physics import distribution
 
-    return distribution.station_flux(layer, Pe, X_L, tau, tol=tol, piece_ratio=piece_ratio)
+    return distribution.station_flux(layer, Pe, X_L, tau, tol=tol)
 
 
 def profile_model(scene: Scene, parameters, values, positions, time: float) -> np.ndarray:

@@ -183,14 +183,9 @@ def flow_reach(out, columns, rows):
 
 def largest_spread(out, columns, rows):
     """The largest standard deviation the released tracer can have at the runout [m] for the
-    rows (mask; nan elsewhere): ``sqrt((reach/2)^2 + 2 D_mean t_adv)``. A tracer's position is
-    its shear displacement plus its axial diffusion. The first lies between the bed and surface
-    displacements, so its variance is at most ``(reach/2)^2`` (:func:`flow_reach`). The second
-    has variance ``2 t_adv`` times the time-mean D along the path, which is ``D_mean`` for a tracer
-    mixed over the depth, and is uncorrelated with the first (the axial steps are independent of
-    the depth walk). Taylor's width above this puts tracer where none can be."""
-    reach = flow_reach(out, columns, rows)
-    return np.sqrt((0.5 * reach) ** 2 + 2.0 * out.D_mean * out.t_advection)
+    rows (mask; nan elsewhere): :func:`~granudisp.physics.spreading.largest_spread` of
+    :func:`flow_reach`, D_mean and t_adv."""
+    return spreading.largest_spread(flow_reach(out, columns, rows), out.D_mean, out.t_advection)
 
 
 def _flow_reach_warning(out, columns, rows, moments):
@@ -209,7 +204,8 @@ def _flow_reach_warning(out, columns, rows, moments):
         else:
             spread = "the spread at the runout is σ(t_adv), computed by the moment method (not run here)"
         return (f"Taylor's σ ({readable(float(taylor[i]), 'm')}) exceeds what the flow can reach "
-                f"(√(((v_surface − v_bed)·t_adv/2)² + 2D̄·t_adv) = {readable(float(largest[i]), 'm')}); {spread}")
+                f"(√(((v_surface − v_bed)·t_adv/2)² + 2D̄·t_adv) = {readable(float(largest[i]), 'm')}); "
+                f"{spread}")
 
     out.add_note(impossible, text)
 

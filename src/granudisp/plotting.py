@@ -27,6 +27,7 @@ import numpy as np
 
 from .defaults import DPI as DEFAULT_DPI, PLOT_SEED
 from .physics.dispersion import enhancement_constant, enhancement_savage_dai
+from .physics.spreading import largest_spread
 
 #: Figure sizes in inches (width, height).
 ENHANCEMENT_SIZE = (6.4, 4.4)
@@ -131,9 +132,9 @@ def depth_profiles(scene, result, n: int = 401) -> dict:
     """v(z) and D(z) across the layer, SI units: ``{"z_v", "v", "z_D", "D"}``.
 
     Power family: paper Eq. (16) with the result's depth and mean speed, and ``D = D_c + beta
-    |dv/dz|`` of the scene's model, at least the floor where one is given (nan where D is infinite, at the surface of a convex
-    profile with D ∝ γ̇). Table: the measured points; an affine model's D is piecewise
-    constant there (the table is piecewise linear), drawn as steps.
+    |dv/dz|`` of the scene's model, at least the floor where one is given (nan where D is
+    infinite, at the surface of a convex profile with D ∝ γ̇). Table: the measured points; an
+    affine model's D is piecewise constant there (the table is piecewise linear), drawn as steps.
     """
     from .physics.diffusivity import MODELS
     from .physics.profiles import power_velocity
@@ -251,10 +252,9 @@ def taylor_applies(result, curve: RunoutDistribution | None) -> bool:
 
 
 def taylor_impossible(result, curve: RunoutDistribution) -> bool:
-    """Taylor's σ above the largest spread the flow allows: the shear reach's half and axial
-    diffusion √(2 D̄ t_adv) in quadrature (as :func:`granudisp.pipeline.largest_spread`)."""
-    largest = math.sqrt((0.5 * curve.reach) ** 2 + 2.0 * result.D_mean * result.t_advection)
-    return result.sigma_runout > largest
+    """Taylor's σ above the largest spread the flow allows
+    (:func:`granudisp.physics.spreading.largest_spread`)."""
+    return result.sigma_runout > float(largest_spread(curve.reach, result.D_mean, result.t_advection))
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,8 @@ MOMENT_TABLE_DEGREES = {"uniform": (4, 5), "point": (7, 8)}
 #: Degrees per element (coarse, fine) of the floored Savage–Dai moments; their difference is the
 #: stated moment error (the Ritz values converge exponentially in the degree, mixing.FLOOR_DEGREES).
 MOMENT_FLOOR_DEGREES = {"uniform": (8, 12), "point": (10, 14)}
+#: What a finite-time solver raises for a row it cannot do: the row gets a note and empty cells.
+_REFUSED = (ValueError, ArithmeticError, np.linalg.LinAlgError)
 
 
 def release_s(release_z: float | None, h: float) -> float | None:
@@ -178,17 +180,9 @@ def moment_models(shape, release_s):
     if isinstance(shape, TableShape):
         return tuple(table_moment_model(shape, release_s, p) for p in MOMENT_TABLE_DEGREES[kind])
     if isinstance(shape, FloorShape):
-        return tuple(floor_moment_model(shape, release_s, p) for p in MOMENT_FLOOR_DEGREES[kind])
+        return tuple(moment_method.floor_moment_model(shape.alpha, shape.phi, release_s, p)
+                     for p in MOMENT_FLOOR_DEGREES[kind])
     return moment_method.power_moment_models(*shape, release_s)
-
-
-@lru_cache(maxsize=256)
-def floor_moment_model(shape: FloorShape, release_s, degree: int) -> moment_method.MomentModel:
-    """The moment hierarchy of Savage–Dai with a floor (cached): the floored spectrum
-    (:func:`~granudisp.physics.mixing.floor_spectrum`) with the profile of paper Eq. 16."""
-    spectrum = mixing.floor_spectrum(shape.alpha, shape.phi, degree)
-    w = 1.0 / shape.alpha - (1.0 + shape.alpha) / shape.alpha * np.power(spectrum.s, shape.alpha)
-    return moment_method.MomentModel.from_spectrum(spectrum, w, release_s)
 
 
 def _release_s_column(release_z, h):
@@ -219,14 +213,7 @@ def runout_moments(out, columns, rows, h, release_z):
         tau_all[rows] = out.t_advection[rows] * out.D0[rows] / h[rows] ** 2
         Pe_all[rows] = out.v_mean[rows] * h[rows] / out.D0[rows]
     s0_all = _release_s_column(release_z, h)
-    floored = rows & (columns.profile != "table") & (columns.numeric["D_floor"] > 0.0)
-    if floored.any():  # a floor that binds nowhere (alpha <= 1, phi <= 1) leaves the power-family path
-        from .physics.diffusivity import floor_ratio
-
-        phi = floor_ratio(columns.numeric["D_floor"], out.D0)
-        with np.errstate(invalid="ignore"):
-            floored &= ~((columns.numeric["alpha"] <= 1.0) & (phi <= 1.0))
-    model_rows = rows & ((columns.profile == "table") | floored)  # through their moment models
+    model_rows = rows & ((columns.profile == "table") | floor_binds(out, columns, rows))  # their moment models
     power_rows = rows & ~model_rows
     if power_rows.any():
         _power_family_moments(out, columns, power_rows, h, tau_all, Pe_all, s0_all)
@@ -234,9 +221,6 @@ def runout_moments(out, columns, rows, h, release_z):
         _model_moments(out, columns, model_rows, h, tau_all, Pe_all, s0_all)
     with np.errstate(invalid="ignore", divide="ignore"):
         out.sigma_ratio[rows] = out.sigma_moments[rows] / out.sigma_runout[rows]
-
-
-_REFUSED = (ValueError, ArithmeticError, np.linalg.LinAlgError)
 
 
 def _power_family_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
@@ -326,7 +310,7 @@ def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
         s0 = None if np.isnan(s0_all[i]) else float(s0_all[i])
         try:
             layer = distribution_layer(shape, s0)
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+        except _REFUSED as problem:
             out.add_note([i], f"the distribution at the runout could not be computed ({problem}): x_mean, "
                               "x_p05..x_p95 and rtd_* are empty")
             continue
@@ -345,7 +329,7 @@ def _fill_positions(out, i, layer, Pe, tau, hi, warn_error):
     try:
         found = distribution.concentration(layer, Pe, tau)
         x05, x50, x95 = found.quantile([0.05, 0.5, 0.95])
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+    except _REFUSED as problem:
         out.add_note([i], f"the distribution at the runout could not be computed ({problem}): x_mean and "
                           "x_p05..x_p95 are empty")
         return
@@ -372,7 +356,7 @@ def _fill_residence_time(out, i, layer, Pe, hi, D0, warn_error):
 
     try:
         rtd = distribution.residence_time(layer, Pe, float(out.length[i]) / hi, D_eff_ratio=float(out.D_eff[i]) / D0)
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+    except _REFUSED as problem:
         out.add_note([i], f"the residence-time curve at the runout could not be computed ({problem}): rtd_* are "
                           "empty")
         return
@@ -446,11 +430,10 @@ def tracer_model(scene, result):
     Savage–Dai with a floor: :meth:`~granudisp.physics.particles.TracerModel.floored`."""
     from .physics import particles
 
-    columns = SceneColumns.from_scenes([scene])
-    if scene.D_floor and scene.profile != "table":
-        shape = row_shapes(_OneRow(v_mean=np.array([result.v_mean]), D0=np.array([result.D0])), columns,
-                           np.array([True]), np.array([result.h]))[0]
+    shape = scene_shape(scene, result)
+    if isinstance(shape, FloorShape):
         return particles.TracerModel.floored(shape.alpha, shape.phi), shape
+    columns = SceneColumns.from_scenes([scene])
     good = np.array([True])
     if scene.profile == "table":
         if scene.diffusivity != "table":
@@ -487,6 +470,17 @@ def distribution_layer(shape, release_s):
     return distribution.power_family_layer(*(float(v) for v in shape), release_s)
 
 
+def floor_binds(out, columns, rows):
+    """The power-family rows (mask) whose diffusivity floor binds somewhere in the layer. The
+    floor is Savage–Dai's, ``D/D0 = max(s^(alpha-1), phi)``: for alpha <= 1 and phi <= 1 it binds
+    nowhere (``s^(alpha-1) >= 1 >= phi``), and those rows are the unfloored shape, exactly."""
+    from .physics.diffusivity import floor_ratio
+
+    phi = floor_ratio(columns.numeric["D_floor"], out.D0)
+    with np.errstate(invalid="ignore"):
+        return rows & (columns.profile != "table") & (phi > 0.0) & ~((columns.numeric["alpha"] <= 1.0) & (phi <= 1.0))
+
+
 def row_shapes(out, columns, rows, h) -> dict:
     """``{row index: shape}`` for the rows (mask) with a result: ``(alpha, c, b)`` on the power
     family (a :class:`FloorShape` with a diffusivity floor), a :class:`TableShape` on a table
@@ -499,16 +493,20 @@ def row_shapes(out, columns, rows, h) -> dict:
     if power_rows.any():
         alpha, c, b = power_shapes(columns, power_rows, h, out.v_mean)
         index = np.flatnonzero(power_rows)
+        binds = floor_binds(out, columns, power_rows)[index]
         phi = floor_ratio(columns.numeric["D_floor"][index], out.D0[index])
-        for i, key, floor in zip(index, zip(alpha.tolist(), c.tolist(), b.tolist()), phi.tolist()):
-            # the floor is Savage–Dai's (c = 0, b = 1 on the power family); for alpha <= 1 and
-            # phi <= 1 it binds nowhere (s^(alpha-1) >= 1 >= phi): the unfloored shape, exactly
-            binds = floor > 0.0 and not (key[0] <= 1.0 and floor <= 1.0)
-            shapes[int(i)] = FloorShape(key[0], floor) if binds else key
+        for i, key, floored, floor in zip(index, zip(alpha.tolist(), c.tolist(), b.tolist()), binds, phi.tolist()):
+            shapes[int(i)] = FloorShape(key[0], floor) if floored else key
     if table_rows.any():
         for i, shape in zip(np.flatnonzero(table_rows), table_shapes(columns, table_rows, out.D0)):
             shapes[int(i)] = shape
     return shapes
+
+
+def scene_shape(scene, result):
+    """The shape (:func:`row_shapes`) of one estimated scene."""
+    out = _OneRow(v_mean=np.array([result.v_mean]), D0=np.array([result.D0]))
+    return row_shapes(out, SceneColumns.from_scenes([scene]), np.array([True]), np.array([result.h]))[0]
 
 
 def scene_layer(scene, result):
@@ -517,11 +515,7 @@ def scene_layer(scene, result):
     Raises ValueError without a runout length."""
     if result.length is None or result.t_advection is None:
         raise ValueError("no runout length (flow.length)")
-    columns = SceneColumns.from_scenes([scene])
-    h = np.array([result.h])
-    out = _OneRow(v_mean=np.array([result.v_mean]), D0=np.array([result.D0]))
-    shape = row_shapes(out, columns, np.array([True]), h)[0]
-    layer = distribution_layer(shape, release_s(scene.release_z, result.h))
+    layer = distribution_layer(scene_shape(scene, result), release_s(scene.release_z, result.h))
     return layer, result.Pe, result.t_advection * result.D0 / result.h**2, result.length / result.h
 
 

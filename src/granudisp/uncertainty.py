@@ -260,9 +260,10 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
                         f"({_percent(count, samples)}); its band is over the others.")
     if impossible:
         with_width = int(np.count_nonzero(valid & np.isfinite(out.sigma_runout)))
-        warnings.append(f"Taylor's σ = √(2𝒟t_adv) exceeds what the flow can reach (√(((v_surface − v_bed)·t_adv/2)² + 2D̄·t_adv)) in "
-                        f"{impossible} of {with_width} valid samples ({_percent(impossible, with_width)}): there its "
-                        "band (sigma_runout) is impossible; the spread at the runout is σ(t_adv) (sigma_moments).")
+        warnings.append("Taylor's σ = √(2𝒟t_adv) exceeds what the flow can reach "
+                        f"(√(((v_surface − v_bed)·t_adv/2)² + 2D̄·t_adv)) in {impossible} of {with_width} "
+                        f"valid samples ({_percent(impossible, with_width)}): there its band (sigma_runout) is "
+                        "impossible; the spread at the runout is σ(t_adv) (sigma_moments).")
     if subsample.size:
         which = "σ(t_adv) (sigma_moments) and the" if moments_subsampled else "The"
         warnings.append(f"{which} 5 % and 95 % positions (x_p05, x_p95) are computed on a random subsample of "

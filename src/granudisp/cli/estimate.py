@@ -21,8 +21,8 @@ from .options import (EXIT_BAD_INPUT, collector_paused, console_for, each_scenar
 @ratio_options
 @click.option("-v", "--verbose", is_flag=True, help="Say which steps ran and which were skipped.")
 @click.option("--distribution/--no-distribution", default=True, show_default=True,
-              help="The distribution at the runout and the residence-time curve (x_p*, rtd_*, bodenstein stays): "
-                   "the slow part, seconds a scenario before mixing at large Pe.")
+              help="The distribution at the runout and the residence-time curve (x_mean, x_p*, rtd_*; the "
+                   "other columns are the same without): the slow part, seconds a scenario before mixing at large Pe.")
 @click.option("--samples", type=click.IntRange(min=2), default=None,
               help="Sample the scenario's ranges this many times: median, 5–95 % band, regime shares, drivers.")
 @click.option("--seed", type=click.IntRange(min=0), default=None,

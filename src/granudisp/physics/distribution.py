@@ -109,14 +109,14 @@ from __future__ import annotations
 import math
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from functools import cache, lru_cache
+from functools import cache, cached_property, lru_cache
 
 import numpy as np
 
 from .mixing import Spectrum, moment_map_exponent, power_family_spectrum
-from .table_modes import table_spectrum as graded_table_spectrum
-from .moments import MomentModel
+from .moments import MomentModel, floor_moment_model
 from .quadrature import gauss_legendre_01
+from .table_modes import table_spectrum as graded_table_spectrum
 
 #: Half-width of the moment window in standard deviations: the mass outside mean +- 16 sd is
 #: far below the CDF tolerance once the distribution is near-Gaussian, and the flow bounds
@@ -256,21 +256,14 @@ def floor_layer(alpha: float, phi: float, release_s=None, degrees=None, check: b
     """The :class:`Layer` of Savage–Dai with a floor on the power family: ``v/v_mean = (1 +
     alpha)/alpha (1 - s^alpha)`` (paper Eq. 16), ``D/D0 = max(s^(alpha - 1), phi)`` (Fan et al.
     2015), on the piecewise-polynomial basis with an element edge at the kink
-    (:func:`~granudisp.physics.mixing.floor_spectrum`). No short-time kernel. Cached."""
-    from .mixing import floor_spectrum
-
+    (:func:`~granudisp.physics.moments.floor_moment_model`). No short-time kernel. Cached."""
     alpha, phi = float(alpha), float(phi)
     kind = "uniform" if release_s is None else "point"
     degrees = FLOOR_DEGREES[kind] if degrees is None else degrees
-
-    def model(p):
-        spectrum = floor_spectrum(alpha, phi, p)
-        w = 1.0 / alpha - (1.0 + alpha) / alpha * np.power(spectrum.s, alpha)
-        return MomentModel.from_spectrum(spectrum, w, release_s)
-
+    model = floor_moment_model(alpha, phi, release_s, degrees[0])
+    fine = floor_moment_model(alpha, phi, release_s, degrees[1]) if check else None
     Dt_tail = max(phi, 1.0, 1e-3 ** (alpha - 1.0))  # D/D0's largest value on [1e-3, 1]
-    return Layer(model(degrees[0]), model(degrees[1]) if check else None, w_min=-1.0, w_max=1.0 / alpha,
-                 Dt_tail=Dt_tail, release_s=release_s)
+    return Layer(model, fine, w_min=-1.0, w_max=1.0 / alpha, Dt_tail=Dt_tail, release_s=release_s)
 
 
 def table_layer(s_nodes, w_nodes, Dt_left, Dt_right, release_s=None, degrees=None, check: bool = True) -> Layer:
@@ -548,6 +541,11 @@ class _BranchTransform(_Transform):
 
     converged: bool = True
 
+    @cached_property
+    def _coefficients(self):
+        """:func:`_branch_coefficients`, once per transform (its stages share them)."""
+        return _branch_coefficients(self.model, self.Pe)
+
     def extend(self, J: int):
         """The branch's terms up to j = J; from the first wavenumber where its series has not
         converged on, the modal terms (the same function of k: mixing the two is exact)."""
@@ -555,8 +553,6 @@ class _BranchTransform(_Transform):
         if J + 1 <= start:
             return
         if self.converged:
-            if not hasattr(self, "_coefficients"):  # once per transform (its stages share them)
-                self._coefficients = _branch_coefficients(self.model, self.Pe)
             scale, lam_c, ell_c = self._coefficients
             y = -1j * (2.0 * np.pi * np.arange(start, J + 1) / self.period) / scale
             if np.max(np.abs(y)) > BRANCH_REACH:  # past the radius of convergence: the modal terms
@@ -571,11 +567,9 @@ class _BranchTransform(_Transform):
                 + 2.0 * self.tau_min * np.max(np.abs(powers[:, -4:] * lam_c[-4:]), axis=1)
             negligible = exponent.real + 10.0 * last < BRANCH_NEGLIGIBLE  # below 1e-20: 0
             if np.all((last <= BRANCH_TERM_TOL) | negligible):
-                lam = (powers @ lam_c)[:, None]
+                lam = np.where(negligible, 0.0, powers @ lam_c)[:, None]
                 amp = np.where(negligible, 0.0, np.exp(powers @ ell_c))[:, None]
-                lam[negligible] = 0.0
-                self.lam = np.concatenate([self.lam, lam]) if start else lam
-                self.amp = np.concatenate([self.amp, amp]) if start else amp
+                self._append(lam, amp)
                 return
             self.converged = False
         super().extend(J)
@@ -945,6 +939,17 @@ class _LabSeries:
         return 1.0 - cdf, -(2.0 / P) * np.real(self.weight @ dphi)
 
 
+def _piece_bounds(start: float, end: float, ratio: float) -> np.ndarray:
+    """Geometric pieces of [start, end], each at most ``ratio`` long in time."""
+    pieces = max(1, math.ceil(math.log(end / start) / math.log(ratio)))
+    return np.geomspace(start, end, pieces + 1)
+
+
+def _piece_of(bounds, t) -> np.ndarray:
+    """The index of the piece holding each time (the first or last piece beyond the ends)."""
+    return np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, bounds.size - 2)
+
+
 def arrival_window(layer: Layer, Pe: float, X_L: float) -> tuple[float, float]:
     """``(start, end)``: from when the front of the tracer's extent (:func:`_lab_windows`) reaches
     the station ``X_L`` to when its rear has passed it (:func:`_crossing`). Raises ValueError
@@ -974,9 +979,8 @@ def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
     if not inside.any():
         return E
     t_in = tau[inside]
-    pieces = max(1, math.ceil(math.log(end / start) / math.log(piece_ratio)))
-    bounds = np.geomspace(start, end, pieces + 1)
-    piece = np.clip(np.searchsorted(bounds, t_in, side="right") - 1, 0, pieces - 1)
+    bounds = _piece_bounds(start, end, piece_ratio)
+    piece = _piece_of(bounds, t_in)
     values = np.empty(t_in.shape)
     for i in np.unique(piece):
         rows = piece == i
@@ -997,23 +1001,29 @@ def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float,
     piece holding tau_adv outwards, earlier ones until F at a piece's start is below
     :data:`NEGLIGIBLE_MASS`, later ones until 1 - F at its end is. Returns the bounds kept and
     their series."""
-    centre = int(np.clip(np.searchsorted(bounds, tau_adv, side="right") - 1, 0, bounds.size - 2))
-    series = {centre: _LabSeries(layer, Pe, X_L, bounds[centre], bounds[centre + 1], tol)}
-    first = centre
-    while first > 0 and abs(float(series[first](np.array([bounds[first]]))[0][0])) > NEGLIGIBLE_MASS:
+    series = {}
+
+    def piece(i):
+        if i not in series:  # each piece built once, on first use
+            series[i] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol)
+        return series[i]
+
+    def passed(i, t):
+        return float(piece(i)(np.array([t]))[0][0])
+
+    first = last = int(_piece_of(bounds, tau_adv))
+    while first > 0 and abs(passed(first, bounds[first])) > NEGLIGIBLE_MASS:
         first -= 1
-        series[first] = _LabSeries(layer, Pe, X_L, bounds[first], bounds[first + 1], tol)
-    last = centre
-    while last < bounds.size - 2 and abs(1.0 - float(series[last](np.array([bounds[last + 1]]))[0][0])) > NEGLIGIBLE_MASS:
+    while last < bounds.size - 2 and abs(1.0 - passed(last, bounds[last + 1])) > NEGLIGIBLE_MASS:
         last += 1
-        series[last] = _LabSeries(layer, Pe, X_L, bounds[last], bounds[last + 1], tol)
-    return bounds[first:last + 2], [series[i] for i in range(first, last + 1)]
+    return bounds[first:last + 2], [piece(i) for i in range(first, last + 1)]
 
 
-def _arrival_moments(F, start: float, end: float, pieces: int, bodenstein: float | None):
+def _arrival_moments(F, start: float, end: float, pieces: int, Bo: float):
     """Mean and standard deviation of the arrival time: ``int (1 - F)`` and ``2 int tau (1 - F)``
     over [start, end] (F ~ 0 before, ~1 after), on 8 geometric Gauss–Legendre panels a piece
-    (like the pieces: the curve's features scale with time)."""
+    (like the pieces: the curve's features scale with time). ``Bo`` the Bodenstein number, for
+    the message where the spread is not resolved (nan: not known)."""
     xg, wg = gauss_legendre_01(16)
     edges = np.geomspace(start, end, 8 * pieces + 1)
     t_nodes = (edges[:-1, None] + np.diff(edges)[:, None] * xg[None, :]).ravel()
@@ -1022,9 +1032,9 @@ def _arrival_moments(F, start: float, end: float, pieces: int, bodenstein: float
     mean = start + float(np.sum(w_nodes * rest))
     second = start**2 + 2.0 * float(np.sum(w_nodes * t_nodes * rest))
     if not second - mean**2 > 0.0:
-        raise ValueError(f"the arrival times are not resolved (Bodenstein number {bodenstein:.2g}: axial "
-                         "diffusion carries the tracer back and forth across the station)" if bodenstein else
-                         "the arrival times are not resolved")
+        raise ValueError(f"the arrival times are not resolved (Bodenstein number {Bo:.2g}: axial "
+                         "diffusion carries the tracer back and forth across the station)"
+                         if math.isfinite(Bo) else "the arrival times are not resolved")
     return mean, math.sqrt(second - mean**2)
 
 
@@ -1044,14 +1054,13 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
         raise ValueError("the station and the Péclet number must be positive")
     tau_adv = X_L / Pe
     start, end = arrival_window(layer, Pe, X_L)
-    pieces = max(1, math.ceil(math.log(end / start) / math.log(PIECE_RATIO)))
-    bounds = np.geomspace(start, end, pieces + 1)
-    bounds, series = _arrival_pieces(layer, Pe, X_L, bounds, tau_adv, tol)
+    bounds, series = _arrival_pieces(layer, Pe, X_L, _piece_bounds(start, end, PIECE_RATIO), tau_adv, tol)
     start, end, pieces = float(bounds[0]), float(bounds[-1]), len(series)
+    Bo = float(bodenstein(Pe, X_L, D_eff_ratio)) if D_eff_ratio is not None else float("nan")
 
     def F_and_E(t):
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        piece = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, pieces - 1)
+        piece = _piece_of(bounds, t)
         F, E = np.empty(t.shape), np.empty(t.shape)
         for i in np.unique(piece):
             rows = piece == i
@@ -1068,12 +1077,10 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
             lo_t, hi_t = np.where(below, mid, lo_t), np.where(below, hi_t, mid)
         return 0.5 * (lo_t + hi_t)
 
-    mean, sd = _arrival_moments(lambda t: F_and_E(t)[0], start, end, pieces, Pe * X_L / D_eff_ratio
-                                if D_eff_ratio else None)
+    mean, sd = _arrival_moments(lambda t: F_and_E(t)[0], start, end, pieces, Bo)
     t_first, t_last, p05, p50, p95 = when([1e-3, 1.0 - 1e-3, 0.05, 0.5, 0.95])
     t = np.linspace(t_first, t_last, points)
     F, E = F_and_E(t)
-    Bo = float(bodenstein(Pe, X_L, D_eff_ratio)) if D_eff_ratio is not None else float("nan")
     return ResidenceTime(tau=t, E=E, F=F, mean=mean, sd=sd, p05=float(p05), p50=float(p50), p95=float(p95),
                          tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series),
                          terms=max(s.terms for s in series))

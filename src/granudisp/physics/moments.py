@@ -272,6 +272,15 @@ def power_moment_model(alpha: float, c: float, b: float, release_s, size: int) -
     return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
 
 
+@lru_cache(maxsize=256)
+def floor_moment_model(alpha: float, phi: float, release_s, degree: int) -> MomentModel:
+    """The moment hierarchy of Savage–Dai with a floor, ``D/D0 = max(s^(alpha-1), phi)`` (Fan et
+    al. 2015), on the power-family profile: the floored spectrum
+    (:func:`~granudisp.physics.mixing.floor_spectrum`, ``degree`` per element; cached)."""
+    spectrum = mixing.floor_spectrum(alpha, phi, degree)
+    return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
+
+
 def power_moment_models(alpha: float, c: float, b: float, release_s=None) -> tuple[MomentModel, MomentModel]:
     """The (coarse, fine) pair of moment models for a power-family shape: report the fine one,
     and the difference of the two as its error. Bounded in cost and memory for every alpha

@@ -50,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .moments import speed_deviation
 from .quadrature import gauss_legendre_01
 
 #: Batches of particles for the confidence intervals (independent groups).
@@ -142,7 +143,7 @@ class TracerModel:
         shear_side = (lambda s: s > s_star) if alpha > 1.0 else (lambda s: s < s_star)  # noqa: E731
 
         def w(s):
-            return 1.0 / alpha - (1.0 + alpha) / alpha * np.power(s, alpha)
+            return speed_deviation(alpha, s)
 
         def Dt(s):
             with np.errstate(divide="ignore"):

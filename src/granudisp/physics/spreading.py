@@ -40,3 +40,14 @@ def gaussian_width(D_eff, time):
     """Standard deviation ``sqrt(2 D_eff t)`` [m] and FWHM [m] of a point release after ``time``."""
     sigma = np.sqrt(2.0 * D_eff * time)
     return sigma, FWHM_PER_SIGMA * sigma
+
+
+def largest_spread(reach, D_mean, time):
+    """The largest standard deviation [m] a released tracer can have after ``time``:
+    ``sqrt((reach/2)^2 + 2 D_mean t)``. Its position is its shear displacement plus its axial
+    diffusion. The first lies between the bed's and the surface's travel (``reach`` apart), so its
+    variance is at most ``(reach/2)^2``. The second has variance ``2 t`` times the time-mean D
+    along the path, ``D_mean`` for a tracer mixed over the depth, uncorrelated with the first
+    (the axial steps are independent of the depth walk). Taylor's width above it puts tracer
+    where none can be."""
+    return np.sqrt((0.5 * np.asarray(reach, dtype=float)) ** 2 + 2.0 * np.asarray(D_mean, dtype=float) * time)
