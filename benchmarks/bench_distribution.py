@@ -50,11 +50,15 @@ def timed(f, repeats=3):
 
 def section_cost(lines):
     lines.append("## 1. Cost per scene and accuracy\n")
-    lines.append("| shape (alpha, c, b) | release s0 | tau mu1 | Pe | method | J | CPU ms | est. CDF error | "
-                 "percentile error / patch | moments (max rel.) |")
-    lines.append("|---|---|---|---|---|---|---|---|---|---|")
+    lines.append("Two modes side by side: *positions* is what the pipeline runs for x_p05..x_p95 "
+                 "(`concentration(..., at=(0.05, 0.5, 0.95))`: the series grows until those positions have "
+                 "settled to 1e-7 standard deviations); *CDF* grows it until the CDF is within 1e-9 everywhere "
+                 "(what a plot of the curve needs). The errors are those of the positions mode.\n")
+    lines.append("| shape (alpha, c, b) | release s0 | tau mu1 | Pe | method | J | CPU ms positions | CPU ms CDF | "
+                 "est. position error / sd | actual / sd | actual / patch | moments (max rel.) |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
     shapes = [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8), (2.5, 0.0, 1.0)]  # Bagnold SD, Couette const., HH, convex SD
-    times = []
+    times, times_cdf, under = [], [], []
     for shape in shapes:
         for release in (None, 1.0):
             lay = dist.power_family_layer(*shape, release_s=release)  # as a caller gets it (with check basis)
@@ -62,24 +66,34 @@ def section_cost(lines):
             for tau_mu in (1e-5, 1e-3, 0.03, 0.3, 1.0, 10.0, 100.0, 1e6):
                 for Pe in (100.0, 1e4):
                     tau = tau_mu / lay.mu1
-                    seconds, D = timed(lambda: dist.concentration(lay, Pe, tau))
+                    seconds, D = timed(lambda: dist.concentration(lay, Pe, tau, at=Q))
+                    seconds_cdf, _ = timed(lambda: dist.concentration(lay, Pe, tau))
                     patch = Pe * tau * (lay.w_max - lay.w_min)
+                    sd = D.variance**0.5
                     if D.method == "modal":
                         R = dist.concentration(ref, Pe, tau, tol=1e-12, method="modal")
-                        q_error = f"{float(np.max(np.abs(D.quantile(Q) - R.quantile(Q))) / patch):.1e}"
+                        actual = float(np.max(np.abs(D.quantile(Q) - R.quantile(Q))))
+                        q_error = f"{actual / sd:.1e} | {actual / patch:.1e}"
+                        if R.error < 1e-9 and actual / sd > D.quantile_error:  # a converged reference disagrees
+                            under.append((shape, release, tau_mu, Pe, actual / sd, D.quantile_error))
                     else:  # tested against the series at tau mu1 = 1e-4 and pure shear at 1e-5
-                        q_error = "(kernel)"
+                        q_error = "(kernel) | (kernel)"
                     M1, var, third = lay.model.central_moments(np.array([tau]), Pe)
                     moment_error = max(abs(D.mean - M1[0]) / var[0] ** 0.5, abs(D.variance / var[0] - 1.0),
                                        abs(D.skewness - third[0] / var[0] ** 1.5))
                     times.append(seconds)
+                    times_cdf.append(seconds_cdf)
                     lines.append(f"| {shape} | {release} | {tau_mu:g} | {Pe:g} | {D.method} | {D.terms} | "
-                                 f"{seconds * 1e3:.0f} | {D.error:.1e} | {q_error} | {moment_error:.1e} |")
-    lines.append("\nThe percentile error is against a 48-function basis at tolerance 1e-12; where that "
+                                 f"{seconds * 1e3:.0f} | {seconds_cdf * 1e3:.0f} | {D.quantile_error:.1e} | {q_error} | "
+                                 f"{moment_error:.1e} |")
+    lines.append("\nThe actual error is against a 48-function basis at tolerance 1e-12; where that "
                  "reference does not converge either (Pe = 1e4, tau mu1 <= 0.03) it is a lower bound.")
-    lines.append(f"\nMedian {statistics.median(times) * 1e3:.0f} ms a scene, 90th percentile "
-                 f"{np.percentile(times, 90) * 1e3:.0f} ms, max {max(times) * 1e3:.0f} ms "
-                 f"(moments of the kernel rows are those of its Gaussian mixture, not exact).\n")
+    lines.append(f"\nPositions: median {statistics.median(times) * 1e3:.0f} ms a scene, 90th percentile "
+                 f"{np.percentile(times, 90) * 1e3:.0f} ms, max {max(times) * 1e3:.0f} ms. CDF: median "
+                 f"{statistics.median(times_cdf) * 1e3:.0f} ms, 90th percentile {np.percentile(times_cdf, 90) * 1e3:.0f} ms, "
+                 f"max {max(times_cdf) * 1e3:.0f} ms (same run). Rows where a converged reference (CDF error < 1e-9) "
+                 f"is farther than the estimate: {len(under)} {under if under else ''}. "
+                 "Moments of the kernel rows are those of its Gaussian mixture, not exact.\n")
 
 
 def section_resolution(lines):

@@ -313,3 +313,76 @@ def test_far_past_mixing_the_distribution_is_cornish_fisher(alpha, c, b, Pe):
     z = np.array([-1.6448536269514729, -0.6744897501960817, 0.0, 0.6744897501960817, 1.6448536269514729])
     expected = found.mean + sd * (z + skew * (z**2 - 1.0) / 6.0)
     assert np.max(np.abs(found.quantile(Q) - expected)) < 1e-8 * sd
+
+
+# ---------------------------------------------------- local error estimates (positions, F)
+def test_settled_estimate_of_algebraic_and_geometric_sequences():
+    # Errors C J^-p on the TERMS ladder: the estimate from the last two changes is the error
+    # itself (to the bisection's rounding) for any p, or the last change where that is larger;
+    # geometric (spectral) errors are over-estimated (safe), never
+    # below the last change.
+    terms = np.array(dist.TERMS, dtype=float)
+    for p in (0.5, 1.0, 2.0, 4.0):
+        errors = 3.0 / terms**p
+        for n in range(3, terms.size + 1):
+            changes = list(np.abs(np.diff(errors[:n])))
+            expected = max(errors[n - 1], changes[-1])  # never below the last change
+            assert dist._settled(changes, terms[:n], math.inf) == pytest.approx(expected, rel=1e-6)
+    errors = 0.5 ** (terms / 16.0)
+    for n in range(3, terms.size + 1):
+        changes = list(np.abs(np.diff(errors[:n])))
+        assert dist._settled(changes, terms[:n], math.inf) >= max(errors[n - 1], changes[-1])
+    assert dist._settled([1e-3], terms[:2], 5e-4) == 5e-4  # one change: only the bound is known
+    assert dist._settled([1e-3, 2e-3], terms[:3], 2e-3) == 2e-3  # growing changes: the bound
+    assert dist._settled([1e-3, 1e-4], terms[:3], 1e-9) == 1e-9  # never above the bound
+
+
+POSITION_CASES = [((1.5, 0.0, 1.0), None, 1.0, 1e4, True), ((1.5, 0.0, 1.0), None, 0.03, 100.0, True),
+                  ((1.0, 1.0, 0.0), None, 1e-3, 100.0, True), ((1.0, 1.0, 0.0), 1.0, 0.3, 100.0, True),
+                  ((1.5, 0.0, 1.0), 0.5, 1.0, 1e3, True),
+                  # the 24-function depth basis is 3e-5 sd off here although the series settles
+                  # to 3e-8: only the basis check can tell (and it must)
+                  ((0.8, 0.2, 0.8), None, 0.3, 1e4, False)]
+
+
+@pytest.mark.parametrize("shape, release, tau_mu, Pe, converges", POSITION_CASES)
+def test_positions_mode_error_estimate_bounds_the_error(shape, release, tau_mu, Pe, converges):
+    # concentration(at=q) stops when the asked positions have settled (to 1e-7 sd), far earlier
+    # than the CDF everywhere; its quantile_error must still bound the error against a larger
+    # basis at tolerance 1e-12 (converged: its own CDF error below 1e-9), and be below the
+    # pipeline's warning level 1e-6 where the working basis is fine enough.
+    Q3 = np.array([0.05, 0.5, 0.95])
+    lay = layer(shape, release)
+    tau = tau_at(lay, tau_mu)
+    found = dist.concentration(lay, Pe, tau, at=Q3)
+    reference = dist.concentration(layer(shape, release, sizes=(48, 56), check=False), Pe, tau, tol=1e-12,
+                                   method="modal")
+    assert reference.error < 1e-9
+    sd = math.sqrt(found.variance)
+    actual = np.max(np.abs(found.quantile(Q3) - reference.quantile(Q3))) / sd
+    assert actual <= found.quantile_error
+    assert (found.quantile_error < 1e-6) == converges
+    assert np.isnan(dist.concentration(lay, Pe, tau).quantile_error)  # not asked for: not estimated
+
+
+def test_residence_time_local_error_bounds_the_percentiles():
+    # Bagnold Savage–Dai at Pe = 4000 before mixing (t_adv mu_1 = 0.16, scenarios/chute.toml): the
+    # sharp surface front makes the CDF bound over every position 1e-5, while F at the station
+    # settles to 1e-6 and better. The percentiles against a reference at tolerance 1e-10 move by at
+    # most (error of F)/E, with E the flux there.
+    lay = layer((1.5, 0.0, 1.0))
+    Pe = 4000.0
+    X_L = Pe * tau_at(lay, 0.16)
+    found = dist.residence_time(lay, Pe, X_L, points=0)
+    reference = dist.residence_time(lay, Pe, X_L, points=0, tol=1e-10)
+    assert found.tau.size == 0 and reference.error <= found.error < 1e-5
+    for name in ("p05", "p50", "p95"):
+        t, t_ref = getattr(found, name), getattr(reference, name)
+        E = dist.station_flux(lay, Pe, X_L, np.array([t_ref]))[0]
+        assert abs(t - t_ref) * E <= found.error + reference.error
+    # with a curve, E is judged too (it converges more slowly): more terms, a smaller error of F
+    curve = dist.residence_time(lay, Pe, X_L, points=50)
+    assert curve.tau.size == 50 and curve.terms >= found.terms
+    for name in ("p05", "p50", "p95"):
+        E = dist.station_flux(lay, Pe, X_L, np.array([getattr(curve, name)]))[0]
+        assert abs(getattr(curve, name) - getattr(found, name)) * E <= found.error + curve.error

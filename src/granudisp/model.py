@@ -37,9 +37,9 @@ MAX_ASPECT_RATIO = 0.05
 #: method reaches ~1e-12 on the power family, tests/test_moments.py; 1e-6 is far below any
 #: use of sigma and far above its usual error, so the warning marks a real loss).
 MOMENT_WARN_ERROR = 1e-6
-#: Above this estimated error of the distribution's CDF (a fraction of the released mass, so a
-#: percentile is off by about this fraction of the patch) or of the residence-time curve's F,
-#: a warning says so: the methods reach 1e-8 and better where converged
+#: Above this estimated error of the positions x_p05..x_p95 (in standard deviations of the
+#: distribution, which is at most half the patch) or of the residence-time curve's F at the
+#: station, a warning says so: the methods reach 1e-8 and better where converged
 #: (benchmarks/results/distribution.md), the issue's accuracy target is 1e-6 of the patch.
 DISTRIBUTION_WARN_ERROR = 1e-6
 #: A depth or mean speed given beside a profile table may differ from the table's by this
@@ -265,7 +265,7 @@ class Result:
     mean_shift_moments: float | None = _q("m", "Δx̄", "centre ahead of v̄ t_adv (moments)")
     moment_error: float | None = _q("", "ε_σ", "estimated relative error of σ(t_adv)")
     rtd_tanks: float | None = _q("", "N", "tanks in series, t̄²/σ_t²")
-    distribution_error: float | None = _q("", "ε_x", "estimated error of the distribution's CDF")
+    distribution_error: float | None = _q("", "ε_x", "estimated error of x_p05..x_p95, in standard deviations")
     rtd_error: float | None = _q("", "ε_t", "estimated error of the residence-time curve F")
     release: str = _text("release across the depth")
     warnings: tuple[str, ...] = ()

@@ -41,6 +41,8 @@ MOMENT_TABLE_DEGREES = {"uniform": (4, 5), "point": (7, 8)}
 MOMENT_FLOOR_DEGREES = {"uniform": (8, 12), "point": (10, 14)}
 #: What a finite-time solver raises for a row it cannot do: the row gets a note and empty cells.
 _REFUSED = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+#: The positions of the distribution at the runout that the columns report (x_p05, x_p50, x_p95).
+POSITION_PROBABILITIES = (0.05, 0.5, 0.95)
 
 
 def release_s(release_z: float | None, h: float) -> float | None:
@@ -298,8 +300,8 @@ def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
 
     From :func:`~granudisp.physics.distribution.concentration` and
     :func:`~granudisp.physics.distribution.residence_time`: ``x = ell + h X`` (X in the frame
-    moving with v_mean, in units of h), times ``t = tau h^2/D0``. The distribution's error is its
-    own CDF error estimate, or the disagreement of its variance with Aris's (``sigma_moments``)
+    moving with v_mean, in units of h), times ``t = tau h^2/D0``. The distribution's error is the
+    estimated error of its three positions (in standard deviations), or the disagreement of its variance with Aris's (``sigma_moments``)
     where that is larger (a cheap, independent check of the whole series); ``x_mean`` is the
     moments' mean where they ran. About 0.1-1 s a row, seconds at Pe >~ 1e4 (a layer per unique
     shape and release, cached).
@@ -327,13 +329,13 @@ def _fill_positions(out, i, layer, Pe, tau, hi, warn_error):
 
     ell = float(out.length[i])
     try:
-        found = distribution.concentration(layer, Pe, tau)
-        x05, x50, x95 = found.quantile([0.05, 0.5, 0.95])
+        found = distribution.concentration(layer, Pe, tau, at=POSITION_PROBABILITIES)
+        x05, x50, x95 = found.quantile(POSITION_PROBABILITIES)
     except _REFUSED as problem:
         out.add_note([i], f"the distribution at the runout could not be computed ({problem}): x_mean and "
                           "x_p05..x_p95 are empty")
         return
-    error = found.error
+    error = found.quantile_error
     sigma = out.sigma_moments[i]
     if np.isfinite(sigma) and sigma > 0.0:
         error = max(error, abs(hi * math.sqrt(max(found.variance, 0.0)) / sigma - 1.0))
@@ -346,7 +348,7 @@ def _fill_positions(out, i, layer, Pe, tau, hi, warn_error):
     out.distribution_error[i] = error
     if not error <= warn_error:
         out.add_note([i], f"the distribution at the runout ({found.method}) is good only to about {error:.1g} "
-                          "(of the released mass, or its spread against the moments'): read x_p05..x_p95 to "
+                          "(standard deviations, or its spread against the moments'): read x_p05..x_p95 to "
                           "that accuracy")
 
 
@@ -355,7 +357,8 @@ def _fill_residence_time(out, i, layer, Pe, hi, D0, warn_error):
     from .physics import distribution
 
     try:
-        rtd = distribution.residence_time(layer, Pe, float(out.length[i]) / hi, D_eff_ratio=float(out.D_eff[i]) / D0)
+        rtd = distribution.residence_time(layer, Pe, float(out.length[i]) / hi, points=0,
+                                          D_eff_ratio=float(out.D_eff[i]) / D0)
     except _REFUSED as problem:
         out.add_note([i], f"the residence-time curve at the runout could not be computed ({problem}): rtd_* are "
                           "empty")

@@ -29,7 +29,12 @@ mean and variance), which is the tighter bound once mixing has acted. On the int
 wavenumber costs one complex eigendecomposition of A(k) (batched, one BLAS thread each, the
 stack split over two threads), which then serves every time. J grows through :data:`TERMS`
 until the estimated CDF truncation error ``sum_(j > J) |cbar_hat_j|/(pi j)`` (bounded by the
-last octave) is below ``tol``. The CDF is the series integrated term by term, quantiles come
+last octave) is below ``tol``, or, where only some positions are wanted (``at``, the pipeline's
+x_p05..x_p95), until those have settled (:func:`_settled`: an algebraic fit to their last two
+changes). The global bound is set by the sharp fronts (the surface layer where D vanishes, the
+kinks of a table's profile) and overstates the error of a position away from them 100-1000
+times (measured, scenarios/dem_profile.toml), so the local criterion stops at a half to a
+quarter of the terms and states a truer error. The CDF is the series integrated term by term, quantiles come
 from bisection on it, and the mean, variance and third moment are integrals of the series in
 closed form (not its derivatives at k = 0, so the agreement with the Aris moments is a real
 check of the series). Two numerical points: modes whose rates exceed 1e3 times every other rate
@@ -97,7 +102,9 @@ Residence time
 At a station ``X_L = ell/h`` (lab frame ``X_lab = X + Pe tau``) the cumulative net flux through
 the section equals the mass downstream of it (conservation): ``F(tau) = int_(X_lab > X_L) cbar``,
 and ``E = dF/dtau`` (unit area when nothing flows back past the station at the end). Both come from
-the same series in the lab frame, E by differentiating ``exp(-tau (lambda + i k Pe))`` exactly.
+the same series in the lab frame, E by differentiating ``exp(-tau (lambda + i k Pe))`` exactly;
+each piece of the arrival window grows its series until F (and E tau, where the curve is wanted)
+at the station has settled at 33 times of the piece (the same local criterion as the positions).
 The mean and spread of the arrival time are ``int (1 - F) dtau`` and ``2 int tau (1 - F) dtau``
 over the window where F rises from 1e-10 to 1 - 1e-10.
 
@@ -129,6 +136,9 @@ TAIL_WIDTHS = 9.0
 TERMS = (48, 64, 96, 128, 192, 256, 384, 512, 768, 1024)
 #: Default CDF tolerance of the series truncation.
 DEFAULT_TOL = 1e-9
+#: Default tolerance of positions asked for (``concentration(..., at=q)``), in standard
+#: deviations: ten times inside the 1e-6 at which the pipeline warns.
+QUANTILE_TOL = 1e-7
 #: Default tolerance of F for the residence-time curve (its window spans many spreads, so the
 #: series needs more terms; 1e-7 keeps the arrival-time percentiles to ~1e-6 of the spread).
 RTD_TOL = 1e-7
@@ -422,44 +432,46 @@ class _Transform:
         self.lam = np.take_along_axis(lam, order, axis=1)
         self.amp = np.take_along_axis(amp, order, axis=1)
 
-    def _live(self, tau, J):
+    def _live(self, tau, J, first=0):
         """Number of leading modes still alive at the earliest of the times: the others have
         decayed below e^-60 of their amplitude (|amp| <= ~1 away from exceptional points)."""
         # compared as rates, not as products: a padded mode's 1e300 times tau would overflow
-        alive = self.lam[:J + 1].real < 60.0 / max(float(np.min(tau)), 1e-300)
+        alive = self.lam[first:J + 1].real < 60.0 / max(float(np.min(tau)), 1e-300)
         return max(1, int(np.max(np.sum(alive, axis=1))))
 
-    def _decay(self, tau, J):
-        """``exp(-tau lam)`` (J+1, n, len(tau)), the real part of the exponent floored at -700 so
+    def _decay(self, tau, J, first=0):
+        """``exp(-tau lam)`` (J+1 - first, n, len(tau)) for the terms first..J, the real part of the exponent floored at -700 so
         that decayed modes cost no underflow (their terms are below 1e-300), and at 0 from above:
         the problem is dissipative (Re lam >= 0), so a real part a rounding error below zero must
         not grow over very long times (tau ~ 1e9 would overflow)."""
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
-        n = self._live(tau, J)
-        lam = self.lam[:J + 1, :n, None]
+        n = self._live(tau, J, first)
+        lam = self.lam[first:J + 1, :n, None]
         # a rate above 700 / min(tau) decays below e^-700 at every tau: capped there, the product
         # with tau cannot overflow (padded modes carry 1e300) and the clip below gives the same
         rate = np.minimum(lam.real, 700.0 / max(float(np.min(tau)), 1e-300))
         decay = np.clip(-rate * tau[None, None, :], -700.0, 0.0)
         return np.exp(decay - 1j * (lam.imag * tau[None, None, :])), n
 
-    def at(self, tau, J: int):
-        """Coefficients (J+1, len(tau)) at times tau."""
-        return self.with_rate(tau, J, rate=False)[0]
+    def at(self, tau, J: int, first: int = 0):
+        """Coefficients (J+1 - first, len(tau)) of the terms first..J at times tau."""
+        return self.with_rate(tau, J, rate=False, first=first)[0]
 
-    def with_rate(self, tau, J: int, rate: bool = True):
-        """The coefficients and their derivatives in tau, each (J+1, len(tau)); the times in
-        chunks so that the decay factors (J+1, modes, chunk) stay below :data:`DECAY_ELEMENTS`
-        (measured: 400 times at J = 1024 on a 75-mode table basis held 490 MB at once)."""
+    def with_rate(self, tau, J: int, rate: bool = True, first: int = 0):
+        """The coefficients of the terms first..J and their derivatives in tau, each
+        (J+1 - first, len(tau)); the times in chunks so that the decay factors (terms, modes,
+        chunk) stay below :data:`DECAY_ELEMENTS` (measured: 400 times at J = 1024 on a 75-mode
+        table basis held 490 MB at once)."""
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
-        modes = self._live(tau, J)
-        chunk = max(1, DECAY_ELEMENTS // ((J + 1) * modes))
+        modes = self._live(tau, J, first)
+        chunk = max(1, DECAY_ELEMENTS // ((J + 1 - first) * modes))
+        amp, lam = self.amp[first:J + 1], self.lam[first:J + 1]
         values, rates = [], []
         for start in range(0, tau.size, chunk):
-            e, n = self._decay(tau[start:start + chunk], J)
-            values.append(np.matmul(self.amp[:J + 1, None, :n], e)[:, 0, :])
+            e, n = self._decay(tau[start:start + chunk], J, first)
+            values.append(np.matmul(amp[:, None, :n], e)[:, 0, :])
             if rate:
-                rates.append(np.matmul((-self.amp[:J + 1, :n] * self.lam[:J + 1, :n])[:, None, :], e)[:, 0, :])
+                rates.append(np.matmul((-amp[:, :n] * lam[:, :n])[:, None, :], e)[:, 0, :])
         return np.concatenate(values, axis=1), (np.concatenate(rates, axis=1) if rate else None)
 
 
@@ -598,7 +610,9 @@ class Distribution:
 
     ``X``, ``density`` on a uniform grid over the support; ``cdf`` there; ``method`` "modal" or
     "shear-kernel"; ``terms`` Fourier terms used (0 for the kernel); ``error`` the estimated
-    error of the CDF (truncation, plus the coarse-versus-fine basis difference when checked).
+    error of the CDF (truncation, plus the coarse-versus-fine basis difference when checked);
+    ``quantile_error`` that of the positions asked for with ``concentration(..., at=q)``, in
+    standard deviations (nan when none were asked for).
     :meth:`cdf_at` evaluates the CDF exactly anywhere, :meth:`quantile` inverts it.
     """
 
@@ -614,6 +628,7 @@ class Distribution:
     variance: float
     third: float
     _cdf: object = field(repr=False)
+    quantile_error: float = math.nan
 
     @property
     def skewness(self) -> float:
@@ -701,32 +716,88 @@ def _series_distribution(psi, a, P, tau, Pe, points, error, method="modal"):
                         error=float(error), mean=float(mean), variance=float(variance), third=float(third), _cdf=cdf)
 
 
-def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: bool):
+def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: bool, at=None):
     a, b = _window(layer, Pe, tau)
     P = b - a
+    m1, S2, Sd = layer.model.parts(np.array([tau]))
+    mean_aris, variance = Pe * m1[0], Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0]
+    sd = math.sqrt(max(variance, 0.0))
+    centring = lambda J: np.exp(1j * 2.0 * np.pi * np.arange(J + 1) / P * (a + 0.5 * P))  # noqa: E731
+
+    def positions(phi):
+        """The positions asked for and the density there (on the series' grid)."""
+        series = _series_distribution(phi * centring(phi.size - 1), a, P, tau, Pe, 2, 0.0)
+        found = series.quantile(at)
+        return found, np.interp(found, series.X, series.density)
+
     transform = _transform(layer.model, Pe, P, tau)
+    changes, stages, previous, settled, J_mass, tail_mass = [], [], None, math.nan, None, math.nan
     for J in TERMS:
         transform.extend(J)
         phi = transform.at(tau, J)[:, 0]
         tail = float(_tail(phi[:, None])[0])
-        if tail < tol:
+        if at is None:
+            if tail < tol:
+                break
+            continue
+        stages.append(J)
+        if J_mass is None and tail < CHECK_GATE:
+            J_mass, tail_mass = J, tail
+        # the positions asked for, in standard deviations: they converge much faster than the
+        # CDF bound over every position, which the sharp fronts set (see _LabSeries); that bound
+        # moves a position by at most tail/density (where the density is not near 0), which
+        # lets a series converged everywhere stop at once
+        found, density = positions(phi)
+        found = found / sd
+        if previous is not None:
+            changes.append(float(np.max(np.abs(found - previous))))
+        floor = float(np.min(density)) * sd
+        previous, settled = found, _settled(changes, stages, tail / floor if floor > 1e-3 else math.inf)
+        if tail < LOCAL_GATE and settled < tol:
             break
     error = tail
-    if check and layer.check is not None:
+    if at is not None and layer.check is not None:
+        phi, basis = _checked_positions(layer, Pe, P, tau, phi, J_mass or J, tail_mass, positions)
+        settled += basis / sd
+    elif check and layer.check is not None:
         fine = _transform(layer.check, Pe, P, tau)
         fine.extend(J)
         difference = np.abs(fine.at(tau, J)[:, 0] - phi)[1:]
         error += float(np.sum(difference / (np.pi * np.arange(1, J + 1))))
-    psi = phi * np.exp(1j * 2.0 * np.pi * np.arange(J + 1) / P * (a + 0.5 * P))
-    out = _series_distribution(psi, a, P, tau, Pe, points, error)
+    out = _series_distribution(phi * centring(J), a, P, tau, Pe, points, error)
     # Consistency with the exact moments of the same basis (cheap): a series that has aliased
     # or lost mass shows here even when its coefficients have decayed.
-    m1, S2, Sd = layer.model.parts(np.array([tau]))
-    variance = Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0]
-    mismatch = abs(out.mean - Pe * m1[0]) / math.sqrt(variance) + abs(out.variance / variance - 1.0)
-    if mismatch > error:
-        out = replace(out, error=float(mismatch))
-    return out
+    mismatch = abs(out.mean - mean_aris) / sd + abs(out.variance / variance - 1.0)
+    return replace(out, error=max(error, float(mismatch)),
+                   quantile_error=max(settled, float(mismatch)) if at is not None else math.nan)
+
+
+#: The basis check of the positions mode replaces the coefficients up to the first stage whose
+#: CDF bound is below this (those that carry the mass) by the check basis's.
+CHECK_GATE = 1e-4
+
+
+def _checked_positions(layer: Layer, Pe: float, P: float, tau: float, phi, J_mass: int, tail_mass: float,
+                       positions):
+    """The positions mode's basis check, at every time (the depth basis can be too coarse where
+    the series has converged: measured, Hwang–Hogg (0.8, 0.2, 0.8) at Pe = 1e4, tau mu_1 = 0.3,
+    the 24-function basis's 5 % position 3e-5 sd off, its series settled to 3e-8). The first
+    ``J_mass`` coefficients, which carry the mass, come from the check basis (one block of
+    eigendecompositions, not the whole series); the rest stay. Returns the coefficients so
+    mended and the estimated basis error of the positions (units of h): how far the mending moved
+    them, plus what the mended terms' relative change, applied to the rest of the series (whose
+    CDF weight is at most ``tail_mass``), could still move them."""
+    fine = _transform(layer.check, Pe, P, tau)
+    fine.extend(J_mass)
+    low = fine.at(tau, J_mass)[:, 0]
+    mended = phi.copy()
+    mended[:J_mass + 1] = low
+    before, density = positions(phi)
+    after, _ = positions(mended)
+    relative = float(np.sum(np.abs(low - phi[:J_mass + 1])) / max(np.sum(np.abs(phi[:J_mass + 1])), 1e-300))
+    rest = 0.0 if J_mass >= phi.size - 1 else relative * (tail_mass if math.isfinite(tail_mass) else 1.0) \
+        / max(float(np.min(density)), 1e-300)
+    return mended, float(np.max(np.abs(after - before))) + rest
 
 
 # ------------------------------------------------------------------------ short-time kernel
@@ -803,18 +874,24 @@ def _kernel(layer: Layer, Pe: float, tau: float, points: int):
                         _cdf=evaluate)
 
 
-def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: float = DEFAULT_TOL,
-                  check: bool = False, method: str | None = None) -> Distribution:
+def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: float | None = None,
+                  check: bool = False, method: str | None = None, at=None) -> Distribution:
     """The depth-averaged concentration cbar(X, tau) of a line release (unit mass).
 
     Parameters: ``layer`` (:func:`power_family_layer`, :func:`table_layer`); ``Pe = v_mean h/D0``;
     ``tau = t D0/h^2`` (> 0); ``points`` grid intervals for ``density``/``cdf`` (at least 2J + 2);
-    ``tol`` the CDF truncation tolerance of the series; ``check`` add the coarse-versus-fine basis
+    ``tol`` the CDF truncation tolerance of the series (default :data:`DEFAULT_TOL`); ``check`` add the coarse-versus-fine basis
     difference to ``error``; ``method`` force "modal" or "shear-kernel" (default: the kernel for a
-    uniform release below :data:`KERNEL_BELOW` ``/mu_1``, the modal series otherwise).
+    uniform release below :data:`KERNEL_BELOW` ``/mu_1``, the modal series otherwise); ``at``
+    probabilities whose positions are wanted: the series then grows until those positions have
+    settled to ``tol`` standard deviations (default :data:`QUANTILE_TOL`; not until the CDF has
+    everywhere), and
+    ``quantile_error`` says how well they have (for the kernel: its CDF error, of the same order).
     """
     if not tau > 0.0:
         raise ValueError("tau must be positive")
+    at = None if at is None else np.atleast_1d(np.asarray(at, dtype=float))
+    tol = (DEFAULT_TOL if at is None else QUANTILE_TOL) if tol is None else tol
     automatic = method is None
     if automatic:
         short = layer.release_s is None and layer.profile is not None and tau * layer.mu1 < KERNEL_BELOW
@@ -822,17 +899,22 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     if method == "shear-kernel":
         if layer.profile is None or layer.release_s is not None:
             raise ValueError("the short-time kernel needs a power-family layer and a uniform release")
-        return _kernel(layer, Pe, tau, points)
+        return _with_kernel_error(_kernel(layer, Pe, tau, points), at)
     # at small times the basis itself may be too coarse for the oscillations across the depth,
     # which the truncation estimate cannot see: compare with the check basis there
     check = check or tau * layer.mu1 < CHECK_BELOW
-    series = _modal(layer, Pe, tau, points, tol, check)
+    series = _modal(layer, Pe, tau, points, tol, check, at)
     kernel_possible = layer.release_s is None and layer.profile is not None
-    if automatic and kernel_possible and series.error > FALLBACK_ERROR and tau * layer.mu1 < FALLBACK_BELOW:
+    judged = series.error if at is None else series.quantile_error
+    if automatic and kernel_possible and judged > FALLBACK_ERROR and tau * layer.mu1 < FALLBACK_BELOW:
         kernel = _kernel(layer, Pe, tau, points)
-        if kernel.error < series.error:
-            return kernel
+        if kernel.error < judged:
+            return _with_kernel_error(kernel, at)
     return series
+
+
+def _with_kernel_error(kernel: Distribution, at) -> Distribution:
+    return kernel if at is None else replace(kernel, quantile_error=kernel.error)
 
 
 def quantiles(layer: Layer, Pe: float, tau: float, q=(0.05, 0.5, 0.95), **options) -> np.ndarray:
@@ -906,28 +988,97 @@ def _crossing(edge, target, tau_lo, tau_hi, iterations=12, grid=64):
     return hi
 
 
+#: Times per piece of the arrival window at which F's convergence is judged (geometric).
+PIECE_PROBES = 33
+#: The global CDF bound (:func:`_tail`) must be below this before a local estimate is believed:
+#: a series whose coefficients have not started to decay is not trusted whatever it gives.
+LOCAL_GATE = 1e-3
+
+
+def _settled(changes, terms, bound: float) -> float:
+    """Error estimate of the last of a sequence of series partial sums from the sizes of their
+    last two changes (``changes[-2]`` between the stages of ``terms[-3]`` and ``terms[-2]``
+    terms, ``changes[-1]`` between ``terms[-2]`` and ``terms[-1]``): the error is modelled as
+    ``C J^-p``, p and C fitted to the two changes, so the rest is ``d/((J2/J1)^p - 1)``. An
+    algebraic model, because the fronts make the convergence algebraic where it is slow; where it
+    is spectral the fitted p is large and the estimate (never less than the last change itself)
+    over-estimates, which is safe. ``bound`` (the global truncation bound) caps it, and is the
+    answer while there are fewer than two changes or they do not shrink. Measured on
+    scenarios/dem_profile.toml (table, Pe = 6e3, tau mu_1 = 0.16, 18 pieces of the residence-time
+    window): it exceeded the error against 1024 terms at every stage, where the global bound
+    exceeded it by 100 to 1000 times."""
+    if len(changes) < 2:
+        return bound
+    last, before = float(changes[-1]), float(changes[-2])
+    if last == 0.0:
+        return 0.0
+    J0, J1, J2 = (float(j) for j in terms[-3:])
+    a, b = J1 / J0, J2 / J1
+    ratio = before / last
+
+    def fitted(p):  # the ratio of successive changes for errors C J^-p
+        return b**p * (a**p - 1.0) / (b**p - 1.0)
+
+    if not ratio > math.log(a) / math.log(b):  # the limit p -> 0: no convergence seen
+        return bound
+    lo, hi = 1e-9, 60.0
+    if fitted(hi) <= ratio:
+        return min(bound, last)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if fitted(mid) < ratio else (lo, mid)
+    return min(bound, last * max(1.0, 1.0 / (b**lo - 1.0)))
+
+
 class _LabSeries:
     """F and E at the station for the times of one piece [t0, t1] of the arrival window: the
-    lab-frame Fourier series on the union of the tracer's extents over the piece."""
+    lab-frame Fourier series on the union of the tracer's extents over the piece.
 
-    def __init__(self, layer: Layer, Pe: float, X_L: float, t0: float, t1: float, tol: float):
-        probe = np.geomspace(t0, t1, 9)
+    The series grows through :data:`TERMS` until F at the station, at :data:`PIECE_PROBES` times
+    of the piece, has settled to ``tol`` (:func:`_settled` on its changes between stages; the
+    global CDF bound must be below :data:`LOCAL_GATE`), and with ``flux`` so has E times tau (E
+    converges more slowly, and a curve of it is wanted: ``rtd``, ``fit``); without, F only (the
+    summary: percentiles, mean and spread). The station is one point of the CDF, where the series
+    converges much faster than its bound over every position (which is set by the sharp fronts:
+    measured, 100-1000 times): ``error`` is that local estimate."""
+
+    def __init__(self, layer: Layer, Pe: float, X_L: float, t0: float, t1: float, tol: float, flux: bool = True):
+        probe = np.geomspace(t0, t1, PIECE_PROBES)
         lo, hi = _lab_windows(layer, Pe, probe)
         a, b = float(np.min(lo)), float(np.max(hi))
-        P = b - a
-        transform = _transform(layer.model, Pe, P, t0)
+        self.P, self.Pe, self.centre, self.u = b - a, Pe, a + 0.5 * (b - a), X_L - (a + 0.5 * (b - a))
+        self.transform = _transform(layer.model, Pe, self.P, t0)
+        # the lab-frame coefficients (and those of E) at the probes, extended by the new terms of
+        # each stage
+        values, rates = np.zeros((2, 0, probe.size), complex)
+        changes, stages, previous = [], [], None
         for J in TERMS:
-            transform.extend(J)
-            k_all = 2.0 * np.pi * np.arange(J + 1) / P
-            tail = float(np.max(_tail(transform.at(probe, J) * np.exp(-1j * np.outer(k_all, Pe * probe)))))
-            if tail < tol:
+            stages.append(J)
+            self._use_terms(J)
+            new = np.arange(values.shape[0], J + 1)
+            value, rate = self.transform.with_rate(probe, J, first=int(new[0]))
+            shift = np.exp(-1j * np.outer(2.0 * np.pi * new / self.P, Pe * probe))
+            values = np.concatenate([values, value * shift])
+            rates = np.concatenate([rates, (rate - 1j * (2.0 * np.pi * new / self.P * Pe)[:, None] * value) * shift])
+            bound = float(np.max(_tail(values)))
+            # F, and E times the time where the curve itself is wanted (E converges more slowly,
+            # one power of k; E tau is of order one at the peak)
+            judged = (2.0 / self.P) * np.real(self.weight @ values[1:])
+            if flux:
+                judged = np.concatenate([judged, (2.0 / self.P) * probe * np.real(self.weight @ rates[1:])])
+            if previous is not None:
+                changes.append(float(np.max(np.abs(judged - previous))))
+            previous = judged
+            self.error = _settled(changes, stages, bound)
+            if bound < LOCAL_GATE and self.error < tol:
                 break
-        self.transform, self.terms, self.error, self.P, self.Pe = transform, J, tail, P, Pe
-        self.k = 2.0 * np.pi * np.arange(1, J + 1) / P
+
+    def _use_terms(self, J: int):
+        self.transform.extend(J)
+        self.terms = J
+        self.k = 2.0 * np.pi * np.arange(1, J + 1) / self.P
         sign = np.where(np.arange(1, J + 1) % 2 == 0, 1.0, -1.0)
-        centre = a + 0.5 * P
-        self.u = X_L - centre
-        self.weight = (np.exp(1j * self.k * self.u) - sign) * np.exp(1j * self.k * centre) / (1j * self.k)
+        self.weight = (np.exp(1j * self.k * self.u) - sign) * np.exp(1j * self.k * self.centre) / (1j * self.k)
 
     def __call__(self, t):
         k, J, P = self.k, self.terms, self.P
@@ -991,30 +1142,33 @@ def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
 
 #: Pieces of the arrival window are computed outwards from the one holding the advection time
 #: and stop where the mass still to pass (or already passed) at the piece's outer edge is below
-#: this: the window from the flow bounds and 16 moment spreads is far wider than the arrivals
+#: this, or below the piece's own error estimate (more pieces could not tell it from none): the window from the flow bounds and 16 moment spreads is far wider than the arrivals
 #: (measured on scenarios/chute.toml: 11 of 18 pieces had less than 1e-10 still to pass).
 NEGLIGIBLE_MASS = 1e-12
 
 
-def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float, tol: float):
+def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float, tol: float, flux: bool):
     """The series of the pieces ``[bounds[i], bounds[i+1]]`` that the arrivals need: from the
     piece holding tau_adv outwards, earlier ones until F at a piece's start is below
-    :data:`NEGLIGIBLE_MASS`, later ones until 1 - F at its end is. Returns the bounds kept and
-    their series."""
+    :data:`NEGLIGIBLE_MASS`, later ones until 1 - F at its end is (``flux``: judge E too, see
+    :class:`_LabSeries`). Returns the bounds kept and their series."""
     series = {}
 
     def piece(i):
         if i not in series:  # each piece built once, on first use
-            series[i] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol)
+            series[i] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol, flux)
         return series[i]
 
     def passed(i, t):
         return float(piece(i)(np.array([t]))[0][0])
 
+    def beyond(i, rest):  # more mass than the piece's own error can tell from none
+        return abs(rest) > max(NEGLIGIBLE_MASS, piece(i).error)
+
     first = last = int(_piece_of(bounds, tau_adv))
-    while first > 0 and abs(passed(first, bounds[first])) > NEGLIGIBLE_MASS:
+    while first > 0 and beyond(first, passed(first, bounds[first])):
         first -= 1
-    while last < bounds.size - 2 and abs(1.0 - passed(last, bounds[last + 1])) > NEGLIGIBLE_MASS:
+    while last < bounds.size - 2 and beyond(last, 1.0 - passed(last, bounds[last + 1])):
         last += 1
     return bounds[first:last + 2], [piece(i) for i in range(first, last + 1)]
 
@@ -1038,6 +1192,11 @@ def _arrival_moments(F, start: float, end: float, pieces: int, Bo: float):
     return mean, math.sqrt(second - mean**2)
 
 
+#: Relative step at which the arrival-time percentiles stop (far below their error from F's,
+#: ~1e-7 of the spread).
+WHEN_TOL = 1e-13
+
+
 def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff_ratio: float | None = None,
                    tol: float = RTD_TOL) -> ResidenceTime:
     """The residence-time curve of the release at the station ``X_L = ell/h`` (> 0).
@@ -1045,16 +1204,18 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
     ``F(tau) = 1 - CDF_lab(X_L; tau)`` is the mass downstream of the station, equal to the net
     flux through it integrated in time (conservation), and ``E = dF/dtau`` (exact derivative of
     the series). ``points`` the number of times returned (uniform between the 0.1 % and 99.9 %
-    arrival times); ``D_eff_ratio`` D_eff/D0 for the Bodenstein number. The summary comes from
-    the series directly (bisection for the percentiles; ``int (1 - F)`` on Gauss–Legendre panels
-    over the window where F rises from ~0 to ~1 for the mean and spread).
+    arrival times; 0: none, the summary only); ``D_eff_ratio`` D_eff/D0 for the Bodenstein
+    number. The summary comes from the series directly (safeguarded Newton on F for the
+    percentiles; ``int (1 - F)`` on Gauss–Legendre panels over the window where F rises from ~0
+    to ~1 for the mean and spread).
     """
     Pe, X_L = float(Pe), float(X_L)
     if not (X_L > 0.0 and Pe > 0.0):
         raise ValueError("the station and the Péclet number must be positive")
     tau_adv = X_L / Pe
     start, end = arrival_window(layer, Pe, X_L)
-    bounds, series = _arrival_pieces(layer, Pe, X_L, _piece_bounds(start, end, PIECE_RATIO), tau_adv, tol)
+    bounds, series = _arrival_pieces(layer, Pe, X_L, _piece_bounds(start, end, PIECE_RATIO), tau_adv, tol,
+                                     flux=points > 0)
     start, end, pieces = float(bounds[0]), float(bounds[-1]), len(series)
     Bo = float(bodenstein(Pe, X_L, D_eff_ratio)) if D_eff_ratio is not None else float("nan")
 
@@ -1068,19 +1229,34 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
         return F, E
 
     def when(q):
-        """Times at which the fractions q have passed (vectorised bisection on F)."""
+        """Times at which the fractions q have passed: Newton's method on F with its exact
+        derivative E, kept inside a bracket that each step narrows (a bisection step wherever
+        Newton's would leave it), until the steps are below WHEN_TOL of the time (each step
+        costs a series evaluation; bisection needed 60 of them, Newton about 6-10)."""
         q = np.atleast_1d(np.asarray(q, dtype=float))
         lo_t, hi_t = np.full(q.shape, start), np.full(q.shape, end)
-        for _ in range(60):
-            mid = 0.5 * (lo_t + hi_t)
-            below = F_and_E(mid)[0] < q
-            lo_t, hi_t = np.where(below, mid, lo_t), np.where(below, hi_t, mid)
-        return 0.5 * (lo_t + hi_t)
+        t = np.sqrt(lo_t * hi_t)
+        for _ in range(100):
+            F, E = F_and_E(t)
+            below = F < q
+            lo_t, hi_t = np.where(below, t, lo_t), np.where(below, hi_t, t)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                newton = t + (q - F) / E
+            inside = (E > 0.0) & (newton > lo_t) & (newton < hi_t)
+            step = np.where(inside, newton, 0.5 * (lo_t + hi_t)) - t
+            t = t + step
+            if np.all(np.abs(step) <= WHEN_TOL * t):
+                break
+        return t
 
     mean, sd = _arrival_moments(lambda t: F_and_E(t)[0], start, end, pieces, Bo)
-    t_first, t_last, p05, p50, p95 = when([1e-3, 1.0 - 1e-3, 0.05, 0.5, 0.95])
-    t = np.linspace(t_first, t_last, points)
-    F, E = F_and_E(t)
+    if points > 0:
+        t_first, t_last, p05, p50, p95 = when([1e-3, 1.0 - 1e-3, 0.05, 0.5, 0.95])
+        t = np.linspace(t_first, t_last, points)
+        F, E = F_and_E(t)
+    else:  # the summary only (the pipeline's columns): no curve to evaluate
+        p05, p50, p95 = when([0.05, 0.5, 0.95])
+        t = F = E = np.zeros(0)
     return ResidenceTime(tau=t, E=E, F=F, mean=mean, sd=sd, p05=float(p05), p50=float(p50), p95=float(p95),
                          tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series),
                          terms=max(s.terms for s in series))
