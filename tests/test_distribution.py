@@ -318,15 +318,15 @@ def test_far_past_mixing_the_distribution_is_cornish_fisher(alpha, c, b, Pe):
 # ---------------------------------------------------- local error estimates (positions, F)
 def test_settled_estimate_of_algebraic_and_geometric_sequences():
     # Errors C J^-p on the TERMS ladder: the estimate from the last two changes is the error
-    # itself (to the bisection's rounding) for any p, or the last change where that is larger;
-    # geometric (spectral) errors are over-estimated (safe), never
-    # below the last change.
+    # itself (to the bisection's rounding) times SETTLED_SAFETY for any p, or the last change
+    # where that is larger; geometric (spectral) errors are over-estimated (safe), never below the
+    # last change; with several components the worst one counts.
     terms = np.array(dist.TERMS, dtype=float)
     for p in (0.5, 1.0, 2.0, 4.0):
         errors = 3.0 / terms**p
         for n in range(3, terms.size + 1):
             changes = list(np.abs(np.diff(errors[:n])))
-            expected = max(errors[n - 1], changes[-1])  # never below the last change
+            expected = max(dist.SETTLED_SAFETY * errors[n - 1], changes[-1])
             assert dist._settled(changes, terms[:n], math.inf) == pytest.approx(expected, rel=1e-6)
     errors = 0.5 ** (terms / 16.0)
     for n in range(3, terms.size + 1):
@@ -335,10 +335,13 @@ def test_settled_estimate_of_algebraic_and_geometric_sequences():
     assert dist._settled([1e-3], terms[:2], 5e-4) == 5e-4  # one change: only the bound is known
     assert dist._settled([1e-3, 2e-3], terms[:3], 2e-3) == 2e-3  # growing changes: the bound
     assert dist._settled([1e-3, 1e-4], terms[:3], 1e-9) == 1e-9  # never above the bound
+    slow, fast = 1.0 / terms[:3], 1.0 / terms[:3] ** 4
+    pair = [np.array([abs(slow[i + 1] - slow[i]), abs(fast[i + 1] - fast[i])]) for i in range(2)]
+    assert dist._settled(pair, terms[:3], math.inf) == dist._settled([c[0] for c in pair], terms[:3], math.inf)
 
 
 POSITION_CASES = [((1.5, 0.0, 1.0), None, 1.0, 1e4, True), ((1.5, 0.0, 1.0), None, 0.03, 100.0, True),
-                  ((1.0, 1.0, 0.0), None, 1e-3, 100.0, True), ((1.0, 1.0, 0.0), 1.0, 0.3, 100.0, True),
+                  ((1.0, 1.0, 0.0), None, 1e-3, 100.0, True), ((1.0, 1.0, 0.0), 1.0, 1.0, 100.0, True),
                   ((1.5, 0.0, 1.0), 0.5, 1.0, 1e3, True),
                   # the 24-function depth basis is 3e-5 sd off here although the series settles
                   # to 3e-8: only the basis check can tell (and it must)
@@ -386,3 +389,23 @@ def test_residence_time_local_error_bounds_the_percentiles():
     for name in ("p05", "p50", "p95"):
         E = dist.station_flux(lay, Pe, X_L, np.array([getattr(curve, name)]))[0]
         assert abs(getattr(curve, name) - getattr(found, name)) * E <= found.error + curve.error
+
+
+@pytest.mark.parametrize("shape, Pe", [((0.8, 0.2, 0.8), 100.0), ((0.8, 0.2, 0.8), 1e3), ((1.5, 0.0, 1.0), 100.0)])
+def test_kernel_position_error_is_in_standard_deviations_and_bounds_the_error(shape, Pe):
+    # At tau mu_1 = 1e-5 the kernel's positions were 7e-4 to 1e-3 sd off (against a converged
+    # 48-function series) while it reported its CDF error, 1e-5, as theirs. Its CDF error is now
+    # 50 tau mu_1 (measured up to 47) and the positions' that over density x sd. For positions
+    # the series is tried first, and here it settles, far better than the kernel.
+    Q3 = np.array([0.05, 0.5, 0.95])
+    lay = layer(shape)
+    tau = tau_at(lay, 1e-5)
+    reference = dist.concentration(layer(shape, sizes=(48, 56), check=False), Pe, tau, tol=1e-12, method="modal")
+    assert reference.error < 1e-9
+    sd = math.sqrt(reference.variance)
+    kernel = dist.concentration(lay, Pe, tau, method="shear-kernel", at=Q3)
+    assert np.max(np.abs(kernel.quantile(Q3) - reference.quantile(Q3))) / sd <= kernel.quantile_error
+    chosen = dist.concentration(lay, Pe, tau, at=Q3)
+    assert chosen.method == "modal" and chosen.quantile_error < kernel.quantile_error
+    assert np.max(np.abs(chosen.quantile(Q3) - reference.quantile(Q3))) / sd <= chosen.quantile_error
+    assert dist.concentration(lay, Pe, tau).method == "shear-kernel"  # the whole curve: still the kernel

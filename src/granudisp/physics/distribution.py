@@ -71,22 +71,26 @@ distribution of ``Pe tau w(s)`` over the release smoothed by these kernels: ``F(
 Phi((X - m(s))/sigma(s)) ds``, integrated on panels graded about the depth ``s*`` where
 ``Pe tau w(s*) = X``. It reproduces ``Pe^2 tau^2 <w^2> + 2 <Dt> tau`` but not the tau^3 term of
 the exact variance: it ignores the reflection at the walls (its Ito drift integrates to
-``[Dt w']`` at the ends instead of 0), an O(tau) effect. Measured against the converged series
-at ``tau mu_1 = 1e-4``: CDF error 0.2 to 1.0 ``tau mu_1``, which is the ``error`` it reports.
+``[Dt w']`` at the ends instead of 0), an O(tau) effect. Measured against converged series
+(:data:`KERNEL_ERROR_FACTOR`): CDF error 0.0 to 47 ``tau mu_1``, and it reports 50 ``tau mu_1``.
 Sharp fronts are exact in it, so it gets better as Pe grows, where the series needs most terms.
 
 Which treatment where (``concentration`` chooses; ``Distribution.method`` and ``.error`` say)
 Measured in benchmarks/results/distribution.md (percentile errors in units of the patch length
 ``Pe tau (w_max - w_min)``, against a 48-function basis at tolerance 1e-12):
-* uniform release, ``tau mu_1 < 1e-4`` (:data:`KERNEL_BELOW`): the kernel, CDF error <= tau mu_1;
+* uniform release, ``tau mu_1 < 1e-4`` (:data:`KERNEL_BELOW`): the kernel for the whole curve,
+  CDF error <= 50 tau mu_1 (for positions, ``at``, the series first, the kernel where better);
 * uniform release above: the series. At Pe = 100 it is converged from ``tau mu_1 = 1e-3`` on
   (percentiles to 1e-8 or better, moments to 1e-11); at Pe = 1e4 from ``tau mu_1 ~ 0.3``
   (1e-8 .. 1e-6). Below ``tau mu_1 = 0.3`` (:data:`CHECK_BELOW`) it is always compared with the
   finer check basis, because a too-coarse basis gives coefficients that decay but are wrong
   (Pe = 1e4, ``tau mu_1 = 1e-3``: 6e-3 off with a truncation estimate of 1e-7); where that
   error exceeds 1e-6 and ``tau mu_1 < 0.1`` the kernel replaces the series if its own estimate
-  (tau mu_1) is smaller. So at large Pe and ``1e-3 < tau mu_1 < 0.1`` the answer is good to
-  about tau mu_1 (1e-3 .. 1e-1) of the patch, not 1e-6, and ``error`` says so;
+  (50 tau mu_1) is smaller. So at large Pe and ``1e-3 < tau mu_1 < 0.1`` the answer is good to
+  about 1e-3 .. 1e-1 of the patch, not 1e-6, and ``error`` says so; in the positions mode the
+  depth basis is checked at every time (:func:`_checked_positions`: up to 2e-3 sd off measured
+  for Savage–Dai alpha = 0.5 at ``tau mu_1 = 0.3``, 1e-7 still at 10, where this rule checks
+  nothing);
 * a release at one height: the series only. At Pe = 100: 1e-6 at ``tau mu_1 = 0.03``, 1e-4 at
   1e-3, 1e-3 at 1e-5 (a point is not smooth in any basis, and the check underestimates by up to
   3x there); at Pe = 1e4 the series fails below ``tau mu_1 ~ 0.3`` and says so (``error`` of
@@ -610,9 +614,10 @@ class Distribution:
 
     ``X``, ``density`` on a uniform grid over the support; ``cdf`` there; ``method`` "modal" or
     "shear-kernel"; ``terms`` Fourier terms used (0 for the kernel); ``error`` the estimated
-    error of the CDF (truncation, plus the coarse-versus-fine basis difference when checked);
-    ``quantile_error`` that of the positions asked for with ``concentration(..., at=q)``, in
-    standard deviations (nan when none were asked for).
+    error of the CDF (truncation, plus the coarse-versus-fine basis difference when checked, but
+    not with ``at``, where the basis check goes into ``quantile_error``); ``quantile_error`` the
+    estimated error of the positions asked for with ``concentration(..., at=q)``, in standard
+    deviations (nan when none were asked for).
     :meth:`cdf_at` evaluates the CDF exactly anywhere, :meth:`quantile` inverts it.
     """
 
@@ -750,23 +755,31 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
         found, density = positions(phi)
         found = found / sd
         if previous is not None:
-            changes.append(float(np.max(np.abs(found - previous))))
+            changes.append(np.abs(found - previous))
         floor = float(np.min(density)) * sd
         previous, settled = found, _settled(changes, stages, tail / floor if floor > 1e-3 else math.inf)
         if tail < LOCAL_GATE and settled < tol:
             break
     error = tail
+    moments = layer.model
     if at is not None and layer.check is not None:
+        # the positions mode: the basis check goes into quantile_error, and the coefficients that
+        # carry the mass are the check basis's (``error`` stays the truncation bound)
         phi, basis = _checked_positions(layer, Pe, P, tau, phi, J_mass or J, tail_mass, positions)
         settled += basis / sd
+        moments = layer.check
     elif check and layer.check is not None:
         fine = _transform(layer.check, Pe, P, tau)
         fine.extend(J)
         difference = np.abs(fine.at(tau, J)[:, 0] - phi)[1:]
         error += float(np.sum(difference / (np.pi * np.arange(1, J + 1))))
     out = _series_distribution(phi * centring(J), a, P, tau, Pe, points, error)
-    # Consistency with the exact moments of the same basis (cheap): a series that has aliased
-    # or lost mass shows here even when its coefficients have decayed.
+    # Consistency with the exact moments of the basis that gave the mass-carrying coefficients
+    # (cheap): a series that has aliased or lost mass shows here even when its coefficients have
+    # decayed.
+    if moments is not layer.model:
+        m1, S2, Sd = moments.parts(np.array([tau]))
+        mean_aris, variance = Pe * m1[0], Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0]
     mismatch = abs(out.mean - mean_aris) / sd + abs(out.variance / variance - 1.0)
     return replace(out, error=max(error, float(mismatch)),
                    quantile_error=max(settled, float(mismatch)) if at is not None else math.nan)
@@ -795,12 +808,25 @@ def _checked_positions(layer: Layer, Pe: float, P: float, tau: float, phi, J_mas
     before, density = positions(phi)
     after, _ = positions(mended)
     relative = float(np.sum(np.abs(low - phi[:J_mass + 1])) / max(np.sum(np.abs(phi[:J_mass + 1])), 1e-300))
-    rest = 0.0 if J_mass >= phi.size - 1 else relative * (tail_mass if math.isfinite(tail_mass) else 1.0) \
-        / max(float(np.min(density)), 1e-300)
-    return mended, float(np.max(np.abs(after - before))) + rest
+    floor = float(np.min(density))
+    rest = 0.0 if J_mass >= phi.size - 1 else (relative * tail_mass / floor if floor > 0.0 else math.inf)
+    return mended, BASIS_SAFETY * float(np.max(np.abs(after - before))) + rest
+
+
+#: The check basis's own error is not known: where the basis converges algebraically (N^-p) the
+#: difference of the two (24 and 32 functions) understates the finer one's error by
+#: 1/((32/24)^p - 1), 1.3 for p = 2. Measured (benchmarks/results/distribution.md, 112 scenes):
+#: without this factor 2 of the estimates fell short of the error against a 48-function
+#: reference, by 1 and 17 % (a release at the bed, tau mu_1 = 1e-5).
+BASIS_SAFETY = 2.0
 
 
 # ------------------------------------------------------------------------ short-time kernel
+#: The kernel's CDF error in units of tau mu_1. Measured against converged series (48 functions,
+#: tolerance 1e-12) over six power-family shapes, tau mu_1 from 1e-5 to 1e-2, Pe from 1e2 to 1e4:
+#: 0.0 to 47 tau mu_1, the largest for Savage–Dai alpha = 0.5 (D diverges at the surface) at large
+#: Pe, 24 for Bagnold at Pe = 100 (axial diffusion), mostly 0.1 to 10.
+KERNEL_ERROR_FACTOR = 50.0
 #: Graded panels about the split depth: ratio and count per side, Gauss–Legendre points each.
 KERNEL_RATIO, KERNEL_PANELS, KERNEL_POINTS = 0.3, 18, 10
 #: Depths closer to the surface than this are evaluated there (the kernel's drift may diverge
@@ -868,7 +894,7 @@ def _kernel(layer: Layer, Pe: float, tau: float, points: int):
     d = mean_s - mean
     variance = np.sum(wts * (d * d + sd_s**2))
     third = np.sum(wts * (d**3 + 3.0 * sd_s**2 * d))
-    error = tau * layer.mu1  # measured CDF error 0.2 to 1.0 tau mu_1 (tests/test_distribution.py)
+    error = KERNEL_ERROR_FACTOR * tau * layer.mu1
     return Distribution(tau=float(tau), Pe=float(Pe), X=X, density=density, cdf=F, method="shear-kernel", terms=0,
                         error=float(error), mean=float(mean), variance=float(variance), third=float(third),
                         _cdf=evaluate)
@@ -880,41 +906,50 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
 
     Parameters: ``layer`` (:func:`power_family_layer`, :func:`table_layer`); ``Pe = v_mean h/D0``;
     ``tau = t D0/h^2`` (> 0); ``points`` grid intervals for ``density``/``cdf`` (at least 2J + 2);
-    ``tol`` the CDF truncation tolerance of the series (default :data:`DEFAULT_TOL`); ``check`` add the coarse-versus-fine basis
-    difference to ``error``; ``method`` force "modal" or "shear-kernel" (default: the kernel for a
+    ``tol`` the CDF truncation tolerance of the series (default :data:`DEFAULT_TOL`); ``check``
+    add the coarse-versus-fine basis difference to ``error``; ``method`` force "modal" or "shear-kernel" (default: the kernel for a
     uniform release below :data:`KERNEL_BELOW` ``/mu_1``, the modal series otherwise); ``at``
     probabilities whose positions are wanted: the series then grows until those positions have
     settled to ``tol`` standard deviations (default :data:`QUANTILE_TOL`; not until the CDF has
-    everywhere), and
-    ``quantile_error`` says how well they have (for the kernel: its CDF error, of the same order).
+    everywhere), it is tried first at every time (the kernel only where it does better), and
+    ``quantile_error`` says how well they have (for the kernel: its CDF error over the density at
+    the positions times the standard deviation).
     """
     if not tau > 0.0:
         raise ValueError("tau must be positive")
     at = None if at is None else np.atleast_1d(np.asarray(at, dtype=float))
     tol = (DEFAULT_TOL if at is None else QUANTILE_TOL) if tol is None else tol
     automatic = method is None
+    kernel_possible = layer.release_s is None and layer.profile is not None
     if automatic:
-        short = layer.release_s is None and layer.profile is not None and tau * layer.mu1 < KERNEL_BELOW
+        # for positions the series is always tried first (it may settle where the kernel is only
+        # good to ~50 tau mu_1); for the whole curve the kernel is taken at the shortest times
+        short = kernel_possible and tau * layer.mu1 < KERNEL_BELOW and at is None
         method = "shear-kernel" if short else "modal"
     if method == "shear-kernel":
-        if layer.profile is None or layer.release_s is not None:
+        if not kernel_possible:
             raise ValueError("the short-time kernel needs a power-family layer and a uniform release")
         return _with_kernel_error(_kernel(layer, Pe, tau, points), at)
     # at small times the basis itself may be too coarse for the oscillations across the depth,
     # which the truncation estimate cannot see: compare with the check basis there
     check = check or tau * layer.mu1 < CHECK_BELOW
     series = _modal(layer, Pe, tau, points, tol, check, at)
-    kernel_possible = layer.release_s is None and layer.profile is not None
     judged = series.error if at is None else series.quantile_error
     if automatic and kernel_possible and judged > FALLBACK_ERROR and tau * layer.mu1 < FALLBACK_BELOW:
-        kernel = _kernel(layer, Pe, tau, points)
-        if kernel.error < judged:
-            return _with_kernel_error(kernel, at)
+        kernel = _with_kernel_error(_kernel(layer, Pe, tau, points), at)
+        if (kernel.error if at is None else kernel.quantile_error) < judged:
+            return kernel
     return series
 
 
 def _with_kernel_error(kernel: Distribution, at) -> Distribution:
-    return kernel if at is None else replace(kernel, quantile_error=kernel.error)
+    """The kernel with the error of the positions ``at`` (standard deviations): its CDF error
+    over the density there (times the standard deviation)."""
+    if at is None:
+        return kernel
+    found = kernel.quantile(at)
+    floor = float(np.min(np.interp(found, kernel.X, kernel.density))) * math.sqrt(kernel.variance)
+    return replace(kernel, quantile_error=kernel.error / floor if floor > 0.0 else math.inf)
 
 
 def quantiles(layer: Layer, Pe: float, tau: float, q=(0.05, 0.5, 0.95), **options) -> np.ndarray:
@@ -932,7 +967,9 @@ class ResidenceTime:
     integral (the fraction passed); ``mean``, ``sd`` of the arrival time; ``p05``, ``p50``,
     ``p95`` the times when 5/50/95 % has passed; ``tanks = mean^2/sd^2`` (tanks in series);
     ``bodenstein = Pe X_L/(D_eff/D0)`` when D_eff was given (nan otherwise); ``error`` the
-    estimated error of F (series truncation); ``terms`` Fourier terms used.
+    estimated error of F (series truncation, at the station); ``flux_error`` that of E tau (nan
+    without a curve); ``terms`` Fourier terms used (the most of any piece). ``tau``, ``E``, ``F``
+    are empty when no curve was asked for (``points = 0``).
     """
 
     tau: np.ndarray
@@ -947,6 +984,7 @@ class ResidenceTime:
     bodenstein: float
     error: float
     terms: int
+    flux_error: float = math.nan
 
 
 def bodenstein(Pe, X_L, D_eff_ratio):
@@ -995,39 +1033,62 @@ PIECE_PROBES = 33
 LOCAL_GATE = 1e-3
 
 
+#: The fitted remainder of :func:`_settled` is doubled: measured (a sweep over 110 power-family
+#: scenes), where the convergence wanders the fit to two changes fell 4-40 % short at a stage.
+SETTLED_SAFETY = 2.0
+#: Changes below this are the rounding of a sum of order one over a thousand terms, not a trend.
+SETTLED_NOISE = 1e-13
+#: A component whose changes grow (it wanders about its limit) is estimated at this many times
+#: the larger of its last two changes.
+WANDER_FACTOR = 4.0
+
+
 def _settled(changes, terms, bound: float) -> float:
     """Error estimate of the last of a sequence of series partial sums from the sizes of their
-    last two changes (``changes[-2]`` between the stages of ``terms[-3]`` and ``terms[-2]``
-    terms, ``changes[-1]`` between ``terms[-2]`` and ``terms[-1]``): the error is modelled as
-    ``C J^-p``, p and C fitted to the two changes, so the rest is ``d/((J2/J1)^p - 1)``. An
-    algebraic model, because the fronts make the convergence algebraic where it is slow; where it
-    is spectral the fitted p is large and the estimate (never less than the last change itself)
-    over-estimates, which is safe. ``bound`` (the global truncation bound) caps it, and is the
-    answer while there are fewer than two changes or they do not shrink. Measured on
-    scenarios/dem_profile.toml (table, Pe = 6e3, tau mu_1 = 0.16, 18 pieces of the residence-time
-    window): it exceeded the error against 1024 terms at every stage, where the global bound
-    exceeded it by 100 to 1000 times."""
+    last two changes, per component (``changes[-2]``, an array or a number, between the stages of
+    ``terms[-3]`` and ``terms[-2]`` terms, ``changes[-1]`` between ``terms[-2]`` and
+    ``terms[-1]``): the error of each is modelled as ``C J^-p``, p and C fitted to its two
+    changes, so its rest is ``d/((J2/J1)^p - 1)``, doubled (:data:`SETTLED_SAFETY`) and never
+    less than the last change itself; the largest over the components. An algebraic model,
+    because the fronts make the convergence algebraic where it is slow; where it is spectral the
+    fitted p is large and the estimate over-estimates, which is safe. A component whose change
+    grew is wandering about its limit: :data:`WANDER_FACTOR` times its larger change. ``bound``
+    (the global truncation bound) caps it, and is the answer while there are fewer than two
+    changes or every component wanders. Measured on scenarios/dem_profile.toml (table, Pe = 6e3,
+    tau mu_1 = 0.16, 18 pieces of the residence-time window): above the error against 1024 terms
+    at every stage, where the global bound was 100 to 1000 times above it."""
     if len(changes) < 2:
         return bound
-    last, before = float(changes[-1]), float(changes[-2])
-    if last == 0.0:
-        return 0.0
+    last = np.atleast_1d(np.asarray(changes[-1], dtype=float))
+    before = np.atleast_1d(np.asarray(changes[-2], dtype=float))
     J0, J1, J2 = (float(j) for j in terms[-3:])
     a, b = J1 / J0, J2 / J1
-    ratio = before / last
+    # a component whose changes are at the rounding of its sum has settled (to that rounding)
+    noise = float(np.max(np.maximum(last, before), initial=0.0, where=np.maximum(last, before) <= SETTLED_NOISE))
+    moving = np.maximum(last, before) > SETTLED_NOISE
+    last, before = last[moving], before[moving]
+    if last.size == 0:
+        return min(bound, noise)
+    with np.errstate(divide="ignore"):
+        ratio = before / last  # inf where the last change was exactly zero: settled
+    # a change that grew by more than p -> 0 allows is a wandering component, not a trend: its
+    # error is of the order of its changes (one of 33 probes of F between two of its crossings of
+    # the converged value, say); the worst of its last two, times WANDER_FACTOR
+    wandering = ~(ratio > math.log(a) / math.log(b))
 
     def fitted(p):  # the ratio of successive changes for errors C J^-p
         return b**p * (a**p - 1.0) / (b**p - 1.0)
 
-    if not ratio > math.log(a) / math.log(b):  # the limit p -> 0: no convergence seen
-        return bound
-    lo, hi = 1e-9, 60.0
-    if fitted(hi) <= ratio:
-        return min(bound, last)
+    lo, hi = np.full(ratio.shape, 1e-9), np.full(ratio.shape, 60.0)
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if fitted(mid) < ratio else (lo, mid)
-    return min(bound, last * max(1.0, 1.0 / (b**lo - 1.0)))
+        low = fitted(mid) < ratio
+        lo, hi = np.where(low, mid, lo), np.where(low, hi, mid)
+    rest = np.where(fitted(60.0) <= ratio, 0.0, SETTLED_SAFETY / (b**lo - 1.0))
+    estimate = np.where(wandering, WANDER_FACTOR * np.maximum(last, before), last * np.maximum(1.0, rest))
+    if np.all(wandering):  # nothing converges: only the bound is known
+        return bound
+    return min(bound, max(noise, float(np.max(estimate))))
 
 
 class _LabSeries:
@@ -1040,7 +1101,8 @@ class _LabSeries:
     converges more slowly, and a curve of it is wanted: ``rtd``, ``fit``); without, F only (the
     summary: percentiles, mean and spread). The station is one point of the CDF, where the series
     converges much faster than its bound over every position (which is set by the sharp fronts:
-    measured, 100-1000 times): ``error`` is that local estimate."""
+    measured, 100-1000 times): ``error`` is that local estimate of F's error, ``flux_error`` the
+    same of E tau (estimated whether judged or not)."""
 
     def __init__(self, layer: Layer, Pe: float, X_L: float, t0: float, t1: float, tol: float, flux: bool = True):
         probe = np.geomspace(t0, t1, PIECE_PROBES)
@@ -1060,17 +1122,16 @@ class _LabSeries:
             shift = np.exp(-1j * np.outer(2.0 * np.pi * new / self.P, Pe * probe))
             values = np.concatenate([values, value * shift])
             rates = np.concatenate([rates, (rate - 1j * (2.0 * np.pi * new / self.P * Pe)[:, None] * value) * shift])
-            bound = float(np.max(_tail(values)))
             # F, and E times the time where the curve itself is wanted (E converges more slowly,
-            # one power of k; E tau is of order one at the peak)
-            judged = (2.0 / self.P) * np.real(self.weight @ values[1:])
-            if flux:
-                judged = np.concatenate([judged, (2.0 / self.P) * probe * np.real(self.weight @ rates[1:])])
+            # one power of k; E tau is of order one at the peak), each with its own estimate
+            F = (2.0 / self.P) * np.real(self.weight @ values[1:])
+            Et = (2.0 / self.P) * probe * np.real(self.weight @ rates[1:])
             if previous is not None:
-                changes.append(float(np.max(np.abs(judged - previous))))
-            previous = judged
-            self.error = _settled(changes, stages, bound)
-            if bound < LOCAL_GATE and self.error < tol:
+                changes.append((np.abs(F - previous[0]), np.abs(Et - previous[1])))
+            previous = F, Et
+            self.error = _settled([c[0] for c in changes], stages, float(np.max(_tail(values))))
+            self.flux_error = _settled([c[1] for c in changes], stages, float(np.max(_tail(rates * probe))))
+            if self.error < tol and (self.flux_error < tol or not flux) and np.max(_tail(values)) < LOCAL_GATE:
                 break
 
     def _use_terms(self, J: int):
@@ -1230,9 +1291,10 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
 
     def when(q):
         """Times at which the fractions q have passed: Newton's method on F with its exact
-        derivative E, kept inside a bracket that each step narrows (a bisection step wherever
-        Newton's would leave it), until the steps are below WHEN_TOL of the time (each step
-        costs a series evaluation; bisection needed 60 of them, Newton about 6-10)."""
+        derivative E, kept inside a bracket that each step narrows (a geometric bisection step
+        wherever Newton's would leave it: the bracket may span decades), until the steps are
+        below WHEN_TOL of the time (each step costs a series evaluation; measured 13-44 of them
+        for the five fractions together, against 60 for plain bisection)."""
         q = np.atleast_1d(np.asarray(q, dtype=float))
         lo_t, hi_t = np.full(q.shape, start), np.full(q.shape, end)
         t = np.sqrt(lo_t * hi_t)
@@ -1242,8 +1304,8 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
             lo_t, hi_t = np.where(below, t, lo_t), np.where(below, hi_t, t)
             with np.errstate(divide="ignore", invalid="ignore"):
                 newton = t + (q - F) / E
-            inside = (E > 0.0) & (newton > lo_t) & (newton < hi_t)
-            step = np.where(inside, newton, 0.5 * (lo_t + hi_t)) - t
+            inside = (E > 0.0) & (newton >= lo_t) & (newton <= hi_t)  # an exact hit stays put
+            step = np.where(inside, newton, np.sqrt(lo_t * hi_t)) - t
             t = t + step
             if np.all(np.abs(step) <= WHEN_TOL * t):
                 break
@@ -1259,4 +1321,5 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
         t = F = E = np.zeros(0)
     return ResidenceTime(tau=t, E=E, F=F, mean=mean, sd=sd, p05=float(p05), p50=float(p50), p95=float(p95),
                          tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series),
+                         flux_error=max(s.flux_error for s in series) if points > 0 else math.nan,
                          terms=max(s.terms for s in series))
