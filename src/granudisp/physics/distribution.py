@@ -1095,9 +1095,10 @@ class _LabSeries:
     """F and E at the station for the times of one piece [t0, t1] of the arrival window: the
     lab-frame Fourier series on the union of the tracer's extents over the piece.
 
-    The series grows through :data:`TERMS` until F at the station, at :data:`PIECE_PROBES` times
-    of the piece, has settled to ``tol`` (:func:`_settled` on its changes between stages; the
-    global CDF bound must be below :data:`LOCAL_GATE`), and with ``flux`` so has E times tau (E
+    The series grows through :data:`TERMS` until its global CDF bound is below ``tol``, or F at
+    the station, at :data:`PIECE_PROBES` times of the piece, has settled to ``tol``
+    (:func:`_settled` on its changes between stages; the global bound below :data:`LOCAL_GATE`),
+    and with ``flux`` so has E times tau (E
     converges more slowly, and a curve of it is wanted: ``rtd``, ``fit``); without, F only (the
     summary: percentiles, mean and spread). The station is one point of the CDF, where the series
     converges much faster than its bound over every position (which is set by the sharp fronts:
@@ -1129,9 +1130,12 @@ class _LabSeries:
             if previous is not None:
                 changes.append((np.abs(F - previous[0]), np.abs(Et - previous[1])))
             previous = F, Et
-            self.error = _settled([c[0] for c in changes], stages, float(np.max(_tail(values))))
+            bound = float(np.max(_tail(values)))
+            self.error = _settled([c[0] for c in changes], stages, bound)
             self.flux_error = _settled([c[1] for c in changes], stages, float(np.max(_tail(rates * probe))))
-            if self.error < tol and (self.flux_error < tol or not flux) and np.max(_tail(values)) < LOCAL_GATE:
+            # the global bound below tol is enough (the rule the curves were validated with:
+            # fit's chi and interval to 4 digits, benchmarks/bench_fit.py); else the local one
+            if bound < tol or (bound < LOCAL_GATE and self.error < tol and (self.flux_error < tol or not flux)):
                 break
 
     def _use_terms(self, J: int):
