@@ -343,6 +343,7 @@ def test_settled_estimate_of_algebraic_and_geometric_sequences():
 POSITION_CASES = [((1.5, 0.0, 1.0), None, 1.0, 1e4, True), ((1.5, 0.0, 1.0), None, 0.03, 100.0, True),
                   ((1.0, 1.0, 0.0), None, 1e-3, 100.0, True), ((1.0, 1.0, 0.0), 1.0, 1.0, 100.0, True),
                   ((1.5, 0.0, 1.0), 0.5, 1.0, 1e3, True),
+                  ((1.5, 0.0, 1.0), None, 1e3, 1e4, True),  # mixed: the bases compared by their moments
                   # the 24-function depth basis is 3e-5 sd off here although the series settles
                   # to 3e-8: only the basis check can tell (and it must)
                   ((0.8, 0.2, 0.8), None, 0.3, 1e4, False)]
@@ -409,3 +410,17 @@ def test_kernel_position_error_is_in_standard_deviations_and_bounds_the_error(sh
     assert chosen.method == "modal" and chosen.quantile_error < kernel.quantile_error
     assert np.max(np.abs(chosen.quantile(Q3) - reference.quantile(Q3))) / sd <= chosen.quantile_error
     assert dist.concentration(lay, Pe, tau).method == "shear-kernel"  # the whole curve: still the kernel
+
+
+def test_mixed_positions_compare_the_bases_by_their_moments(monkeypatch):
+    # tau mu_1 >= 40: no eigendecompositions of the check basis (the mending check is not run); the
+    # estimate still sees the bases' difference where there is one (alpha = 0.5 at a point).
+    def refuse(*args, **kwargs):
+        raise AssertionError("the mending check ran")
+
+    monkeypatch.setattr(dist, "_checked_positions", refuse)
+    lay = layer((0.5, 0.0, 1.0), 0.5)
+    found = dist.concentration(lay, 100.0, tau_at(lay, 40.0), at=[0.05, 0.5, 0.95])
+    assert 1e-9 < found.quantile_error < 1e-6
+    with pytest.raises(AssertionError, match="mending"):
+        dist.concentration(lay, 100.0, tau_at(lay, 10.0), at=[0.05, 0.5, 0.95])

@@ -762,7 +762,11 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
             break
     error = tail
     moments = layer.model
-    if at is not None and layer.check is not None:
+    if at is not None and layer.check is not None and tau * layer.mu1 >= BRANCH_FROM:
+        # mixed: the distribution is its cumulants', so the two bases' first three moments tell
+        # their difference (measured, see _moment_gap); no eigendecompositions of the check basis
+        settled += 2.0 * BASIS_SAFETY * _moment_gap(layer, Pe, tau)
+    elif at is not None and layer.check is not None:
         # the positions mode: the basis check goes into quantile_error, and the coefficients that
         # carry the mass are the check basis's (``error`` stays the truncation bound)
         phi, basis = _checked_positions(layer, Pe, P, tau, phi, J_mass or J, tail_mass, positions)
@@ -811,6 +815,21 @@ def _checked_positions(layer: Layer, Pe: float, P: float, tau: float, phi, J_mas
     floor = float(np.min(density))
     rest = 0.0 if J_mass >= phi.size - 1 else (relative * tail_mass / floor if floor > 0.0 else math.inf)
     return mended, BASIS_SAFETY * float(np.max(np.abs(after - before))) + rest
+
+
+def _moment_gap(layer: Layer, Pe: float, tau: float) -> float:
+    """How far the 5-95 % positions of the two bases can be apart once mixed (tau mu_1 >=
+    BRANCH_FROM, near-Gaussian), in standard deviations, from their exact Aris moments:
+    ``|d mean|/sd + 2 |d sd|/sd + |d skewness|`` (the Cornish–Fisher positions move by ``d mean/sd
+    + z d sd/sd + (z^2 - 1)/6 d skewness``, z = 1.645). Measured against the mending check over 5
+    shapes x 3 releases x Pe 1e2, 1e4 x tau mu_1 40 .. 1e6: where that check saw anything above its
+    own 1e-10 noise (Savage–Dai alpha = 0.5, a point release: 6e-10 .. 7e-8) it was within twice
+    this gap; elsewhere the gap is at rounding (1e-14)."""
+    tau = np.array([tau])
+    M1, var, third = layer.model.central_moments(tau, Pe)
+    M1f, varf, thirdf = layer.check.central_moments(tau, Pe)
+    sd, sdf = math.sqrt(var[0]), math.sqrt(varf[0])
+    return float(abs(M1[0] - M1f[0]) / sd + 2.0 * abs(sdf / sd - 1.0) + abs(third[0] / sd**3 - thirdf[0] / sdf**3))
 
 
 #: The check basis's own error is not known: where the basis converges algebraically (N^-p) the
