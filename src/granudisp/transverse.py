@@ -301,10 +301,10 @@ def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
     From :func:`~granudisp.physics.distribution.concentration` and
     :func:`~granudisp.physics.distribution.residence_time`: ``x = ell + h X`` (X in the frame
     moving with v_mean, in units of h), times ``t = tau h^2/D0``. The distribution's error is the
-    estimated error of its three positions (in standard deviations), or the disagreement of its variance with Aris's (``sigma_moments``)
-    where that is larger (a cheap, independent check of the whole series); ``x_mean`` is the
-    moments' mean where they ran. About 0.1-1 s a row, seconds at Pe >~ 1e4 (a layer per unique
-    shape and release, cached).
+    estimated error of its three positions (in standard deviations), or the disagreement of its
+    variance with Aris's (``sigma_moments``) where that is larger (a cheap, independent check of
+    the whole series); ``x_mean`` is the moments' mean where they ran. About 0.1-1 s a row, seconds
+    at Pe >~ 1e4 (a layer per unique shape and release, cached).
     """
     shapes = row_shapes(out, columns, rows, h)
     s0_all = _release_s_column(release_z, h)

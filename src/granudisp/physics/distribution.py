@@ -88,9 +88,9 @@ Measured in benchmarks/results/distribution.md (percentile errors in units of th
   error exceeds 1e-6 and ``tau mu_1 < 0.1`` the kernel replaces the series if its own estimate
   (50 tau mu_1) is smaller. So at large Pe and ``1e-3 < tau mu_1 < 0.1`` the answer is good to
   about 1e-3 .. 1e-1 of the patch, not 1e-6, and ``error`` says so; in the positions mode the
-  depth basis is checked at every time (:func:`_checked_positions`: up to 2e-3 sd off measured
-  for Savage–Dai alpha = 0.5 at ``tau mu_1 = 0.3``, 1e-7 still at 10, where this rule checks
-  nothing);
+  depth basis is checked at every time (:func:`_checked_positions` before ``tau mu_1 = 40``,
+  :func:`_moment_gap` after: up to 2e-3 sd off measured for Savage–Dai alpha = 0.5 at
+  ``tau mu_1 = 0.3``, 1e-7 still at 10, where this rule checks nothing);
 * a release at one height: the series only. At Pe = 100: 1e-6 at ``tau mu_1 = 0.03``, 1e-4 at
   1e-3, 1e-3 at 1e-5 (a point is not smooth in any basis, and the check underestimates by up to
   3x there); at Pe = 1e4 the series fails below ``tau mu_1 ~ 0.3`` and says so (``error`` of
@@ -444,8 +444,9 @@ class _Transform:
         return max(1, int(np.max(np.sum(alive, axis=1))))
 
     def _decay(self, tau, J, first=0):
-        """``exp(-tau lam)`` (J+1 - first, n, len(tau)) for the terms first..J, the real part of the exponent floored at -700 so
-        that decayed modes cost no underflow (their terms are below 1e-300), and at 0 from above:
+        """``exp(-tau lam)`` (J+1 - first, n, len(tau)) for the terms first..J, the real part of the
+        exponent floored at -700 so that decayed modes cost no underflow (their terms are below
+        1e-300), and at 0 from above:
         the problem is dissipative (Re lam >= 0), so a real part a rounding error below zero must
         not grow over very long times (tau ~ 1e9 would overflow)."""
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
@@ -752,8 +753,8 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
         # CDF bound over every position, which the sharp fronts set (see _LabSeries); that bound
         # moves a position by at most tail/density (where the density is not near 0), which
         # lets a series converged everywhere stop at once
-        found, density = positions(phi)
-        found = found / sd
+        located, density = positions(phi)
+        found = located / sd
         if previous is not None:
             changes.append(np.abs(found - previous))
         floor = float(np.min(density)) * sd
@@ -769,7 +770,8 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
     elif at is not None and layer.check is not None:
         # the positions mode: the basis check goes into quantile_error, and the coefficients that
         # carry the mass are the check basis's (``error`` stays the truncation bound)
-        phi, basis = _checked_positions(layer, Pe, P, tau, phi, J_mass or J, tail_mass, positions)
+        phi, basis = _checked_positions(layer, Pe, P, tau, phi, J_mass or J, tail_mass, positions,
+                                        located, density)
         settled += basis / sd
         moments = layer.check
     elif check and layer.check is not None:
@@ -795,21 +797,21 @@ CHECK_GATE = 1e-4
 
 
 def _checked_positions(layer: Layer, Pe: float, P: float, tau: float, phi, J_mass: int, tail_mass: float,
-                       positions):
-    """The positions mode's basis check, at every time (the depth basis can be too coarse where
+                       positions, before, density):
+    """The positions mode's basis check before mixing (the depth basis can be too coarse where
     the series has converged: measured, Hwang–Hogg (0.8, 0.2, 0.8) at Pe = 1e4, tau mu_1 = 0.3,
     the 24-function basis's 5 % position 3e-5 sd off, its series settled to 3e-8). The first
     ``J_mass`` coefficients, which carry the mass, come from the check basis (one block of
     eigendecompositions, not the whole series); the rest stay. Returns the coefficients so
     mended and the estimated basis error of the positions (units of h): how far the mending moved
     them, plus what the mended terms' relative change, applied to the rest of the series (whose
-    CDF weight is at most ``tail_mass``), could still move them."""
+    CDF weight is at most ``tail_mass``), could still move them. ``positions`` the function giving
+    the positions and the density there; ``before``, ``density`` its values for ``phi``."""
     fine = _transform(layer.check, Pe, P, tau)
     fine.extend(J_mass)
     low = fine.at(tau, J_mass)[:, 0]
     mended = phi.copy()
     mended[:J_mass + 1] = low
-    before, density = positions(phi)
     after, _ = positions(mended)
     relative = float(np.sum(np.abs(low - phi[:J_mass + 1])) / max(np.sum(np.abs(phi[:J_mass + 1])), 1e-300))
     floor = float(np.min(density))
@@ -926,8 +928,9 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     Parameters: ``layer`` (:func:`power_family_layer`, :func:`table_layer`); ``Pe = v_mean h/D0``;
     ``tau = t D0/h^2`` (> 0); ``points`` grid intervals for ``density``/``cdf`` (at least 2J + 2);
     ``tol`` the CDF truncation tolerance of the series (default :data:`DEFAULT_TOL`); ``check``
-    add the coarse-versus-fine basis difference to ``error``; ``method`` force "modal" or "shear-kernel" (default: the kernel for a
-    uniform release below :data:`KERNEL_BELOW` ``/mu_1``, the modal series otherwise); ``at``
+    add the coarse-versus-fine basis difference to ``error``; ``method`` force "modal" or
+    "shear-kernel" (default: the kernel for a uniform release below :data:`KERNEL_BELOW`
+    ``/mu_1``, the modal series otherwise); ``at``
     probabilities whose positions are wanted: the series then grows until those positions have
     settled to ``tol`` standard deviations (default :data:`QUANTILE_TOL`; not until the CDF has
     everywhere), it is tried first at every time (the kernel only where it does better), and
@@ -1137,11 +1140,9 @@ class _LabSeries:
         for J in TERMS:
             stages.append(J)
             self._use_terms(J)
-            new = np.arange(values.shape[0], J + 1)
-            value, rate = self.transform.with_rate(probe, J, first=int(new[0]))
-            shift = np.exp(-1j * np.outer(2.0 * np.pi * new / self.P, Pe * probe))
-            values = np.concatenate([values, value * shift])
-            rates = np.concatenate([rates, (rate - 1j * (2.0 * np.pi * new / self.P * Pe)[:, None] * value) * shift])
+            first = values.shape[0]
+            value, rate = self._lab_frame(probe, J, first)
+            values, rates = np.concatenate([values, value]), np.concatenate([rates, rate])
             # F, and E times the time where the curve itself is wanted (E converges more slowly,
             # one power of k; E tau is of order one at the peak), each with its own estimate
             F = (2.0 / self.P) * np.real(self.weight @ values[1:])
@@ -1160,16 +1161,21 @@ class _LabSeries:
     def _use_terms(self, J: int):
         self.transform.extend(J)
         self.terms = J
-        self.k = 2.0 * np.pi * np.arange(1, J + 1) / self.P
+        k = 2.0 * np.pi * np.arange(1, J + 1) / self.P
         sign = np.where(np.arange(1, J + 1) % 2 == 0, 1.0, -1.0)
-        self.weight = (np.exp(1j * self.k * self.u) - sign) * np.exp(1j * self.k * self.centre) / (1j * self.k)
+        self.weight = (np.exp(1j * k * self.u) - sign) * np.exp(1j * k * self.centre) / (1j * k)
+
+    def _lab_frame(self, t, J: int, first: int = 0):
+        """The coefficients of the terms first..J at times t and their derivatives in tau, in the
+        lab frame (shifted by ``exp(-i k Pe tau)``), each (J+1 - first, len(t))."""
+        k = 2.0 * np.pi * np.arange(first, J + 1) / self.P
+        shift = np.exp(-1j * np.outer(k, self.Pe * t))
+        value, rate = self.transform.with_rate(t, J, first=first)
+        return value * shift, (rate - 1j * (k * self.Pe)[:, None] * value) * shift
 
     def __call__(self, t):
-        k, J, P = self.k, self.terms, self.P
-        shift = np.exp(-1j * np.outer(k, self.Pe * t))  # to the lab frame
-        value, rate = self.transform.with_rate(t, J)
-        phi = value[1:] * shift
-        dphi = (rate[1:] - 1j * (k * self.Pe)[:, None] * value[1:]) * shift
+        P = self.P
+        phi, dphi = self._lab_frame(t, self.terms, first=1)
         cdf = (self.u + 0.5 * P) / P + (2.0 / P) * np.real(self.weight @ phi)
         return 1.0 - cdf, -(2.0 / P) * np.real(self.weight @ dphi)
 
@@ -1226,8 +1232,9 @@ def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
 
 #: Pieces of the arrival window are computed outwards from the one holding the advection time
 #: and stop where the mass still to pass (or already passed) at the piece's outer edge is below
-#: this, or below the piece's own error estimate (more pieces could not tell it from none): the window from the flow bounds and 16 moment spreads is far wider than the arrivals
-#: (measured on scenarios/chute.toml: 11 of 18 pieces had less than 1e-10 still to pass).
+#: this, or below the piece's own error estimate (more pieces could not tell it from none): the
+#: window from the flow bounds and 16 moment spreads is far wider than the arrivals (measured
+#: on scenarios/chute.toml: 11 of 18 pieces had less than 1e-10 still to pass).
 NEGLIGIBLE_MASS = 1e-12
 
 
