@@ -143,6 +143,11 @@ DEFAULT_TOL = 1e-9
 #: Default tolerance of positions asked for (``concentration(..., at=q)``), in standard
 #: deviations: ten times inside the 1e-6 at which the pipeline warns.
 QUANTILE_TOL = 1e-7
+#: The positions' root finding stops when its Newton step (or its bracket) is below this fraction
+#: of the grid spacing it started from or four roundings of the position (where bisection got in
+#: 50-60 halvings), or after QUANTILE_STEPS steps.
+QUANTILE_WIDTH, QUANTILE_STEPS = 1e-15, 60
+EPS = float(np.finfo(float).eps)
 #: Default tolerance of F for the residence-time curve (its window spans many spreads, so the
 #: series needs more terms; 1e-7 keeps the arrival-time percentiles to ~1e-6 of the spread).
 RTD_TOL = 1e-7
@@ -645,18 +650,34 @@ class Distribution:
         return self._cdf(np.atleast_1d(np.asarray(X, dtype=float)))
 
     def quantile(self, q) -> np.ndarray:
-        """Positions X_q with ``F(X_q) = q`` (q in (0, 1)), by bisection on the exact CDF,
-        started from the grid (60 halvings: to rounding of the grid spacing)."""
+        """Positions X_q with ``F(X_q) = q`` (q in (0, 1)) on the exact CDF: bracketed by the grid,
+        then Newton steps with the exact density (4-6 evaluations of the series where bisection to
+        rounding took 60, measured 15 % of a scene's time); a step that would leave the bracket,
+        or meets a density <= 0 (a CDF that ripples), bisects instead."""
         q = np.atleast_1d(np.asarray(q, dtype=float))
         i = np.clip(np.searchsorted(self.cdf, q), 1, self.X.size - 1)
-        lo, hi = self.X[i - 1].copy(), self.X[i].copy()
         # the grid CDF is exact at the nodes, so the root lies in [lo, hi] unless the CDF ripples
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            below = self.cdf_at(mid) < q
-            lo = np.where(below, mid, lo)
-            hi = np.where(below, hi, mid)
-        return 0.5 * (lo + hi)
+        lo, hi = self.X[i - 1].copy(), self.X[i].copy()
+        f_lo = self.cdf[i - 1] - q
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = np.where(self.cdf[i] > self.cdf[i - 1], lo - f_lo * (hi - lo) / (self.cdf[i] - self.cdf[i - 1]),
+                         0.5 * (lo + hi))
+        x = np.clip(x, lo, hi)
+        resolution = np.maximum(QUANTILE_WIDTH * (hi - lo), 4.0 * EPS * np.abs(x))
+        for _ in range(QUANTILE_STEPS):
+            F, density = self._cdf(x, True)
+            f = F - q
+            lo, hi = np.where(f < 0.0, x, lo), np.where(f < 0.0, hi, x)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = f / density
+            newton = x - step
+            ok = (density > 0.0) & (newton > lo) & (newton < hi)
+            x_next = np.where(ok, newton, 0.5 * (lo + hi))
+            done = (f == 0.0) | (ok & (np.abs(step) <= resolution)) | (hi - lo <= resolution)
+            x = np.where(done, x, x_next)
+            if np.all(done):
+                break
+        return x
 
 
 def flow_bounds(layer: Layer, Pe: float, tau: float):
@@ -695,13 +716,17 @@ def _series_distribution(psi, a, P, tau, Pe, points, error, method="modal"):
     sign = np.where(j % 2 == 0, 1.0, -1.0)
     p = psi[1:]
 
-    def cdf(X):
+    def cdf(X, with_density=False):
         u = np.asarray(X, dtype=float) - centre
         phase = np.exp(1j * np.outer(u, k))
         series = (phase - sign[None, :]) / (1j * k[None, :])
         value = (u + 0.5 * P) / P + (2.0 / P) * np.real(series @ p)
         # outside the period the series repeats itself; the tracer is not there
-        return np.where(u < -0.5 * P, 0.0, np.where(u > 0.5 * P, 1.0, value))
+        inside = (u >= -0.5 * P) & (u <= 0.5 * P)
+        value = np.where(u < -0.5 * P, 0.0, np.where(u > 0.5 * P, 1.0, value))
+        if not with_density:
+            return value
+        return value, np.where(inside, (1.0 + 2.0 * np.real(phase @ p)) / P, 0.0)
 
     M = max(points, 2 * J + 2)
     X = a + P * np.arange(M + 1) / M
