@@ -69,7 +69,9 @@ def section_cost(lines):
                     seconds, D = timed(lambda: dist.concentration(lay, Pe, tau, at=Q))
                     seconds_cdf, _ = timed(lambda: dist.concentration(lay, Pe, tau))
                     patch = Pe * tau * (lay.w_max - lay.w_min)
-                    sd = D.variance**0.5
+                    M1, var, third = lay.model.central_moments(np.array([tau]), Pe)
+                    sd = var[0] ** 0.5  # the exact sd, the unit of quantile_error (a series far from
+                    # converged can have a variance <= 0)
                     if D.method == "modal":
                         R = dist.concentration(ref, Pe, tau, tol=1e-12, method="modal")
                         actual = float(np.max(np.abs(D.quantile(Q) - R.quantile(Q))))
@@ -78,7 +80,6 @@ def section_cost(lines):
                             under.append((shape, release, tau_mu, Pe, actual / sd, D.quantile_error))
                     else:  # tested against the series at tau mu1 = 1e-4 and pure shear at 1e-5
                         q_error = "(kernel) | (kernel)"
-                    M1, var, third = lay.model.central_moments(np.array([tau]), Pe)
                     moment_error = max(abs(D.mean - M1[0]) / var[0] ** 0.5, abs(D.variance / var[0] - 1.0),
                                        abs(D.skewness - third[0] / var[0] ** 1.5))
                     times.append(seconds)

@@ -127,6 +127,19 @@ def test_mean_variance_and_skewness_equal_the_aris_moments(shape, release, tau_m
     assert abs(D.skewness - third[0] / var[0] ** 1.5) < 1e-8
 
 
+def test_a_series_far_from_converged_says_so_and_has_no_complex_skewness():
+    # Couette release at the surface, Pe = 1e4, tau mu_1 = 1e-3: 64 terms leave a "density" with
+    # a negative variance (measured -0.05 against the exact 1.4e-4). Its skewness was complex,
+    # which broke every comparison downstream; it is NaN now, and the error estimates are large.
+    lay = layer((1.0, 1.0, 0.0), 1.0)
+    D = dist.concentration(lay, 1e4, tau_at(lay, 1e-3), at=(0.05, 0.5, 0.95))
+    assert D.variance <= 0.0 or D.quantile_error > 1.0  # the scene is this bad; if it ever gets
+    # better the skewness must be real and finite, else NaN
+    assert isinstance(D.skewness, float)
+    assert math.isnan(D.skewness) == (D.variance <= 0.0)
+    assert D.quantile_error > 1.0 and D.error > 1.0
+
+
 def test_table_layer_moments():
     # A measured-looking table (Bagnold-like speeds, D rising to the bed) through the same check.
     s = np.linspace(0.0, 1.0, 21)

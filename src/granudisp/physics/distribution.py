@@ -138,6 +138,10 @@ WINDOW_SD = 16.0
 TAIL_WIDTHS = 9.0
 #: Fourier terms tried, in order.
 TERMS = (48, 64, 96, 128, 192, 256, 384, 512, 768, 1024)
+#: Fourier terms tried for positions (``at``): one stage fewer than :data:`TERMS` first, because
+#: their convergence is judged from two changes between stages, so a smooth distribution
+#: stops at 64 rather than 96 terms.
+POSITION_TERMS = (32,) + TERMS
 #: Default CDF tolerance of the series truncation.
 DEFAULT_TOL = 1e-9
 #: Default tolerance of positions asked for (``concentration(..., at=q)``), in standard
@@ -643,7 +647,10 @@ class Distribution:
 
     @property
     def skewness(self) -> float:
-        return self.third / self.variance**1.5
+        """Skewness of the distribution; NaN where its variance is not positive (a series far
+        from converged, e.g. Pe = 1e4 at tau mu_1 = 1e-3, whose density is not a density: its
+        ``error`` says so), rather than a complex number."""
+        return self.third / self.variance**1.5 if self.variance > 0.0 else math.nan
 
     def cdf_at(self, X) -> np.ndarray:
         """Fraction of the tracer at positions < X."""
@@ -763,7 +770,7 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
 
     transform = _transform(layer.model, Pe, P, tau)
     changes, stages, previous, settled, J_mass, tail_mass = [], [], None, math.nan, None, math.nan
-    for J in TERMS:
+    for J in (TERMS if at is None else POSITION_TERMS):
         transform.extend(J)
         phi = transform.at(tau, J)[:, 0]
         tail = float(_tail(phi[:, None])[0])
@@ -772,7 +779,7 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
                 break
             continue
         stages.append(J)
-        if J_mass is None and tail < CHECK_GATE:
+        if J_mass is None and tail < CHECK_GATE and J >= TERMS[0]:
             J_mass, tail_mass = J, tail
         # the positions asked for, in standard deviations: they converge much faster than the
         # CDF bound over every position, which the sharp fronts set (see _LabSeries); that bound
