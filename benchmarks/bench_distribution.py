@@ -48,6 +48,18 @@ def timed(f, repeats=3):
     return statistics.median(times), out
 
 
+def timed_both(f, repeats=3):
+    """Median CPU seconds and median wall seconds over repeats, side by side (the wall time is
+    what a user waits; it depends on the machine's other load, printed with it)."""
+    cpu, wall, out = [], [], None
+    for _ in range(repeats):
+        t, w = time.process_time(), time.perf_counter()
+        out = f()
+        cpu.append(time.process_time() - t)
+        wall.append(time.perf_counter() - w)
+    return statistics.median(cpu), statistics.median(wall), out
+
+
 def section_cost(lines):
     lines.append("## 1. Cost per scene and accuracy\n")
     lines.append("Two modes side by side: *positions* is what the pipeline runs for x_p05..x_p95 "
@@ -58,7 +70,7 @@ def section_cost(lines):
                  "est. position error / sd | actual / sd | actual / patch | moments (max rel.) |")
     lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
     shapes = [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8), (2.5, 0.0, 1.0)]  # Bagnold SD, Couette const., HH, convex SD
-    times, times_cdf, under = [], [], []
+    times, walls, times_cdf, under = [], [], [], []
     for shape in shapes:
         for release in (None, 1.0):
             lay = dist.power_family_layer(*shape, release_s=release)  # as a caller gets it (with check basis)
@@ -66,7 +78,7 @@ def section_cost(lines):
             for tau_mu in (1e-5, 1e-3, 0.03, 0.3, 1.0, 10.0, 100.0, 1e6):
                 for Pe in (100.0, 1e4):
                     tau = tau_mu / lay.mu1
-                    seconds, D = timed(lambda: dist.concentration(lay, Pe, tau, at=Q))
+                    seconds, wall, D = timed_both(lambda: dist.concentration(lay, Pe, tau, at=Q))
                     seconds_cdf, _ = timed(lambda: dist.concentration(lay, Pe, tau))
                     patch = Pe * tau * (lay.w_max - lay.w_min)
                     M1, var, third = lay.model.central_moments(np.array([tau]), Pe)
@@ -77,20 +89,24 @@ def section_cost(lines):
                         actual = float(np.max(np.abs(D.quantile(Q) - R.quantile(Q))))
                         q_error = f"{actual / sd:.1e} | {actual / patch:.1e}"
                         if R.error < 1e-9 and actual / sd > D.quantile_error:  # a converged reference disagrees
-                            under.append((shape, release, tau_mu, Pe, actual / sd, D.quantile_error))
+                            under.append((shape, release, tau_mu, Pe, float(f"{actual / sd:.2e}"), float(f"{D.quantile_error:.2e}")))
                     else:  # tested against the series at tau mu1 = 1e-4 and pure shear at 1e-5
                         q_error = "(kernel) | (kernel)"
                     moment_error = max(abs(D.mean - M1[0]) / var[0] ** 0.5, abs(D.variance / var[0] - 1.0),
                                        abs(D.skewness - third[0] / var[0] ** 1.5))
                     times.append(seconds)
+                    walls.append(wall)
                     times_cdf.append(seconds_cdf)
                     lines.append(f"| {shape} | {release} | {tau_mu:g} | {Pe:g} | {D.method} | {D.terms} | "
                                  f"{seconds * 1e3:.0f} | {seconds_cdf * 1e3:.0f} | {D.quantile_error:.1e} | {q_error} | "
                                  f"{moment_error:.1e} |")
     lines.append("\nThe actual error is against a 48-function basis at tolerance 1e-12; where that "
                  "reference does not converge either (Pe = 1e4, tau mu1 <= 0.03) it is a lower bound.")
-    lines.append(f"\nPositions: median {statistics.median(times) * 1e3:.0f} ms a scene, 90th percentile "
-                 f"{np.percentile(times, 90) * 1e3:.0f} ms, max {max(times) * 1e3:.0f} ms. CDF: median "
+    load = os.getloadavg()[0]
+    lines.append(f"\nPositions: median {statistics.median(times) * 1e3:.0f} ms CPU a scene, 90th percentile "
+                 f"{np.percentile(times, 90) * 1e3:.0f} ms, max {max(times) * 1e3:.0f} ms; wall time (two threads, "
+                 f"load average {load:.1f} at the end of the section) median {statistics.median(walls) * 1e3:.0f} ms, "
+                 f"90th percentile {np.percentile(walls, 90) * 1e3:.0f} ms. CDF: median "
                  f"{statistics.median(times_cdf) * 1e3:.0f} ms, 90th percentile {np.percentile(times_cdf, 90) * 1e3:.0f} ms, "
                  f"max {max(times_cdf) * 1e3:.0f} ms (same run). Rows where a converged reference (CDF error < 1e-9) "
                  f"is farther than the estimate: {len(under)} {under if under else ''}. "

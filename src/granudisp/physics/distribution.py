@@ -34,9 +34,10 @@ x_p05..x_p95), until those have settled (:func:`_settled`: an algebraic fit to t
 changes). The global bound is set by the sharp fronts (the surface layer where D vanishes, the
 kinks of a table's profile) and overstates the error of a position away from them 100-1000
 times (measured, scenarios/dem_profile.toml), so the local criterion stops at a half to a
-quarter of the terms and states a truer error. The CDF is the series integrated term by term, quantiles come
-from bisection on it, and the mean, variance and third moment are integrals of the series in
-closed form (not its derivatives at k = 0, so the agreement with the Aris moments is a real
+quarter of the terms and states a truer error. Positions are first tried at 32 terms
+(:data:`POSITION_TERMS`), the CDF at 48. The CDF is the series integrated term by term,
+quantiles come from Newton steps on it (with the exact density, bracketed by bisection), and the
+mean, variance and third moment are integrals of the series in closed form (not its derivatives at k = 0, so the agreement with the Aris moments is a real
 check of the series). Two numerical points: modes whose rates exceed 1e3 times every other rate
 in A(k) are eliminated adiabatically (the Ritz basis carries rates up to ~1e12, which would put
 rounding of eps * 1e12 into every eigenvalue; :data:`SLAVED_ABOVE`), and the eigen-
@@ -185,8 +186,13 @@ TABLE_DEGREES = {"uniform": (3, 4), "point": (7, 8)}
 #: converged (tau mu_1 = 3) and within the reference's own 1.7e-6 at tau mu_1 = 0.16; the check
 #: basis (one degree more) still states the error.
 TABLE_ELEMENTS, TABLE_GRADING = 12, 1.0
-#: Wavenumbers per eigendecomposition batch handed to each of the threads.
+#: Threads a stack of eigendecompositions is split over.
 THREADS = 2
+#: Stacks of fewer matrices are decomposed on one thread. From 8 on, the two halves pay for the
+#: hand-over (measured over the 128 scenes of bench_distribution section 1, interleaved: median
+#: wall time of the positions 65 -> 61 ms with 32; CPU time the same): the positions' stages
+#: add 16 wavenumbers at a time.
+PARALLEL_FROM = 8
 #: Complex decay factors held at once when evaluating a transform at many times (2^22: 64 MB).
 DECAY_ELEMENTS = 1 << 22
 #: Wavenumbers whose matrices are built and decomposed at once.
@@ -388,7 +394,7 @@ def _eig_amplitudes(A, g):
         return lam, V[:, 0, :] * np.linalg.solve(V, g[part][..., None])[..., 0]
 
     with _one_blas_thread():
-        if THREADS < 2 or A.shape[0] < 32:
+        if THREADS < 2 or A.shape[0] < PARALLEL_FROM:
             return one(slice(None))
         parts = np.array_split(np.arange(A.shape[0]), THREADS)
         results = list(_pool().map(one, parts))
