@@ -367,9 +367,11 @@ def test_positions_mode_error_estimate_bounds_the_error(shape, release, tau_mu, 
     # concentration(at=q) stops when the asked positions have settled (to 1e-7 sd), far earlier
     # than the CDF everywhere; its quantile_error must still bound the error against a larger
     # basis at tolerance 1e-12 (converged: its own CDF error below 1e-9), and be below the
-    # pipeline's warning level 1e-6 where the working basis is fine enough.
+    # pipeline's warning level 1e-6 where the working basis is fine enough. On the default bases
+    # without their refinement (the next test), so that the estimate is tested where it is large.
     Q3 = np.array([0.05, 0.5, 0.95])
-    lay = layer(shape, release)
+    lay = layer(shape, release, sizes=dist.POWER_SIZES["uniform" if release is None else "point"])
+    assert lay.finer is None and layer(shape, release).finer is not None
     tau = tau_at(lay, tau_mu)
     found = dist.concentration(lay, Pe, tau, at=Q3)
     reference = dist.concentration(layer(shape, release, sizes=(48, 56), check=False), Pe, tau, tol=1e-12,
@@ -380,6 +382,34 @@ def test_positions_mode_error_estimate_bounds_the_error(shape, release, tau_mu, 
     assert actual <= found.quantile_error
     assert (found.quantile_error < 1e-6) == converges
     assert np.isnan(dist.concentration(lay, Pe, tau).quantile_error)  # not asked for: not estimated
+
+
+REFINE_CASES = [((0.8, 0.2, 0.8), None, 0.3, 1e4, 1e-6), ((0.8, 0.2, 0.8), 1.0, 0.3, 1e4, 1e-6),
+                ((1.5, 0.0, 1.0), 1.0, 1e-3, 100.0, 2e-6)]
+
+
+@pytest.mark.parametrize("shape, release, tau_mu, Pe, within", REFINE_CASES)
+def test_positions_refine_the_depth_basis_where_it_is_too_coarse(shape, release, tau_mu, Pe, within):
+    # Where the default bases' positions are not good to the warning level (1e-6 sd), the finer
+    # bases (REFINED_SIZES) are used. Measured against an 80/88-function reference: Hwang–Hogg
+    # uniform 1.2e-6 -> 4e-10, surface release 3.8e-6 -> 4e-9; Bagnold surface release at Pe 100,
+    # tau mu_1 = 1e-3, 2.2e-5 -> 6e-8. The refined estimate still bounds the actual error, and
+    # the positions are within ``within`` sd of the reference, which the coarse bases' are not.
+    Q3 = np.array([0.05, 0.5, 0.95])
+    kind = "uniform" if release is None else "point"
+    coarse_layer = layer(shape, release, sizes=dist.POWER_SIZES[kind])
+    tau = tau_at(coarse_layer, tau_mu)
+    reference = dist.concentration(layer(shape, release, sizes=(80, 88), check=False), Pe, tau, tol=1e-12,
+                                   method="modal")
+    assert reference.error < 1e-9
+    sd = math.sqrt(reference.variance)
+    coarse = dist.concentration(coarse_layer, Pe, tau, at=Q3)
+    found = dist.concentration(layer(shape, release), Pe, tau, at=Q3)
+    coarse_error = np.max(np.abs(coarse.quantile(Q3) - reference.quantile(Q3))) / sd
+    actual = np.max(np.abs(found.quantile(Q3) - reference.quantile(Q3))) / sd
+    assert coarse.quantile_error > dist.REFINE_ABOVE and coarse_error > within
+    assert actual <= found.quantile_error and actual < within
+    assert found.terms <= dist.TERMS[-1]
 
 
 def test_residence_time_local_error_bounds_the_percentiles():

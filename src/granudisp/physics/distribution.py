@@ -178,6 +178,17 @@ CHECK_BELOW = 0.3
 #: its 5/50/95 % positions agree with degree 4 to 3e-8 of the spread, degree 2 to 5e-6; degree 3
 #: costs 2.2 times less than 4, the eigendecompositions being cubic in the 20 (p) modes).
 POWER_SIZES = {"uniform": (24, 32), "point": (32, 40)}
+#: The finer bases (working, check) of the power family that the positions mode moves to where
+#: its estimate with :data:`POWER_SIZES` is above :data:`REFINE_ABOVE`. Measured against an
+#: 80/88-function reference (Pe = 1e2 and 1e4, tau mu_1 = 1e-5 .. 0.3, five shapes): the position
+#: errors fell 3 to 1000 times (e.g. a Hwang–Hogg surface release, Pe 1e4, tau mu_1 0.3: 3.8e-6 ->
+#: 4.0e-9 sd; Bagnold uniform, Pe 1e4, tau mu_1 0.03: 1.5e-3 -> 1.2e-6 sd) for 1.4 to 3.6 times
+#: the time; for a point release 56/64 did 2 to 10 times better than 48/56 for 1.3 times the time.
+REFINED_SIZES = {"uniform": (48, 56), "point": (56, 64)}
+#: The positions mode refines the depth basis (:attr:`Layer.finer`) where its estimated error is
+#: above this (standard deviations): the level at which the pipeline warns
+#: (model.DISTRIBUTION_WARN_ERROR).
+REFINE_ABOVE = 1e-6
 TABLE_DEGREES = {"uniform": (3, 4), "point": (7, 8)}
 #: Macro elements of a table's basis for the distribution (table_modes.element_edges): at most
 #: 1/12 wide, growing twice as fast from the ends as the moments' (grading 1, not 0.5). Measured on
@@ -208,7 +219,8 @@ class Layer:
     ``w_min, w_max`` the range of ``v/v_mean - 1``; ``Dt_tail`` the D/D0 used for the axial
     tails of the support; ``mu1`` the slowest mixing rate (units of D0/h^2); ``profile`` the
     depth functions of the short-time kernel (None: not available); ``release_s`` None for a
-    uniform release or s0 in [0, 1].
+    uniform release or s0 in [0, 1]; ``finer`` None or a function giving the same layer on finer
+    bases (the positions mode refines where its estimate is above :data:`REFINE_ABOVE`).
     """
 
     model: MomentModel
@@ -218,6 +230,7 @@ class Layer:
     Dt_tail: float
     release_s: float | None = None
     profile: object = None
+    finer: object = field(default=None, compare=False, repr=False)
 
     @property
     def mu1(self) -> float:
@@ -261,6 +274,8 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
     unique shape and release."""
     alpha, c, b = float(alpha), float(c), float(b)
     kind = "uniform" if release_s is None else "point"
+    # the default bases can be refined (once, to REFINED_SIZES); sizes asked for cannot
+    finer = (lambda: power_family_layer(alpha, c, b, release_s, REFINED_SIZES[kind], check)) if sizes is None else None
     sizes = POWER_SIZES[kind] if sizes is None else sizes
 
     def model(N):
@@ -272,7 +287,8 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
     # alpha < 1, where a tracer spends a vanishing fraction of the time).
     Dt_tail = max(c + b, c + b * 1e-3 ** (alpha - 1.0))
     return Layer(model(sizes[0]), model(sizes[1]) if check else None, w_min=-1.0, w_max=1.0 / alpha,
-                 Dt_tail=Dt_tail, release_s=release_s, profile=_PowerProfile(alpha, c, b))
+                 Dt_tail=Dt_tail, release_s=release_s, profile=_PowerProfile(alpha, c, b),
+                 finer=finer if check else None)
 
 
 #: Degrees per element (working, check) of the floored Savage–Dai basis
@@ -973,7 +989,9 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     settled to ``tol`` standard deviations (default :data:`QUANTILE_TOL`; not until the CDF has
     everywhere), it is tried first at every time (the kernel only where it does better), and
     ``quantile_error`` says how well they have (for the kernel: its CDF error over the density at
-    the positions times the standard deviation).
+    the positions times the standard deviation). Where that is above :data:`REFINE_ABOVE` and
+    the layer has finer bases (:attr:`Layer.finer`), the positions are found again on them and the
+    result with the smaller estimate is returned.
     """
     if not tau > 0.0:
         raise ValueError("tau must be positive")
@@ -998,7 +1016,16 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     if automatic and kernel_possible and judged > FALLBACK_ERROR and tau * layer.mu1 < FALLBACK_BELOW:
         kernel = _with_kernel_error(_kernel(layer, Pe, tau, points), at)
         if (kernel.error if at is None else kernel.quantile_error) < judged:
-            return kernel
+            series, judged = kernel, kernel.quantile_error if at is not None else kernel.error
+    if automatic and at is not None and judged > REFINE_ABOVE and layer.finer is not None:
+        # the positions are not good to the warning level: mostly the depth basis (large Pe before
+        # mixing, a release at one height), so the same on finer bases. Their series is taken
+        # (a finer basis is the better one even where its estimate is not smaller: measured, a
+        # Bagnold surface release at tau mu_1 = 1e-5, Pe = 100, estimates 1.4e-4 and 1.5e-4, actual
+        # errors 3.4e-4 and 1.1e-4); against the kernel, the smaller estimate
+        refined = concentration(layer.finer(), Pe, tau, points, tol, check, method, at)
+        if series.method == "modal" or refined.quantile_error < judged:
+            return refined
     return series
 
 
