@@ -74,7 +74,7 @@ def section_cost(lines):
     for shape in shapes:
         for release in (None, 1.0):
             lay = dist.power_family_layer(*shape, release_s=release)  # as a caller gets it (with check basis)
-            ref = dist.power_family_layer(*shape, release_s=release, sizes=(48, 56), check=False)
+            ref = dist.power_family_layer(*shape, release_s=release, sizes=(80, 88), check=False)
             for tau_mu in (1e-5, 1e-3, 0.03, 0.3, 1.0, 10.0, 100.0, 1e6):
                 for Pe in (100.0, 1e4):
                     tau = tau_mu / lay.mu1
@@ -89,7 +89,8 @@ def section_cost(lines):
                         actual = float(np.max(np.abs(D.quantile(Q) - R.quantile(Q))))
                         q_error = f"{actual / sd:.1e} | {actual / patch:.1e}"
                         if R.error < 1e-9 and actual / sd > D.quantile_error:  # a converged reference disagrees
-                            under.append((shape, release, tau_mu, Pe, float(f"{actual / sd:.2e}"), float(f"{D.quantile_error:.2e}")))
+                            under.append((shape, release, tau_mu, Pe, float(f"{actual / sd:.2e}"),
+                                          float(f"{D.quantile_error:.2e}")))
                     else:  # tested against the series at tau mu1 = 1e-4 and pure shear at 1e-5
                         q_error = "(kernel) | (kernel)"
                     moment_error = max(abs(D.mean - M1[0]) / var[0] ** 0.5, abs(D.variance / var[0] - 1.0),
@@ -100,7 +101,8 @@ def section_cost(lines):
                     lines.append(f"| {shape} | {release} | {tau_mu:g} | {Pe:g} | {D.method} | {D.terms} | "
                                  f"{seconds * 1e3:.0f} | {seconds_cdf * 1e3:.0f} | {D.quantile_error:.1e} | {q_error} | "
                                  f"{moment_error:.1e} |")
-    lines.append("\nThe actual error is against a 48-function basis at tolerance 1e-12; where that "
+    lines.append("\nThe actual error is against an 80-function basis at tolerance 1e-12 (finer than the bases "
+                 "the positions refine to: 48/56, and 56/64 for a release at one height); where that "
                  "reference does not converge either (Pe = 1e4, tau mu1 <= 0.03) it is a lower bound.")
     load = os.getloadavg()[0]
     lines.append(f"\nPositions: median {statistics.median(times) * 1e3:.0f} ms CPU a scene, 90th percentile "

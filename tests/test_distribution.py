@@ -384,17 +384,17 @@ def test_positions_mode_error_estimate_bounds_the_error(shape, release, tau_mu, 
     assert np.isnan(dist.concentration(lay, Pe, tau).quantile_error)  # not asked for: not estimated
 
 
-REFINE_CASES = [((0.8, 0.2, 0.8), None, 0.3, 1e4, 1e-6), ((0.8, 0.2, 0.8), 1.0, 0.3, 1e4, 1e-6),
-                ((1.5, 0.0, 1.0), 1.0, 1e-3, 100.0, 2e-6)]
+REFINE_CASES = [((1.5, 0.0, 1.0), 1.0, 1e-3, 100.0, 1e-6), ((0.8, 0.2, 0.8), 1.0, 1e-3, 100.0, 5e-5)]
 
 
 @pytest.mark.parametrize("shape, release, tau_mu, Pe, within", REFINE_CASES)
 def test_positions_refine_the_depth_basis_where_it_is_too_coarse(shape, release, tau_mu, Pe, within):
-    # Where the default bases' positions are not good to the warning level (1e-6 sd), the finer
-    # bases (REFINED_SIZES) are used. Measured against an 80/88-function reference: Hwang–Hogg
-    # uniform 1.2e-6 -> 4e-10, surface release 3.8e-6 -> 4e-9; Bagnold surface release at Pe 100,
-    # tau mu_1 = 1e-3, 2.2e-5 -> 6e-8. The refined estimate still bounds the actual error, and
-    # the positions are within ``within`` sd of the reference, which the coarse bases' are not.
+    # Where the default bases' positions are estimated worse than REFINE_ABOVE (1e-4 sd), the
+    # finer bases (REFINED_SIZES) are used. Measured against an 80/88-function reference, surface
+    # releases at Pe = 100, tau mu_1 = 1e-3: Bagnold 2.2e-5 -> 6e-8 sd (estimates 3.1e-4 ->
+    # 1.1e-6), Hwang–Hogg 3.8e-4 -> 9e-6 (2.6e-3 -> 6.9e-5). The refined estimate still bounds the
+    # actual error, and the positions are within ``within`` sd of the reference, which the coarse
+    # bases' are not.
     Q3 = np.array([0.05, 0.5, 0.95])
     kind = "uniform" if release is None else "point"
     coarse_layer = layer(shape, release, sizes=dist.POWER_SIZES[kind])

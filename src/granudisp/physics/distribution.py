@@ -37,11 +37,12 @@ times (measured, scenarios/dem_profile.toml), so the local criterion stops at a 
 quarter of the terms and states a truer error. Positions are first tried at 32 terms
 (:data:`POSITION_TERMS`), the CDF at 48. The CDF is the series integrated term by term,
 quantiles come from Newton steps on it (with the exact density, bracketed by bisection), and the
-mean, variance and third moment are integrals of the series in closed form (not its derivatives at k = 0, so the agreement with the Aris moments is a real
-check of the series). Two numerical points: modes whose rates exceed 1e3 times every other rate
-in A(k) are eliminated adiabatically (the Ritz basis carries rates up to ~1e12, which would put
-rounding of eps * 1e12 into every eigenvalue; :data:`SLAVED_ABOVE`), and the eigen-
-decomposition is checked against ``scipy.linalg.expm`` (tests/test_distribution.py).
+mean, variance and third moment are integrals of the series in closed form (not its derivatives
+at k = 0, so the agreement with the Aris moments is a real check of the series). Two numerical
+points: modes whose rates exceed 1e3 times every other rate in A(k) are eliminated
+adiabatically (the Ritz basis carries rates up to ~1e12, which would put rounding of
+eps * 1e12 into every eigenvalue; :data:`SLAVED_ABOVE`), and the eigendecomposition is checked
+against ``scipy.linalg.expm`` (tests/test_distribution.py).
 
 Why this: measured, the modal transform with 24-32 functions matches a 56-function basis to
 1e-10 for a uniform release down to ``tau mu_1 = 1e-3`` at Pe = 100 (vertical diffusion smooths
@@ -98,7 +99,13 @@ Measured in benchmarks/results/distribution.md (percentile errors in units of th
   order 1 and more). From ``tau mu_1 = 0.3`` on it is converged at both Pe (1e-6 .. 1e-10);
 * Savage–Dai with alpha >~ 2: the surface front stays sharp (D vanishes there faster than the
   shear mixes it away), the series needs the full 1024 terms and reports 1e-5 .. 1e-4 until
-  ``tau mu_1 ~ 10``.
+  ``tau mu_1 ~ 10``;
+* positions (``at``) on the power family whose estimate is above 1e-4 sd with these bases are
+  found again on bases twice as fine (:data:`REFINED_SIZES`), which is what most of the cases
+  above need (the numbers above are those of the default bases; the refined ones are in
+  benchmarks/results/distribution.md, section 1). Tables and the floored basis are not refined
+  (measured on scenarios/dem_profile.toml: degrees 5/6 instead of 3/4 bring the positions from
+  7e-7 to 1e-9 sd for 2.8 times the time, 13 s instead of 4.6).
 The moments of the series agree with the Aris moments to 1e-8 wherever it is converged (the
 consistency of the two, cheap, is also folded into ``error``).
 
@@ -186,9 +193,14 @@ POWER_SIZES = {"uniform": (24, 32), "point": (32, 40)}
 #: the time; for a point release 56/64 did 2 to 10 times better than 48/56 for 1.3 times the time.
 REFINED_SIZES = {"uniform": (48, 56), "point": (56, 64)}
 #: The positions mode refines the depth basis (:attr:`Layer.finer`) where its estimated error is
-#: above this (standard deviations): the level at which the pipeline warns
-#: (model.DISTRIBUTION_WARN_ERROR).
-REFINE_ABOVE = 1e-6
+#: above this (standard deviations): errors that can show in the four digits the table prints.
+#: Measured side by side over the 128 scenes of bench_distribution section 1 (against an
+#: 80/88-function reference), refining above 1e-6 / 1e-4 / never: positions off by more than
+#: 1e-4 sd 17 / 17 / 22, by more than 1e-3 sd 13 / 13 / 19, by more than 1e-6 sd 25 / 27 / 32;
+#: median CPU time 92 / 64 / 61 ms, total 82 / 67 / 23 s. Between 1e-6 and 1e-4 refining only
+#: removed warnings (the pipeline warns above 1e-6, model.DISTRIBUTION_WARN_ERROR), at 1.5 times
+#: the median time and 2-4 times the scene's (scenarios/chute.toml: 5.7 -> 10 s for 1e-5 -> 1e-8).
+REFINE_ABOVE = 1e-4
 TABLE_DEGREES = {"uniform": (3, 4), "point": (7, 8)}
 #: Macro elements of a table's basis for the distribution (table_modes.element_edges): at most
 #: 1/12 wide, growing twice as fast from the ends as the moments' (grading 1, not 0.5). Measured on
@@ -275,7 +287,7 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
     alpha, c, b = float(alpha), float(c), float(b)
     kind = "uniform" if release_s is None else "point"
     # the default bases can be refined (once, to REFINED_SIZES); sizes asked for cannot
-    finer = (lambda: power_family_layer(alpha, c, b, release_s, REFINED_SIZES[kind], check)) if sizes is None else None
+    finer = None if sizes is not None else lambda: power_family_layer(alpha, c, b, release_s, REFINED_SIZES[kind])
     sizes = POWER_SIZES[kind] if sizes is None else sizes
 
     def model(N):
@@ -990,8 +1002,8 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     everywhere), it is tried first at every time (the kernel only where it does better), and
     ``quantile_error`` says how well they have (for the kernel: its CDF error over the density at
     the positions times the standard deviation). Where that is above :data:`REFINE_ABOVE` and
-    the layer has finer bases (:attr:`Layer.finer`), the positions are found again on them and the
-    result with the smaller estimate is returned.
+    the layer has finer bases (:attr:`Layer.finer`), the positions are found again on them, and
+    that series is returned (against the short-time kernel: if its estimate is the smaller).
     """
     if not tau > 0.0:
         raise ValueError("tau must be positive")
@@ -1011,12 +1023,13 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     # at small times the basis itself may be too coarse for the oscillations across the depth,
     # which the truncation estimate cannot see: compare with the check basis there
     check = check or tau * layer.mu1 < CHECK_BELOW
-    series = _modal(layer, Pe, tau, points, tol, check, at)
-    judged = series.error if at is None else series.quantile_error
+    best = _modal(layer, Pe, tau, points, tol, check, at)
+    judged = best.error if at is None else best.quantile_error
     if automatic and kernel_possible and judged > FALLBACK_ERROR and tau * layer.mu1 < FALLBACK_BELOW:
         kernel = _with_kernel_error(_kernel(layer, Pe, tau, points), at)
-        if (kernel.error if at is None else kernel.quantile_error) < judged:
-            series, judged = kernel, kernel.quantile_error if at is not None else kernel.error
+        kernel_judged = kernel.error if at is None else kernel.quantile_error
+        if kernel_judged < judged:
+            best, judged = kernel, kernel_judged
     if automatic and at is not None and judged > REFINE_ABOVE and layer.finer is not None:
         # the positions are not good to the warning level: mostly the depth basis (large Pe before
         # mixing, a release at one height), so the same on finer bases. Their series is taken
@@ -1024,9 +1037,9 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
         # Bagnold surface release at tau mu_1 = 1e-5, Pe = 100, estimates 1.4e-4 and 1.5e-4, actual
         # errors 3.4e-4 and 1.1e-4); against the kernel, the smaller estimate
         refined = concentration(layer.finer(), Pe, tau, points, tol, check, method, at)
-        if series.method == "modal" or refined.quantile_error < judged:
+        if best.method == "modal" or refined.quantile_error < judged:
             return refined
-    return series
+    return best
 
 
 def _with_kernel_error(kernel: Distribution, at) -> Distribution:
