@@ -95,7 +95,7 @@ Measured in benchmarks/results/distribution.md (percentile errors in units of th
   ``tau mu_1 = 0.3``, 1e-7 still at 10, where this rule checks nothing);
 * a release at one height: the series only. At Pe = 100: 1e-6 at ``tau mu_1 = 0.03``, 1e-4 at
   1e-3, 1e-3 at 1e-5 (a point is not smooth in any basis, and the check underestimates by up to
-  3x there); at Pe = 1e4 the series fails below ``tau mu_1 ~ 0.3`` and says so (``error`` of
+  1.7x there even with :data:`ROUGH_SAFETY`); at Pe = 1e4 the series fails below ``tau mu_1 ~ 0.3`` and says so (``error`` of
   order 1 and more). From ``tau mu_1 = 0.3`` on it is converged at both Pe (1e-6 .. 1e-10);
 * Savage–Dai with alpha >~ 2: the surface front stays sharp (D vanishes there faster than the
   shear mixes it away), the series needs the full 1024 terms and reports 1e-5 .. 1e-4 until
@@ -882,7 +882,12 @@ def _checked_positions(layer: Layer, Pe: float, P: float, tau: float, phi, J_mas
     relative = float(np.sum(np.abs(low - phi[:J_mass + 1])) / max(np.sum(np.abs(phi[:J_mass + 1])), 1e-300))
     floor = float(np.min(density))
     rest = 0.0 if J_mass >= phi.size - 1 else (relative * tail_mass / floor if floor > 0.0 else math.inf)
-    return mended, BASIS_SAFETY * float(np.max(np.abs(after - before))) + rest
+    # a release at one height not yet smoothed at the check basis's own scale (mode N/2 not
+    # decayed): the bases converge like N^-1 there, not N^-2
+    modes = layer.check.rates.size
+    rough = layer.release_s is not None and tau * float(layer.check.rates[modes // 2]) < 1.0
+    safety = BASIS_SAFETY * (ROUGH_SAFETY if rough else 1.0)
+    return mended, safety * float(np.max(np.abs(after - before))) + rest
 
 
 def _moment_gap(layer: Layer, Pe: float, tau: float) -> float:
@@ -906,6 +911,15 @@ def _moment_gap(layer: Layer, Pe: float, tau: float) -> float:
 #: without this factor 2 of the estimates fell short of the error against a 48-function
 #: reference, by 1 and 17 % (a release at the bed, tau mu_1 = 1e-5).
 BASIS_SAFETY = 2.0
+#: Extra factor on it for a release at one height before depth diffusion has smoothed it at the
+#: check basis's scale (``tau mu_(N/2) < 1``): the delta's coefficients do not decay with N, the
+#: bases converge like N^-1, and 1/((40/32) - 1) = 4 against 1.8 for N^-2. Measured against an
+#: 80/88-function reference at tau mu_1 = 1e-5, Pe = 100: the plain estimate fell short by up to
+#: 3.3 times (Couette, surface release: 1.5e-5 against 5.0e-5 sd). With it, over four shapes x
+#: tau mu_1 = 1e-5 .. 1e-2 x Pe = 1e2, 1e3 (surface releases, 32 scenes) two still fall short:
+#: that one by 1.7 times (3.0e-5 against 5.0e-5) and Bagnold at 1e-4, Pe = 1e3, by 8 %; the
+#: others are 1 to 13 times above the actual error.
+ROUGH_SAFETY = 2.0
 
 
 # ------------------------------------------------------------------------ short-time kernel
