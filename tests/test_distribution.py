@@ -127,17 +127,30 @@ def test_mean_variance_and_skewness_equal_the_aris_moments(shape, release, tau_m
     assert abs(D.skewness - third[0] / var[0] ** 1.5) < 1e-8
 
 
+def test_layers_pickle_and_compare_without_their_refinement():
+    # a default layer carries its refinement as a partial (picklable, for multiprocessing); the
+    # refined layer's basis difference is scaled for its closer sizes (48/56 against 24/32)
+    import pickle
+
+    lay = layer((1.5, 0.0, 1.0))
+    again = pickle.loads(pickle.dumps(lay))
+    assert again.finer is not None and again.finer().finer is None
+    assert lay.basis_safety == 1.0
+    assert lay.finer().basis_safety == pytest.approx(((32 / 24) ** 2 - 1) / ((56 / 48) ** 2 - 1))
+    assert layer((1.5, 0.0, 1.0), sizes=(24, 32)).finer is None
+
+
 def test_a_series_far_from_converged_says_so_and_has_no_complex_skewness():
-    # Couette release at the surface, Pe = 1e4, tau mu_1 = 1e-3: 64 terms leave a "density" with
-    # a negative variance (measured -0.05 against the exact 1.4e-4). Its skewness was complex,
-    # which broke every comparison downstream; it is NaN now, and the error estimates are large.
-    lay = layer((1.0, 1.0, 0.0), 1.0)
+    # Couette release at the surface, Pe = 1e4, tau mu_1 = 1e-3, on the default bases without
+    # their refinement: 64 terms leave a "density" with a negative variance (measured -0.05
+    # against the exact 1.4e-4). Its skewness was complex, which broke every comparison
+    # downstream; it is NaN now, and the error estimates are large.
+    lay = layer((1.0, 1.0, 0.0), 1.0, sizes=dist.POWER_SIZES["point"])
     D = dist.concentration(lay, 1e4, tau_at(lay, 1e-3), at=(0.05, 0.5, 0.95))
-    assert D.variance <= 0.0 or D.quantile_error > 1.0  # the scene is this bad; if it ever gets
-    # better the skewness must be real and finite, else NaN
-    assert isinstance(D.skewness, float)
-    assert math.isnan(D.skewness) == (D.variance <= 0.0)
+    assert D.variance <= 0.0 and math.isnan(D.skewness)
     assert D.quantile_error > 1.0 and D.error > 1.0
+    refined = dist.concentration(layer((1.0, 1.0, 0.0), 1.0), 1e4, tau_at(lay, 1e-3), at=(0.05, 0.5, 0.95))
+    assert isinstance(refined.skewness, float) and math.isnan(refined.skewness) == (refined.variance <= 0.0)
 
 
 def test_table_layer_moments():
@@ -409,7 +422,9 @@ def test_positions_refine_the_depth_basis_where_it_is_too_coarse(shape, release,
     actual = np.max(np.abs(found.quantile(Q3) - reference.quantile(Q3))) / sd
     assert coarse.quantile_error > dist.REFINE_ABOVE and coarse_error > within
     assert actual <= found.quantile_error and actual < within
-    assert found.terms <= dist.TERMS[-1]
+    # what was returned is the refined bases' series, to the last digit
+    direct = dist.concentration(layer(shape, release, sizes=dist.REFINED_SIZES[kind]), Pe, tau, at=Q3)
+    assert np.array_equal(found.quantile(Q3), direct.quantile(Q3))
 
 
 def test_residence_time_local_error_bounds_the_percentiles():

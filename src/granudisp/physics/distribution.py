@@ -128,7 +128,7 @@ from __future__ import annotations
 import math
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from functools import cache, cached_property, lru_cache
+from functools import cache, cached_property, lru_cache, partial
 
 import numpy as np
 
@@ -146,9 +146,11 @@ WINDOW_SD = 16.0
 TAIL_WIDTHS = 9.0
 #: Fourier terms tried, in order.
 TERMS = (48, 64, 96, 128, 192, 256, 384, 512, 768, 1024)
-#: Fourier terms tried for positions (``at``): one stage fewer than :data:`TERMS` first, because
-#: their convergence is judged from two changes between stages, so a smooth distribution
-#: stops at 64 rather than 96 terms.
+#: Fourier terms tried for positions (``at``): one smaller stage before :data:`TERMS`, because
+#: their convergence is judged from the changes between stages (a smooth distribution stops at
+#: 64 rather than 96 terms; one converged everywhere at 32, e.g. Couette at Pe <= 10). Measured
+#: over the 128 scenes of bench_distribution section 1: eigendecomposition work median -11 %,
+#: total -4 %, no scene costlier, the same errors.
 POSITION_TERMS = (32,) + TERMS
 #: Default CDF tolerance of the series truncation.
 DEFAULT_TOL = 1e-9
@@ -197,7 +199,8 @@ REFINED_SIZES = {"uniform": (48, 56), "point": (56, 64)}
 #: Measured side by side over the 128 scenes of bench_distribution section 1 (against an
 #: 80/88-function reference), refining above 1e-6 / 1e-4 / never: positions off by more than
 #: 1e-4 sd 17 / 17 / 22, by more than 1e-3 sd 13 / 13 / 19, by more than 1e-6 sd 25 / 27 / 32;
-#: median CPU time 92 / 64 / 61 ms, total 82 / 67 / 23 s. Between 1e-6 and 1e-4 refining only
+#: median CPU time 92 / 64 / 61 ms, total 82 / 67 / 23 s (before ROUGH_SAFETY, which makes
+#: a few more early point releases refine). Between 1e-6 and 1e-4 refining only
 #: removed warnings (the pipeline warns above 1e-6, model.DISTRIBUTION_WARN_ERROR), at 1.5 times
 #: the median time and 2-4 times the scene's (scenarios/chute.toml: 5.7 -> 10 s for 1e-5 -> 1e-8).
 REFINE_ABOVE = 1e-4
@@ -232,7 +235,9 @@ class Layer:
     tails of the support; ``mu1`` the slowest mixing rate (units of D0/h^2); ``profile`` the
     depth functions of the short-time kernel (None: not available); ``release_s`` None for a
     uniform release or s0 in [0, 1]; ``finer`` None or a function giving the same layer on finer
-    bases (the positions mode refines where its estimate is above :data:`REFINE_ABOVE`).
+    bases (the positions mode refines where its estimate is above :data:`REFINE_ABOVE`);
+    ``basis_safety`` a factor on :data:`BASIS_SAFETY` for bases closer in size than those it was
+    measured on (:func:`_safety_scale`).
     """
 
     model: MomentModel
@@ -243,6 +248,7 @@ class Layer:
     release_s: float | None = None
     profile: object = None
     finer: object = field(default=None, compare=False, repr=False)
+    basis_safety: float = 1.0
 
     @property
     def mu1(self) -> float:
@@ -286,8 +292,9 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
     unique shape and release."""
     alpha, c, b = float(alpha), float(c), float(b)
     kind = "uniform" if release_s is None else "point"
-    # the default bases can be refined (once, to REFINED_SIZES); sizes asked for cannot
-    finer = None if sizes is not None else lambda: power_family_layer(alpha, c, b, release_s, REFINED_SIZES[kind])
+    # the default bases can be refined (once, to REFINED_SIZES); sizes asked for cannot. A
+    # partial of this module-level function, not a lambda: layers stay picklable
+    finer = None if sizes is not None else partial(power_family_layer, alpha, c, b, release_s, REFINED_SIZES[kind])
     sizes = POWER_SIZES[kind] if sizes is None else sizes
 
     def model(N):
@@ -300,7 +307,17 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
     Dt_tail = max(c + b, c + b * 1e-3 ** (alpha - 1.0))
     return Layer(model(sizes[0]), model(sizes[1]) if check else None, w_min=-1.0, w_max=1.0 / alpha,
                  Dt_tail=Dt_tail, release_s=release_s, profile=_PowerProfile(alpha, c, b),
-                 finer=finer if check else None)
+                 finer=finer if check else None, basis_safety=_safety_scale(sizes, POWER_SIZES[kind]))
+
+
+def _safety_scale(sizes, measured) -> float:
+    """How much more than on the ``measured`` sizes (where :data:`BASIS_SAFETY` was measured) the
+    difference of the two bases ``sizes`` understates the finer one's error, for N^-2
+    convergence: ``(r0^2 - 1)/(r^2 - 1)``, r the ratio of the sizes (48/56 against 24/32: 2.15;
+    56/64 against 32/40: 1.84); never below 1 (and 1 where the check basis is not the finer:
+    its difference then tells nothing, which is the caller's choice)."""
+    ratio, ratio0 = sizes[1] / sizes[0], measured[1] / measured[0]
+    return max(1.0, (ratio0**2 - 1.0) / (ratio**2 - 1.0)) if ratio > 1.0 else 1.0
 
 
 #: Degrees per element (working, check) of the floored Savage–Dai basis
@@ -832,7 +849,7 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
     if at is not None and layer.check is not None and tau * layer.mu1 >= BRANCH_FROM:
         # mixed: the distribution is its cumulants', so the two bases' first three moments tell
         # their difference (measured, see _moment_gap); no eigendecompositions of the check basis
-        settled += 2.0 * BASIS_SAFETY * _moment_gap(layer, Pe, tau)
+        settled += 2.0 * BASIS_SAFETY * layer.basis_safety * _moment_gap(layer, Pe, tau)
     elif at is not None and layer.check is not None:
         # the positions mode: the basis check goes into quantile_error, and the coefficients that
         # carry the mass are the check basis's (``error`` stays the truncation bound)
@@ -886,7 +903,7 @@ def _checked_positions(layer: Layer, Pe: float, P: float, tau: float, phi, J_mas
     # decayed): the bases converge like N^-1 there, not N^-2
     modes = layer.check.rates.size
     rough = layer.release_s is not None and tau * float(layer.check.rates[modes // 2]) < 1.0
-    safety = BASIS_SAFETY * (ROUGH_SAFETY if rough else 1.0)
+    safety = BASIS_SAFETY * layer.basis_safety * (ROUGH_SAFETY if rough else 1.0)
     return mended, safety * float(np.max(np.abs(after - before))) + rest
 
 
@@ -1050,8 +1067,11 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
         # (a finer basis is the better one even where its estimate is not smaller: measured, a
         # Bagnold surface release at tau mu_1 = 1e-5, Pe = 100, estimates 1.4e-4 and 1.5e-4, actual
         # errors 3.4e-4 and 1.1e-4); against the kernel, the smaller estimate
-        refined = concentration(layer.finer(), Pe, tau, points, tol, check, method, at)
-        if best.method == "modal" or refined.quantile_error < judged:
+        try:
+            refined = concentration(layer.finer(), Pe, tau, points, tol, check, method, at)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            return best  # the coarse answer, with its (large) estimate
+        if (best.method == "modal" and math.isfinite(refined.quantile_error)) or refined.quantile_error < judged:
             return refined
     return best
 
