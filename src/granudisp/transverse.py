@@ -71,7 +71,9 @@ def power_shapes(columns, rows, h, v_mean):
     c = np.empty(alpha.shape)
     b = np.empty(alpha.shape)
     names = columns.diffusivity[rows]
-    for name in np.unique(names):
+    # a sweep usually keeps one model: then no sort of the strings (0.14 s per 200,000 rows)
+    one_model = names.size > 0 and bool(np.all(names == names[0]))
+    for name in ([names[0]] if one_model else np.unique(names)):
         sub = names == name
         index = np.flatnonzero(rows)[sub]
         mask = np.zeros(rows.shape, dtype=bool)

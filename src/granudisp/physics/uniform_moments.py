@@ -227,10 +227,19 @@ def tabulated_parts(family: str, alpha, tau):
         f = np.empty((3, Tv.shape[0]))
         n_time = len(X_EDGES) - 1
         key = p_inside * n_time + time_piece
+        u_inside = u[inside]
         for k in np.unique(key):  # one coefficient block per (shape piece, time piece)
             rows = np.flatnonzero(key == k)
+            # a sweep usually keeps the shape (alpha) and varies the rest: then the shape
+            # contraction (25 x 29 per row) is done once, on one row, which is the arithmetic of
+            # every row (einsum loops, no BLAS), and repeated
+            one_shape = bool(np.all(u_inside[rows] == u_inside[rows[0]]))
             for i in range(3):
-                partial = np.einsum("rk,kl->rl", Tu_inside[rows], table[i, k // n_time, k % n_time])
+                block = table[i, k // n_time, k % n_time]
+                if one_shape:
+                    partial = np.repeat(np.einsum("rk,kl->rl", Tu_inside[rows[:1]], block), rows.size, axis=0)
+                else:
+                    partial = np.einsum("rk,kl->rl", Tu_inside[rows], block)
                 f[i, rows] = np.einsum("rl,rl->r", partial, Tv[rows])
         N2, N3 = _normalisers(theta[inside])
         out[:, inside] = f * np.stack([N2, N3, N2 / _b3_weight(family, alpha[inside])])
