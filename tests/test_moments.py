@@ -522,3 +522,20 @@ def test_the_scale_of_D_is_a_change_of_time_and_other_shapes_are_solved_directly
         r = moments.power_runout_moments(*row[:3], None, [row[3]], row[4])
         assert (v[i], t[i]) == (r.variance[0], r.third[0])
         assert error[i] == max(r.sigma_error[0], r.skewness_error[0])
+
+
+def test_tabulated_moments_of_one_shape_are_those_of_mixed_shapes_to_the_last_bit():
+    """A block of rows at one alpha contracts the shape once (uniform_moments.tabulated_parts'
+    shortcut); the same rows in a block that also holds another alpha (the general path) must
+    give the same bits, so that a sweep's numbers do not depend on what else is in its chunk."""
+    from granudisp.physics import uniform_moments
+
+    rng = np.random.default_rng(7)
+    for family in ("savage-dai", "constant"):
+        alpha = np.full(400, 1.5)
+        tau = np.exp(rng.uniform(np.log(1e-4), np.log(1e3), alpha.size)) / uniform_moments.mixing_rate(family, 1.5)
+        one = uniform_moments.tabulated_parts(family, alpha, tau)
+        # every block now holds two shapes (alpha and alpha + 1e-9 at every time)
+        mixed = uniform_moments.tabulated_parts(family, np.append(alpha, alpha + 1e-9), np.append(tau, tau))
+        assert np.array_equal(one, mixed[:, :alpha.size])
+        assert not np.array_equal(mixed[:, alpha.size:], one)  # the other alpha is other rows
