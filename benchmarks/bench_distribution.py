@@ -36,21 +36,11 @@ RESULTS = ROOT / "benchmarks" / "results"
 Q = np.array([0.05, 0.5, 0.95])
 
 
-def timed(f, repeats=3):
-    """Median CPU seconds of the process over repeats (the machine is shared: CPU time is closer
-    to the cost than wall time under load; the eigendecompositions use two threads, so wall
-    time on an idle machine is about half of it)."""
-    times, out = [], None
-    for _ in range(repeats):
-        t = time.process_time()
-        out = f()
-        times.append(time.process_time() - t)
-    return statistics.median(times), out
-
-
 def timed_both(f, repeats=3):
-    """Median CPU seconds and median wall seconds over repeats, side by side (the wall time is
-    what a user waits; it depends on the machine's other load, printed with it)."""
+    """Median CPU seconds and median wall seconds over repeats, and the last result. CPU time
+    (process, all threads) is closer to the cost than wall time under load on this shared
+    machine; the eigendecompositions use two threads, so wall time on an idle machine is about
+    half of it. The wall time is what a user waits; the load is printed with it."""
     cpu, wall, out = [], [], None
     for _ in range(repeats):
         t, w = time.process_time(), time.perf_counter()
@@ -58,6 +48,12 @@ def timed_both(f, repeats=3):
         cpu.append(time.process_time() - t)
         wall.append(time.perf_counter() - w)
     return statistics.median(cpu), statistics.median(wall), out
+
+
+def timed(f, repeats=3):
+    """Median CPU seconds over repeats, and the last result (:func:`timed_both` without the wall time)."""
+    seconds, _, out = timed_both(f, repeats)
+    return seconds, out
 
 
 def section_cost(lines):

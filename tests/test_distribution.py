@@ -127,7 +127,7 @@ def test_mean_variance_and_skewness_equal_the_aris_moments(shape, release, tau_m
     assert abs(D.skewness - third[0] / var[0] ** 1.5) < 1e-8
 
 
-def test_layers_pickle_and_compare_without_their_refinement():
+def test_layers_pickle_with_their_refinement_whose_safety_is_scaled():
     # a default layer carries its refinement as a partial (picklable, for multiprocessing); the
     # refined layer's basis difference is scaled for its closer sizes (48/56 against 24/32)
     import pickle

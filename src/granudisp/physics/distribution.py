@@ -95,8 +95,8 @@ Measured in benchmarks/results/distribution.md (percentile errors in units of th
   ``tau mu_1 = 0.3``, 1e-7 still at 10, where this rule checks nothing);
 * a release at one height: the series only. At Pe = 100: 1e-6 at ``tau mu_1 = 0.03``, 1e-4 at
   1e-3, 1e-3 at 1e-5 (a point is not smooth in any basis, and the check underestimates by up to
-  1.7x there even with :data:`ROUGH_SAFETY`); at Pe = 1e4 the series fails below ``tau mu_1 ~ 0.3`` and says so (``error`` of
-  order 1 and more). From ``tau mu_1 = 0.3`` on it is converged at both Pe (1e-6 .. 1e-10);
+  1.7x there even with :data:`ROUGH_SAFETY`); at Pe = 1e4 the series fails below
+  ``tau mu_1 ~ 0.3`` and says so (``error`` of order 1 and more). From ``tau mu_1 = 0.3`` on it is converged at both Pe (1e-6 .. 1e-10);
 * Savage–Dai with alpha >~ 2: the surface front stays sharp (D vanishes there faster than the
   shear mixes it away), the series needs the full 1024 terms and reports 1e-5 .. 1e-4 until
   ``tau mu_1 ~ 10``;
@@ -1062,8 +1062,8 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
         if kernel_judged < judged:
             best, judged = kernel, kernel_judged
     if automatic and at is not None and judged > REFINE_ABOVE and layer.finer is not None:
-        # the positions are not good to the warning level: mostly the depth basis (large Pe before
-        # mixing, a release at one height), so the same on finer bases. Their series is taken
+        # the positions may be off where it shows (REFINE_ABOVE): mostly the depth basis (large Pe
+        # before mixing, a release at one height), so the same on finer bases. Their series is taken
         # (a finer basis is the better one even where its estimate is not smaller: measured, a
         # Bagnold surface release at tau mu_1 = 1e-5, Pe = 100, estimates 1.4e-4 and 1.5e-4, actual
         # errors 3.4e-4 and 1.1e-4); against the kernel, the smaller estimate
