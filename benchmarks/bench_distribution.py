@@ -1,6 +1,7 @@
 """The distribution along the flow and the residence-time curve: cost and error against resolution.
 
-    python benchmarks/bench_distribution.py            # ~2-4 min; prints, writes benchmarks/results/distribution.md
+    python benchmarks/bench_distribution.py            # ~10 min; prints, writes benchmarks/results/distribution.md
+    python benchmarks/bench_distribution.py 5          # only the sections named; prints, writes nothing
 
 Measured:
 
@@ -15,6 +16,9 @@ Measured:
    (cost per particle step, and the particles it would need for percentiles to 1e-6 of the
    patch length: the standard error of a q-quantile is sqrt(q(1-q)/n)/f(x_q)).
 4. The residence-time curve: cost, terms, mean against (1 + 1/Bo) t_adv in the Taylor regime.
+5. The residence time's pieces on shared periods (rounded up to P_ref 2^rung, so that they share
+   wavenumbers) against each piece on its own period: eigendecompositions and CPU time, on
+   scenarios/dem_profile.toml and a power-family scene.
 
 The machine is shared: wall times are medians of repeats, with the load average printed.
 """
@@ -174,12 +178,56 @@ def section_rtd(lines):
     lines.append("")
 
 
-def main():
+def section_shared_periods(lines):
+    lines.append("## 5. Residence time: pieces on shared periods against each on its own\n")
+    lines.append("`residence_time(points=0)` (what `estimate` runs) with the pieces' periods rounded up to "
+                 "`P_ref 2^rung`, so that they share wavenumbers (`_SharedModes`), against every piece on its own "
+                 "period (the code before), side by side in this run. Eigendecompositions are a deterministic count "
+                 "(in 24-mode equivalents, cubic in the modes); CPU time is process time, one run each.\n")
+    lines.append("| scene | periods | eigendecompositions | 24-mode equivalents | CPU s | est. F error | t05, t50, t95 |")
+    lines.append("|---|---|---|---|---|---|---|")
+    from granudisp import pipeline
+    from granudisp.scenario import load_scenario
+    from granudisp.transverse import scene_layer
+
+    scene = load_scenario(ROOT / "scenarios" / "dem_profile.toml")
+    table = scene_layer(scene, pipeline.estimate(scene, "auto", False, distribution=False))
+    bagnold = dist.power_family_layer(1.5, 0.0, 1.0, check=False)
+    cases = [("dem_profile.toml (table, 60 modes)", table[0], table[1], table[3]),
+             ("Bagnold uniform, Pe 1e4, t_adv mu1 0.1", bagnold, 1e4, 1e4 * 0.1 / bagnold.mu1)]
+    real_shared, real_modal = dist._SharedModes, dist._modal_terms
+    counts = {}
+
+    def counting(model, Pe, k, tau_min):
+        counts["eig"] += k.size
+        counts["work"] += k.size * model.rates.size ** 3 / 24**3
+        return real_modal(model, Pe, k, tau_min)
+
+    for name, lay, Pe, X_L in cases:
+        for label, factory in (("own", lambda *args: None), ("shared", real_shared)):
+            counts.update(eig=0, work=0.0)
+            dist._SharedModes, dist._modal_terms = factory, counting
+            try:
+                seconds, R = timed(lambda: dist.residence_time(lay, Pe, X_L, points=0), repeats=1)
+            finally:
+                dist._SharedModes, dist._modal_terms = real_shared, real_modal
+            lines.append(f"| {name} | {label} | {counts['eig']} | {counts['work']:.0f} | {seconds:.1f} | {R.error:.1e} | "
+                         f"{R.p05:.9g}, {R.p50:.9g}, {R.p95:.9g} |")
+    lines.append("")
+
+
+def main(only=()):
+    if only:
+        lines = []
+        for number in only:
+            SECTIONS[int(number) - 1](lines)
+        print("\n".join(lines))
+        return
     load = os.getloadavg()
     lines = ["# Distribution and residence-time curve (benchmarks/bench_distribution.py)\n",
              f"Load average at the start: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on {os.cpu_count()} cores "
              "(shared machine: timings are noisy; medians of 3 repeats).\n"]
-    for section in (section_cost, section_resolution, section_alternatives, section_rtd):
+    for section in SECTIONS:
         section(lines)
         print("\n".join(lines[-3:]), flush=True)
     load = os.getloadavg()
@@ -190,5 +238,9 @@ def main():
     print(text)
 
 
+SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods)
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(sys.argv[1:])

@@ -450,6 +450,53 @@ def test_residence_time_local_error_bounds_the_percentiles():
         assert abs(getattr(curve, name) - getattr(found, name)) * E <= found.error + curve.error
 
 
+def test_shared_modes_decompose_each_wavenumber_once(monkeypatch):
+    # The next rung's period is twice as long: its even wavenumbers are this rung's, so only its
+    # odd ones are decomposed; each row is that of decomposing its wavenumber alone (to rounding:
+    # the adiabatic elimination's scale depends on the block's largest k).
+    lay = layer((1.5, 0.0, 1.0), check=False)
+    Pe, tau_min = 1e3, tau_at(lay, 0.01)
+    decomposed = []
+    real = dist._modal_terms
+
+    def counting(model, Pe, k, tau_min):
+        decomposed.extend(k)
+        return real(model, Pe, k, tau_min)
+
+    monkeypatch.setattr(dist, "_modal_terms", counting)
+    shared = dist._SharedModes(lay.model, Pe, tau_min)
+    assert shared.rung(40.0) == 0 and shared.rung(41.0) == 1 and shared.rung(20.0) == -1 and shared.rung(19.0) == -1 and shared.rung(21.0) == 0
+    coarse = shared.terms(0, np.arange(65))
+    assert len(decomposed) == 65
+    fine = shared.terms(1, np.arange(129))
+    assert len(decomposed) == 65 + 64
+    assert np.array_equal(fine[0][::2], coarse[0]) and np.array_equal(fine[1][::2], coarse[1])
+    k = 2.0 * np.pi * np.arange(129) / 80.0
+    lam, amp = real(lay.model, Pe, k, tau_min)
+    for tau in (tau_min, 10.0 * tau_min):
+        direct = np.sum(amp * np.exp(-tau * lam), axis=1)
+        from_shared = np.sum(fine[1] * np.exp(-tau * np.minimum(fine[0], 1e30)), axis=1)
+        assert np.max(np.abs(from_shared - direct)) < 1e-12
+
+
+@pytest.mark.parametrize("shape, release, Pe, tadv_mu", [((1.5, 0.0, 1.0), None, 1e4, 0.1),
+                                                         ((0.8, 0.2, 0.8), 1.0, 1e3, 1.0)])
+def test_pieces_on_shared_periods_agree_with_their_own(shape, release, Pe, tadv_mu):
+    # Each piece of the arrival window on the shared rung's (longer) period against the same piece
+    # on its own period: F at times across the piece within the sum of their error estimates.
+    lay = layer(shape, release, check=False)
+    X_L = Pe * tau_at(lay, tadv_mu)
+    start, end = dist.arrival_window(lay, Pe, X_L)
+    bounds = dist._piece_bounds(start, end, dist.PIECE_RATIO)
+    shared = dist._SharedModes(lay.model, Pe, float(bounds[0]))
+    for i in range(min(bounds.size - 1, 4)):
+        t = np.geomspace(bounds[i], bounds[i + 1], 7)
+        own = dist._LabSeries(lay, Pe, X_L, bounds[i], bounds[i + 1], dist.RTD_TOL, flux=False)
+        on_rung = dist._LabSeries(lay, Pe, X_L, bounds[i], bounds[i + 1], dist.RTD_TOL, flux=False, shared=shared)
+        assert on_rung.P >= own.P
+        assert np.max(np.abs(on_rung(t)[0] - own(t)[0])) <= own.error + on_rung.error
+
+
 @pytest.mark.parametrize("shape, Pe", [((0.8, 0.2, 0.8), 100.0), ((0.8, 0.2, 0.8), 1e3), ((1.5, 0.0, 1.0), 100.0)])
 def test_kernel_position_error_is_in_standard_deviations_and_bounds_the_error(shape, Pe):
     # At tau mu_1 = 1e-5 the kernel's positions were 7e-4 to 1e-3 sd off (against a converged

@@ -464,9 +464,65 @@ def _pool():
     return _POOL[pid]
 
 
+class _SharedModes:
+    """The modal terms of A(k) (:func:`_modal_terms`) shared by the pieces of one arrival window.
+
+    Each piece needs its own Fourier period (the tracer's extent grows with time), so on periods
+    of their own the pieces share no wavenumber: on scenarios/dem_profile.toml the seven pieces
+    cost 6784 eigendecompositions of 60-mode matrices. Here the periods are rounded up to
+    ``P_ref 2^rung``, so the wavenumbers ``2 pi j / (P_ref 2^rung)`` of one rung are every other
+    one of the next: a wavenumber is decomposed once for every piece that needs it, keyed by
+    ``(j, rung)`` with the factors of two of j taken into the rung. ``tau_min`` the earliest time
+    of the window (the adiabatic elimination is then right for every piece); ``P_ref`` the first
+    piece's own period (the rungs are relative to it)."""
+
+    def __init__(self, model: MomentModel, Pe: float, tau_min: float):
+        self.model, self.Pe, self.tau_min = model, Pe, tau_min
+        self.P_ref: float | None = None
+        self.rows: dict = {}
+
+    def rung(self, period: float) -> int:
+        """The rung whose period ``P_ref 2^rung`` is the smallest at least ``period``."""
+        if self.P_ref is None:
+            self.P_ref = period
+        rung = math.ceil(math.log2(period / self.P_ref))
+        return rung + 1 if self.period(rung) < period else rung
+
+    def period(self, rung: int) -> float:
+        return self.P_ref * 2.0**rung  # exact scaling: every rung's wavenumbers are the same floats
+
+    @staticmethod
+    def _key(j: int, rung: int) -> tuple[int, int]:
+        if j == 0:
+            return 0, 0
+        while j % 2 == 0:
+            j, rung = j // 2, rung - 1
+        return j, rung
+
+    def terms(self, rung: int, j) -> tuple[np.ndarray, np.ndarray]:
+        """``lam, amp`` (len(j), modes) of the wavenumbers ``2 pi j / (P_ref 2^rung)``, those not
+        yet known decomposed together (padded with decayed terms where a block slaved more
+        modes, as :meth:`_Transform._append` does)."""
+        keys = [self._key(int(i), rung) for i in j]
+        missing = [key for key in dict.fromkeys(keys) if key not in self.rows]
+        for first in range(0, len(missing), EIG_BLOCK):
+            block = missing[first:first + EIG_BLOCK]
+            k = np.array([2.0 * np.pi * i / self.period(r) for i, r in block])
+            lam, amp = _modal_terms(self.model, self.Pe, k, self.tau_min)
+            self.rows.update(zip(block, zip(lam, amp)))
+        width = max(self.rows[key][0].size for key in keys)
+        lam, amp = np.full((len(keys), width), 1e300, complex), np.zeros((len(keys), width), complex)
+        for row, key in enumerate(keys):
+            known_lam, known_amp = self.rows[key]
+            lam[row, :known_lam.size], amp[row, :known_amp.size] = known_lam, known_amp
+        return lam, amp
+
+
 @dataclass
 class _Transform:
-    """``cbar_hat(k_j, tau) = sum_m amp[j, m] exp(-tau lam[j, m])`` for k_j = 2 pi j / P."""
+    """``cbar_hat(k_j, tau) = sum_m amp[j, m] exp(-tau lam[j, m])`` for k_j = 2 pi j / P.
+    ``shared`` (with ``period = shared.period(rung)``) takes the modal terms from a
+    :class:`_SharedModes` instead of decomposing them here."""
 
     model: MomentModel
     Pe: float
@@ -474,6 +530,8 @@ class _Transform:
     tau_min: float
     lam: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), complex))
     amp: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), complex))
+    shared: _SharedModes | None = None
+    rung: int = 0
 
     def extend(self, J: int):
         """Compute the terms up to j = J (those not yet computed)."""
@@ -483,8 +541,11 @@ class _Transform:
         # in blocks of wavenumbers: the matrices of one block are (block, modes, modes) complex
         # (measured: 650 MB at once for 512 wavenumbers on a 100-mode table basis)
         for first in range(start, J + 1, EIG_BLOCK):
-            k = 2.0 * np.pi * np.arange(first, min(first + EIG_BLOCK, J + 1)) / self.period
-            self._append(*_modal_terms(self.model, self.Pe, k, self.tau_min))
+            j = np.arange(first, min(first + EIG_BLOCK, J + 1))
+            if self.shared is not None:
+                self._append(*self.shared.terms(self.rung, j))
+            else:
+                self._append(*_modal_terms(self.model, self.Pe, 2.0 * np.pi * j / self.period, self.tau_min))
 
     def _append(self, lam, amp):
         if self.lam.shape[0]:  # the number of slow modes may differ between stages: pad with decayed terms
@@ -652,12 +713,13 @@ class _BranchTransform(_Transform):
         super().extend(J)
 
 
-def _transform(model: MomentModel, Pe: float, period: float, tau_min: float) -> _Transform:
+def _transform(model: MomentModel, Pe: float, period: float, tau_min: float, shared: _SharedModes | None = None,
+               rung: int = 0) -> _Transform:
     """The branch transform where every time is past :data:`BRANCH_FROM` mixing times (cheap:
-    no eigendecomposition while its series converges), else the modal one."""
-    if tau_min * float(model.rates[1]) >= BRANCH_FROM:
-        return _BranchTransform(model, Pe, period, tau_min)
-    return _Transform(model, Pe, period, tau_min)
+    no eigendecomposition while its series converges), else the modal one; ``shared``, ``rung``
+    see :class:`_Transform`."""
+    kind = _BranchTransform if tau_min * float(model.rates[1]) >= BRANCH_FROM else _Transform
+    return kind(model, Pe, period, tau_min, shared=shared, rung=rung)
 
 
 def _tail(coefficients):
@@ -1239,17 +1301,26 @@ class _LabSeries:
     measured, 100-1000 times): ``error`` is that local estimate of F's error, ``flux_error`` the
     same of E tau (estimated whether judged or not)."""
 
-    def __init__(self, layer: Layer, Pe: float, X_L: float, t0: float, t1: float, tol: float, flux: bool = True):
+    def __init__(self, layer: Layer, Pe: float, X_L: float, t0: float, t1: float, tol: float, flux: bool = True,
+                 shared: _SharedModes | None = None):
         probe = np.geomspace(t0, t1, PIECE_PROBES)
         lo, hi = _lab_windows(layer, Pe, probe)
         a, b = float(np.min(lo)), float(np.max(hi))
-        self.P, self.Pe, self.centre, self.u = b - a, Pe, a + 0.5 * (b - a), X_L - (a + 0.5 * (b - a))
-        self.transform = _transform(layer.model, Pe, self.P, t0)
+        extent = b - a
+        if shared is None:
+            self.P, stages_tried = extent, TERMS
+            self.transform = _transform(layer.model, Pe, self.P, t0)
+        else:  # the period rounded up to the shared rung, with the stages scaled to the same wavenumbers
+            rung = shared.rung(extent)
+            self.P = shared.period(rung)
+            stages_tried = _stages_to(TERMS[-1] * self.P / extent)
+            self.transform = _transform(layer.model, Pe, self.P, t0, shared=shared, rung=rung)
+        self.Pe, self.centre, self.u = Pe, a + 0.5 * extent, X_L - (a + 0.5 * extent)
         # the lab-frame coefficients (and those of E) at the probes, extended by the new terms of
         # each stage
         values, rates = np.zeros((2, 0, probe.size), complex)
         changes, stages, previous = [], [], None
-        for J in TERMS:
+        for J in stages_tried:
             stages.append(J)
             self._use_terms(J)
             first = values.shape[0]
@@ -1290,6 +1361,15 @@ class _LabSeries:
         phi, dphi = self._lab_frame(t, self.terms, first=1)
         cdf = (self.u + 0.5 * P) / P + (2.0 / P) * np.real(self.weight @ phi)
         return 1.0 - cdf, -(2.0 / P) * np.real(self.weight @ dphi)
+
+
+def _stages_to(most: float) -> tuple[int, ...]:
+    """:data:`TERMS`, continued by the same ratios (x4/3, x3/2) up to the first stage of at least
+    ``most`` terms."""
+    stages = list(TERMS)
+    while stages[-1] < most:
+        stages.append(stages[-2] * 2)
+    return tuple(J for J in stages if J < most) + (next(J for J in stages if J >= most),)
 
 
 def _piece_bounds(start: float, end: float, ratio: float) -> np.ndarray:
@@ -1335,9 +1415,10 @@ def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
     bounds = _piece_bounds(start, end, piece_ratio)
     piece = _piece_of(bounds, t_in)
     values = np.empty(t_in.shape)
+    shared = _SharedModes(layer.model, Pe, float(bounds[0]))
     for i in np.unique(piece):
         rows = piece == i
-        values[rows] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol)(t_in[rows])[1]
+        values[rows] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol, shared=shared)(t_in[rows])[1]
     E[inside] = values
     return E
 
@@ -1356,10 +1437,11 @@ def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float,
     :data:`NEGLIGIBLE_MASS`, later ones until 1 - F at its end is (``flux``: judge E too, see
     :class:`_LabSeries`). Returns the bounds kept and their series."""
     series = {}
+    shared = _SharedModes(layer.model, Pe, float(bounds[0]))
 
     def piece(i):
         if i not in series:  # each piece built once, on first use
-            series[i] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol, flux)
+            series[i] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol, flux, shared=shared)
         return series[i]
 
     def passed(i, t):
