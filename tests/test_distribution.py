@@ -497,6 +497,54 @@ def test_pieces_on_shared_periods_agree_with_their_own(shape, release, Pe, tadv_
         assert np.max(np.abs(on_rung(t)[0] - own(t)[0])) <= own.error + on_rung.error
 
 
+def test_phi_functions_against_mpmath():
+    # g1 = (1 - e^-x)/x and g2 = (1 - (1 + x) e^-x)/x^2 at 40 digits, on both sides of the
+    # series/direct switch (0.1), at phases from real to imaginary (the lab frame's i k Pe) and
+    # where e^-x underflows (|x| > 745). The series: 4e-16 relative (a few roundings; measured
+    # 4e-18). The direct forms: g2 = (g1 - e^-x)/x loses eps/|x| to cancellation, so 8e-16 max(1,
+    # 1/|x|) (measured 4.1e-15 at |x| = 0.1001).
+    import mpmath
+
+    mpmath.mp.dps = 40
+    moduli = np.concatenate([np.geomspace(1e-9, 1e4, 40), [0.0999, 0.1001, 745.0, 800.0]])
+    for r in moduli:
+        for phase in (0.0, 0.3, 1.0, 1.5, 0.5 * math.pi):
+            x = r * complex(math.cos(phase), math.sin(phase))
+            g1, g2 = dist._phi_functions(np.array([x]))
+            X = mpmath.mpc(x.real, x.imag)
+            e = mpmath.exp(-X)
+            exact1, exact2 = complex((1 - e) / X), complex((1 - (1 + X) * e) / X**2)
+            tolerance = 4e-16 if r < dist.PHI_SERIES_BELOW else 8e-16 * max(1.0, 1.0 / r)
+            assert abs(exact1 - g1[0]) <= tolerance * abs(exact1), (r, phase)
+            assert abs(exact2 - g2[0]) <= tolerance * abs(exact2), (r, phase)
+
+
+def test_arrival_moments_are_the_exact_integrals_of_the_series():
+    # Bagnold at Pe = 1e4 before mixing (sharp fronts in F(t)): the closed-form integrals of each
+    # piece's series against Gauss–Legendre on 128 geometric panels of 16 points a piece (converged
+    # to 2e-16: 8 panels, the old rule, were 1.3e-7 sd off, 32 panels 6e-10): to 1e-12 sd.
+    from granudisp.physics.quadrature import gauss_legendre_01
+
+    lay = layer((1.5, 0.0, 1.0), check=False)
+    Pe = 1e4
+    X_L = Pe * tau_at(lay, 0.1)
+    start, end = dist.arrival_window(lay, Pe, X_L)
+    bounds, series = dist._arrival_pieces(lay, Pe, X_L, dist._piece_bounds(start, end, dist.PIECE_RATIO),
+                                          X_L / Pe, dist.RTD_TOL, False)
+    xg, wg = gauss_legendre_01(16)
+    first = second = 0.0
+    for i, piece in enumerate(series):
+        edges = np.geomspace(bounds[i], bounds[i + 1], 129)
+        t = (edges[:-1, None] + np.diff(edges)[:, None] * xg[None, :]).ravel()
+        w = (np.diff(edges)[:, None] * wg[None, :]).ravel()
+        rest = 1.0 - piece(t)[0]
+        first, second = first + np.sum(w * rest), second + np.sum(w * t * rest)
+    mean = bounds[0] + first
+    sd = math.sqrt(bounds[0] ** 2 + 2.0 * second - mean**2)
+    exact_mean, exact_sd = dist._arrival_moments(series, bounds, math.nan)
+    assert abs(exact_mean - mean) <= 1e-12 * sd and abs(exact_sd - sd) <= 1e-12 * sd
+
+
 @pytest.mark.parametrize("shape, Pe", [((0.8, 0.2, 0.8), 100.0), ((0.8, 0.2, 0.8), 1e3), ((1.5, 0.0, 1.0), 100.0)])
 def test_kernel_position_error_is_in_standard_deviations_and_bounds_the_error(shape, Pe):
     # At tau mu_1 = 1e-5 the kernel's positions were 7e-4 to 1e-3 sd off (against a converged

@@ -1362,6 +1362,50 @@ class _LabSeries:
         cdf = (self.u + 0.5 * P) / P + (2.0 / P) * np.real(self.weight @ phi)
         return 1.0 - cdf, -(2.0 / P) * np.real(self.weight @ dphi)
 
+    def rest_integrals(self, t0: float, t1: float) -> tuple[float, float]:
+        """``int (1 - F) dt`` and ``int t (1 - F) dt`` over [t0, t1], exactly for the series: each
+        of its terms is ``amp exp(-t mu)`` with ``mu = lam + i k Pe`` (the lab frame), whose
+        integrals are ``exp(-t0 mu) (Delta g1(x), t0 Delta g1(x) + Delta^2 g2(x))`` with
+        ``x = Delta mu``, ``g1 = (1 - e^-x)/x``, ``g2 = (1 - (1 + x) e^-x)/x^2`` (:func:`_phi_functions`).
+        Modes decayed below e^-60 at t0 are left out, as :meth:`_Transform._live` does."""
+        P, J, delta = self.P, self.terms, t1 - t0
+        tr = self.transform
+        n = tr._live(np.array([t0]), J, 1)
+        k = 2.0 * np.pi * np.arange(1, J + 1) / P
+        mu = tr.lam[1:J + 1, :n] + 1j * (k * self.Pe)[:, None]
+        start = np.exp(np.clip(-t0 * mu.real, -700.0, 0.0) - 1j * t0 * mu.imag)
+        g1, g2 = _phi_functions(delta * mu)
+        amp = tr.amp[1:J + 1, :n] * start
+        first = (2.0 / P) * np.real(self.weight @ np.sum(amp * (delta * g1), axis=1))
+        second = (2.0 / P) * np.real(self.weight @ np.sum(amp * (t0 * delta * g1 + delta**2 * g2), axis=1))
+        level = (self.u + 0.5 * P) / P
+        return level * delta + float(first), level * 0.5 * (t1**2 - t0**2) + float(second)
+
+
+#: Below this |x| the phi-functions are taken from their Taylor series, to PHI_SERIES_TERMS terms
+#: (the first neglected is below 0.1^14/(14! 16) = 7e-26); beyond, the direct forms lose at most
+#: eps/|x| <= 2e-15 to cancellation.
+PHI_SERIES_BELOW, PHI_SERIES_TERMS = 0.1, 14
+
+
+def _phi_functions(x):
+    """``g1 = (1 - e^-x)/x`` and ``g2 = (1 - (1 + x) e^-x)/x^2`` for complex x with Re x >= 0
+    (``int_0^D e^(-s mu) ds = D g1(D mu)``, ``int_0^D s e^(-s mu) ds = D^2 g2(D mu)``), stable for
+    every x: their Taylor series ``sum (-x)^n / (n! (n + 1))`` and ``sum (-x)^n / (n! (n + 2))``
+    near 0, ``expm1`` beyond, and ``1/x``, ``1/x^2`` where e^-x underflows."""
+    small = np.abs(x) < PHI_SERIES_BELOW
+    safe = np.where(small, 1.0, x)
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        decay = np.exp(-np.minimum(safe.real, 745.0) - 1j * safe.imag)
+        g1 = -np.expm1(-safe) / safe
+        g2 = (g1 - decay) / safe
+    minus = -np.where(small, x, 0.0)
+    g1_series, g2_series = np.zeros_like(minus), np.zeros_like(minus)
+    for n in range(PHI_SERIES_TERMS - 1, -1, -1):  # Horner, from the smallest term
+        g1_series = 1.0 / (math.factorial(n) * (n + 1)) + minus * g1_series
+        g2_series = 1.0 / (math.factorial(n) * (n + 2)) + minus * g2_series
+    return np.where(small, g1_series, g1), np.where(small, g2_series, g2)
+
 
 def _stages_to(most: float) -> tuple[int, ...]:
     """:data:`TERMS`, continued by the same ratios (x4/3, x3/2) up to the first stage of at least
@@ -1458,18 +1502,20 @@ def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float,
     return bounds[first:last + 2], [piece(i) for i in range(first, last + 1)]
 
 
-def _arrival_moments(F, start: float, end: float, pieces: int, Bo: float):
-    """Mean and standard deviation of the arrival time: ``int (1 - F)`` and ``2 int tau (1 - F)``
-    over [start, end] (F ~ 0 before, ~1 after), on 8 geometric Gauss–Legendre panels a piece
-    (like the pieces: the curve's features scale with time). ``Bo`` the Bodenstein number, for
-    the message where the spread is not resolved (nan: not known)."""
-    xg, wg = gauss_legendre_01(16)
-    edges = np.geomspace(start, end, 8 * pieces + 1)
-    t_nodes = (edges[:-1, None] + np.diff(edges)[:, None] * xg[None, :]).ravel()
-    w_nodes = (np.diff(edges)[:, None] * wg[None, :]).ravel()
-    rest = 1.0 - F(t_nodes)
-    mean = start + float(np.sum(w_nodes * rest))
-    second = start**2 + 2.0 * float(np.sum(w_nodes * t_nodes * rest))
+def _arrival_moments(series, bounds, Bo: float):
+    """Mean and standard deviation of the arrival time: ``start + int (1 - F)`` and
+    ``start^2 + 2 int t (1 - F)`` over the window [start, end] of the pieces (F ~ 0 before it, ~1
+    after), each piece's integral exact for its series (:meth:`_LabSeries.rest_integrals`; it
+    was Gauss–Legendre on 8 geometric panels of 16 points a piece, 128 series evaluations, which
+    it agrees with to 1e-12: tests/test_distribution.py). ``Bo`` the Bodenstein number, for the
+    message where the spread is not resolved (nan: not known)."""
+    start = float(bounds[0])
+    first = second = 0.0
+    for i, piece in enumerate(series):
+        a, b = piece.rest_integrals(float(bounds[i]), float(bounds[i + 1]))
+        first, second = first + a, second + b
+    mean = start + first
+    second = start**2 + 2.0 * second
     if not second - mean**2 > 0.0:
         raise ValueError(f"the arrival times are not resolved (Bodenstein number {Bo:.2g}: axial "
                          "diffusion carries the tracer back and forth across the station)"
@@ -1501,7 +1547,7 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
     start, end = arrival_window(layer, Pe, X_L)
     bounds, series = _arrival_pieces(layer, Pe, X_L, _piece_bounds(start, end, PIECE_RATIO), tau_adv, tol,
                                      flux=points > 0)
-    start, end, pieces = float(bounds[0]), float(bounds[-1]), len(series)
+    start, end = float(bounds[0]), float(bounds[-1])
     Bo = float(bodenstein(Pe, X_L, D_eff_ratio)) if D_eff_ratio is not None else float("nan")
 
     def F_and_E(t):
@@ -1535,7 +1581,7 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
                 break
         return t
 
-    mean, sd = _arrival_moments(lambda t: F_and_E(t)[0], start, end, pieces, Bo)
+    mean, sd = _arrival_moments(series, bounds, Bo)
     if points > 0:
         t_first, t_last, p05, p50, p95 = when([1e-3, 1.0 - 1e-3, 0.05, 0.5, 0.95])
         t = np.linspace(t_first, t_last, points)
