@@ -1367,15 +1367,19 @@ class _LabSeries:
         of its terms is ``amp exp(-t mu)`` with ``mu = lam + i k Pe`` (the lab frame), whose
         integrals are ``exp(-t0 mu) (Delta g1(x), t0 Delta g1(x) + Delta^2 g2(x))`` with
         ``x = Delta mu``, ``g1 = (1 - e^-x)/x``, ``g2 = (1 - (1 + x) e^-x)/x^2`` (:func:`_phi_functions`).
-        Modes decayed below e^-60 at t0 are left out, as :meth:`_Transform._live` does."""
+        Modes decayed below e^-60 at t0 are left out, as :meth:`_Transform._live` does, and so are
+        those of a row below e^-700 (compared as rates: padded modes carry 1e300); a negative real
+        part (rounding) counts as zero, as in :meth:`_Transform._decay`."""
         P, J, delta = self.P, self.terms, t1 - t0
         tr = self.transform
         n = tr._live(np.array([t0]), J, 1)
         k = 2.0 * np.pi * np.arange(1, J + 1) / P
-        mu = tr.lam[1:J + 1, :n] + 1j * (k * self.Pe)[:, None]
-        start = np.exp(np.clip(-t0 * mu.real, -700.0, 0.0) - 1j * t0 * mu.imag)
+        lam, amp = tr.lam[1:J + 1, :n], tr.amp[1:J + 1, :n]
+        dead = lam.real > 700.0 / t0
+        # a real part a rounding below zero is taken as zero, as _Transform._decay does
+        mu = np.where(dead, 1.0, np.maximum(lam.real, 0.0) + 1j * lam.imag) + 1j * (k * self.Pe)[:, None]
         g1, g2 = _phi_functions(delta * mu)
-        amp = tr.amp[1:J + 1, :n] * start
+        amp = np.where(dead, 0.0, amp) * np.exp(np.minimum(-t0 * mu.real, 0.0) - 1j * t0 * mu.imag)
         first = (2.0 / P) * np.real(self.weight @ np.sum(amp * (delta * g1), axis=1))
         second = (2.0 / P) * np.real(self.weight @ np.sum(amp * (t0 * delta * g1 + delta**2 * g2), axis=1))
         level = (self.u + 0.5 * P) / P
