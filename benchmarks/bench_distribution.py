@@ -183,7 +183,8 @@ def section_shared_periods(lines):
     lines.append("`residence_time(points=0)` (what `estimate` runs) with the pieces' periods rounded up to "
                  "`P_ref 2^rung`, so that they share wavenumbers (`_SharedModes`), against every piece on its own "
                  "period (the code before), side by side in this run. Eigendecompositions are a deterministic count "
-                 "(in 24-mode equivalents, cubic in the modes); CPU time is process time, one run each.\n")
+                 "(in 24-mode equivalents: cubic in the modes left after the adiabatic elimination, which the "
+                 "shared transform does for the window's earliest time); CPU time is process time, one run each.\n")
     lines.append("| scene | periods | eigendecompositions | 24-mode equivalents | CPU s | est. F error | t05, t50, t95 |")
     lines.append("|---|---|---|---|---|---|---|")
     from granudisp import pipeline
@@ -199,9 +200,10 @@ def section_shared_periods(lines):
     counts = {}
 
     def counting(model, Pe, k, tau_min):
+        lam, amp = real_modal(model, Pe, k, tau_min)
         counts["eig"] += k.size
-        counts["work"] += k.size * model.rates.size ** 3 / 24**3
-        return real_modal(model, Pe, k, tau_min)
+        counts["work"] += k.size * lam.shape[1] ** 3 / 24**3  # the modes decomposed (after slaving)
+        return lam, amp
 
     for name, lay, Pe, X_L in cases:
         for label, factory in (("own", lambda *args: None), ("shared", real_shared)):

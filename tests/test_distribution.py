@@ -484,39 +484,46 @@ def test_shared_modes_decompose_each_wavenumber_once(monkeypatch):
 def test_pieces_on_shared_periods_agree_with_their_own(shape, release, Pe, tadv_mu):
     # Each piece of the arrival window on the shared rung's (longer) period against the same piece
     # on its own period: F at times across the piece within the sum of their error estimates.
+    # As in _arrival_pieces, the piece holding t_adv comes first and sets P_ref; the pieces
+    # before it then sit on rungs <= 0 with periods longer than their own.
     lay = layer(shape, release, check=False)
     X_L = Pe * tau_at(lay, tadv_mu)
     start, end = dist.arrival_window(lay, Pe, X_L)
     bounds = dist._piece_bounds(start, end, dist.PIECE_RATIO)
     shared = dist._SharedModes(lay.model, Pe, float(bounds[0]))
-    for i in range(min(bounds.size - 1, 4)):
+    first = int(dist._piece_of(bounds, X_L / Pe))
+    longer = 0
+    for i in [first] + [i for i in range(max(first - 3, 0), min(first + 3, bounds.size - 1)) if i != first]:
         t = np.geomspace(bounds[i], bounds[i + 1], 7)
         own = dist._LabSeries(lay, Pe, X_L, bounds[i], bounds[i + 1], dist.RTD_TOL, flux=False)
         on_rung = dist._LabSeries(lay, Pe, X_L, bounds[i], bounds[i + 1], dist.RTD_TOL, flux=False, shared=shared)
         assert on_rung.P >= own.P
+        longer += on_rung.P > 1.01 * own.P
         assert np.max(np.abs(on_rung(t)[0] - own(t)[0])) <= own.error + on_rung.error
+    assert longer >= 3  # pieces whose shared period is longer than their own were compared
 
 
 def test_phi_functions_against_mpmath():
-    # g1 = (1 - e^-x)/x and g2 = (1 - (1 + x) e^-x)/x^2 at 40 digits, on both sides of the
-    # series/direct switch (0.1), at phases from real to imaginary (the lab frame's i k Pe) and
-    # where e^-x underflows (|x| > 745). The series: 4e-16 relative (a few roundings; measured
-    # 4e-18). The direct forms: g2 = (g1 - e^-x)/x loses eps/|x| to cancellation, so 8e-16 max(1,
-    # 1/|x|) (measured 4.1e-15 at |x| = 0.1001).
+    # g1 = (1 - e^-x)/x and g2 = (1 - (1 + x) e^-x)/x^2 at 40 digits: moduli on both sides of the
+    # series/direct switch (|x| = 1) and where e^-x underflows (|x| > 745), phases from real to
+    # imaginary (the lab frame's i k Pe), random and fixed. 2e-15 relative: a few roundings (the
+    # series' sums stay below e^|x| <= e; the direct g2 = (g1 - e^-x)/x loses a few eps/|x| with
+    # |x| >= 1); measured at most 8.7e-16 over 5000 random points.
     import mpmath
 
     mpmath.mp.dps = 40
-    moduli = np.concatenate([np.geomspace(1e-9, 1e4, 40), [0.0999, 0.1001, 745.0, 800.0]])
-    for r in moduli:
-        for phase in (0.0, 0.3, 1.0, 1.5, 0.5 * math.pi):
-            x = r * complex(math.cos(phase), math.sin(phase))
-            g1, g2 = dist._phi_functions(np.array([x]))
-            X = mpmath.mpc(x.real, x.imag)
-            e = mpmath.exp(-X)
-            exact1, exact2 = complex((1 - e) / X), complex((1 - (1 + X) * e) / X**2)
-            tolerance = 4e-16 if r < dist.PHI_SERIES_BELOW else 8e-16 * max(1.0, 1.0 / r)
-            assert abs(exact1 - g1[0]) <= tolerance * abs(exact1), (r, phase)
-            assert abs(exact2 - g2[0]) <= tolerance * abs(exact2), (r, phase)
+    rng = np.random.default_rng(20141031)
+    moduli = np.concatenate([np.geomspace(1e-9, 1e4, 40), [0.999, 1.001, 745.0, 800.0], 10 ** rng.uniform(-9, 4, 100),
+                             rng.uniform(0.5, 2.0, 100)])
+    phases = np.concatenate([np.tile([0.0, 0.5 * math.pi], 22), rng.uniform(0.0, 0.5 * math.pi, 200)])
+    for r, phase in zip(moduli, phases):
+        x = r * complex(math.cos(phase), math.sin(phase))
+        g1, g2 = dist._phi_functions(np.array([x]))
+        X = mpmath.mpc(x.real, x.imag)
+        e = mpmath.exp(-X)
+        exact1, exact2 = complex((1 - e) / X), complex((1 - (1 + X) * e) / X**2)
+        assert abs(exact1 - g1[0]) <= 2e-15 * abs(exact1), (r, phase)
+        assert abs(exact2 - g2[0]) <= 2e-15 * abs(exact2), (r, phase)
 
 
 def test_arrival_moments_are_the_exact_integrals_of_the_series():

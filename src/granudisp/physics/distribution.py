@@ -472,12 +472,14 @@ class _SharedModes:
 
     Each piece needs its own Fourier period (the tracer's extent grows with time), so on periods
     of their own the pieces share no wavenumber: on scenarios/dem_profile.toml the seven pieces
-    cost 6784 eigendecompositions of 60-mode matrices. Here the periods are rounded up to
+    cost 5767 eigendecompositions of 60-mode matrices (3521 shared: benchmarks/bench_distribution.py
+    section 5). Here the periods are rounded up to
     ``P_ref 2^rung``, so the wavenumbers ``2 pi j / (P_ref 2^rung)`` of one rung are every other
     one of the next: a wavenumber is decomposed once for every piece that needs it, keyed by
     ``(j, rung)`` with the factors of two of j taken into the rung. ``tau_min`` the earliest time
     of the window (the adiabatic elimination is then right for every piece); ``P_ref`` the first
-    piece's own period (the rungs are relative to it)."""
+    piece asked for (in :func:`_arrival_pieces` the one holding t_adv; the rungs are relative to
+    it, so earlier pieces sit on rungs <= 0)."""
 
     def __init__(self, model: MomentModel, Pe: float, tau_min: float):
         self.model, self.Pe, self.tau_min = model, Pe, tau_min
@@ -1294,7 +1296,9 @@ class _LabSeries:
     """F and E at the station for the times of one piece [t0, t1] of the arrival window: the
     lab-frame Fourier series on the union of the tracer's extents over the piece.
 
-    The series grows through :data:`TERMS` until its global CDF bound is below ``tol``, or F at
+    The series grows through :data:`TERMS` (with ``shared``, on the rung's longer period, through
+    :func:`_stages_to` to the same wavenumbers: up to 2048 terms) until its global CDF bound is
+    below ``tol``, or F at
     the station, at :data:`PIECE_PROBES` times of the piece, has settled to ``tol``
     (:func:`_settled` on its changes between stages; the global bound below :data:`LOCAL_GATE`),
     and with ``flux`` so has E times tau (E
@@ -1390,9 +1394,9 @@ class _LabSeries:
 
 
 #: Below this |x| the phi-functions are taken from their Taylor series, to PHI_SERIES_TERMS terms
-#: (the first neglected is below 0.1^14/(14! 16) = 7e-26); beyond, the direct forms lose at most
-#: eps/|x| <= 2e-15 to cancellation.
-PHI_SERIES_BELOW, PHI_SERIES_TERMS = 0.1, 14
+#: (the first neglected, 1/(22! 23), is 4e-23); beyond, the direct forms lose a few eps/|x| to
+#: cancellation, a few eps here (measured against mpmath: tests/test_distribution.py).
+PHI_SERIES_BELOW, PHI_SERIES_TERMS = 1.0, 22
 
 
 def _phi_functions(x):
@@ -1512,9 +1516,10 @@ def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float,
 def _arrival_moments(series, bounds, Bo: float):
     """Mean and standard deviation of the arrival time: ``start + int (1 - F)`` and
     ``start^2 + 2 int t (1 - F)`` over the window [start, end] of the pieces (F ~ 0 before it, ~1
-    after), each piece's integral exact for its series (:meth:`_LabSeries.rest_integrals`; it
-    was Gauss–Legendre on 8 geometric panels of 16 points a piece, 128 series evaluations, which
-    it agrees with to 1e-12: tests/test_distribution.py). ``Bo`` the Bodenstein number, for the
+    after), each piece's integral exact for its series (:meth:`_LabSeries.rest_integrals`). It
+    was Gauss–Legendre on 8 geometric panels of 16 points a piece (128 series evaluations), 1.3e-7
+    sd off at Pe = 1e4 before mixing, where F(t) has sharp fronts; 128 panels agree with the
+    closed form to 2e-16 (tests/test_distribution.py). ``Bo`` the Bodenstein number, for the
     message where the spread is not resolved (nan: not known)."""
     start = float(bounds[0])
     first = second = 0.0
@@ -1544,8 +1549,8 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
     the series). ``points`` the number of times returned (uniform between the 0.1 % and 99.9 %
     arrival times; 0: none, the summary only); ``D_eff_ratio`` D_eff/D0 for the Bodenstein
     number. The summary comes from the series directly (safeguarded Newton on F for the
-    percentiles; ``int (1 - F)`` on Gauss–Legendre panels over the window where F rises from ~0
-    to ~1 for the mean and spread).
+    percentiles; ``int (1 - F)`` and ``int tau (1 - F)`` over the window where F rises from ~0
+    to ~1, exactly for the series of each piece, for the mean and spread: :func:`_arrival_moments`).
     """
     Pe, X_L = float(Pe), float(X_L)
     if not (X_L > 0.0 and Pe > 0.0):
