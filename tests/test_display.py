@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
+
 import pytest
 
-from granudisp.display import DISPLAY_UNITS, HEADER, format_number, json_value, readable
+from granudisp.display import DISPLAY_UNITS, HEADER, format_number, json_value, readable, readable_many
 
 
 @pytest.mark.parametrize("value", [0.1, 1e-7, 1.5e11, 123456789012345678.0, 5e-324, -0.0, 2.0, 1 / 3])
@@ -57,3 +59,14 @@ def test_header_splits_name_and_unit(cell, name, unit):
 @pytest.mark.parametrize("cell", ["a [m] [s]", "a [m", "a ]m[", "[m] a"])
 def test_header_refuses_misplaced_brackets(cell):
     assert HEADER.match(cell) is None
+
+
+def test_readable_many_is_readable_of_each_value():
+    """The batch warnings format many values at once: the same texts as one at a time, over
+    twenty-four decades, both signs, zero, nan, the infinities and each unit's boundaries."""
+    rng = np.random.default_rng(3)
+    values = np.concatenate([10 ** rng.uniform(-12, 12, 5000) * rng.choice([-1, 1], 5000),
+                             [0.0, -0.0, np.nan, np.inf, -np.inf, 5e-324, 1.7e308],
+                             [f * k for unit in DISPLAY_UNITS.values() for _, f in unit for k in (1, np.nextafter(1, 0))]])
+    for unit in (*DISPLAY_UNITS, "1"):
+        assert readable_many(values, unit) == [readable(float(v), unit) for v in values], unit

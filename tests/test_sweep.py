@@ -13,6 +13,7 @@ import pytest
 
 import granudisp
 from granudisp.batch import BatchError, run_batch
+from granudisp.sweeps import string_cells
 
 ROWS = {
     "scenario": ["shallow", "deep", "bad", "fine"],
@@ -105,3 +106,27 @@ def test_public_names():
     assert set(granudisp.__all__) <= set(dir(granudisp))
     for name in granudisp.__all__:
         assert getattr(granudisp, name) is not None
+
+
+def test_number_columns_give_the_results_of_their_texts(scenarios_dir):
+    """float64 columns are read without writing their texts (the Parquet fast path); every
+    result and message must be what the same cells as text give, edge values included:
+    zero, -0, subnormal, overflow through the unit, infinities, NaN and null (not given)."""
+    edges = [0.5, 0.0, -0.0, 5e-324, 1e308, np.inf, -np.inf, np.nan, None, -2.0, 2.0, 1e-300]
+    n = len(edges)
+    table = pa.table({
+        "flow.h [m]": pa.array(edges, type=pa.float64()),
+        "material.d [cm]": pa.array(edges[::-1], type=pa.float64()),
+        "flow.length [km]": pa.array([10.0, 1e306] + edges[2:], type=pa.float64()),
+        "material.chi": pa.array([0.04] * (n - 2) + [np.nan, -1.0], type=pa.float64()),
+        "flow.mean_speed": pa.array([3.0] + [None] * (n - 1), type=pa.float64()),  # no unit: an error
+        "flow.profile.alpha": pa.array([1.5] * n, type=pa.float32()),  # float32 goes as its text
+    })
+    landslide = scenarios_dir / "landslide.toml"
+    as_numbers = granudisp.sweep(landslide, table)
+    # the texts the batch steps read for number cells before (NaN, pandas' missing value, as empty)
+    as_text = granudisp.sweep(landslide, pa.table(string_cells(table), names=table.column_names))
+    assert as_numbers.num_rows == n
+    for name in as_numbers.column_names[len(table.column_names):]:
+        assert as_numbers.column(name).to_pylist() == as_text.column(name).to_pylist(), name
+    assert "bare number" in as_numbers.column("error").to_pylist()[0]  # mean speed without a unit

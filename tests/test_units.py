@@ -13,6 +13,7 @@ import warnings
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -344,3 +345,26 @@ def test_fuzz_only_unit_errors_and_no_warnings(text, dimension):
         except UnitError as error:
             assert error.kind in units.KINDS and "\n" not in str(error)
     assert caught == []
+
+
+# ------------------------------------------------------------- numeric columns (Parquet, DataFrames)
+NUMERIC_UNITS = [(units.LENGTH, "m"), (units.LENGTH, "km"), (units.LENGTH, "µm"), (units.LENGTH, None),
+                 (units.SPEED, "km/h"), (units.ANGLE, "deg"), (None, None), (units.DIFFUSIVITY, "cm^2/s")]
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from(
+    [0.0, -0.0, 5e-324, -5e-324, 2.2e-308, 1e-310, 1.7e308, -1.7e308, 1e300, 1e-300, 1.0]) | st.none(), max_size=40),
+    st.sampled_from(NUMERIC_UNITS))
+def test_numeric_cells_get_the_verdicts_of_their_texts(numbers, dimension_and_unit):
+    """A float64 column is read as its cells' shortest round-trip texts would be (what the CSV
+    of the same table holds): the same SI values bit for bit and the same messages, for zero,
+    subnormals, overflow in the unit factor, infinities, NaN and null (empty cells)."""
+    dimension, unit = dimension_and_unit
+    column = pa.array(numbers, type=pa.float64())
+    text = pc.if_else(pc.is_nan(column), pa.scalar(None, pa.float64()), column).cast(pa.string())
+    values, errors = units.to_si_many(column, dimension, header_unit=unit)
+    expected_values, expected_errors = units.to_si_many(text, dimension, header_unit=unit)
+    np.testing.assert_array_equal(values, expected_values)  # nan where nan, otherwise identical bits
+    assert np.array_equal(np.signbit(values), np.signbit(expected_values))
+    assert {i: str(e) for i, e in errors.items()} == {i: str(e) for i, e in expected_errors.items()}

@@ -167,7 +167,10 @@ class NumberColumn:
         """Return ``(values, given, errors)``: SI floats (nan where not given or bad), the mask
         of non-empty cells, and ``{row: "field: what is wrong (expected ...)"}``."""
         path = self.column.path
-        given = ~_to_numpy_bool(pc.fill_null(pc.equal(pc.utf8_trim(cells, " \t"), ""), True))
+        if pa.types.is_string(cells.type):
+            given = ~_to_numpy_bool(pc.fill_null(pc.equal(pc.utf8_trim(cells, " \t"), ""), True))
+        else:  # float64 (a Parquet or DataFrame column): null and NaN are empty cells
+            given = ~np.isnan(cells.to_numpy(zero_copy_only=False))
         values, unit_errors = units.to_si_many(cells, self.column.dimension, header_unit=self.column.unit)
         errors: dict[int, str] = {}
         for i, error in unit_errors.items():

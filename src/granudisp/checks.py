@@ -227,6 +227,7 @@ def doubtful(h, d, length, inertial_number, D_eff) -> dict[str, np.ndarray]:
 
     h, d, length, rate, D_eff = (array(x) for x in (h, d, length, inertial_number, D_eff))
     low, high = rheology.DENSE_INERTIAL_RANGE
-    with np.errstate(invalid="ignore", divide="ignore"):
+    # an overflowing ratio is inf, which the comparisons read right (rows with an error have any values)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         return {"shallow": h / d < MIN_GRAINS_DEEP, "thick": h / length > MAX_ASPECT_RATIO,
                 "not_dense": (rate < low) | (rate > high), "infinite": np.isinf(D_eff)}

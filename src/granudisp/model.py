@@ -395,11 +395,19 @@ class ColumnResults:
             self.notes = _no_notes(len(self.error))
 
     def add_note(self, rows, text) -> None:
-        """Add a warning to the ``notes`` of ``rows`` (a mask or indices); ``text`` a str or a
-        callable of the row index giving it."""
+        """Add a warning to the ``notes`` of ``rows`` (a mask or indices); ``text`` a str, a
+        callable of the row index giving it, or a list of texts, one per row of ``rows``."""
         rows = np.asarray(rows)
-        for i in (np.flatnonzero(rows) if rows.dtype == bool else rows.astype(int).ravel()):
-            self.notes[i] = (*self.notes[i], text(int(i)) if callable(text) else text)
+        indices = (np.flatnonzero(rows) if rows.dtype == bool else rows.astype(int).ravel()).tolist()
+        if isinstance(text, list):
+            if len(text) != len(indices):
+                raise ValueError(f"{len(text)} texts for {len(indices)} rows")
+            texts = text
+        else:
+            texts = [text(i) for i in indices] if callable(text) else [text] * len(indices)
+        notes = self.notes
+        for i, note in zip(indices, texts):
+            notes[i] = (*notes[i], note)
 
     def note_column(self) -> np.ndarray:
         """``notes`` as text: each row's warnings joined by :data:`NOTE_SEPARATOR` ("" for none)."""

@@ -27,7 +27,7 @@ import numpy as np
 
 from . import transverse
 from .checks import _given, doubtful, row_errors
-from .display import readable
+from .display import readable_many
 from .model import (DISTRIBUTION_ARRAYS, DISTRIBUTION_WARN_ERROR, FINITE_TIME_ARRAYS, FIELD_DIMENSIONS,  # noqa: F401
                     MAX_ASPECT_RATIO, METHODS, MIN_GRAINS_DEEP, MOMENT_WARN_ERROR, NUMERIC_FIELDS, PROFILE_SHAPES,
                     RESULT_ARRAYS, SI_UNITS, STANDARD_GRAVITY, TABLE_AGREEMENT, ColumnResults, EstimateError, Method,
@@ -65,10 +65,15 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
     out.length = col["length"]
     h = np.where(columns.profile == "table", np.nan, col["h"])
 
-    v_mean = _mean_speed(out, columns, good, h)  # fills h for table rows
-    _dispersion(out, columns, good, h, v_mean, method)
-    _mixing_time(out, columns, good, h)
-    _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments, distribution)
+    # Valid but extreme inputs (a 1e306 m grain) can overflow a float in the closed forms, and
+    # inf/inf follow: the row's warnings say so (report.warning_column checks every result
+    # for inf, nan and zero), so numpy need not warn as well.
+    # (The physics modules' own tests still run with numpy's warnings as errors.)
+    with np.errstate(all="ignore"):
+        v_mean = _mean_speed(out, columns, good, h)  # fills h for table rows
+        _dispersion(out, columns, good, h, v_mean, method)
+        _mixing_time(out, columns, good, h)
+        _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments, distribution)
     out.h = h
     return out
 
@@ -194,20 +199,20 @@ def _flow_reach_warning(out, columns, rows, moments):
     largest = largest_spread(out, columns, rows)
     with np.errstate(invalid="ignore"):
         impossible = rows & (out.sigma_runout > largest)
-    sigma, taylor = out.sigma_moments, out.sigma_runout
-
-    def text(i):
-        if np.isfinite(sigma[i]):
-            spread = f"the spread at the runout is σ(t_adv) = {readable(float(sigma[i]), 'm')}"
-        elif moments:
-            spread = "σ(t_adv) could not be computed here (see the other warnings)"
-        else:
-            spread = "the spread at the runout is σ(t_adv), computed by the moment method (not run here)"
-        return (f"Taylor's σ ({readable(float(taylor[i]), 'm')}) exceeds what the flow can reach "
-                f"(√(((v_surface − v_bed)·t_adv/2)² + 2D̄·t_adv) = {readable(float(largest[i]), 'm')}); "
-                f"{spread}")
-
-    out.add_note(impossible, text)
+    where = np.flatnonzero(impossible)
+    if not where.size:
+        return
+    # formatted for all the rows at once (a sweep can have this on most of its rows)
+    sigma = out.sigma_moments[where]
+    missing = ("σ(t_adv) could not be computed here (see the other warnings)" if moments else
+               "the spread at the runout is σ(t_adv), computed by the moment method (not run here)")
+    spreads = [f"the spread at the runout is σ(t_adv) = {text}" if finite else missing
+               for text, finite in zip(readable_many(sigma, "m"), np.isfinite(sigma).tolist())]
+    texts = [f"Taylor's σ ({taylor}) exceeds what the flow can reach (√(((v_surface − v_bed)·t_adv/2)² + "
+             f"2D̄·t_adv) = {reach}); {spread}"
+             for taylor, reach, spread in zip(readable_many(out.sigma_runout[where], "m"),
+                                              readable_many(largest[where], "m"), spreads)]
+    out.add_note(where, texts)
 
 
 def _dispersion_on_power_family(out, rows, name, model, columns, h, v_mean, use_closed):

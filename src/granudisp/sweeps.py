@@ -21,6 +21,7 @@ A numeric input cell (float64, int) is read as the text of its shortest round-tr
 from __future__ import annotations
 
 import collections
+import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import fields
 from pathlib import Path
@@ -40,6 +41,9 @@ from .scenario import load_scenario
 #: Rows computed at a time (and rows per task on a cluster): large enough that the per-chunk
 #: overhead (Python, pyarrow calls) is small, small enough that memory stays flat.
 CHUNK_ROWS = 50_000
+#: Threads computing chunks at once in a local Parquet run (one per core, at most 4: beyond the
+#: cores they only compete; see benchmarks/bench_parquet.py).
+COMPUTE_THREADS = max(1, min(os.cpu_count() or 1, 4))
 #: File suffixes read and written as Parquet (anything else is CSV).
 PARQUET_SUFFIXES = (".parquet", ".pq")
 #: How long to try to reach a dask scheduler before saying it cannot be reached.
@@ -52,6 +56,20 @@ def is_parquet(path) -> bool:
 
 
 # ------------------------------------------------------------------------------ one chunk
+def input_cells(table: pa.Table, header: list[batch.Column]) -> list[pa.Array]:
+    """The columns of ``table`` as the batch steps read them. A number column of float64 stays
+    numbers: :func:`~granudisp.units.to_si_many` reads them as it would their shortest
+    round-trip texts, without writing those. Every other column becomes text
+    (:func:`string_cells`), integers and float32 too: the text the CSV would hold of them need
+    not be their float64 value."""
+    cells = []
+    for column, array in zip(header, table.columns):
+        array = array.combine_chunks() if isinstance(array, pa.ChunkedArray) else array
+        keep = column.is_number and array.type == pa.float64()
+        cells.append(array if keep else string_cells(pa.table([array], names=["c"]))[0])
+    return cells
+
+
 def string_cells(table: pa.Table) -> list[pa.Array]:
     """The columns of ``table`` as string arrays (what the batch reader sees): numbers as their
     shortest round-trip text, nulls and NaN as empty cells."""
@@ -127,7 +145,7 @@ def run_table(scene: Scene, table: pa.Table, source: str = "<table>", method: st
     pieces = []
     for start in range(0, max(table.num_rows, 1), CHUNK_ROWS):
         part = table.slice(start, CHUNK_ROWS)
-        rows, out = compute(scene, header, string_cells(part), method, taylor_ratio, marginal_ratio, moments,
+        rows, out = compute(scene, header, input_cells(part, header), method, taylor_ratio, marginal_ratio, moments,
                             distribution)
         pieces.append(result_table([c.combine_chunks() for c in part.columns], header, rows, out))
     return pa.concat_tables(pieces) if len(pieces) > 1 else pieces[0]
@@ -168,7 +186,8 @@ def sweep(base, table, method: str = "auto", taylor_ratio: float = spreading.TAY
 
 # ------------------------------------------------------------------------ files and clusters
 def _parquet_chunks(path: Path, source: str):
-    """``(header cells, chunks)`` of a Parquet rows file; each chunk ``(echo, cells, None)``."""
+    """``(header cells, chunks)`` of a Parquet rows file: ``chunks(header)`` yields
+    ``(echo, cells, None)`` (:func:`input_cells`)."""
     import pyarrow.parquet as pq
 
     try:
@@ -179,21 +198,21 @@ def _parquet_chunks(path: Path, source: str):
     except (OSError, pa.ArrowException) as error:
         raise batch.BatchError(source, None, f"is not a Parquet file ({' '.join(str(error).split())[:200]})") from None
 
-    def chunks():
+    def chunks(header):
         with handle:
             for record_batch in handle.iter_batches(batch_size=CHUNK_ROWS):
                 part = pa.Table.from_batches([record_batch])
-                yield [c.combine_chunks() for c in part.columns], string_cells(part), None
+                yield [c.combine_chunks() for c in part.columns], input_cells(part, header), None
 
-    return list(handle.schema_arrow.names), chunks()
+    return list(handle.schema_arrow.names), chunks
 
 
 def _csv_chunks(path: Path, source: str):
     """``(header cells, chunks)`` of a CSV rows file (csvio's streaming reader, the csv module
-    from the first row pyarrow cannot read); each chunk ``(echo, cells, problems)``."""
+    from the first row pyarrow cannot read): ``chunks(header)`` yields ``(echo, cells, problems)``."""
     header_cells = batch.read_header_cells(path, source)
 
-    def chunks():
+    def chunks(header):
         state = {"rows": 0, "failed": 0, "bytes": 0}
         try:
             for cells in csvio._arrow_chunks(path, header_cells, state):
@@ -206,7 +225,7 @@ def _csv_chunks(path: Path, source: str):
             except csvio.CsvError as error:
                 raise batch.BatchError(source, None, error.message) from None
 
-    return header_cells, chunks()
+    return header_cells, chunks
 
 
 class _ParquetSink:
@@ -293,8 +312,9 @@ def run_batch(base, rows, output, method: str = "auto", taylor_ratio: float = sp
                                marginal_ratio=marginal_ratio, progress=progress, moments=moments, **extra)
     scene = base if isinstance(base, Scene) else load_scenario(base)
     source, path = str(rows), Path(rows)
-    header_cells, chunks = (_parquet_chunks if is_parquet(rows) else _csv_chunks)(path, source)
+    header_cells, read_chunks = (_parquet_chunks if is_parquet(rows) else _csv_chunks)(path, source)
     header = batch.parse_header(header_cells, source)
+    chunks = read_chunks(header)
     options = {"method": method, "taylor_ratio": taylor_ratio, "marginal_ratio": marginal_ratio,
                "moments": moments, "distribution": distribution}
     client = cluster = None
@@ -326,8 +346,26 @@ def run_batch(base, rows, output, method: str = "auto", taylor_ratio: float = sp
     def feed(take):
         """Each chunk's result, in order, to ``take``: computed here or on the cluster."""
         if client is None:
-            for echo, cells, problems in chunks:
-                take(echo, compute(scene, header, cells, problems=problems, **options))
+            # Chunks are computed on COMPUTE_THREADS threads (numpy and pyarrow release the GIL
+            # for most of a 50,000-row chunk's work) and taken in order; one more waits than
+            # there are threads, so memory stays flat. The distribution is already parallel
+            # inside (both threads per shape's eigendecompositions): its chunks go one at a time.
+            threads = 1 if distribution else COMPUTE_THREADS
+            pending: collections.deque = collections.deque()
+            with ThreadPoolExecutor(max_workers=threads) as pool:
+                try:
+                    for echo, cells, problems in chunks:
+                        pending.append((echo, pool.submit(compute, scene, header, cells, problems=problems,
+                                                          **options)))
+                        while len(pending) > threads:
+                            echo_done, future = pending.popleft()
+                            take(echo_done, future.result())
+                    while pending:
+                        echo_done, future = pending.popleft()
+                        take(echo_done, future.result())
+                finally:
+                    for _, future in pending:
+                        future.cancel()
             return
         # at most two chunks per worker in flight: the cluster stays busy, the client's memory flat
         in_flight = 2 * max(len(client.scheduler_info().get("workers", {})), 1)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import re
 import sys
+import threading
 import warnings
 from dataclasses import dataclass
 from functools import cache, lru_cache
@@ -220,6 +221,11 @@ def _check_unit_syntax(unit: str) -> str | None:
     return problem
 
 
+#: Held while pint's registry or the process-wide warning filters are used: neither is thread-safe,
+#: and batch computes chunks on several threads.
+_SHARED_STATE_LOCK = threading.Lock()
+
+
 @lru_cache(maxsize=4096)
 def _unit_factor(unit: str, dimension: Dimension) -> float | tuple[str, str]:
     """The factor from ``unit`` to ``dimension.si_unit``, or ``(kind, problem)`` when the unit
@@ -235,9 +241,10 @@ def _unit_factor(unit: str, dimension: Dimension) -> float | tuple[str, str]:
         return "syntax", problem
     import pint
 
-    ureg = registry()
     try:
-        with warnings.catch_warnings():
+        # one lookup at a time (cached: each distinct unit is looked up once)
+        with _SHARED_STATE_LOCK, warnings.catch_warnings():
+            ureg = registry()
             warnings.simplefilter("ignore")
             parsed = ureg.parse_units(unit)
             if dimension is ANGLE:
@@ -367,7 +374,7 @@ def _arithmetic(text: str, number: str, match: re.Match, dimension: Dimension | 
     """``2^2 m``: say what single number was meant, when it can be computed."""
     a, b, op = float(number), float(match["other"]), match["op"]
     try:
-        with warnings.catch_warnings():
+        with _SHARED_STATE_LOCK, warnings.catch_warnings():
             warnings.simplefilter("ignore")
             value = {"^": lambda: a ** b, "**": lambda: a ** b, "*": lambda: a * b, "/": lambda: a / b,
                      "+": lambda: a + b, "-": lambda: a - b}[op]()
@@ -471,6 +478,8 @@ def to_si_many(cells, dimension: Dimension | None, header_unit: str | None = Non
     if isinstance(cells, pa.ChunkedArray):
         cells = cells.combine_chunks()
     array = cells if isinstance(cells, pa.Array) else pa.array(cells, type=pa.string())
+    if array.type == pa.float64():  # not float32: its shortest text is not its float64 value
+        return _numbers_to_si(array, dimension, header_unit, header_factor, finite)
     if array.type != pa.string():
         array = array.cast(pa.string())
     n = len(array)
@@ -535,4 +544,35 @@ def to_si_many(cells, dimension: Dimension | None, header_unit: str | None = Non
                 errors[i] = verdict
             else:
                 values[i] = verdict
+    return values, errors
+
+
+def _numbers_to_si(array, dimension: Dimension | None, header_unit: str | None, header_factor: float | None,
+                   finite: bool):
+    """:func:`to_si_many` of a float64 pyarrow array (a Parquet or DataFrame column): the
+    verdicts of the cells' shortest round-trip texts, which is what the text path reads. A
+    finite normal result is the number times the header's factor, as the text path computes it
+    (the text reads back as the same float); null and NaN are empty cells; every other cell
+    (zero, a subnormal or infinite number or result, a bare number without a header unit) goes
+    through the text path for its value or its message."""
+    import numpy as np
+    import pyarrow as pa
+
+    numbers = array.to_numpy(zero_copy_only=False)  # null -> nan
+    values = np.full(len(array), np.nan)
+    factor = 1.0 if dimension is None else header_factor
+    if factor is not None:
+        with np.errstate(invalid="ignore", over="ignore"):
+            si = numbers * factor
+            good = np.isfinite(si) & (np.abs(si) >= SMALLEST_NORMAL)
+        values[good] = si[good]
+    else:
+        good = np.zeros(len(array), dtype=bool)
+    rest = np.flatnonzero(~good & ~np.isnan(numbers))
+    errors: dict[int, UnitError] = {}
+    if rest.size:
+        text = array.take(pa.array(rest)).cast(pa.string())
+        rest_values, rest_errors = to_si_many(text, dimension, header_unit, finite=finite)
+        values[rest] = rest_values
+        errors = {int(rest[i]): error for i, error in rest_errors.items()}
     return values, errors
