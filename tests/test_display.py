@@ -6,7 +6,6 @@ import json
 import math
 
 import numpy as np
-
 import pytest
 
 from granudisp.display import DISPLAY_UNITS, HEADER, format_number, json_value, readable, readable_many

@@ -204,45 +204,45 @@ def _chebyshev_rows(u, degree):
 def tabulated_parts(family: str, alpha, tau):
     """``(S2, A3, B3)`` of the unit-scale family at rows (alpha, tau) inside the table
     (``THETA_SHORT <= mu_1 tau``, alpha in :data:`ALPHA_RANGE`); row by row the same arithmetic
-    whatever the number of rows (einsum loops, no BLAS blocking)."""
+    whatever the number of rows (einsum loops, no BLAS blocking).
+
+    What depends on alpha alone (mu_1, the shape's Chebyshev row, its contraction with each
+    coefficient block, the long-time rates) is computed once per distinct alpha: a sweep
+    usually repeats a few shapes and varies the rest. Each row still gets the arithmetic it
+    would get alone (elementwise or row-wise operations, then an index)."""
     table, constants = tables(family)
     alpha = np.asarray(alpha, dtype=float)
     tau = np.asarray(tau, dtype=float)
-    mu = mixing_rate(family, alpha)
-    theta = mu * tau
-    shape_piece, u = _piece(shape_variable(family, alpha), SHAPE_EDGES[family])
-    Tu = _chebyshev_rows(u, SHAPE_DEGREE)
+    shapes, shape_of = np.unique(alpha, return_inverse=True)
+    shape_of = shape_of.reshape(alpha.shape)
+    theta = mixing_rate(family, shapes)[shape_of] * tau
+    shape_piece, u = _piece(shape_variable(family, shapes), SHAPE_EDGES[family])
+    Tu = _chebyshev_rows(u, SHAPE_DEGREE)  # one row per shape
     out = np.empty((3, alpha.size))
     long = theta >= THETA_LONG
     if long.any():
-        _, J, A, B = long_time_rates(family, alpha[long])
-        c = np.einsum("rk,frk->fr", Tu[long], constants[:, shape_piece[long], :])
-        c[2] /= _b3_weight(family, alpha[long])
-        out[:, long] = np.stack([2.0 * J, A, B]) * tau[long] + c
+        _, J, A, B = long_time_rates(family, shapes)
+        c = np.einsum("rk,frk->fr", Tu, constants[:, shape_piece, :])
+        c[2] /= _b3_weight(family, shapes)
+        rows = shape_of[long]
+        out[:, long] = np.stack([2.0 * J, A, B])[:, rows] * tau[long] + c[:, rows]
     inside = ~long
     if inside.any():
         time_piece, v = _piece(np.log(theta[inside]), X_EDGES)
         Tv = _chebyshev_rows(v, X_DEGREE)
-        Tu_inside, p_inside = Tu[inside], shape_piece[inside]
+        shape_inside = shape_of[inside]
         f = np.empty((3, Tv.shape[0]))
         n_time = len(X_EDGES) - 1
-        key = p_inside * n_time + time_piece
-        u_inside = u[inside]
+        key = shape_piece[shape_inside] * n_time + time_piece
         for k in np.unique(key):  # one coefficient block per (shape piece, time piece)
             rows = np.flatnonzero(key == k)
-            # a sweep usually keeps the shape (alpha) and varies the rest: then the shape
-            # contraction (25 x 29 per row) is done once, on one row, which is the arithmetic of
-            # every row (einsum loops, no BLAS), and repeated
-            one_shape = bool(np.all(u_inside[rows] == u_inside[rows[0]]))
+            here, local = np.unique(shape_inside[rows], return_inverse=True)
             for i in range(3):
                 block = table[i, k // n_time, k % n_time]
-                if one_shape:
-                    partial = np.repeat(np.einsum("rk,kl->rl", Tu_inside[rows[:1]], block), rows.size, axis=0)
-                else:
-                    partial = np.einsum("rk,kl->rl", Tu_inside[rows], block)
+                partial = np.einsum("rk,kl->rl", Tu[here], block)[local]  # 25 x 29 once per shape
                 f[i, rows] = np.einsum("rl,rl->r", partial, Tv[rows])
         N2, N3 = _normalisers(theta[inside])
-        out[:, inside] = f * np.stack([N2, N3, N2 / _b3_weight(family, alpha[inside])])
+        out[:, inside] = f * np.stack([N2, N3, N2 / _b3_weight(family, shapes)[shape_inside]])
     return out
 
 
@@ -279,16 +279,21 @@ def uniform_release_moments(alpha, c, b, tau, Pe):
     third = np.full(alpha.size, np.nan)
     error = np.full(alpha.size, np.nan)
     done = np.zeros(alpha.size, dtype=bool)
+    shapes, shape_of = np.unique(alpha, return_inverse=True)  # alpha-only parts once per shape
+    shape_of = shape_of.reshape(alpha.shape)
     for family, scale, rows in (("savage-dai", b, (c == 0.0) & (b > 0.0)), ("constant", c, (b == 0.0) & (c > 0.0))):
         lo, hi = ALPHA_RANGE[family]
         rows = rows & (alpha >= lo) & (alpha <= hi) & (tau > 0.0)
         # D -> k D: the unit-scale moments at (k tau, Pe/k)
         t, P = scale * tau, Pe / np.where(scale > 0.0, scale, 1.0)
-        rows &= mixing_rate(family, alpha) * t >= THETA_SHORT
+        rows &= mixing_rate(family, shapes)[shape_of] * t >= THETA_SHORT
         if not rows.any():
             continue
         S2, A3, B3 = tabulated_parts(family, alpha[rows], t[rows])
-        mean_D = long_time_rates(family, alpha[rows])[0]
+        used = np.unique(shape_of[rows])  # the shapes inside the table (the rates diverge outside)
+        mean_D = np.empty(shapes.size)
+        mean_D[used] = long_time_rates(family, shapes[used])[0]
+        mean_D = mean_D[shape_of[rows]]
         variance[rows] = P[rows] ** 2 * S2 + 2.0 * mean_D * t[rows]
         third[rows] = P[rows] ** 3 * A3 + P[rows] * B3
         error[rows] = TABLE_ERROR[family]
