@@ -505,6 +505,19 @@ def test_the_uniform_tables_give_the_same_digits_for_one_row_and_in_batch():
     for i in range(len(UNIFORM_ROWS)):
         v1, t1, _ = uniform_release_moments(alpha[i:i + 1], c[i:i + 1], b[i:i + 1], tau[i:i + 1], Pe[i:i + 1])
         assert (v1[0], t1[0]) == (variance[i], third[i])
+    # a sweep repeats shapes (the alpha-only parts are computed once per distinct alpha): each
+    # row still gets its own bits, in any order, beside other times and Peclet numbers
+    long_rows = [(0.5, 0.0, 1.0, 100.0, 50.0), (1.7, 0.0, 1.0, 80.0, 10.0), (2.0, 1.0, 0.0, 20.0, 5.0)]
+    close_rows = [(1.31, 0.0, 1.0, 2.0, 1e3), (1.32, 0.0, 1.0, 2.1, 500.0), (1.33, 0.0, 1.0, 1.9, 200.0)]
+    # several shapes past theta = 40, and several in one (shape piece, time piece) block
+    alpha, c, b, tau, Pe = (np.array(v) for v in zip(*UNIFORM_ROWS, *long_rows, *close_rows))
+    order = np.random.default_rng(2).permutation(np.tile(np.arange(alpha.size), 5))
+    spread = np.linspace(0.5, 2.0, order.size)
+    v_many, t_many, _ = uniform_release_moments(alpha[order], c[order], b[order], tau[order] * spread, Pe[order])
+    for j, i in enumerate(order):
+        v1, t1, _ = uniform_release_moments(alpha[i:i + 1], c[i:i + 1], b[i:i + 1], tau[i:i + 1] * spread[j],
+                                            Pe[i:i + 1])
+        assert (v1[0], t1[0]) == (v_many[j], t_many[j])
 
 
 def test_the_scale_of_D_is_a_change_of_time_and_other_shapes_are_solved_directly():
