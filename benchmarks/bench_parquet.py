@@ -1,6 +1,6 @@
 """granudisp batch on a million rows: CSV in and out against Parquet in and out, in one run.
 
-    python benchmarks/bench_parquet.py [ROWS]
+    python benchmarks/bench_parquet.py [ROWS] [--repeat N]   # N alternated runs each (default 3)
     python benchmarks/bench_parquet.py ROWS --dask     # the same Parquet sweep on 1 and 2 dask workers
 
 The same sweep (flow.h, material.d, flow.length varying, a bad row in every thousand) is
@@ -42,15 +42,21 @@ def timed(rows: Path, out: Path, moments: bool = True):
     return time.perf_counter() - wall, time.process_time() - cpu, summary
 
 
-def main(n: int) -> None:
+def main(n: int, repeat: int = 3) -> None:
     folder = Path(tempfile.mkdtemp())
     table = rows_table(n)
     pacsv.write_csv(table, folder / "rows.csv")
     pq.write_table(table, folder / "rows.parquet")
     run_batch(BASE, folder / "rows.parquet", folder / "warm.parquet") if n > 1000 else None  # imports, tables
-    results = {}
-    for kind, rows, out in (("CSV", "rows.csv", "out.csv"), ("Parquet", "rows.parquet", "out.parquet")):
-        results[kind] = timed(folder / rows, folder / out)
+    # The host's speed drifts (up to ~2x between minutes), so the two are alternated `repeat`
+    # times and each figure is the median of its runs; each ratio is of medians.
+    kinds = (("CSV", "rows.csv", "out.csv"), ("Parquet", "rows.parquet", "out.parquet"))
+    runs = {kind: [] for kind, _, _ in kinds}
+    for _ in range(repeat):
+        for kind, rows, out in kinds:
+            runs[kind].append(timed(folder / rows, folder / out))
+    results = {kind: (float(np.median([r[0] for r in rs])), float(np.median([r[1] for r in rs])), rs[0][2])
+               for kind, rs in runs.items()}
     parquet = pq.read_table(folder / "out.parquet")
     names = parquet.column_names
     text = pacsv.read_csv(folder / "out.csv", convert_options=pacsv.ConvertOptions(
@@ -61,19 +67,23 @@ def main(n: int) -> None:
                               pc_float(text.column(name)), equal_nan=True) for name in floats)
     load = os.getloadavg()[0]
     print(f"{n:,} rows, {len(names)} columns ({len(floats)} float64 result columns); load average {load:.1f} "
-          f"on {os.cpu_count()} cores (a shared machine: wall times are noisy)")
-    print(f"{'':10} {'wall [s]':>9} {'CPU [s]':>9} {'rows/s (wall)':>14} {'output [MB]':>12}")
+          f"on {os.cpu_count()} cores (a shared machine: wall times are noisy); median of {repeat} alternated runs")
+    print(f"{'':10} {'wall [s]':>9} {'CPU [s]':>9} {'rows/s (wall)':>14} {'output [MB]':>12}  wall of each run [s]")
     for kind, (wall, cpu, summary) in results.items():
         size = (folder / ("out.csv" if kind == "CSV" else "out.parquet")).stat().st_size / 1e6
-        print(f"{kind:10} {wall:9.2f} {cpu:9.2f} {summary.rows / wall:14,.0f} {size:12.1f}")
+        each = " ".join(f"{r[0]:.2f}" for r in runs[kind])
+        print(f"{kind:10} {wall:9.2f} {cpu:9.2f} {summary.rows / wall:14,.0f} {size:12.1f}  {each}")
     (cw, cc, _), (pw, pcpu, _) = results["CSV"], results["Parquet"]
     print(f"Parquet is {cw / pw:.2f}x faster in wall time, {cc / pcpu:.2f}x in CPU time; "
           f"same numbers in every result column: {same}")
-    # The engine's share (Aris's moments by table look-up, ~half the CPU time) is the same both
-    # ways; without it the reading and writing show more plainly.
-    quick = {kind: timed(folder / rows, folder / out, moments=False)
-             for kind, rows, out in (("CSV", "rows.csv", "quick.csv"), ("Parquet", "rows.parquet", "quick.parquet"))}
-    (cw, cc, _), (pw, pcpu, _) = quick["CSV"], quick["Parquet"]
+    # The engine's share (Aris's moments by table look-up) is the same both ways; without it
+    # the reading and writing show more plainly.
+    quick = {kind: [] for kind, _, _ in kinds}
+    for _ in range(repeat):
+        for kind, rows, out in kinds:
+            quick[kind].append(timed(folder / rows, folder / out.replace("out", "quick"), moments=False))
+    (cw, cc), (pw, pcpu) = ((float(np.median([r[0] for r in quick[k]])), float(np.median([r[1] for r in quick[k]])))
+                            for k in ("CSV", "Parquet"))
     print(f"--no-moments: CSV {cw:.2f} s wall / {cc:.2f} s CPU, Parquet {pw:.2f} s wall / {pcpu:.2f} s CPU: "
           f"{cw / pw:.2f}x in wall time, {cc / pcpu:.2f}x in CPU time")
 
@@ -109,4 +119,5 @@ def dask_scaling(n: int) -> None:
 
 if __name__ == "__main__":
     rows = int(sys.argv[1]) if len(sys.argv) > 1 and sys.argv[1].isdigit() else 1_000_000
-    dask_scaling(rows) if "--dask" in sys.argv else main(rows)
+    repeat = int(sys.argv[sys.argv.index("--repeat") + 1]) if "--repeat" in sys.argv else 3
+    dask_scaling(rows) if "--dask" in sys.argv else main(rows, repeat)

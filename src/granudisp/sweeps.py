@@ -228,20 +228,33 @@ def _csv_chunks(path: Path, source: str):
     return header_cells, chunks
 
 
+def _parquet_part(header, echo, rows, out) -> pa.Table:
+    """A computed chunk as the Parquet sink writes it (:func:`result_table`)."""
+    return result_table(echo, header, rows, out)
+
+
+def _csv_part(header, echo, rows, out) -> list[bytes]:
+    """A computed chunk as the CSV sink writes it: the lines of :func:`~granudisp.batch.compose`."""
+    cells = [pc.fill_null(c, "") for c in string_cells(pa.table(echo, names=[f"c{i}" for i in range(len(echo))]))]
+    return list(batch.compose(cells, header, rows, out))
+
+
 class _ParquetSink:
     """Result tables appended to one Parquet file (the schema of the first chunk)."""
+
+    part = staticmethod(_parquet_part)
 
     def __init__(self, handle, header):
         self.handle, self.header, self.writer = handle, header, None
 
-    def write(self, echo, rows, out):
+    def write(self, table: pa.Table):
         import pyarrow.parquet as pq
 
-        table = result_table(echo, self.header, rows, out)
         if self.writer is None:
-            # dictionary pages for the text columns only (a few distinct words each); on the float
-            # columns, unique in a sweep, trying a dictionary costs 3-4x the writer's CPU time
-            text = [field.name for field in table.schema if pa.types.is_string(field.type)]
+            # dictionary pages for the text columns of a few distinct words (regime, method,
+            # warnings ...); on unique columns (floats, labels) trying one costs 3-4x the writer's time
+            text = [field.name for field in table.schema if pa.types.is_string(field.type)
+                    and pc.count_distinct(table.column(field.name)).as_py() <= max(table.num_rows // 4, 16)]
             self.writer = pq.ParquetWriter(self.handle, table.schema, use_dictionary=text)
         self.writer.write_table(table)
 
@@ -253,24 +266,31 @@ class _ParquetSink:
 class _CsvSink:
     """The lines of ``granudisp batch``'s CSV (:func:`~granudisp.batch.compose`)."""
 
+    part = staticmethod(_csv_part)
+
     def __init__(self, handle, header):
         self.handle, self.header = handle, header
         handle.write(csvio._csv_line(batch.output_header(header)))
 
-    def write(self, echo, rows, out):
-        cells = [pc.fill_null(c, "") for c in string_cells(pa.table(echo, names=[f"c{i}" for i in range(len(echo))]))]
-        for buffer in batch.compose(cells, self.header, rows, out):
+    def write(self, lines: list[bytes]):
+        for buffer in lines:
             self.handle.write(buffer)
 
     def close(self):
         pass
 
 
-def _compute_remote(scene, header_cells, cells, options):
-    """One chunk on a dask worker: the header parsed there, then :func:`compute`."""
-    header = batch.parse_header(header_cells, "<rows>")
-    return compute(scene, header, cells, **options)
+def _chunk(scene, header, echo, cells, problems, options, part):
+    """One chunk computed and made ready for its sink (``part``: :func:`_parquet_part` or
+    :func:`_csv_part`): ``(rows, failed rows, part)``. Runs on a compute thread or a dask
+    worker, so the writer only writes."""
+    rows, out = compute(scene, header, cells, problems=problems, **options)
+    return len(rows.errors), int(np.count_nonzero(rows.errors != "")), part(header, echo, rows, out)
 
+
+def _chunk_remote(scene, header_cells, echo, cells, problems, options, part):
+    """:func:`_chunk` on a dask worker, the header parsed there."""
+    return _chunk(scene, batch.parse_header(header_cells, "<rows>"), echo, cells, problems, options, part)
 
 
 def _client(scheduler: str):
@@ -322,71 +342,64 @@ def run_batch(base, rows, output, method: str = "auto", taylor_ratio: float = sp
         client, cluster = _client(scheduler)
     counts = {"rows": 0, "failed": 0}
 
-    def sink_all(sink, writer):
-        written: collections.deque = collections.deque()
-
-        def take(echo, result):
-            # the writer thread formats and writes this chunk while the next one is computed
-            # (pyarrow releases the GIL); one chunk waits at most, so memory stays flat
-            rows_done, out = result
-            written.append(writer.submit(sink.write, echo, rows_done, out))
-            while len(written) > 1:
-                written.popleft().result()
-            counts["rows"] += len(rows_done.errors)
-            counts["failed"] += int(np.count_nonzero(rows_done.errors != ""))
-
-        try:
-            feed(take)
-            while written:
-                written.popleft().result()
-        finally:
-            for future in written:
-                future.cancel()
-
-    def feed(take):
-        """Each chunk's result, in order, to ``take``: computed here or on the cluster."""
+    def results(part):
+        """Each chunk's ``(rows, failed rows, part)`` (:func:`_chunk`), in order, computed here on
+        COMPUTE_THREADS threads (numpy and pyarrow release the GIL for most of a 50,000-row
+        chunk's work) or on the cluster (two chunks per worker). A few more chunks are in
+        flight than there are threads or workers, so memory stays flat. The distribution is
+        parallel inside (both threads per shape's eigendecompositions): its chunks go one at a time."""
+        pool = None
         if client is None:
-            # Chunks are computed on COMPUTE_THREADS threads (numpy and pyarrow release the GIL
-            # for most of a 50,000-row chunk's work) and taken in order; one more waits than
-            # there are threads, so memory stays flat. The distribution is already parallel
-            # inside (both threads per shape's eigendecompositions): its chunks go one at a time.
             threads = 1 if distribution else COMPUTE_THREADS
-            pending: collections.deque = collections.deque()
-            with ThreadPoolExecutor(max_workers=threads) as pool:
-                try:
-                    for echo, cells, problems in chunks:
-                        pending.append((echo, pool.submit(compute, scene, header, cells, problems=problems,
-                                                          **options)))
-                        while len(pending) > threads:
-                            echo_done, future = pending.popleft()
-                            take(echo_done, future.result())
-                    while pending:
-                        echo_done, future = pending.popleft()
-                        take(echo_done, future.result())
-                finally:
-                    for _, future in pending:
-                        future.cancel()
-            return
-        # at most two chunks per worker in flight: the cluster stays busy, the client's memory flat
-        in_flight = 2 * max(len(client.scheduler_info().get("workers", {})), 1)
-        waiting: collections.deque = collections.deque()
-        remote_scene = client.scatter(scene, broadcast=True)
-        for echo, cells, problems in chunks:
-            waiting.append((echo, client.submit(_compute_remote, remote_scene, header_cells, cells,
-                                                dict(options, problems=problems), pure=False)))
-            while len(waiting) > in_flight:
-                echo_done, future = waiting.popleft()
-                take(echo_done, future.result())
-        while waiting:
-            echo_done, future = waiting.popleft()
-            take(echo_done, future.result())
+            pool = ThreadPoolExecutor(max_workers=threads)
+            limit = threads
+
+            def submit(echo, cells, problems):
+                return pool.submit(_chunk, scene, header, echo, cells, problems, options, part)
+        else:
+            limit = 2 * max(len(client.scheduler_info().get("workers", {})), 1)
+            remote_scene = client.scatter(scene, broadcast=True)
+
+            def submit(echo, cells, problems):
+                return client.submit(_chunk_remote, remote_scene, header_cells, echo, cells, problems, options,
+                                     part, pure=False)
+        pending: collections.deque = collections.deque()
+        try:
+            for echo, cells, problems in chunks:
+                pending.append(submit(echo, cells, problems))
+                while len(pending) > limit:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for future in pending:
+                future.cancel()
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
+
+    def write_all(sink):
+        # the writer thread writes a chunk while the next ones are computed (pyarrow's Parquet
+        # writer releases the GIL); one chunk waits at most
+        written: collections.deque = collections.deque()
+        with ThreadPoolExecutor(max_workers=1) as writer:
+            try:
+                for rows_done, failed, part in results(sink.part):
+                    written.append(writer.submit(sink.write, part))
+                    while len(written) > 1:
+                        written.popleft().result()
+                    counts["rows"] += rows_done
+                    counts["failed"] += failed
+                while written:
+                    written.popleft().result()
+            finally:
+                for future in written:
+                    future.cancel()
 
     try:
         with open_output(str(output), "wb") as handle:
             sink = (_ParquetSink if is_parquet(output) else _CsvSink)(handle, header)
             try:
-                with ThreadPoolExecutor(max_workers=1) as writer:
-                    sink_all(sink, writer)
+                write_all(sink)
             finally:
                 sink.close()
     finally:

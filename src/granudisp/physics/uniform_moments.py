@@ -237,10 +237,11 @@ def tabulated_parts(family: str, alpha, tau):
         for k in np.unique(key):  # one coefficient block per (shape piece, time piece)
             rows = np.flatnonzero(key == k)
             here, local = np.unique(shape_inside[rows], return_inverse=True)
+            Tv_rows = Tv[rows]
             for i in range(3):
                 block = table[i, k // n_time, k % n_time]
                 partial = np.einsum("rk,kl->rl", Tu[here], block)[local]  # 25 x 29 once per shape
-                f[i, rows] = np.einsum("rl,rl->r", partial, Tv[rows])
+                f[i, rows] = np.einsum("rl,rl->r", partial, Tv_rows)
         N2, N3 = _normalisers(theta[inside])
         out[:, inside] = f * np.stack([N2, N3, N2 / _b3_weight(family, shapes)[shape_inside]])
     return out
