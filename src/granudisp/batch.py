@@ -43,7 +43,7 @@ from .physics import spreading
 from .physics.diffusivity import MODEL_ONLY_PARAMETERS, MODELS, unused_parameter, users_of
 from .physics.profiles import NAMED_SHAPES
 from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, ColumnResults, Result, ScenarioError, Scene,
-                    SceneColumns)
+                    SceneColumns, is_one_of)
 from .pipeline import row_errors, run
 from .report import warning_column
 from .safeio import open_output
@@ -314,8 +314,8 @@ def _unused_inputs(numeric, profile, model, base: Scene, given: _Given, verdict:
             continue
         users = users_of(path)
         if varies:
-            known = np.isin(model, list(MODELS))
-            unused = given[path] & known & ~np.isin(model, users)
+            known = is_one_of(model, MODELS)
+            unused = given[path] & known & ~is_one_of(model, users)
         elif base.diffusivity in users:
             continue
         else:

@@ -438,6 +438,15 @@ class ColumnResults:
         return None if np.isnan(x) else x
 
 
+def is_one_of(texts: np.ndarray, choices) -> np.ndarray:
+    """``np.isin(texts, choices)`` for an object array of str (a profile or model name per row),
+    at a few times less cost where all rows hold the same text, as a sweep's usually do."""
+    texts = np.asarray(texts)
+    if texts.size and (texts == texts.flat[0]).all():
+        return np.full(texts.shape, texts.flat[0] in list(choices))
+    return np.isin(texts, list(choices))
+
+
 def _no_notes(n: int) -> np.ndarray:
     notes = np.empty(n, dtype=object)
     notes[:] = [()] * n

@@ -118,10 +118,8 @@ def result_table(echo: list[pa.Array], header: list[batch.Column], rows: batch.R
             continue
         names.append(f.metadata["column"])
         if f.metadata["unit"] is None:
-            values = np.asarray(text_sources[f.name] if f.name in text_sources else getattr(out, f.name), dtype=object)
-            if f.name not in ("scenario", "kind"):
-                values = np.where(good, values, "")
-            arrays.append(pa.array(values, type=pa.string()))
+            values = text_sources[f.name] if f.name in text_sources else getattr(out, f.name)
+            arrays.append(_text_array(values, None if f.name in ("scenario", "kind") else good))
         else:
             values = np.where(good, np.asarray(getattr(out, f.name), dtype=float), np.nan)
             arrays.append(pa.array(values, type=pa.float64(), mask=np.isnan(values)))
@@ -133,6 +131,20 @@ def result_table(echo: list[pa.Array], header: list[batch.Column], rows: batch.R
     names.append("warnings")
     arrays.append(pa.array(warning_column(values, good), type=pa.string()))
     return pa.Table.from_arrays(arrays, names=names)
+
+
+def _text_array(values, good: np.ndarray | None = None) -> pa.Array:
+    """An object array of str as a string array, ``""`` where ``good`` is False. A column that
+    holds one text on every row (a sweep's profile, model, method ...) is built without
+    converting each cell."""
+    values = np.asarray(values, dtype=object)
+    if values.size and (values == values[0]).all():
+        array = pa.repeat(pa.scalar(values[0], pa.string()), values.size)
+    else:
+        array = pa.array(values, type=pa.string())
+    if good is not None and not good.all():
+        array = pc.if_else(pa.array(good), array, "")
+    return array
 
 
 def run_table(scene: Scene, table: pa.Table, source: str = "<table>", method: str = "auto",
