@@ -12,6 +12,7 @@ unit they come; the thresholds the engine's warnings and checks use live here wi
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -148,6 +149,19 @@ class SceneColumns:
 
     def __len__(self) -> int:
         return len(self.profile)
+
+    @cached_property
+    def on_table(self) -> np.ndarray:
+        """The rows whose profile is a table (a mask; computed once, as many steps ask)."""
+        return np.asarray(self.profile == "table", dtype=bool)
+
+    @cached_property
+    def rows_of_model(self) -> dict[str, np.ndarray]:
+        """``{model name: mask of its rows}`` for the models the rows use (computed once)."""
+        names = self.diffusivity
+        if names.size and (names == names[0]).all():  # a sweep's usual case: one model
+            return {names[0]: np.ones(names.shape, dtype=bool)}
+        return {name: np.asarray(names == name, dtype=bool) for name in sorted(set(names.tolist()))}
 
     def model_parameters(self, rows) -> ModelParameters:
         """The diffusivity models' inputs of the rows ``rows`` (a mask or an index)."""

@@ -61,9 +61,9 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
         errors = row_errors(columns, method)
     good = errors == ""
     out = ColumnResults.empty(n, errors)
-    out.alpha = np.where(columns.profile == "table", np.nan, col["alpha"])
+    out.alpha = np.where(columns.on_table, np.nan, col["alpha"])
     out.length = col["length"]
-    h = np.where(columns.profile == "table", np.nan, col["h"])
+    h = np.where(columns.on_table, np.nan, col["h"])
 
     # Valid but extreme inputs (a 1e306 m grain) can overflow a float in the closed forms, and
     # inf/inf follow: the row's warnings say so (report.warning_column checks every result
@@ -97,7 +97,7 @@ def _mean_speed(out, columns, good, h):
                                                     r["I0"], r["theta0"], r["theta2"])
         out.inertial_number[from_rheology] = rheology.inertial_number(r["incline"], r["I0"], r["theta0"],
                                                                       r["theta2"])
-    on_table = good & (columns.profile == "table")
+    on_table = good & columns.on_table
     if on_table.any():
         h[on_table], v_mean[on_table] = columns.table.h, columns.table.v_mean
     out.v_mean = np.where(good, v_mean, np.nan)
@@ -108,8 +108,11 @@ def _dispersion(out, columns, good, h, v_mean, method):
     """Step 2: diffusivity scale, depth mean and enhancement, one model and profile kind at a
     time: closed form (paper Eq. 17) where one exists and is allowed, quadrature otherwise."""
     for name, model in MODELS.items():
+        of_model = columns.rows_of_model.get(name)
+        if of_model is None:
+            continue
         for rows_are_table in (False, True):
-            rows = good & (columns.diffusivity == name) & ((columns.profile == "table") == rows_are_table)
+            rows = good & of_model & (columns.on_table == rows_are_table)
             if not rows.any():
                 continue
             use_closed = model.has_closed_form and not rows_are_table and method != "quadrature"
@@ -126,7 +129,7 @@ def _mixing_time(out, columns, good, h):
         mu = transverse.mixing_rates(out, columns, good, h)
         with np.errstate(divide="ignore"):
             out.t_mix = np.where(good & (mu > 0.0), h**2 / (out.D0 * mu), np.nan)
-        on_table = good & (columns.profile == "table")
+        on_table = good & columns.on_table
         if on_table.any():
             from .physics.table_modes import COARSE_TABLE
 
@@ -163,7 +166,7 @@ def _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments, distri
     release_z = col.get("release_z", np.full(len(columns), np.nan))
     # the moments at a finite time exist without a mixing time too (Savage–Dai alpha > 3)
     # the finite-time methods take the floor on the power family (its own basis, transverse.FloorShape)
-    supported = with_runout & ~((col["D_floor"] > 0.0) & (columns.profile == "table"))
+    supported = with_runout & ~((col["D_floor"] > 0.0) & columns.on_table)
     if moments:
         transverse.runout_moments(out, columns, supported, h, release_z)
     if distribution:
@@ -177,7 +180,7 @@ def flow_reach(out, columns, rows):
     ``v_surface = v̄ (1 + α)/α``, ``v_bed = 0`` (paper Eq. 16); a table: its values at the surface
     and at the bed."""
     reach = np.full(len(columns), np.nan)
-    on_table = rows & (columns.profile == "table")
+    on_table = rows & columns.on_table
     power = rows & ~on_table
     reach[power] = out.v_mean[power] * (1.0 + out.alpha[power]) / out.alpha[power] * out.t_advection[power]
     if on_table.any():

@@ -143,14 +143,14 @@ def mixing_rates(out, columns, good, h):
     """``mu_1`` (units of D0/h^2) for every good row, 0.0 where no finite mixing time exists."""
     n = len(columns)
     mu = np.full(n, np.nan)
-    power = good & (columns.profile != "table")
+    power = good & ~columns.on_table
     if power.any():
         from .physics.diffusivity import floor_ratio
 
         alpha, c, b = power_shapes(columns, power, h, out.v_mean)
         mu[power] = mixing.mixing_rates(alpha, c, b, floor=floor_ratio(columns.numeric["D_floor"][power],
                                                                          out.D0[power]))
-    on_table = good & (columns.profile == "table")
+    on_table = good & columns.on_table
     if on_table.any():
         mu[on_table] = [_table_rate(shape).mu for shape in table_shapes(columns, on_table, out.D0)]
     return mu
@@ -217,7 +217,7 @@ def runout_moments(out, columns, rows, h, release_z):
         tau_all[rows] = out.t_advection[rows] * out.D0[rows] / h[rows] ** 2
         Pe_all[rows] = out.v_mean[rows] * h[rows] / out.D0[rows]
     s0_all = _release_s_column(release_z, h)
-    model_rows = rows & ((columns.profile == "table") | floor_binds(out, columns, rows))  # their moment models
+    model_rows = rows & (columns.on_table | floor_binds(out, columns, rows))  # their moment models
     power_rows = rows & ~model_rows
     if power_rows.any():
         _power_family_moments(out, columns, power_rows, h, tau_all, Pe_all, s0_all)
@@ -483,7 +483,7 @@ def floor_binds(out, columns, rows):
 
     phi = floor_ratio(columns.numeric["D_floor"], out.D0)
     with np.errstate(invalid="ignore"):
-        return rows & (columns.profile != "table") & (phi > 0.0) & ~((columns.numeric["alpha"] <= 1.0) & (phi <= 1.0))
+        return rows & ~columns.on_table & (phi > 0.0) & ~((columns.numeric["alpha"] <= 1.0) & (phi <= 1.0))
 
 
 def row_shapes(out, columns, rows, h) -> dict:
@@ -493,7 +493,7 @@ def row_shapes(out, columns, rows, h) -> dict:
     from .physics.diffusivity import floor_ratio
 
     shapes = {}
-    table_rows = rows & (columns.profile == "table")
+    table_rows = rows & columns.on_table
     power_rows = rows & ~table_rows
     if power_rows.any():
         alpha, c, b = power_shapes(columns, power_rows, h, out.v_mean)
