@@ -95,12 +95,15 @@ def warning_column(values: dict, good) -> np.ndarray:
         for mask, text in rules:
             for i in np.flatnonzero(np.asarray(mask, dtype=bool) & good).tolist():
                 texts.setdefault(i, []).append(text(i))
+    column = np.full(n, "", dtype=object)
     computed = values.get("notes")  # the engine's own warnings (ColumnResults.notes: a tuple per row)
     if computed is not None:
-        for i in np.flatnonzero(good).tolist():
-            if computed[i]:
-                texts.setdefault(i, []).extend(computed[i])
-    column = np.full(n, "", dtype=object)
+        noted = good & np.fromiter(map(len, computed), dtype=np.intp, count=n).astype(bool)
+        for i in np.flatnonzero(noted).tolist():
+            if i in texts:
+                texts[i].extend(computed[i])
+            else:  # most noted rows have no other warning
+                column[i] = WARNING_SEPARATOR.join(computed[i])
     for i, row in texts.items():
         column[i] = WARNING_SEPARATOR.join(row)
     return column
