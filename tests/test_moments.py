@@ -518,6 +518,18 @@ def test_the_uniform_tables_give_the_same_digits_for_one_row_and_in_batch():
         v1, t1, _ = uniform_release_moments(alpha[i:i + 1], c[i:i + 1], b[i:i + 1], tau[i:i + 1] * spread[j],
                                             Pe[i:i + 1])
         assert (v1[0], t1[0]) == (v_many[j], t_many[j])
+    # alpha varying continuously (no repeat among the first 64 rows: each row its own shape),
+    # both families, short and long times
+    rng = np.random.default_rng(4)
+    n = 150
+    alpha = rng.uniform(0.1, 2.9, n)
+    c = (np.arange(n) % 3 == 0).astype(float)
+    b = 1.0 - c
+    tau, Pe = 10 ** rng.uniform(-3, 2.5, n), 10 ** rng.uniform(0, 4, n)
+    v_many, t_many, _ = uniform_release_moments(alpha, c, b, tau, Pe)
+    for i in range(n):
+        v1, t1, _ = uniform_release_moments(alpha[i:i + 1], c[i:i + 1], b[i:i + 1], tau[i:i + 1], Pe[i:i + 1])
+        assert (v1[0], t1[0]) == (v_many[i], t_many[i]), i
 
 
 def test_the_scale_of_D_is_a_change_of_time_and_other_shapes_are_solved_directly():

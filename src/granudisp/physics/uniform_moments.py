@@ -201,6 +201,24 @@ def _chebyshev_rows(u, degree):
     return T
 
 
+def _distinct(values):
+    """``(distinct, index)`` with ``values == distinct[index]`` when a sample of the first 64
+    repeats a value (a sweep over a few shapes); else ``(values, None)``, each value its own
+    (alpha varying continuously, where sorting and indexing would cost more than they save)."""
+    values = np.asarray(values)
+    sample = values[:64]
+    if values.size > sample.size and np.unique(sample).size == sample.size:
+        return values, None
+    distinct, index = np.unique(values, return_inverse=True)
+    return distinct, index.reshape(values.shape)
+
+
+def _of_rows(per_shape, index, rows=slice(None)):
+    """``per_shape`` (last axis over the distinct shapes) at ``rows`` of the rows: through
+    ``index`` (:func:`_distinct`), or directly where each row is its own shape (``index`` None)."""
+    return per_shape[..., rows] if index is None else per_shape[..., index[rows]]
+
+
 def tabulated_parts(family: str, alpha, tau):
     """``(S2, A3, B3)`` of the unit-scale family at rows (alpha, tau) inside the table
     (``THETA_SHORT <= mu_1 tau``, alpha in :data:`ALPHA_RANGE`); row by row the same arithmetic
@@ -213,35 +231,35 @@ def tabulated_parts(family: str, alpha, tau):
     table, constants = tables(family)
     alpha = np.asarray(alpha, dtype=float)
     tau = np.asarray(tau, dtype=float)
-    shapes, shape_of = np.unique(alpha, return_inverse=True)
-    shape_of = shape_of.reshape(alpha.shape)
-    theta = mixing_rate(family, shapes)[shape_of] * tau
+    shapes, shape_of = _distinct(alpha)
+    theta = _of_rows(mixing_rate(family, shapes), shape_of) * tau
     shape_piece, u = _piece(shape_variable(family, shapes), SHAPE_EDGES[family])
     Tu = _chebyshev_rows(u, SHAPE_DEGREE)  # one row per shape
     out = np.empty((3, alpha.size))
     long = theta >= THETA_LONG
     if long.any():
-        _, J, A, B = long_time_rates(family, shapes)
-        c = np.einsum("rk,frk->fr", Tu, constants[:, shape_piece, :])
-        c[2] /= _b3_weight(family, shapes)
-        rows = shape_of[long]
-        out[:, long] = np.stack([2.0 * J, A, B])[:, rows] * tau[long] + c[:, rows]
+        # the shapes of the long rows only, and each long row's place among them
+        wanted, place = (long, None) if shape_of is None else np.unique(shape_of[long], return_inverse=True)
+        _, J, A, B = long_time_rates(family, shapes[wanted])
+        c = np.einsum("rk,frk->fr", Tu[wanted], constants[:, shape_piece[wanted], :])
+        c[2] /= _b3_weight(family, shapes[wanted])
+        out[:, long] = _of_rows(np.stack([2.0 * J, A, B]), place) * tau[long] + _of_rows(c, place)
     inside = ~long
     if inside.any():
         time_piece, v = _piece(np.log(theta[inside]), X_EDGES)
         Tv = _chebyshev_rows(v, X_DEGREE)
-        shape_inside = shape_of[inside]
+        shape_inside = np.flatnonzero(inside) if shape_of is None else shape_of[inside]
         f = np.empty((3, Tv.shape[0]))
         n_time = len(X_EDGES) - 1
         key = shape_piece[shape_inside] * n_time + time_piece
         for k in np.unique(key):  # one coefficient block per (shape piece, time piece)
             rows = np.flatnonzero(key == k)
-            here, local = np.unique(shape_inside[rows], return_inverse=True)
+            here, local = _distinct(shape_inside[rows])
             Tv_rows = Tv[rows]
             for i in range(3):
                 block = table[i, k // n_time, k % n_time]
-                partial = np.einsum("rk,kl->rl", Tu[here], block)[local]  # 25 x 29 once per shape
-                f[i, rows] = np.einsum("rl,rl->r", partial, Tv_rows)
+                partial = np.einsum("rk,kl->rl", Tu[here], block)  # 25 x 29 once per shape
+                f[i, rows] = np.einsum("rl,rl->r", partial if local is None else partial[local], Tv_rows)
         N2, N3 = _normalisers(theta[inside])
         out[:, inside] = f * np.stack([N2, N3, N2 / _b3_weight(family, shapes)[shape_inside]])
     return out
@@ -280,21 +298,23 @@ def uniform_release_moments(alpha, c, b, tau, Pe):
     third = np.full(alpha.size, np.nan)
     error = np.full(alpha.size, np.nan)
     done = np.zeros(alpha.size, dtype=bool)
-    shapes, shape_of = np.unique(alpha, return_inverse=True)  # alpha-only parts once per shape
-    shape_of = shape_of.reshape(alpha.shape)
+    shapes, shape_of = _distinct(alpha)  # alpha-only parts once per shape
     for family, scale, rows in (("savage-dai", b, (c == 0.0) & (b > 0.0)), ("constant", c, (b == 0.0) & (c > 0.0))):
         lo, hi = ALPHA_RANGE[family]
         rows = rows & (alpha >= lo) & (alpha <= hi) & (tau > 0.0)
         # D -> k D: the unit-scale moments at (k tau, Pe/k)
         t, P = scale * tau, Pe / np.where(scale > 0.0, scale, 1.0)
-        rows &= mixing_rate(family, shapes)[shape_of] * t >= THETA_SHORT
+        rows &= _of_rows(mixing_rate(family, shapes), shape_of) * t >= THETA_SHORT
         if not rows.any():
             continue
         S2, A3, B3 = tabulated_parts(family, alpha[rows], t[rows])
-        used = np.unique(shape_of[rows])  # the shapes inside the table (the rates diverge outside)
-        mean_D = np.empty(shapes.size)
-        mean_D[used] = long_time_rates(family, shapes[used])[0]
-        mean_D = mean_D[shape_of[rows]]
+        if shape_of is None:
+            mean_D = long_time_rates(family, alpha[rows])[0]
+        else:  # the rates of the shapes inside the table only (they diverge outside)
+            used = np.unique(shape_of[rows])
+            mean_D = np.empty(shapes.size)
+            mean_D[used] = long_time_rates(family, shapes[used])[0]
+            mean_D = mean_D[shape_of[rows]]
         variance[rows] = P[rows] ** 2 * S2 + 2.0 * mean_D * t[rows]
         third[rows] = P[rows] ** 3 * A3 + P[rows] * B3
         error[rows] = TABLE_ERROR[family]
