@@ -584,3 +584,36 @@ def test_mixed_positions_compare_the_bases_by_their_moments(monkeypatch):
     assert 1e-9 < found.quantile_error < 1e-6
     with pytest.raises(AssertionError, match="mending"):
         dist.concentration(lay, 100.0, tau_at(lay, 10.0), at=[0.05, 0.5, 0.95])
+
+
+def test_one_blas_thread_restores_the_count_when_threads_overlap():
+    """OpenBLAS's thread count belongs to the process: batch threads entering and leaving the
+    one-thread section in any overlap must leave it as it was (it stuck at 1 before)."""
+    import threading
+
+    from granudisp.physics import distribution
+
+    control = distribution._openblas_threads()
+    if control is None:
+        pytest.skip("no OpenBLAS thread control in this numpy")
+    get, put = control
+    before = get()
+    put(2)
+    try:
+        entered = threading.Barrier(4)
+        seen = []
+
+        def work(delay):
+            with distribution._one_blas_thread():
+                entered.wait()
+                seen.append(get())
+                threading.Event().wait(delay)
+
+        threads = [threading.Thread(target=work, args=(0.01 * k,)) for k in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert seen == [1, 1, 1, 1] and get() == 2
+    finally:
+        put(before)

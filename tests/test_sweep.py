@@ -113,10 +113,13 @@ def test_number_columns_give_the_results_of_their_texts(scenarios_dir):
     result and message must be what the same cells as text give, edge values included:
     zero, -0, subnormal, overflow through the unit, infinities, NaN and null (not given)."""
     edges = [0.5, 0.0, -0.0, 5e-324, 1e308, np.inf, -np.inf, np.nan, None, -2.0, 2.0, 1e-300]
+    rng = np.random.default_rng(8)
+    ordinary = 10 ** rng.uniform(-1, 0.3, 20)  # good rows: their numbers must agree too
+    edges += ordinary.tolist()
     n = len(edges)
     table = pa.table({
         "flow.h [m]": pa.array(edges, type=pa.float64()),
-        "material.d [cm]": pa.array(edges[::-1], type=pa.float64()),
+        "material.d [cm]": pa.array(edges[:12][::-1] + (ordinary * 3).tolist(), type=pa.float64()),
         "flow.length [km]": pa.array([10.0, 1e306] + edges[2:], type=pa.float64()),
         "material.chi": pa.array([0.04] * (n - 2) + [np.nan, -1.0], type=pa.float64()),
         "flow.mean_speed": pa.array([3.0] + [None] * (n - 1), type=pa.float64()),  # no unit: an error
@@ -129,4 +132,6 @@ def test_number_columns_give_the_results_of_their_texts(scenarios_dir):
     assert as_numbers.num_rows == n
     for name in as_numbers.column_names[len(table.column_names):]:
         assert as_numbers.column(name).to_pylist() == as_text.column(name).to_pylist(), name
-    assert "bare number" in as_numbers.column("error").to_pylist()[0]  # mean speed without a unit
+    errors = as_numbers.column("error").to_pylist()
+    assert "bare number" in errors[0]  # mean speed without a unit
+    assert sum(e == "" for e in errors) >= 18  # the ordinary rows are good rows

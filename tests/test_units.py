@@ -367,4 +367,5 @@ def test_numeric_cells_get_the_verdicts_of_their_texts(numbers, dimension_and_un
     expected_values, expected_errors = units.to_si_many(text, dimension, header_unit=unit)
     np.testing.assert_array_equal(values, expected_values)  # nan where nan, otherwise identical bits
     assert np.array_equal(np.signbit(values), np.signbit(expected_values))
-    assert {i: str(e) for i, e in errors.items()} == {i: str(e) for i, e in expected_errors.items()}
+    assert {i: (e.kind, str(e)) for i, e in errors.items()} == \
+        {i: (e.kind, str(e)) for i, e in expected_errors.items()}

@@ -66,9 +66,10 @@ def run(columns: SceneColumns, method: Method = "auto", taylor_ratio: float = sp
     h = np.where(columns.on_table, np.nan, col["h"])
 
     # Valid but extreme inputs (a 1e306 m grain) can overflow a float in the closed forms, and
-    # inf/inf follow: the row's warnings say so (report.warning_column checks every result
-    # for inf, nan and zero), so numpy need not warn as well.
-    # (The physics modules' own tests still run with numpy's warnings as errors.)
+    # inf/inf follow. The row's warnings say so, not numpy: report.warning_column flags a
+    # non-finite or zero v_mean, D0, D_mean, Pe, D_eff, time scale or Taylor σ, and the moment
+    # and distribution steps note the rows they could not compute. (The physics modules' own
+    # tests still run with numpy's warnings as errors.)
     with np.errstate(all="ignore"):
         v_mean = _mean_speed(out, columns, good, h)  # fills h for table rows
         _dispersion(out, columns, good, h, v_mean, method)

@@ -41,8 +41,8 @@ from .scenario import load_scenario
 #: Rows computed at a time (and rows per task on a cluster): large enough that the per-chunk
 #: overhead (Python, pyarrow calls) is small, small enough that memory stays flat.
 CHUNK_ROWS = 50_000
-#: Threads computing chunks at once in a local Parquet run (one per core, at most 4: beyond the
-#: cores they only compete; see benchmarks/bench_parquet.py).
+#: Threads computing chunks at once in a local Parquet run: one per core, at most 4 (measured
+#: on 2 cores only, benchmarks/bench_parquet.py; much of a chunk's work holds the GIL).
 COMPUTE_THREADS = max(1, min(os.cpu_count() or 1, 4))
 #: File suffixes read and written as Parquet (anything else is CSV).
 PARQUET_SUFFIXES = (".parquet", ".pq")
@@ -359,10 +359,15 @@ def run_batch(base, rows, output, method: str = "auto", taylor_ratio: float = sp
         COMPUTE_THREADS threads (numpy and pyarrow release the GIL for most of a 50,000-row
         chunk's work) or on the cluster (two chunks per worker). A few more chunks are in
         flight than there are threads or workers, so memory stays flat. The distribution is
-        parallel inside (both threads per shape's eigendecompositions): its chunks go one at a time."""
+        parallel inside (both threads per shape's eigendecompositions): its chunks go one at a
+        time, in this thread, so Ctrl-C stops them at once (a chunk of it can take hours)."""
         pool = None
+        threads = 1 if distribution else COMPUTE_THREADS
+        if client is None and threads == 1:
+            for echo, cells, problems in chunks:
+                yield _chunk(scene, header, echo, cells, problems, options, part)
+            return
         if client is None:
-            threads = 1 if distribution else COMPUTE_THREADS
             pool = ThreadPoolExecutor(max_workers=threads)
             limit = threads
 

@@ -221,8 +221,9 @@ def _check_unit_syntax(unit: str) -> str | None:
     return problem
 
 
-#: Held while pint's registry or the process-wide warning filters are used: neither is thread-safe,
-#: and batch computes chunks on several threads.
+#: Held while a cell's unit is looked up in pint's registry and while the process-wide warning
+#: filters are changed to read a cell: neither is thread-safe, and batch reads chunks on several
+#: threads. (The one-scene paths, which run on one thread, do not take it.)
 _SHARED_STATE_LOCK = threading.Lock()
 
 
@@ -461,8 +462,9 @@ def to_si_many(cells, dimension: Dimension | None, header_unit: str | None = Non
     (value, or error kind and message) is exactly that of
     ``parse_quantity(cell, dimension, default_unit=header_unit, finite=finite)``.
 
-    ``cells``: a sequence of str (None counts as empty) or a pyarrow string array (chunked or
-    not). Plain numbers
+    ``cells``: a sequence of str (None counts as empty), a pyarrow string array (chunked or
+    not), or a pyarrow float64 array (a Parquet or DataFrame column: each number is read as its
+    shortest round-trip text would be, and null and NaN are empty cells). Plain numbers
     and ``number unit`` cells are read with pyarrow's regex and float cast; each distinct unit
     text is looked up once; the rare cells outside that form (and every wrong cell, for its
     message) go through :func:`parse_quantity`, once per distinct text. A header unit that

@@ -129,6 +129,7 @@ Everything is pure numpy; scipy (``special.ndtr``) only in the short-time kernel
 from __future__ import annotations
 
 import math
+import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import cache, cached_property, lru_cache, partial
@@ -418,6 +419,12 @@ def _openblas_threads():
     return None
 
 
+#: OpenBLAS's thread count belongs to the process, and batch computes chunks on several
+#: threads: the first thread in saves it and sets 1, the last one out restores it.
+_BLAS_LOCK = threading.Lock()
+_blas_users = {"count": 0, "before": None}
+
+
 @contextmanager
 def _one_blas_thread():
     control = _openblas_threads()
@@ -425,12 +432,18 @@ def _one_blas_thread():
         yield
         return
     get, put = control
-    before = get()
-    put(1)
+    with _BLAS_LOCK:
+        if _blas_users["count"] == 0:
+            _blas_users["before"] = get()
+            put(1)
+        _blas_users["count"] += 1
     try:
         yield
     finally:
-        put(before)
+        with _BLAS_LOCK:
+            _blas_users["count"] -= 1
+            if _blas_users["count"] == 0:
+                put(_blas_users["before"])
 
 
 def _eig_amplitudes(A, g):
