@@ -76,3 +76,49 @@ def test_cli_by_extension_and_a_file_that_is_not_parquet(sweep_files, scenarios_
         run_batch(base, fake, tmp_path / "x.parquet")
     result = CliRunner().invoke(main, ["batch", base, str(fake), "-o", str(tmp_path / "y.parquet")])
     assert result.exit_code == 2 and "not a Parquet file" in result.output
+
+
+def test_chunks_on_threads_come_back_in_order_and_equal_one_thread(sweep_files, scenarios_dir, tmp_path,
+                                                                   monkeypatch):
+    """Many chunks on several compute threads (each chunk's result table made on its thread):
+    the same file as one thread, Parquet and CSV out, the two bad rows where they belong."""
+    from granudisp import sweeps
+
+    base = scenarios_dir / "landslide.toml"
+    monkeypatch.setattr(sweeps, "CHUNK_ROWS", 23)  # 14 chunks of the 300 rows
+    outputs = {}
+    for threads in (1, 3):
+        monkeypatch.setattr(sweeps, "COMPUTE_THREADS", threads)
+        for suffix in ("parquet", "csv"):
+            out = tmp_path / f"t{threads}.{suffix}"
+            assert run_batch(base, sweep_files / "rows.parquet", out).failed == 2
+            outputs[threads, suffix] = out
+    assert pq.read_table(outputs[1, "parquet"]).equals(pq.read_table(outputs[3, "parquet"]))
+    assert outputs[1, "csv"].read_bytes() == outputs[3, "csv"].read_bytes()
+    labels = pq.read_table(outputs[3, "parquet"]).column("scenario").to_pylist()
+    assert labels == [f"r{i}" for i in range(300)]
+    errors = pq.read_table(outputs[3, "parquet"]).column("error").to_pylist()
+    assert [i for i, e in enumerate(errors) if e] == [5, 77]
+
+
+def test_a_failing_chunk_surfaces_and_leaves_no_output(sweep_files, scenarios_dir, tmp_path, monkeypatch):
+    """An exception in one chunk on a compute thread reaches the caller (no hang), and the
+    output file is not left half-written."""
+    from granudisp import sweeps
+
+    monkeypatch.setattr(sweeps, "CHUNK_ROWS", 23)
+    monkeypatch.setattr(sweeps, "COMPUTE_THREADS", 3)
+    real = sweeps.compute
+    calls = {"n": 0}
+
+    def failing(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise RuntimeError("chunk four fails")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sweeps, "compute", failing)
+    out = tmp_path / "broken.parquet"
+    with pytest.raises(RuntimeError, match="chunk four fails"):
+        run_batch(scenarios_dir / "landslide.toml", sweep_files / "rows.parquet", out)
+    assert not out.exists() and not list(tmp_path.iterdir())
