@@ -300,6 +300,25 @@ def _chunk(scene, header, echo, cells, problems, options, part):
     return len(rows.errors), int(np.count_nonzero(rows.errors != "")), part(header, echo, rows, out)
 
 
+def _in_order(chunks, submit, limit: int):
+    """The results of ``submit(echo, cells, problems)`` (a future) for each chunk, in order.
+    At most ``limit`` + 1 chunks are in flight, so memory stays flat; when the caller stops
+    early (an error, Ctrl-C), the chunks not yet started are cancelled. Threads here give
+    about 1.3x on 2 cores, not 2x: much of a chunk's work holds the GIL (text columns, the
+    warnings of each row, fancy indexing)."""
+    pending: collections.deque = collections.deque()
+    try:
+        for echo, cells, problems in chunks:
+            pending.append(submit(echo, cells, problems))
+            while len(pending) > limit:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+    finally:
+        for future in pending:
+            future.cancel()
+
+
 def _chunk_remote(scene, header_cells, echo, cells, problems, options, part):
     """:func:`_chunk` on a dask worker, the header parsed there."""
     return _chunk(scene, batch.parse_header(header_cells, "<rows>"), echo, cells, problems, options, part)
@@ -355,44 +374,24 @@ def run_batch(base, rows, output, method: str = "auto", taylor_ratio: float = sp
     counts = {"rows": 0, "failed": 0}
 
     def results(part):
-        """Each chunk's ``(rows, failed rows, part)`` (:func:`_chunk`), in order, computed here on
-        COMPUTE_THREADS threads (numpy and pyarrow release the GIL for most of a 50,000-row
-        chunk's work) or on the cluster (two chunks per worker). A few more chunks are in
-        flight than there are threads or workers, so memory stays flat. The distribution is
-        parallel inside (both threads per shape's eigendecompositions): its chunks go one at a
-        time, in this thread, so Ctrl-C stops them at once (a chunk of it can take hours)."""
-        pool = None
+        """Each chunk's ``(rows, failed rows, part)`` (:func:`_chunk`), in order: on the cluster
+        (two chunks per worker in flight), on COMPUTE_THREADS threads here, or, for the
+        distribution, in this thread one at a time (that step is parallel inside, and Ctrl-C
+        must stop a chunk of it at once: one can take hours)."""
         threads = 1 if distribution else COMPUTE_THREADS
-        if client is None and threads == 1:
+        if client is not None:
+            remote_scene = client.scatter(scene, broadcast=True)
+            workers = max(len(client.scheduler_info().get("workers", {})), 1)
+            yield from _in_order(chunks, lambda echo, cells, problems: client.submit(
+                _chunk_remote, remote_scene, header_cells, echo, cells, problems, options, part, pure=False),
+                2 * workers)
+        elif threads == 1:
             for echo, cells, problems in chunks:
                 yield _chunk(scene, header, echo, cells, problems, options, part)
-            return
-        if client is None:
-            pool = ThreadPoolExecutor(max_workers=threads)
-            limit = threads
-
-            def submit(echo, cells, problems):
-                return pool.submit(_chunk, scene, header, echo, cells, problems, options, part)
         else:
-            limit = 2 * max(len(client.scheduler_info().get("workers", {})), 1)
-            remote_scene = client.scatter(scene, broadcast=True)
-
-            def submit(echo, cells, problems):
-                return client.submit(_chunk_remote, remote_scene, header_cells, echo, cells, problems, options,
-                                     part, pure=False)
-        pending: collections.deque = collections.deque()
-        try:
-            for echo, cells, problems in chunks:
-                pending.append(submit(echo, cells, problems))
-                while len(pending) > limit:
-                    yield pending.popleft().result()
-            while pending:
-                yield pending.popleft().result()
-        finally:
-            for future in pending:
-                future.cancel()
-            if pool is not None:
-                pool.shutdown(wait=True, cancel_futures=True)
+            with ThreadPoolExecutor(max_workers=threads) as pool:
+                yield from _in_order(chunks, lambda echo, cells, problems: pool.submit(
+                    _chunk, scene, header, echo, cells, problems, options, part), threads)
 
     def write_all(sink):
         # the writer thread writes a chunk while the next ones are computed (pyarrow's Parquet
