@@ -43,8 +43,9 @@ DISPLAY_UNITS = {
 
 
 def readable_many(values, si_unit: str) -> list[str]:
-    """:func:`readable` of every value of an array, the same texts, at a tenth of the cost per
-    value (the unit is chosen for all values at once): for batch warnings on many rows."""
+    """:func:`readable` of every value of an array, the same texts, at about half the cost per
+    value (the unit is chosen for all values at once; formatting each number is the rest): for
+    batch warnings on many rows."""
     import numpy as np
 
     values = np.asarray(values, dtype=float).ravel()
