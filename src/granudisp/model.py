@@ -159,8 +159,9 @@ class SceneColumns:
     def rows_of_model(self) -> dict[str, np.ndarray]:
         """``{model name: mask of its rows}`` for the models the rows use (computed once)."""
         names = self.diffusivity
-        if names.size and (names == names[0]).all():  # a sweep's usual case: one model
-            return {names[0]: np.ones(names.shape, dtype=bool)}
+        one = the_one_text(names)  # a sweep's usual case: one model
+        if one is not None:
+            return {one: np.ones(names.shape, dtype=bool)}
         return {name: np.asarray(names == name, dtype=bool) for name in sorted(set(names.tolist()))}
 
     def model_parameters(self, rows) -> ModelParameters:
@@ -452,12 +453,20 @@ class ColumnResults:
         return None if np.isnan(x) else x
 
 
+def the_one_text(texts: np.ndarray) -> str | None:
+    """The text every row of an object array of str holds (a sweep's profile, model, method
+    ...), or None when they differ or there is no row: the rows need no text-by-text work then."""
+    texts = np.asarray(texts)
+    return texts.flat[0] if texts.size and (texts == texts.flat[0]).all() else None
+
+
 def is_one_of(texts: np.ndarray, choices) -> np.ndarray:
     """``np.isin(texts, choices)`` for an object array of str (a profile or model name per row),
-    at a few times less cost where all rows hold the same text, as a sweep's usually do."""
+    at a few times less cost where all rows hold the same text (:func:`the_one_text`)."""
     texts = np.asarray(texts)
-    if texts.size and (texts == texts.flat[0]).all():
-        return np.full(texts.shape, texts.flat[0] in list(choices))
+    one = the_one_text(texts)
+    if one is not None:
+        return np.full(texts.shape, one in list(choices))
     return np.isin(texts, list(choices))
 
 

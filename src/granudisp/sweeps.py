@@ -31,7 +31,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from . import batch, csvio
-from .model import ColumnResults, Result, Scene
+from .model import ColumnResults, Result, Scene, the_one_text
 from .physics import spreading
 from .pipeline import row_errors, run
 from .report import warning_column
@@ -138,8 +138,9 @@ def _text_array(values, good: np.ndarray | None = None) -> pa.Array:
     holds one text on every row (a sweep's profile, model, method ...) is built without
     converting each cell."""
     values = np.asarray(values, dtype=object)
-    if values.size and (values == values[0]).all():
-        array = pa.repeat(pa.scalar(values[0], pa.string()), values.size)
+    one = the_one_text(values)
+    if one is not None:
+        array = pa.repeat(pa.scalar(one, pa.string()), values.size)
     else:
         array = pa.array(values, type=pa.string())
     if good is not None and not good.all():
@@ -300,16 +301,16 @@ def _chunk(scene, header, echo, cells, problems, options, part):
     return len(rows.errors), int(np.count_nonzero(rows.errors != "")), part(header, echo, rows, out)
 
 
-def _in_order(chunks, submit, limit: int):
-    """The results of ``submit(echo, cells, problems)`` (a future) for each chunk, in order.
-    At most ``limit`` + 1 chunks are in flight, so memory stays flat; when the caller stops
-    early (an error, Ctrl-C), the chunks not yet started are cancelled. Threads here give
-    about 1.3x on 2 cores, not 2x: much of a chunk's work holds the GIL (text columns, the
-    warnings of each row, fancy indexing)."""
+def _in_order(items, submit, limit: int):
+    """The results of ``submit(item)`` (a future) for each item, in order: chunks to compute
+    threads or dask workers, computed chunks to the writer. At most ``limit`` + 1 items are in
+    flight, so memory stays flat; when the caller stops early (an error, Ctrl-C), the items not
+    yet started are cancelled. Compute threads give about 1.3x on 2 cores, not 2x: much of a
+    chunk's work holds the GIL (text columns, the warnings of each row, fancy indexing)."""
     pending: collections.deque = collections.deque()
     try:
-        for echo, cells, problems in chunks:
-            pending.append(submit(echo, cells, problems))
+        for item in items:
+            pending.append(submit(item))
             while len(pending) > limit:
                 yield pending.popleft().result()
         while pending:
@@ -382,34 +383,28 @@ def run_batch(base, rows, output, method: str = "auto", taylor_ratio: float = sp
         if client is not None:
             remote_scene = client.scatter(scene, broadcast=True)
             workers = max(len(client.scheduler_info().get("workers", {})), 1)
-            yield from _in_order(chunks, lambda echo, cells, problems: client.submit(
-                _chunk_remote, remote_scene, header_cells, echo, cells, problems, options, part, pure=False),
-                2 * workers)
+            yield from _in_order(chunks, lambda chunk: client.submit(
+                _chunk_remote, remote_scene, header_cells, *chunk, options, part, pure=False), 2 * workers)
         elif threads == 1:
             for echo, cells, problems in chunks:
                 yield _chunk(scene, header, echo, cells, problems, options, part)
         else:
             with ThreadPoolExecutor(max_workers=threads) as pool:
-                yield from _in_order(chunks, lambda echo, cells, problems: pool.submit(
-                    _chunk, scene, header, echo, cells, problems, options, part), threads)
+                yield from _in_order(chunks, lambda chunk: pool.submit(
+                    _chunk, scene, header, *chunk, options, part), threads)
+
+    def counted(sink):
+        for rows_done, failed, part in results(sink.part):
+            counts["rows"] += rows_done
+            counts["failed"] += failed
+            yield part
 
     def write_all(sink):
         # the writer thread writes a chunk while the next ones are computed (pyarrow's Parquet
         # writer releases the GIL); one chunk waits at most
-        written: collections.deque = collections.deque()
         with ThreadPoolExecutor(max_workers=1) as writer:
-            try:
-                for rows_done, failed, part in results(sink.part):
-                    written.append(writer.submit(sink.write, part))
-                    while len(written) > 1:
-                        written.popleft().result()
-                    counts["rows"] += rows_done
-                    counts["failed"] += failed
-                while written:
-                    written.popleft().result()
-            finally:
-                for future in written:
-                    future.cancel()
+            for _ in _in_order(counted(sink), lambda part: writer.submit(sink.write, part), 1):
+                pass
 
     try:
         with open_output(str(output), "wb") as handle:
