@@ -227,6 +227,11 @@ PARALLEL_FROM = 8
 DECAY_ELEMENTS = 1 << 22
 #: Wavenumbers whose matrices are built and decomposed at once.
 EIG_BLOCK = 128
+#: Matrix elements of the stack one matrix exponential takes at once (:func:`_fixed_time_terms`):
+#: 16 matrices of 32 x 32 (256 kB a complex array) stay in the cache and in malloc's free lists;
+#: measured, 64 wavenumbers of 25, 32 and 39 modes: 16, 35 and 44 ms in one stack, 13, 23 and
+#: 31 ms in stacks of 16 to 26, 14, 23 and 31 ms in stacks of 8 (one thread).
+EXPM_ELEMENTS = 1 << 14
 
 
 # ------------------------------------------------------------------------------ layers
@@ -372,7 +377,14 @@ SLAVED_ABOVE = 1e3
 
 
 def _modal_terms(model: MomentModel, Pe: float, k, tau_min: float):
-    """Eigenvalues ``lam`` (K, n) and amplitudes ``amp`` of ``e0^T exp(-tau A(k)) g``.
+    """Eigenvalues ``lam`` (K, n) and amplitudes ``amp`` of ``e0^T exp(-tau A(k)) g`` for every
+    ``tau >= tau_min`` (the matrices of :func:`_reduced_matrices`)."""
+    return _eig_amplitudes(*_reduced_matrices(model, Pe, k, tau_min))
+
+
+def _reduced_matrices(model: MomentModel, Pe: float, k, tau_min: float):
+    """``A(k) = diag(rates) + k^2 Dm + i k Pe W`` (K, n, n) and the release ``g`` (K, n) on the
+    modes that are not slaved.
 
     The modes with rates above ``R = SLAVED_ABOVE * max(k Pe max|W|, k^2 max Dm, 1/tau_min, mu_1)``
     are eliminated: ``A_eff = A_ss - A_sf diag(1/mu_f) A_fs`` and ``g_eff = g_s - A_sf g_f/mu_f``.
@@ -383,15 +395,23 @@ def _modal_terms(model: MomentModel, Pe: float, k, tau_min: float):
                 1.0 / tau_min, float(rates[1]))
     slow = rates <= SLAVED_ABOVE * scale
     n = int(np.count_nonzero(slow))  # rates ascend: the slow modes come first
-    C = (k**2)[:, None, None] * model.Dm[None] + 1j * (k * Pe)[:, None, None] * model.W[None]
-    A = C[:, :n, :n] + np.diag(rates[:n]).astype(complex)[None]
+    k2, kPe = (k**2)[:, None, None], (k * Pe)[:, None, None]
+
+    def block(rows, cols):  # k^2 Dm + i k Pe W on those modes, real and imaginary parts apart
+        out = np.empty((k.size, rows.stop - rows.start, cols.stop - cols.start), complex)
+        out.real = k2 * model.Dm[rows, cols]
+        out.imag = kPe * model.W[rows, cols]
+        return out
+
+    kept, slaved = slice(0, n), slice(n, rates.size)
+    A = block(kept, kept)
+    A.real += np.diag(rates[:n])
     g = np.broadcast_to(model.g[:n].astype(complex), (k.size, n)).copy()
     if n < rates.size:
-        inverse = 1.0 / rates[n:]
-        A_sf = C[:, :n, n:]
-        A = A - np.einsum("kif,f,kfj->kij", A_sf, inverse, C[:, n:, :n])
-        g = g - np.einsum("kif,f->ki", A_sf, inverse * model.g[n:])
-    return _eig_amplitudes(A, g)
+        A_sf = block(kept, slaved) * (1.0 / rates[n:])
+        A -= A_sf @ block(slaved, kept)
+        g -= A_sf @ model.g[n:]
+    return A, g
 
 
 @cache
@@ -478,6 +498,89 @@ def _pool():
         _POOL.clear()
         _POOL[pid] = ThreadPoolExecutor(max_workers=THREADS, thread_name_prefix="granudisp-eig")
     return _POOL[pid]
+
+
+#: Coefficients of the [13/13] Pade approximant of exp (Higham, SIAM J. Matrix Anal. Appl. 26,
+#: 1179, 2005, and 31, 970, 2009), and the 1-norm up to which it is exact to double precision.
+PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+          129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+          40840800.0, 960960.0, 16380.0, 182.0, 1.0)
+PADE13_THETA = 5.371920351148152
+
+
+def _exp_first_row(X, g, squarings: int):
+    """``e0^T exp(X) g`` for a stack ``X`` (K, n, n), ``g`` (K, n): scaling and squaring with the
+    [13/13] Pade approximant, ``X / 2^squarings`` having 1-norms at most :data:`PADE13_THETA`.
+
+    Why not Higham's bound on the backward error alone: here ``-X = tau A(k)`` has a Hermitian
+    part ``tau (diag(rates) + k^2 Dm) >= 0`` (``W``, ``Dm`` symmetric, D >= 0), so ``exp(X/2^s)``
+    is a contraction and the squarings cannot amplify rounding; the result is exact to about
+    ``eps ||X||`` (measured against 40-digit mpmath.expm: 1e-12 .. 4e-11 at the lowest
+    wavenumbers, as the eigendecomposition's). The last squaring is two matrix-vector products
+    (only row 0 and ``g`` are wanted)."""
+    K, n = X.shape[0], X.shape[-1]
+    if squarings:
+        X = X * 0.5**squarings
+    X2 = X @ X
+    X4 = X2 @ X2
+    X6 = X4 @ X2
+    as_real = lambda Y: Y.view(np.float64)  # noqa: E731  (real coefficients: half the work of complex ones)
+
+    def combination(c6, c4, c2, c0):
+        """``c6 X6 + c4 X4 + c2 X2 + c0 I`` (complex, K x n x n)."""
+        out = np.empty_like(X)
+        np.multiply(as_real(X6), c6, out=as_real(out))
+        for power, c in ((X4, c4), (X2, c2)):
+            out_real = as_real(out)
+            out_real += c * as_real(power)
+        out.reshape(K, n * n)[:, ::n + 1] += c0
+        return out
+
+    b = PADE13
+    U = X @ (X6 @ combination(b[13], b[11], b[9], 0.0) + combination(b[7], b[5], b[3], b[1]))
+    V = X6 @ combination(b[12], b[10], b[8], 0.0) + combination(b[6], b[4], b[2], b[0])
+    R = np.linalg.solve(V - U, V + U)
+    spare = np.empty_like(R)  # squared into in turn: a fresh array a step cost as much as the product
+    for _ in range(squarings - 1):
+        np.matmul(R, R, out=spare)
+        R, spare = spare, R
+    if squarings:  # e0^T R R g
+        return np.einsum("kj,kj->k", R[:, 0, :], np.einsum("kij,kj->ki", R, g))
+    return np.einsum("kj,kj->k", R[:, 0, :], g)
+
+
+def _fixed_time_terms(model: MomentModel, Pe: float, k, tau: float):
+    """``e0^T exp(-tau A(k)) g`` (K,) at the one time ``tau``: about twice as cheap as the
+    eigendecomposition (measured on this machine, 25 and 33 modes: 0.32 against 0.82 ms and
+    0.55 against 1.4 ms a matrix, CPU), and unaffected by the ill-conditioned eigenvectors near
+    exceptional points; the stack split over :data:`THREADS` threads like
+    :func:`_eig_amplitudes`."""
+    A, g = _reduced_matrices(model, Pe, k, tau)
+    X = -tau * A
+    # each matrix its own scaling, so that its value does not depend on the others in the stack
+    # or on the threads; those of one scaling together, in stacks of EXPM_ELEMENTS elements
+    norms = np.max(np.sum(np.abs(X), axis=-2), axis=-1)
+    if not np.all(np.isfinite(norms)):
+        raise np.linalg.LinAlgError("Array must not contain infs or NaNs")  # as np.linalg.eig says
+    squarings = np.ceil(np.log2(np.maximum(norms, PADE13_THETA) / PADE13_THETA)).astype(int)
+    stack = max(1, EXPM_ELEMENTS // (X.shape[1] * X.shape[1]))
+    jobs = []
+    for count in np.unique(squarings):
+        rows = np.flatnonzero(squarings == count)
+        parts = -(-math.ceil(rows.size / stack) // THREADS) * THREADS  # a multiple of the threads: even shares
+        jobs += [part for part in np.array_split(rows, parts) if part.size]
+    out = np.empty(k.size, complex)
+
+    def one(rows):
+        out[rows] = _exp_first_row(X[rows], g[rows], int(squarings[rows[0]]))
+
+    with _one_blas_thread():
+        if THREADS < 2 or k.size < PARALLEL_FROM:
+            for job in jobs:
+                one(job)
+        else:
+            list(_pool().map(one, jobs))
+    return out
 
 
 class _SharedModes:
@@ -731,6 +834,42 @@ class _BranchTransform(_Transform):
         super().extend(J)
 
 
+@dataclass
+class _FixedTimeTransform:
+    """``cbar_hat(k_j, tau)`` for k_j = 2 pi j / P at one time ``tau`` (what one distribution
+    needs), by the matrix exponential (:func:`_fixed_time_terms`) instead of the modal terms of
+    :class:`_Transform`, whose eigendecompositions pay for every other time."""
+
+    model: MomentModel
+    Pe: float
+    period: float
+    tau: float
+    values: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+
+    def extend(self, J: int):
+        """Compute the coefficients up to j = J (those not yet computed), in blocks of
+        :data:`EIG_BLOCK` wavenumbers (the matrices' memory, as in :meth:`_Transform.extend`)."""
+        start = self.values.size
+        for first in range(start, J + 1, EIG_BLOCK):
+            j = np.arange(first, min(first + EIG_BLOCK, J + 1))
+            block = _fixed_time_terms(self.model, self.Pe, 2.0 * np.pi * j / self.period, self.tau)
+            self.values = np.concatenate([self.values, block])
+
+    def at(self, tau, J: int, first: int = 0):
+        """Coefficients (J+1 - first, 1) at ``tau``, which must be the transform's time."""
+        if not np.all(np.asarray(tau) == self.tau):
+            raise ValueError("a fixed-time transform is evaluated at its own time only")
+        return self.values[first:J + 1, None]
+
+
+def _transform_at(model: MomentModel, Pe: float, period: float, tau: float):
+    """The transform for the one time ``tau``: the branch transform past :data:`BRANCH_FROM`
+    mixing times, else :class:`_FixedTimeTransform`."""
+    if tau * float(model.rates[1]) >= BRANCH_FROM:
+        return _BranchTransform(model, Pe, period, tau)
+    return _FixedTimeTransform(model, Pe, period, tau)
+
+
 def _transform(model: MomentModel, Pe: float, period: float, tau_min: float, shared: _SharedModes | None = None,
                rung: int = 0) -> _Transform:
     """The branch transform where every time is past :data:`BRANCH_FROM` mixing times (cheap:
@@ -899,7 +1038,10 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
         found = series.quantile(at)
         return found, np.interp(found, series.X, series.density)
 
-    transform = _transform(layer.model, Pe, P, tau)
+    # positions: the matrix exponential at tau (twice as cheap; its rounding, ~1e-11 of the
+    # low coefficients on the finest bases, is far inside their 1e-7 sd); the whole curve, with
+    # CDF tolerances down to 1e-12, keeps the eigendecompositions (rounding ~1e-14)
+    transform = _transform(layer.model, Pe, P, tau) if at is None else _transform_at(layer.model, Pe, P, tau)
     changes, stages, previous, settled, J_mass, tail_mass = [], [], None, math.nan, None, math.nan
     for J in (TERMS if at is None else POSITION_TERMS):
         transform.extend(J)
@@ -970,7 +1112,7 @@ def _checked_positions(layer: Layer, Pe: float, P: float, tau: float, phi, J_mas
     them, plus what the mended terms' relative change, applied to the rest of the series (whose
     CDF weight is at most ``tail_mass``), could still move them. ``positions`` the function giving
     the positions and the density there; ``before``, ``density`` its values for ``phi``."""
-    fine = _transform(layer.check, Pe, P, tau)
+    fine = _transform_at(layer.check, Pe, P, tau)
     fine.extend(J_mass)
     low = fine.at(tau, J_mass)[:, 0]
     mended = phi.copy()
