@@ -617,3 +617,84 @@ def test_one_blas_thread_restores_the_count_when_threads_overlap():
         assert seen == [1, 1, 1, 1] and get() == 2
     finally:
         put(before)
+
+
+# ------------------------------------------------------- the positions' matrix exponential
+def _table_model():
+    s = np.linspace(0.0, 1.0, 21)
+    w = 1.0 / 1.5 - (2.5 / 1.5) * s**1.5
+    Dt = 0.2 + 0.8 * s
+    return dist.table_layer(s, w, Dt[:-1], Dt[1:], check=False)
+
+
+EXPM_CASES = [((1.5, 0.0, 1.0), None, 1.0, 100.0), ((1.5, 0.0, 1.0), 1.0, 0.3, 1e4),
+              ((0.8, 0.2, 0.8), 1.0, 1e-5, 1e4), ((2.5, 0.0, 1.0), None, 10.0, 100.0),
+              ((1.0, 1.0, 0.0), 1.0, 1e-3, 100.0), ("table", None, 0.16, 6e3), ("floor", 0.5, 3.0, 300.0)]
+
+
+@pytest.mark.parametrize("shape, release, tau_mu, Pe", EXPM_CASES)
+def test_the_matrix_exponential_gives_the_modal_coefficients_at_one_time(shape, release, tau_mu, Pe):
+    # The positions mode takes cbar_hat(k, tau) = e0^T exp(-tau A(k)) g by scaling and squaring
+    # (_fixed_time_terms); the curve and the residence time by the eigendecomposition
+    # (_modal_terms), on the same matrices. Their rounding is of the same size: the slowest modes
+    # carry about 2^s eps after s = log2(||tau A|| / 5.37) squarings (s = 14..20 here, 4e-12 ..
+    # 2.3e-10; measured against 40-digit mpmath.expm, both methods 1e-13 .. 8e-11 on such
+    # scenes, and 1.2e-10 apart at s = 20), so they agree to 4 * 2^s eps. 301 wavenumbers:
+    # stacks of unequal sizes and scalings, on both threads.
+    if shape == "table":
+        lay = _table_model()
+    elif shape == "floor":
+        lay = dist.floor_layer(2.0, 0.05, release_s=release, check=False)
+    else:
+        lay = layer(shape, release, check=False)
+    tau = tau_at(lay, tau_mu)
+    a, b = dist._window(lay, Pe, tau)
+    k = 2.0 * np.pi * np.arange(301) / (b - a)
+    fixed = dist._fixed_time_terms(lay.model, Pe, k, tau)
+    lam, amp = dist._modal_terms(lay.model, Pe, k, tau)
+    modal = np.sum(amp * np.exp(-tau * lam), axis=1)
+    A, _ = dist._reduced_matrices(lay.model, Pe, k, tau)
+    squarings = math.ceil(math.log2(float(np.max(np.sum(np.abs(tau * A), axis=-2))) / dist.PADE13_THETA))
+    rounding = 2.0**squarings * np.finfo(float).eps
+    assert np.max(np.abs(fixed - modal)) < 4.0 * rounding
+    assert abs(fixed[0] - 1.0) < 4.0 * rounding  # the mass (k = 0)
+    assert np.abs(fixed[-1]) < 1e-3  # the series has decayed over the range: its tail is covered too
+
+
+def test_the_matrix_exponential_matches_a_high_precision_reference():
+    # Independent of the eigendecomposition: 30-digit mpmath.expm of the same (slaved) matrices,
+    # a Bagnold surface release at Pe = 1e4 before mixing (||tau A|| ~ 1e5: 15 squarings), at a
+    # low, a middle and a high wavenumber. Tolerance 1e-11: the squarings' 2^15 eps = 4e-12
+    # (measured 1e-12, 4e-13, 5e-17).
+    mpmath = pytest.importorskip("mpmath")
+    lay = layer((1.5, 0.0, 1.0), 1.0, check=False)
+    Pe, tau = 1e4, tau_at(lay, 0.3)
+    a, b = dist._window(lay, Pe, tau)
+    k = 2.0 * np.pi * np.array([1.0, 16.0, 64.0]) / (b - a)
+    A, g = dist._reduced_matrices(lay.model, Pe, k, tau)
+    fixed = dist._fixed_time_terms(lay.model, Pe, k, tau)
+    with mpmath.workdps(30):
+        for i in range(k.size):
+            E = mpmath.expm(mpmath.matrix((-tau * A[i]).tolist()))
+            reference = complex(mpmath.fsum(E[0, m] * mpmath.mpc(g[i, m]) for m in range(g.shape[1])))
+            assert abs(fixed[i] - reference) < 1e-11
+
+
+def test_the_matrix_exponential_of_a_wavenumber_does_not_depend_on_threads_or_stacks(monkeypatch):
+    # Each matrix is scaled by its own norm, so its coefficient is the same bits whichever
+    # stack and thread it is computed in (the same digits in batch and estimate, on any machine).
+    lay = layer((1.5, 0.0, 1.0), 1.0, check=False)
+    Pe, tau = 100.0, tau_at(lay, 0.03)
+    k = 2.0 * np.pi * np.arange(97) / 3.0
+    both = dist._fixed_time_terms(lay.model, Pe, k, tau)
+    monkeypatch.setattr(dist, "THREADS", 1)
+    one = dist._fixed_time_terms(lay.model, Pe, k, tau)
+    monkeypatch.setattr(dist, "EXPM_ELEMENTS", 1 << 10)
+    small = dist._fixed_time_terms(lay.model, Pe, k, tau)
+    assert np.array_equal(both, one) and np.array_equal(both, small)
+
+
+def test_the_matrix_exponential_refuses_a_non_finite_matrix():
+    lay = layer((1.5, 0.0, 1.0), check=False)
+    with pytest.raises(np.linalg.LinAlgError), np.errstate(invalid="ignore"):  # 0 * inf: the pipeline's errstate
+        dist._fixed_time_terms(lay.model, math.inf, np.array([0.0, 1.0]), 1.0)

@@ -512,12 +512,12 @@ def _exp_first_row(X, g, squarings: int):
     """``e0^T exp(X) g`` for a stack ``X`` (K, n, n), ``g`` (K, n): scaling and squaring with the
     [13/13] Pade approximant, ``X / 2^squarings`` having 1-norms at most :data:`PADE13_THETA`.
 
-    Why not Higham's bound on the backward error alone: here ``-X = tau A(k)`` has a Hermitian
-    part ``tau (diag(rates) + k^2 Dm) >= 0`` (``W``, ``Dm`` symmetric, D >= 0), so ``exp(X/2^s)``
-    is a contraction and the squarings cannot amplify rounding; the result is exact to about
-    ``eps ||X||`` (measured against 40-digit mpmath.expm: 1e-12 .. 4e-11 at the lowest
-    wavenumbers, as the eigendecomposition's). The last squaring is two matrix-vector products
-    (only row 0 and ``g`` are wanted)."""
+    Here ``-X = tau A(k)`` has a Hermitian part ``tau (diag(rates) + k^2 Dm) >= 0`` (``W``,
+    ``Dm`` symmetric, D >= 0), so ``exp(X/2^s)`` is a contraction and the squarings cannot make
+    the rounding grow beyond the relative ``2^s eps`` they give the slowest modes (s = 14..20 on
+    the bases and times the positions use: 4e-12 .. 2e-10). Measured against 40-digit
+    mpmath.expm of the same matrices: 4e-14 .. 4e-11, as the eigendecomposition's (5e-14 ..
+    8e-11). The last squaring is two matrix-vector products (only row 0 and ``g`` are wanted)."""
     K, n = X.shape[0], X.shape[-1]
     if squarings:
         X = X * 0.5**squarings
@@ -550,11 +550,12 @@ def _exp_first_row(X, g, squarings: int):
 
 
 def _fixed_time_terms(model: MomentModel, Pe: float, k, tau: float):
-    """``e0^T exp(-tau A(k)) g`` (K,) at the one time ``tau``: about twice as cheap as the
-    eigendecomposition (measured on this machine, 25 and 33 modes: 0.32 against 0.82 ms and
-    0.55 against 1.4 ms a matrix, CPU), and unaffected by the ill-conditioned eigenvectors near
-    exceptional points; the stack split over :data:`THREADS` threads like
-    :func:`_eig_amplitudes`."""
+    """``e0^T exp(-tau A(k)) g`` (K,) at the one time ``tau`` (the matrices of
+    :func:`_reduced_matrices`), by :func:`_exp_first_row`: measured on this machine side by side,
+    64 wavenumbers of 25, 32 and 39 modes (Bagnold, tau mu_1 = 1, Pe = 100), one thread: 19, 25
+    and 45 ms against 52, 76 and 125 ms for :func:`_modal_terms`; unaffected by the
+    ill-conditioned eigenvectors near exceptional points. The stack is shared evenly over
+    :data:`THREADS` threads, like :func:`_eig_amplitudes`'s."""
     A, g = _reduced_matrices(model, Pe, k, tau)
     X = -tau * A
     # each matrix its own scaling, so that its value does not depend on the others in the stack
