@@ -19,12 +19,15 @@ Measured:
 5. The residence time's pieces on shared periods (rounded up to P_ref 2^rung, so that they share
    wavenumbers) against each piece on its own period: eigendecompositions and CPU time, on
    scenarios/dem_profile.toml and a power-family scene.
+6. The positions' coefficients at t_adv by the matrix exponential against the eigendecompositions
+   (the code before), side by side over the scenes of section 1.
 
 The machine is shared: wall times are medians of repeats, with the load average printed.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import statistics
 import time
@@ -218,6 +221,50 @@ def section_shared_periods(lines):
     lines.append("")
 
 
+def section_fixed_time(lines):
+    lines.append("## 6. Positions: the matrix exponential at t_adv against the eigendecompositions\n")
+    lines.append("The positions mode (x_p05..x_p95) needs the coefficients at one time only, and takes them by "
+                 "scaling and squaring (`_FixedTimeTransform`); before, by the eigendecompositions that the "
+                 "curve and the residence time still use (`_Transform`). The 128 scenes of section 1, each "
+                 "way in turn in this run (alternated, 3 rounds, medians). Position change in standard "
+                 "deviations.\n")
+    shapes = [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8), (2.5, 0.0, 1.0)]
+    scenes = [(dist.power_family_layer(*shape, release_s=release), tau_mu, Pe) for shape in shapes
+              for release in (None, 1.0) for tau_mu in (1e-5, 1e-3, 0.03, 0.3, 1.0, 10.0, 100.0, 1e6)
+              for Pe in (100.0, 1e4)]
+    real = dist._transform_at
+    eig = lambda model, Pe, period, tau: dist._transform(model, Pe, period, tau)  # noqa: E731
+    cpu, wall, found, terms = {"exponential": [], "eigen": []}, {"exponential": [], "eigen": []}, {}, {}
+    for round_ in range(3):
+        for label, factory in (("exponential", real), ("eigen", eig)):
+            dist._transform_at = factory
+            try:
+                c, w = [], []
+                for i, (lay, tau_mu, Pe) in enumerate(scenes):
+                    t, t_wall = time.process_time(), time.perf_counter()
+                    D = dist.concentration(lay, Pe, tau_mu / lay.mu1, at=Q)
+                    c.append(time.process_time() - t)
+                    w.append(time.perf_counter() - t_wall)
+                    found[label, i], terms[label, i] = (D.quantile(Q), math.sqrt(D.variance), D.quantile_error), D.terms
+            finally:
+                dist._transform_at = real
+            cpu[label].append(c)
+            wall[label].append(w)
+    median = lambda runs: statistics.median(np.median(np.array(runs), axis=0))  # noqa: E731
+    moved = max(float(np.max(np.abs(found["exponential", i][0] - found["eigen", i][0]))) / found["eigen", i][1]
+                for i in range(len(scenes)))
+    ratio = [found["exponential", i][2] / found["eigen", i][2] for i in range(len(scenes)) if found["eigen", i][2] > 0]
+    same_terms = sum(terms["exponential", i] == terms["eigen", i] for i in range(len(scenes)))
+    lines.append("| coefficients by | median CPU ms a scene | median wall ms | total CPU s |")
+    lines.append("|---|---|---|---|")
+    for label in ("exponential", "eigen"):
+        total = statistics.median(np.sum(np.array(cpu[label]), axis=1))
+        lines.append(f"| {label} | {median(cpu[label]) * 1e3:.0f} | {median(wall[label]) * 1e3:.0f} | {total:.1f} |")
+    lines.append(f"\nLargest change of a position: {moved:.1e} sd; the same Fourier terms in {same_terms} of "
+                 f"{len(scenes)} scenes; estimated position errors new/old {min(ratio):.2f} .. {max(ratio):.2f}. "
+                 f"Load average at the end: {os.getloadavg()[0]:.1f}.\n")
+
+
 def main(only=()):
     if only:
         lines = []
@@ -240,7 +287,8 @@ def main(only=()):
     print(text)
 
 
-SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods)
+SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods,
+            section_fixed_time)
 
 if __name__ == "__main__":
     import sys

@@ -698,3 +698,21 @@ def test_the_matrix_exponential_refuses_a_non_finite_matrix():
     lay = layer((1.5, 0.0, 1.0), check=False)
     with pytest.raises(np.linalg.LinAlgError), np.errstate(invalid="ignore"):  # 0 * inf: the pipeline's errstate
         dist._fixed_time_terms(lay.model, math.inf, np.array([0.0, 1.0]), 1.0)
+
+
+@pytest.mark.parametrize("shape, tau_mu", [((0.5, 0.0, 1.0), 0.03), ((0.25, 0.0, 1.0), 1.0)])
+def test_matrices_too_stiff_for_squaring_take_their_modes(shape, tau_mu):
+    # Savage–Dai alpha <= 1/2 (D unbounded at the surface) gives ||tau A|| up to 1e22: 26 and
+    # 38..43 squarings, whose 2^s eps rounding is 1e-8 .. 2e-3 (at 62 it overflowed, found by the
+    # whole-range fuzz). Past EXPM_MOST_SQUARINGS the coefficients are the modal ones (the same
+    # formula: rounding only), finite, and without a numpy warning (errors here).
+    lay = layer(shape, check=False)
+    Pe, tau = 100.0, tau_at(lay, tau_mu)
+    a, b = dist._window(lay, Pe, tau)
+    k = 2.0 * np.pi * np.arange(129) / (b - a)
+    A, _ = dist._reduced_matrices(lay.model, Pe, k, tau)
+    assert np.min(np.max(np.sum(np.abs(tau * A), axis=-2), axis=-1)) > dist.PADE13_THETA * 2.0**dist.EXPM_MOST_SQUARINGS
+    fixed = dist._fixed_time_terms(lay.model, Pe, k, tau)
+    lam, amp = dist._modal_terms(lay.model, Pe, k, tau)
+    modal = np.sum(amp * np.exp(np.clip(-tau * lam.real, -700.0, 0.0) - 1j * tau * lam.imag), axis=1)
+    assert np.all(np.isfinite(fixed)) and np.max(np.abs(fixed - modal)) < 1e-13

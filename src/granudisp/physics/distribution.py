@@ -506,6 +506,11 @@ PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 11873537
           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
 PADE13_THETA = 5.371920351148152
+#: Matrices needing more squarings than this take the eigendecomposition instead: the squarings
+#: give the slowest modes a relative rounding of about 2^s eps (9e-10 at 22; at s = 62, reached
+#: by the whole-range fuzz for Savage–Dai alpha = 0.25, it overflowed). The positions' bases at
+#: their times need 14 to 20.
+EXPM_MOST_SQUARINGS = 22
 
 
 def _exp_first_row(X, g, squarings: int):
@@ -564,13 +569,18 @@ def _fixed_time_terms(model: MomentModel, Pe: float, k, tau: float):
     if not np.all(np.isfinite(norms)):
         raise np.linalg.LinAlgError("Array must not contain infs or NaNs")  # as np.linalg.eig says
     squarings = np.ceil(np.log2(np.maximum(norms, PADE13_THETA) / PADE13_THETA)).astype(int)
+    out = np.empty(k.size, complex)
+    stiff = squarings > EXPM_MOST_SQUARINGS
+    if np.any(stiff):  # by their modes, as the curve's coefficients (the decay as _Transform._decay has it)
+        lam, amp = _eig_amplitudes(A[stiff], g[stiff])
+        rate = np.minimum(lam.real, 700.0 / tau)
+        out[stiff] = np.sum(amp * np.exp(np.clip(-rate * tau, -700.0, 0.0) - 1j * (lam.imag * tau)), axis=1)
     stack = max(1, EXPM_ELEMENTS // (X.shape[1] * X.shape[1]))
     jobs = []
-    for count in np.unique(squarings):
+    for count in np.unique(squarings[~stiff]):
         rows = np.flatnonzero(squarings == count)
         parts = -(-math.ceil(rows.size / stack) // THREADS) * THREADS  # a multiple of the threads: even shares
         jobs += [part for part in np.array_split(rows, parts) if part.size]
-    out = np.empty(k.size, complex)
 
     def one(rows):
         out[rows] = _exp_first_row(X[rows], g[rows], int(squarings[rows[0]]))
