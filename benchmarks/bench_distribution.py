@@ -226,7 +226,7 @@ def section_fixed_time(lines):
     lines.append("The positions mode (x_p05..x_p95) needs the coefficients at one time only, and takes them by "
                  "scaling and squaring (`_FixedTimeTransform`); before, by the eigendecompositions that the "
                  "curve and the residence time still use (`_Transform`). The 128 scenes of section 1, each "
-                 "way in turn in this run (alternated, 3 rounds, medians). Position change in standard "
+                 "way in turn in this run (alternated, 2 rounds, medians). Position change in standard "
                  "deviations.\n")
     shapes = [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8), (2.5, 0.0, 1.0)]
     scenes = [(dist.power_family_layer(*shape, release_s=release), tau_mu, Pe) for shape in shapes
@@ -235,7 +235,7 @@ def section_fixed_time(lines):
     real = dist._transform_at
     eig = lambda model, Pe, period, tau: dist._transform(model, Pe, period, tau)  # noqa: E731
     cpu, wall, found, terms = {"exponential": [], "eigen": []}, {"exponential": [], "eigen": []}, {}, {}
-    for round_ in range(3):
+    for _ in range(2):
         for label, factory in (("exponential", real), ("eigen", eig)):
             dist._transform_at = factory
             try:
@@ -245,7 +245,9 @@ def section_fixed_time(lines):
                     D = dist.concentration(lay, Pe, tau_mu / lay.mu1, at=Q)
                     c.append(time.process_time() - t)
                     w.append(time.perf_counter() - t_wall)
-                    found[label, i], terms[label, i] = (D.quantile(Q), math.sqrt(D.variance), D.quantile_error), D.terms
+                    sd = math.sqrt(lay.model.central_moments(np.array([tau_mu / lay.mu1]), Pe)[1][0])  # exact: an
+                    # unconverged series can have a variance <= 0
+                    found[label, i], terms[label, i] = (D.quantile(Q), sd, D.quantile_error), D.terms
             finally:
                 dist._transform_at = real
             cpu[label].append(c)

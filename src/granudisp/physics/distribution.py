@@ -519,8 +519,9 @@ def _exp_first_row(X, g, squarings: int):
 
     Here ``-X = tau A(k)`` has a Hermitian part ``tau (diag(rates) + k^2 Dm) >= 0`` (``W``,
     ``Dm`` symmetric, D >= 0), so ``exp(X/2^s)`` is a contraction and the squarings cannot make
-    the rounding grow beyond the relative ``2^s eps`` they give the slowest modes (s = 14..20 on
-    the bases and times the positions use: 4e-12 .. 2e-10). Measured against 40-digit
+    the rounding grow beyond the relative ``2^s eps`` they give the slowest modes (s = 14..20 for
+    most scenes: 4e-12 .. 2e-10; above :data:`EXPM_MOST_SQUARINGS` the caller takes the modes).
+    Measured against 40-digit
     mpmath.expm of the same matrices: 4e-14 .. 4e-11, as the eigendecomposition's (5e-14 ..
     8e-11). The last squaring is two matrix-vector products (only row 0 and ``g`` are wanted)."""
     K, n = X.shape[0], X.shape[-1]
@@ -1049,9 +1050,12 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
         found = series.quantile(at)
         return found, np.interp(found, series.X, series.density)
 
-    # positions: the matrix exponential at tau (twice as cheap; its rounding, ~1e-11 of the
-    # low coefficients on the finest bases, is far inside their 1e-7 sd); the whole curve, with
-    # CDF tolerances down to 1e-12, keeps the eigendecompositions (rounding ~1e-14)
+    # positions: the matrix exponential at tau (about half the cost; its rounding, at most
+    # 2^22 eps = 9e-10 of the slowest modes, is inside their 1e-7 sd: measured, within 1.6e-10 sd
+    # of the modes' positions over bench_distribution's 128 scenes). The whole curve keeps the
+    # eigendecompositions: its tolerance goes down to 1e-12 and its error includes the series'
+    # agreement with the exact moments, which the squarings' rounding can spoil on a fine basis
+    # (measured, an 80-function basis, 18 squarings: 3.5e-9, against 1.8e-11 by the modes)
     transform = _transform(layer.model, Pe, P, tau) if at is None else _transform_at(layer.model, Pe, P, tau)
     changes, stages, previous, settled, J_mass, tail_mass = [], [], None, math.nan, None, math.nan
     for J in (TERMS if at is None else POSITION_TERMS):
