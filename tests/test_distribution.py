@@ -629,7 +629,16 @@ def _table_model():
 
 EXPM_CASES = [((1.5, 0.0, 1.0), None, 1.0, 100.0), ((1.5, 0.0, 1.0), 1.0, 0.3, 1e4),
               ((0.8, 0.2, 0.8), 1.0, 1e-5, 1e4), ((2.5, 0.0, 1.0), None, 10.0, 100.0),
-              ((1.0, 1.0, 0.0), 1.0, 1e-3, 100.0), ("table", None, 0.16, 6e3), ("floor", 0.5, 3.0, 300.0)]
+              ((1.0, 1.0, 0.0), 1.0, 1e-3, 100.0), ("table", None, 0.16, 6e3), ("floor", 0.5, 3.0, 300.0),
+              # squarings varying over the wavenumbers: 0..13, and 18..28 (stiff and not in one call)
+              ((1.5, 0.0, 1.0), None, 1e-5, 100.0), ((0.5, 0.0, 1.0), None, 1e-5, 100.0)]
+
+
+def _modes_at(lay, Pe, k, tau):
+    """The coefficients from the modes (the curve's way), decayed as _Transform._decay does."""
+    lam, amp = dist._modal_terms(lay.model, Pe, k, tau)
+    rate = np.minimum(lam.real, 700.0 / tau)
+    return np.sum(amp * np.exp(np.clip(-rate * tau, -700.0, 0.0) - 1j * tau * lam.imag), axis=1)
 
 
 @pytest.mark.parametrize("shape, release, tau_mu, Pe", EXPM_CASES)
@@ -637,10 +646,11 @@ def test_the_matrix_exponential_gives_the_modal_coefficients_at_one_time(shape, 
     # The positions mode takes cbar_hat(k, tau) = e0^T exp(-tau A(k)) g by scaling and squaring
     # (_fixed_time_terms); the curve and the residence time by the eigendecomposition
     # (_modal_terms), on the same matrices. Their rounding is of the same size: the slowest modes
-    # carry about 2^s eps after s = log2(||tau A|| / 5.37) squarings (s = 14..20 here, 4e-12 ..
-    # 2.3e-10; measured against 40-digit mpmath.expm, both methods 1e-13 .. 8e-11 on such
-    # scenes, and 1.2e-10 apart at s = 20), so they agree to 4 * 2^s eps. 301 wavenumbers:
-    # stacks of unequal sizes and scalings, on both threads.
+    # carry about 2^s eps after s = log2(||tau A|| / 5.37) squarings (4e-12 .. 2.3e-10 for
+    # s = 14..20; measured against 40-digit mpmath.expm, both methods 1e-13 .. 8e-11 on such
+    # scenes, and 1.2e-10 apart at s = 20), so each wavenumber's two agree to 4 * 2^s eps; past
+    # EXPM_MOST_SQUARINGS it takes the modes (rounding only: 1e-13). 301 wavenumbers: stacks of
+    # unequal sizes and scalings, on both threads.
     if shape == "table":
         lay = _table_model()
     elif shape == "floor":
@@ -651,13 +661,13 @@ def test_the_matrix_exponential_gives_the_modal_coefficients_at_one_time(shape, 
     a, b = dist._window(lay, Pe, tau)
     k = 2.0 * np.pi * np.arange(301) / (b - a)
     fixed = dist._fixed_time_terms(lay.model, Pe, k, tau)
-    lam, amp = dist._modal_terms(lay.model, Pe, k, tau)
-    modal = np.sum(amp * np.exp(-tau * lam), axis=1)
+    modal = _modes_at(lay, Pe, k, tau)
     A, _ = dist._reduced_matrices(lay.model, Pe, k, tau)
-    squarings = math.ceil(math.log2(float(np.max(np.sum(np.abs(tau * A), axis=-2))) / dist.PADE13_THETA))
-    rounding = 2.0**squarings * np.finfo(float).eps
-    assert np.max(np.abs(fixed - modal)) < 4.0 * rounding
-    assert abs(fixed[0] - 1.0) < 4.0 * rounding  # the mass (k = 0)
+    norms = np.max(np.sum(np.abs(tau * A), axis=-2), axis=-1)
+    squarings = np.ceil(np.log2(np.maximum(norms, dist.PADE13_THETA) / dist.PADE13_THETA))
+    within = np.where(squarings > dist.EXPM_MOST_SQUARINGS, 1e-13, 4.0 * 2.0**squarings * np.finfo(float).eps)
+    assert np.all(np.abs(fixed - modal) < within)
+    assert abs(fixed[0] - 1.0) < within[0]  # the mass (k = 0)
     assert np.abs(fixed[-1]) < 1e-3  # the series has decayed over the range: its tail is covered too
 
 
@@ -680,18 +690,40 @@ def test_the_matrix_exponential_matches_a_high_precision_reference():
             assert abs(fixed[i] - reference) < 1e-11
 
 
-def test_the_matrix_exponential_of_a_wavenumber_does_not_depend_on_threads_or_stacks(monkeypatch):
-    # Each matrix is scaled by its own norm, so its coefficient is the same bits whichever
-    # stack and thread it is computed in (the same digits in batch and estimate, on any machine).
-    lay = layer((1.5, 0.0, 1.0), 1.0, check=False)
-    Pe, tau = 100.0, tau_at(lay, 0.03)
-    k = 2.0 * np.pi * np.arange(97) / 3.0
+@pytest.mark.parametrize("tau_mu", [0.03, 1e-5])
+def test_the_matrix_exponential_of_a_wavenumber_does_not_depend_on_threads_or_stacks(monkeypatch, tau_mu):
+    # Each matrix is scaled by its own norm, so its coefficient is the same bits whichever stack
+    # and thread it is computed in (the same digits in batch and estimate). At tau mu_1 = 1e-5
+    # the squarings vary from 0 to 13 over the wavenumbers.
+    lay = layer((1.5, 0.0, 1.0), 1.0 if tau_mu > 1e-3 else None, check=False)
+    Pe, tau = 100.0, tau_at(lay, tau_mu)
+    a, b = dist._window(lay, Pe, tau)
+    k = 2.0 * np.pi * np.arange(97) / (b - a)
     both = dist._fixed_time_terms(lay.model, Pe, k, tau)
     monkeypatch.setattr(dist, "THREADS", 1)
     one = dist._fixed_time_terms(lay.model, Pe, k, tau)
     monkeypatch.setattr(dist, "EXPM_ELEMENTS", 1 << 10)
     small = dist._fixed_time_terms(lay.model, Pe, k, tau)
-    assert np.array_equal(both, one) and np.array_equal(both, small)
+    monkeypatch.setattr(dist, "EXPM_ELEMENTS", 1)
+    alone = dist._fixed_time_terms(lay.model, Pe, k, tau)
+    assert np.array_equal(both, one) and np.array_equal(both, small) and np.array_equal(both, alone)
+
+
+def test_the_positions_take_the_matrix_exponential_and_the_curve_the_modes(monkeypatch):
+    lay = layer((1.5, 0.0, 1.0), 1.0)
+    calls = []
+    real = dist._fixed_time_terms
+    monkeypatch.setattr(dist, "_fixed_time_terms", lambda *args: calls.append(args[0]) or real(*args))
+    tau = tau_at(lay, 1.0)
+    dist.concentration(lay, 100.0, tau, at=(0.05, 0.5, 0.95))
+    assert any(model is lay.model for model in calls) and any(model is lay.check for model in calls)
+    calls.clear()
+    dist.concentration(lay, 100.0, tau)
+    assert calls == []
+    transform = dist._transform_at(lay.model, 100.0, 3.0, tau)
+    transform.extend(8)
+    with pytest.raises(ValueError):
+        transform.at(2.0 * tau, 8)
 
 
 def test_the_matrix_exponential_refuses_a_non_finite_matrix():

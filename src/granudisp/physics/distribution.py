@@ -229,8 +229,8 @@ DECAY_ELEMENTS = 1 << 22
 EIG_BLOCK = 128
 #: Matrix elements of the stack one matrix exponential takes at once (:func:`_fixed_time_terms`):
 #: 16 matrices of 32 x 32 (256 kB a complex array) stay in the cache and in malloc's free lists;
-#: measured, 64 wavenumbers of 25, 32 and 39 modes: 16, 35 and 44 ms in one stack, 13, 23 and
-#: 31 ms in stacks of 16 to 26, 14, 23 and 31 ms in stacks of 8 (one thread).
+#: measured in one run, 64 wavenumbers of 25, 32 and 39 modes, one thread: 16, 35 and 44 ms in
+#: one stack, 13, 23 and 31 ms in stacks of 16 (32 for 25 modes), 14, 23 and 31 ms in stacks of 8.
 EXPM_ELEMENTS = 1 << 14
 
 
@@ -500,16 +500,16 @@ def _pool():
     return _POOL[pid]
 
 
-#: Coefficients of the [13/13] Pade approximant of exp (Higham, SIAM J. Matrix Anal. Appl. 26,
-#: 1179, 2005, and 31, 970, 2009), and the 1-norm up to which it is exact to double precision.
+#: Coefficients of the [13/13] Pade approximant of exp, and the 1-norm theta_13 up to which it is
+#: exact to double precision (Higham, SIAM J. Matrix Anal. Appl. 26, 1179, 2005).
 PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
 PADE13_THETA = 5.371920351148152
 #: Matrices needing more squarings than this take the eigendecomposition instead: the squarings
 #: give the slowest modes a relative rounding of about 2^s eps (9e-10 at 22; at s = 62, reached
-#: by the whole-range fuzz for Savage–Dai alpha = 0.25, it overflowed). The positions' bases at
-#: their times need 14 to 20.
+#: by the whole-range fuzz for Savage–Dai alpha = 0.25, it overflowed). Over 120 positions runs
+#: (bench_distribution's shapes and releases) the squarings were 0 to 22, mostly 9 to 16.
 EXPM_MOST_SQUARINGS = 22
 
 
@@ -517,10 +517,12 @@ def _exp_first_row(X, g, squarings: int):
     """``e0^T exp(X) g`` for a stack ``X`` (K, n, n), ``g`` (K, n): scaling and squaring with the
     [13/13] Pade approximant, ``X / 2^squarings`` having 1-norms at most :data:`PADE13_THETA`.
 
-    Here ``-X = tau A(k)`` has a Hermitian part ``tau (diag(rates) + k^2 Dm) >= 0`` (``W``,
-    ``Dm`` symmetric, D >= 0), so ``exp(X/2^s)`` is a contraction and the squarings cannot make
-    the rounding grow beyond the relative ``2^s eps`` they give the slowest modes (s = 14..20 for
-    most scenes: 4e-12 .. 2e-10; above :data:`EXPM_MOST_SQUARINGS` the caller takes the modes).
+    Before the slaved modes are eliminated, ``-X = tau A(k)`` has the Hermitian part
+    ``tau (diag(rates) + k^2 Dm) >= 0`` (``W``, ``Dm`` symmetric, D >= 0); after it, measured on
+    the Bagnold, Hwang–Hogg, table and Savage–Dai alpha = 1/2 bases, ``||exp(X/2^s)||_2 <= 1``
+    still. So the squarings do not make the rounding grow, beyond the relative ``2^s eps`` they
+    give the slowest modes (about that: 1.8 times it at s = 20 at Pe = 1e12; s mostly 9..16;
+    above :data:`EXPM_MOST_SQUARINGS` the caller takes the modes).
     Measured against 40-digit
     mpmath.expm of the same matrices: 4e-14 .. 4e-11, as the eigendecomposition's (5e-14 ..
     8e-11). The last squaring is two matrix-vector products (only row 0 and ``g`` are wanted)."""
@@ -534,7 +536,7 @@ def _exp_first_row(X, g, squarings: int):
 
     def combination(c6, c4, c2, c0):
         """``c6 X6 + c4 X4 + c2 X2 + c0 I`` (complex, K x n x n)."""
-        out = np.empty_like(X)
+        out = np.empty(X.shape, complex)  # C order, so that the diagonal below is a view
         np.multiply(as_real(X6), c6, out=as_real(out))
         for power, c in ((X4, c4), (X2, c2)):
             out_real = as_real(out)
@@ -1050,9 +1052,9 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
         found = series.quantile(at)
         return found, np.interp(found, series.X, series.density)
 
-    # positions: the matrix exponential at tau (about half the cost; its rounding, at most
-    # 2^22 eps = 9e-10 of the slowest modes, is inside their 1e-7 sd: measured, within 1.6e-10 sd
-    # of the modes' positions over bench_distribution's 128 scenes). The whole curve keeps the
+    # positions: the matrix exponential at tau (about half the cost; its rounding, about
+    # 2^22 eps = 9e-10 of the slowest modes at most, is inside their 1e-7 sd: measured, within
+    # 1.6e-10 sd of the modes' positions over bench_distribution's 128 scenes, 8e-10 over 39 others). The whole curve keeps the
     # eigendecompositions: its tolerance goes down to 1e-12 and its error includes the series'
     # agreement with the exact moments, which the squarings' rounding can spoil on a fine basis
     # (measured, an 80-function basis, 18 squarings: 3.5e-9, against 1.8e-11 by the modes)
