@@ -41,6 +41,12 @@ from granudisp.physics import dispersion, particles
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 Q = np.array([0.05, 0.5, 0.95])
+#: The scenes of section 1 (and 6): Bagnold Savage–Dai, Couette constant D, Hwang–Hogg, convex
+#: Savage–Dai; a uniform release and one at the bed; tau mu_1; Pe.
+SHAPES = [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8), (2.5, 0.0, 1.0)]
+RELEASES = (None, 1.0)
+TAU_MU = (1e-5, 1e-3, 0.03, 0.3, 1.0, 10.0, 100.0, 1e6)
+PECLET = (100.0, 1e4)
 
 
 def timed_both(f, repeats=3):
@@ -72,14 +78,13 @@ def section_cost(lines):
     lines.append("| shape (alpha, c, b) | release s0 | tau mu1 | Pe | method | J | CPU ms positions | CPU ms CDF | "
                  "est. position error / sd | actual / sd | actual / patch | moments (max rel.) |")
     lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    shapes = [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8), (2.5, 0.0, 1.0)]  # Bagnold SD, Couette const., HH, convex SD
     times, walls, times_cdf, under = [], [], [], []
-    for shape in shapes:
-        for release in (None, 1.0):
+    for shape in SHAPES:
+        for release in RELEASES:
             lay = dist.power_family_layer(*shape, release_s=release)  # as a caller gets it (with check basis)
             ref = dist.power_family_layer(*shape, release_s=release, sizes=(80, 88), check=False)
-            for tau_mu in (1e-5, 1e-3, 0.03, 0.3, 1.0, 10.0, 100.0, 1e6):
-                for Pe in (100.0, 1e4):
+            for tau_mu in TAU_MU:
+                for Pe in PECLET:
                     tau = tau_mu / lay.mu1
                     seconds, wall, D = timed_both(lambda: dist.concentration(lay, Pe, tau, at=Q))
                     seconds_cdf, _ = timed(lambda: dist.concentration(lay, Pe, tau))
@@ -228,10 +233,8 @@ def section_fixed_time(lines):
                  "curve and the residence time still use (`_Transform`). The 128 scenes of section 1, each "
                  "way in turn in this run (alternated, 2 rounds, medians). Position change in standard "
                  "deviations.\n")
-    shapes = [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8), (2.5, 0.0, 1.0)]
-    scenes = [(dist.power_family_layer(*shape, release_s=release), tau_mu, Pe) for shape in shapes
-              for release in (None, 1.0) for tau_mu in (1e-5, 1e-3, 0.03, 0.3, 1.0, 10.0, 100.0, 1e6)
-              for Pe in (100.0, 1e4)]
+    scenes = [(dist.power_family_layer(*shape, release_s=release), tau_mu, Pe) for shape in SHAPES
+              for release in RELEASES for tau_mu in TAU_MU for Pe in PECLET]
     real = dist._transform_at
     eig = lambda model, Pe, period, tau: dist._transform(model, Pe, period, tau)  # noqa: E731
     cpu, wall, found, terms = {"exponential": [], "eigen": []}, {"exponential": [], "eigen": []}, {}, {}

@@ -557,6 +557,17 @@ def _exp_first_row(X, g, squarings: int):
     return np.einsum("kj,kj->k", R[:, 0, :], g)
 
 
+def _decay_factors(lam, tau):
+    """``exp(-tau lam)`` for modal rates ``lam`` and times ``tau`` (broadcast), the real part of
+    the exponent floored at -700 so that decayed modes cost no underflow (their terms are below
+    1e-300), and at 0 from above: the problem is dissipative (Re lam >= 0), so a real part a
+    rounding error below zero must not grow over very long times (tau ~ 1e9 would overflow). A
+    rate above 700 / min(tau) decays below e^-700 at every tau: capped there, the product with
+    tau cannot overflow (padded modes carry 1e300) and the clip gives the same."""
+    rate = np.minimum(lam.real, 700.0 / max(float(np.min(tau)), 1e-300))
+    return np.exp(np.clip(-rate * tau, -700.0, 0.0) - 1j * (lam.imag * tau))
+
+
 def _fixed_time_terms(model: MomentModel, Pe: float, k, tau: float):
     """``e0^T exp(-tau A(k)) g`` (K,) at the one time ``tau`` (the matrices of
     :func:`_reduced_matrices`), by :func:`_exp_first_row`: measured on this machine side by side,
@@ -574,10 +585,9 @@ def _fixed_time_terms(model: MomentModel, Pe: float, k, tau: float):
     squarings = np.ceil(np.log2(np.maximum(norms, PADE13_THETA) / PADE13_THETA)).astype(int)
     out = np.empty(k.size, complex)
     stiff = squarings > EXPM_MOST_SQUARINGS
-    if np.any(stiff):  # by their modes, as the curve's coefficients (the decay as _Transform._decay has it)
+    if np.any(stiff):  # by their modes, as the curve's coefficients
         lam, amp = _eig_amplitudes(A[stiff], g[stiff])
-        rate = np.minimum(lam.real, 700.0 / tau)
-        out[stiff] = np.sum(amp * np.exp(np.clip(-rate * tau, -700.0, 0.0) - 1j * (lam.imag * tau)), axis=1)
+        out[stiff] = np.sum(amp * _decay_factors(lam, tau), axis=1)
     stack = max(1, EXPM_ELEMENTS // (X.shape[1] * X.shape[1]))
     jobs = []
     for count in np.unique(squarings[~stiff]):
@@ -700,19 +710,11 @@ class _Transform:
         return max(1, int(np.max(np.sum(alive, axis=1))))
 
     def _decay(self, tau, J, first=0):
-        """``exp(-tau lam)`` (J+1 - first, n, len(tau)) for the terms first..J, the real part of the
-        exponent floored at -700 so that decayed modes cost no underflow (their terms are below
-        1e-300), and at 0 from above:
-        the problem is dissipative (Re lam >= 0), so a real part a rounding error below zero must
-        not grow over very long times (tau ~ 1e9 would overflow)."""
+        """``exp(-tau lam)`` (J+1 - first, n, len(tau)) for the terms first..J, by
+        :func:`_decay_factors`."""
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
         n = self._live(tau, J, first)
-        lam = self.lam[first:J + 1, :n, None]
-        # a rate above 700 / min(tau) decays below e^-700 at every tau: capped there, the product
-        # with tau cannot overflow (padded modes carry 1e300) and the clip below gives the same
-        rate = np.minimum(lam.real, 700.0 / max(float(np.min(tau)), 1e-300))
-        decay = np.clip(-rate * tau[None, None, :], -700.0, 0.0)
-        return np.exp(decay - 1j * (lam.imag * tau[None, None, :])), n
+        return _decay_factors(self.lam[first:J + 1, :n, None], tau[None, None, :]), n
 
     def at(self, tau, J: int, first: int = 0):
         """Coefficients (J+1 - first, len(tau)) of the terms first..J at times tau."""
