@@ -397,7 +397,10 @@ def test_positions_mode_error_estimate_bounds_the_error(shape, release, tau_mu, 
     assert np.isnan(dist.concentration(lay, Pe, tau).quantile_error)  # not asked for: not estimated
 
 
-REFINE_CASES = [((1.5, 0.0, 1.0), 1.0, 1e-3, 100.0, 1e-6), ((0.8, 0.2, 0.8), 1.0, 1e-3, 100.0, 5e-5)]
+# (alpha < 1 with a release at one height takes the flux-form basis, not the Jacobi one:
+# _singular_point_layer; the Hwang–Hogg case was alpha = 0.8, where the 80/88 reference itself
+# is 1.4e-6 sd off the graded mesh's moments)
+REFINE_CASES = [((1.5, 0.0, 1.0), 1.0, 1e-3, 100.0, 1e-6), ((1.5, 0.2, 0.8), 1.0, 1e-3, 100.0, 1e-5)]
 
 
 @pytest.mark.parametrize("shape, release, tau_mu, Pe, within", REFINE_CASES)
@@ -405,7 +408,8 @@ def test_positions_refine_the_depth_basis_where_it_is_too_coarse(shape, release,
     # Where the default bases' positions are estimated worse than REFINE_ABOVE (1e-4 sd), the
     # finer bases (REFINED_SIZES) are used. Measured against an 80/88-function reference, surface
     # releases at Pe = 100, tau mu_1 = 1e-3: Bagnold 2.2e-5 -> 6e-8 sd (estimates 3.1e-4 ->
-    # 1.1e-6), Hwang–Hogg 3.8e-4 -> 9e-6 (2.6e-3 -> 6.9e-5). The refined estimate still bounds the
+    # 1.1e-6), Hwang–Hogg-like (alpha 1.5, D/D0 = 0.2 + 0.8 s^0.5) 3.4e-5 -> 1.9e-7 (4.3e-4 ->
+    # 1.1e-6). The refined estimate still bounds the
     # actual error, and the positions are within ``within`` sd of the reference, which the coarse
     # bases' are not.
     Q3 = np.array([0.05, 0.5, 0.95])
@@ -748,3 +752,69 @@ def test_matrices_too_stiff_for_squaring_take_their_modes(shape, tau_mu):
     lam, amp = dist._modal_terms(lay.model, Pe, k, tau)
     modal = np.sum(amp * np.exp(np.clip(-tau * lam.real, -700.0, 0.0) - 1j * tau * lam.imag), axis=1)
     assert np.all(np.isfinite(fixed)) and np.max(np.abs(fixed - modal)) < 1e-13
+
+
+# ------------------------------------------- a point release where D diverges at the surface
+SINGULAR_SHAPES = [(0.1, 0.0, 1.0), (0.25, 0.0, 1.0), (0.5, 0.0, 1.0), (0.9, 0.0, 1.0), (0.5, 0.5, 0.5)]
+
+
+@pytest.mark.parametrize("shape", SINGULAR_SHAPES)
+@pytest.mark.parametrize("release", [0.0, 0.6, 1.0])
+def test_a_point_release_where_d_diverges_has_the_variance_of_the_graded_mesh(shape, release):
+    # D/D0 = c + b s^(alpha - 1) with alpha < 1 is not square-integrable for alpha <= 1/2; the
+    # Jacobi basis projected the point release through int D phi_k, which grows with k: its
+    # variance was off by 1e-2 (alpha = 0.9, bed) to 1e19 (alpha = 0.1, surface), or negative
+    # (the positions then raised). The flux-form basis agrees with the moments' graded mesh (an
+    # independent discretisation: finite elements solved by Laplace inversion, no eigenbasis) to
+    # 1e-5 at worst over this grid (measured 9.4e-6, alpha = 0.1 at the surface, tau mu_1 = 1e-3,
+    # Pe = 1e5), and the check basis's difference follows its error (measured within a factor
+    # of 11, or below 1e-8).
+    from granudisp.physics import moments
+
+    lay = layer(shape, release)
+    worst = 0.0
+    for tau_mu in (1e-3, 1e-2, 0.1, 1.0, 10.0):
+        tau = np.array([tau_at(lay, tau_mu)])
+        for Pe in (10.0, 1e3, 1e5):
+            reference = moments.power_runout_moments(*shape, release, tau, Pe)
+            variance = lay.model.variance(tau, Pe)[0]
+            error = abs(variance / reference.variance[0] - 1.0)
+            stated = abs(variance / lay.check.variance(tau, Pe)[0] - 1.0)
+            assert error <= 12.0 * stated + 1e-8 + 3.0 * reference.sigma_error[0], (tau_mu, Pe)
+            worst = max(worst, error)
+    assert worst < 1e-5
+
+
+@pytest.mark.parametrize("release", [0.0, 0.6, 1.0])
+def test_positions_of_a_point_release_where_d_diverges(release):
+    # Savage–Dai alpha = 1/4: the positions raised (an empty slaved basis from a window of width
+    # 0, the variance having come out negative) at tau mu_1 = 0.03..1. Now finite, stated to
+    # better than 1e-3 sd, and the series' own variance (closed-form integrals of the Fourier
+    # series, not the basis's moments) is the graded mesh's to 1e-5 (measured <= 2e-7 here).
+    from granudisp.physics import moments
+
+    shape = (0.25, 0.0, 1.0)
+    lay = layer(shape, release)
+    for tau_mu in (0.03, 0.3, 3.0):
+        tau = tau_at(lay, tau_mu)
+        for Pe in (10.0, 1e3):
+            found = dist.concentration(lay, Pe, tau, at=(0.05, 0.5, 0.95))
+            x05, x50, x95 = found.quantile((0.05, 0.5, 0.95))
+            reference = moments.power_runout_moments(*shape, release, np.array([tau]), Pe)
+            assert x05 < x50 < x95 and found.quantile_error < 1e-3, (tau_mu, Pe)
+            assert abs(found.variance / reference.variance[0] - 1.0) < 1e-5, (tau_mu, Pe)
+            assert abs(found.mean - reference.mean[0]) < 1e-5 * math.sqrt(reference.variance[0])
+
+
+@pytest.mark.parametrize("alpha, phi", [(0.25, 1.0), (0.25, 3.0), (0.5, 2.0), (0.9, 1.5)])
+def test_the_flux_form_basis_integrates_the_singular_d_exactly(alpha, phi):
+    # int_0^1 max(s^(alpha-1), phi) ds = s*^alpha/alpha + phi (1 - s*), s* = phi^(1/(alpha-1)) (1
+    # where phi <= 1): the depth mean Dm[0, 0] of the floored basis. Gauss–Legendre on the first
+    # element missed the s^(alpha-1) singularity by 1.5e-4 (alpha = 1/4); Gauss–Jacobi there
+    # gives it to rounding.
+    from granudisp.physics.moments import floor_moment_model
+
+    s_star = min(1.0, phi ** (1.0 / (alpha - 1.0)))
+    exact = s_star**alpha / alpha + phi * (1.0 - s_star)
+    model = floor_moment_model(alpha, phi, None, 8)
+    assert abs(model.Dm[0, 0] / exact - 1.0) < 1e-13

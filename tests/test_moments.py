@@ -151,6 +151,28 @@ def test_exponential_divided_differences_against_mpmath():
             assert got == pytest.approx(_mp_divided_difference(nodes, tau), rel=1e-13, abs=1e-300), (nodes, tau)
 
 
+def test_the_three_node_divided_difference_is_the_general_one():
+    """E_2(0, a, b) written out for the variance of a point release (every pair of modes at every
+    time) against 100-digit divided differences (1e-13, as the general routine) and against the
+    general routine over 140,000 random pairs from 1e-3 to 1e6 (measured 1.5e-15 relative;
+    5e-15 allowed), with repeated, zero and nearly equal nodes among them."""
+    from granudisp.physics.moments import exp_divided_difference_2
+
+    for a, b in [(0, 0), (0, 5), (5, 0), (3, 3.0000001), (2, 2), (0.4, 0.9), (1e-9, 1.0), (7, 300), (1e4, 1e4 + 1)]:
+        for tau in (1e-3, 0.1, 2.0):
+            got = float(exp_divided_difference_2(np.array([a], float), np.array([b], float), tau)[0])
+            assert got == pytest.approx(_mp_divided_difference([0, a, b], tau), rel=1e-13, abs=1e-300), (a, b, tau)
+    rng = np.random.default_rng(9)
+    for scale in (1e-3, 0.3, 1.0, 3.0, 30.0, 1e3, 1e6):
+        a, b = rng.uniform(0.0, scale, 20000), rng.uniform(0.0, scale, 20000)
+        b[:100], a[100:200], b[200:300] = a[:100], 0.0, 0.0
+        a[300:400] = b[300:400] * (1.0 + 1e-9)
+        for tau in (1e-6, 1.0, 7.0):
+            general = exp_divided_difference(np.stack(np.broadcast_arrays(0.0, a, b), axis=-1), tau)
+            written = exp_divided_difference_2(a, b, tau)
+            assert np.max(np.abs(written - general) / np.maximum(np.abs(general), 1e-300)) < 5e-15, (scale, tau)
+
+
 def _mp_divided_difference(nodes, tau):
     """tau^n int_simplex exp(-tau sum l_i u_i) = (-1)^n f[l_0..l_n] with f(l) = exp(-tau l)
     (Hermite–Genocchi), by divided differences in 100 digits with coincident nodes moved apart

@@ -97,6 +97,10 @@ Measured in benchmarks/results/distribution.md (percentile errors in units of th
   1e-3, 1e-3 at 1e-5 (a point is not smooth in any basis, and the check underestimates by up to
   1.7x there even with :data:`ROUGH_SAFETY`); at Pe = 1e4 the series fails below
   ``tau mu_1 ~ 0.3`` and says so (``error`` of order 1 and more). From ``tau mu_1 = 0.3`` on it is converged at both Pe (1e-6 .. 1e-10);
+* a release at one height where D diverges at the surface (power family, alpha < 1): the
+  flux-form finite-element basis (:func:`_singular_point_layer`) instead of the Jacobi one,
+  whose series' variance was off by 1e-2 to 1e19 there; variances to 1e-5 of the moments'
+  graded mesh or better;
 * Savage–Dai with alpha >~ 2: the surface front stays sharp (D vanishes there faster than the
   shear mixes it away), the series needs the full 1024 terms and reports 1e-5 .. 1e-4 until
   ``tau mu_1 ~ 10``;
@@ -300,6 +304,8 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
     the check model too. Cached per arguments (~5-10 ms a spectrum), so a batch pays once per
     unique shape and release."""
     alpha, c, b = float(alpha), float(c), float(b)
+    if release_s is not None and alpha < 1.0 and b > 0.0 and sizes is None:
+        return _singular_point_layer(alpha, c, b, float(release_s), check=check)
     kind = "uniform" if release_s is None else "point"
     # the default bases can be refined (once, to REFINED_SIZES); sizes asked for cannot. A
     # partial of this module-level function, not a lambda: layers stay picklable
@@ -317,6 +323,55 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
     return Layer(model(sizes[0]), model(sizes[1]) if check else None, w_min=-1.0, w_max=1.0 / alpha,
                  Dt_tail=Dt_tail, release_s=release_s, profile=_PowerProfile(alpha, c, b),
                  finer=finer if check else None, basis_safety=_safety_scale(sizes, POWER_SIZES[kind]))
+
+
+#: Degrees per element (working, check) of the flux-form basis of a release at one height where
+#: D diverges at the surface (:func:`_singular_point_layer`), and the number of elements graded
+#: (ratio 1/4) towards the bed and either side of the release height.
+SINGULAR_DEGREES, SINGULAR_GRADED = (8, 10), 4
+
+
+def singular_point_edges(release_s: float) -> np.ndarray:
+    """Element edges of :func:`_singular_point_layer`: geometric (ratio 1/4) from s = 1/4 down to
+    4^-20 at the surface, where D diverges (as the floored basis,
+    :func:`~granudisp.physics.mixing.floor_element_edges`), and :data:`SINGULAR_GRADED` elements
+    shrinking by 1/4 towards the bed and towards the release height from either side, where the
+    point release starts (as the moments' graded mesh, :mod:`~granudisp.physics.resolvent`)."""
+    from .mixing import FLOOR_SURFACE_LAYERS
+
+    shrink = 0.25 ** np.arange(SINGULAR_GRADED)
+    points = [np.array([0.0, 1.0]), 0.25 ** np.arange(FLOOR_SURFACE_LAYERS, 0, -1, dtype=float),
+              1.0 - 0.5 * shrink]
+    if 0.0 < release_s < 1.0:
+        gap = 0.5 * min(release_s, 1.0 - release_s)
+        points += [np.array([release_s]), release_s - gap * shrink, release_s + gap * shrink]
+    return np.unique(np.clip(np.concatenate(points), 0.0, 1.0))
+
+
+@lru_cache(maxsize=128)
+def _singular_point_layer(alpha: float, c: float, b: float, release_s: float, check: bool = True) -> Layer:
+    """The :class:`Layer` of a release at one height on the power family where D diverges at the
+    surface (``D/D0 = c + b s^(alpha-1)``, alpha < 1): the flux-form finite-element basis
+    (:func:`~granudisp.physics.mixing.flux_form_spectrum` on :func:`singular_point_edges`,
+    degrees :data:`SINGULAR_DEGREES`), because there the Jacobi basis of
+    :func:`power_family_layer` projects the release through ``int D phi_k``, which grows with k
+    (D is not square-integrable for alpha <= 1/2): its variances were off by 1e-2 (a bed release,
+    alpha = 0.9) to 1e19 (the surface, alpha = 0.1), against the moments' graded mesh. On this
+    basis they agree with it to 1e-5 or better over alpha = 0.1 .. 0.9, tau mu_1 = 1e-3 .. 10,
+    Pe = 10 .. 1e5 (tests/test_distribution.py), and the check basis's difference follows the
+    error. No short-time kernel (a point release takes the series only) and no refinement."""
+    from .mixing import flux_form_spectrum
+
+    edges = tuple(singular_point_edges(release_s).tolist())
+
+    def model(p):
+        spectrum = flux_form_spectrum(alpha, c, b, 0.0, p, edges)
+        w = 1.0 / alpha - (1.0 + alpha) / alpha * np.power(spectrum.s, alpha)
+        return MomentModel.from_spectrum(spectrum, w, release_s)
+
+    Dt_tail = max(c + b, c + b * 1e-3 ** (alpha - 1.0))  # as power_family_layer's
+    return Layer(model(SINGULAR_DEGREES[0]), model(SINGULAR_DEGREES[1]) if check else None, w_min=-1.0,
+                 w_max=1.0 / alpha, Dt_tail=Dt_tail, release_s=release_s)
 
 
 def _safety_scale(sizes, measured) -> float:

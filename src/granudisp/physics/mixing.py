@@ -605,13 +605,6 @@ FLOOR_RATIO = 4.0
 FLOOR_SURFACE_LAYERS, FLOOR_MAX_ELEMENTS = 20, 60
 
 
-def floor_shape_log(log_s, alpha, floor):
-    """``log(D/D0) = max((alpha - 1) log s, log phi)``: Savage–Dai with a floor (``phi > 0``),
-    from log s. With ``floor = 0`` the shape of :func:`_log_shape` with c = 0, b = 1."""
-    shear = (alpha - 1.0) * np.asarray(log_s, dtype=float)
-    return shear if floor <= 0.0 else np.maximum(shear, math.log(floor))
-
-
 def floor_element_edges(alpha: float, floor: float) -> np.ndarray:
     """Element edges in s for ``D/D0 = max(s**(alpha-1), phi)``: an edge at the kink s*
     (:func:`~granudisp.physics.dispersion.floor_depth`), one element where D is the floor
@@ -643,12 +636,42 @@ def floor_spectrum(alpha: float, floor: float, p: int) -> Spectrum:
     orthonormal in the stiffness ``int Q' Q' ds`` (:class:`Spectrum`). Parameters: ``alpha > 0``,
     ``floor`` = phi = D_floor/D0 > 0, ``p >= 2``.
     """
-    alpha, floor = float(alpha), float(floor)
-    edges = floor_element_edges(alpha, floor)
+    return flux_form_spectrum(float(alpha), 0.0, 1.0, float(floor), p, tuple(floor_element_edges(alpha, floor).tolist()))
+
+
+def _floored_log_shape(log_s, alpha, c, b, floor):
+    """``log(D/D0) = log max(c + b s^(alpha-1), phi)`` from log s (no floor where ``floor = 0``)."""
+    shape = _log_shape(log_s, alpha, c, b)
+    return shape if floor <= 0.0 else np.maximum(shape, math.log(floor))
+
+
+@lru_cache(maxsize=64)
+def flux_form_spectrum(alpha: float, c: float, b: float, floor: float, p: int, edges: tuple) -> Spectrum:
+    """:func:`floor_spectrum` for ``D/D0 = max(c + b s^(alpha-1), phi)`` on the element ``edges``
+    (0 ... 1, D smooth inside each element; a tuple, for the cache). With ``floor = 0`` the power
+    family itself, where the flux form needs only ``1/D``, bounded for alpha < 1 where D
+    diverges at the surface.
+
+    For alpha < 1 the nodes and weights of the first element (the spectrum's rule, with which
+    :class:`~granudisp.physics.moments.MomentModel` integrates ``phi_i phi_j D``) are Gauss–Jacobi
+    for the weight ``s^(alpha-1)``, so that D's singular part is integrated exactly: Gauss–Legendre
+    got ``int D ds`` wrong by 1.5e-4 (relative) on a first element of 1e-12 at alpha = 1/4, and
+    by 2 % on one of 1e-3 (D puts ``4 s^(1/4)`` of its integral below s). The stiffness
+    ``int Q' Q'`` (polynomial) stays Gauss–Legendre."""
+    alpha, c, b, floor = float(alpha), float(c), float(b), float(floor)
+    edges = np.asarray(edges, dtype=float)
     E = edges.size - 1
     xg, wg = gauss_legendre_01(p + 12)
     xi = 2.0 * xg - 1.0
     values, slopes = _lobatto(p, xi)  # (q, p + 1): hats (left, right), then bubbles
+    singular = alpha < 1.0 and b > 0.0  # D ~ b s^(alpha-1) diverges at the surface
+    if singular:  # the plain weights of a rule exact for s^(alpha-1) times a polynomial
+        from scipy.special import roots_jacobi
+
+        y, wy = roots_jacobi(p + 12, 0.0, alpha - 1.0)
+        x_surface = 0.5 * (y + 1.0)
+        w_surface = wy * 0.5**alpha * x_surface ** (1.0 - alpha)
+        values_surface, slopes_surface = _lobatto(p, y)
     n_dofs = (E - 1) + E * (p - 1)  # interior vertices, then the bubbles of each element
 
     def dofs(e):
@@ -659,16 +682,22 @@ def floor_spectrum(alpha: float, floor: float, p: int) -> Spectrum:
     M = np.zeros((n_dofs, n_dofs))
     s_all, w_all, logD_all, slope_rows = [], [], [], []
     for e in range(E):
-        a, b = edges[e], edges[e + 1]
-        half = 0.5 * (b - a)
-        s = a + (b - a) * xg
-        w = (b - a) * wg
-        log_D = floor_shape_log(np.log(s), alpha, floor)
+        left, right = edges[e], edges[e + 1]
+        half = 0.5 * (right - left)
+        s = left + (right - left) * xg
+        w = (right - left) * wg
+        log_D = _floored_log_shape(np.log(s), alpha, c, b, floor)
         dQ = slopes / half  # d/ds
         index = dofs(e)
         keep = index >= 0
         local_K = (dQ * w[:, None]).T @ dQ
-        local_M = (values * (w * np.exp(-log_D))[:, None]).T @ values
+        if e == 0 and singular:  # the rule of the integrals with D (and 1/D) in them
+            s, w = left + (right - left) * x_surface, (right - left) * w_surface
+            log_D = _floored_log_shape(np.log(s), alpha, c, b, floor)
+            dQ = slopes_surface / half
+            local_M = (values_surface * (w * np.exp(-log_D))[:, None]).T @ values_surface
+        else:
+            local_M = (values * (w * np.exp(-log_D))[:, None]).T @ values
         grid = np.ix_(index[keep], index[keep])
         K[grid] += local_K[np.ix_(keep, keep)]
         M[grid] += local_M[np.ix_(keep, keep)]
@@ -696,11 +725,11 @@ def floor_spectrum(alpha: float, floor: float, p: int) -> Spectrum:
         out = np.empty((s0.size, Y.shape[1]))
         for element in np.unique(e):
             at = e == element
-            a, b = edges[element], edges[element + 1]
-            _, local_slopes = _lobatto(p, 2.0 * (s0[at] - a) / (b - a) - 1.0)
+            left, right = edges[element], edges[element + 1]
+            _, local_slopes = _lobatto(p, 2.0 * (s0[at] - left) / (right - left) - 1.0)
             index = dofs(element)
             keep = index >= 0
-            out[at] = -(local_slopes[:, keep] / (0.5 * (b - a))) @ Y[index[keep]]
+            out[at] = -(local_slopes[:, keep] / (0.5 * (right - left))) @ Y[index[keep]]
         return out
 
     return Spectrum(mu=mu, s=np.concatenate(s_all), weights=np.concatenate(w_all), phi=phi,

@@ -125,6 +125,38 @@ def exp_divided_difference(rates, tau):
     return (T**n * _simplex_integral(R * T[:, None])).reshape(shape)
 
 
+def exp_divided_difference_2(a, b, tau: float) -> np.ndarray:
+    """``E_2(0, a, b; tau)`` (:func:`exp_divided_difference`) for arrays ``a``, ``b`` >= 0 and one
+    time: the same rule written out for these three nodes (with ``x <= y`` the scaled nodes,
+    the series where ``y <= 1``, else ``(I_1(0, x) - I_1(x, y))/y``), which the variance of a
+    release at one height needs for every pair of modes at every time: measured 8.5 s of a
+    19 s scene on a 165-mode basis with the general routine (a sort and a recursion per pair)."""
+    x = np.minimum(a, b) * tau
+    y = np.maximum(a, b) * tau
+    out = np.empty(x.shape)
+    small = y <= 1.0
+    if small.any():  # sum_j (-1)^j h_j(x, y)/(j + 2)!, h_j the complete homogeneous polynomials
+        xs, ys = x[small], y[small]
+        h = np.ones(xs.shape)  # h_j(x, y) = y^j + x h_(j-1)(x, y), from h_0 = 1
+        y_power = np.ones(xs.shape)
+        total = h / _FACTORIALS[2]
+        for j in range(1, _SERIES_TERMS):
+            y_power = y_power * ys
+            h = y_power + xs * h
+            total = total + (-1.0) ** j * h / _FACTORIALS[j + 2]
+        out[small] = total
+    big = ~small
+    if big.any():
+        xb, yb = x[big], y[big]
+
+        def first(z):  # I_1(0, z) = (1 - e^-z)/z, 1 at z = 0
+            safe = np.where(z > 0.0, z, 1.0)
+            return np.where(z > 0.0, -np.expm1(-safe) / safe, 1.0)
+
+        out[big] = (first(xb) - np.exp(-xb) * first(yb - xb)) / yb
+    return tau * tau * out
+
+
 # ------------------------------------------------------------------------- the model
 @dataclass(frozen=True)
 class MomentModel:
@@ -179,11 +211,10 @@ class MomentModel:
             E2 = exp_divided_difference(np.stack([zero, lam, zero], axis=-1)[None, :, :], tau[:, None])
             return np.zeros_like(tau), 2.0 * np.sum(E2 * (W[0] ** 2)[None, :], axis=1), Sd
         m1 = np.sum(E1 * (W[0] * g)[None, :], axis=1)
-        nodes = np.stack(np.broadcast_arrays(0.0, lam[:, None], lam[None, :]), axis=-1)  # (n+1, n+1, 3)
         coefficient = W[0][:, None] * W * g[None, :]
         S2 = np.empty_like(tau)
         for i, t in enumerate(tau):
-            S2[i] = 2.0 * np.sum(coefficient * exp_divided_difference(nodes, t))
+            S2[i] = 2.0 * np.sum(coefficient * exp_divided_difference_2(lam[:, None], lam[None, :], t))
         return m1, S2, Sd
 
     def variance(self, tau, Pe):
