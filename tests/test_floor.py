@@ -213,3 +213,44 @@ def test_a_floor_below_a_convex_profiles_diffusivity_is_the_unfloored_scene_exac
     floored = estimate(scenario_from_dict(data), distribution=False)
     assert (floored.sigma_moments, floored.skewness) == (plain.sigma_moments, plain.skewness)
     assert floored.D_eff == pytest.approx(plain.D_eff, rel=1e-13)
+
+
+def _graded_mesh_reference(alpha, phi, release_s, p=10):
+    """The moments' graded finite-element mesh (:mod:`~granudisp.physics.resolvent`: the Aris
+    hierarchy solved by Laplace inversion, no eigenbasis) for the floored shape, with the kink s*
+    as an element edge: independent of the flux-form eigenbasis under test."""
+    from granudisp.physics import resolvent
+    from granudisp.physics.moments import speed_deviation
+
+    D = lambda s: np.maximum(np.power(np.maximum(s, 1e-300), alpha - 1.0), phi)  # noqa: E731
+    edges = resolvent.graded_edges(D, release_s)
+    s_star = math.exp(float(floor_depth(alpha, phi)))
+    if 0.0 < s_star < 1.0:
+        edges = np.unique(np.concatenate([edges, [s_star]]))
+    return resolvent.build(edges, D, lambda s: speed_deviation(alpha, s), p, release_s)
+
+
+@pytest.mark.parametrize("alpha, phi", [(0.5, 2.0), (1.5, 0.05), (2.0, 0.05)])
+@pytest.mark.parametrize("release", [0.0, 0.5, 1.0])
+def test_a_floored_release_at_one_height_has_the_variance_of_the_graded_mesh(alpha, phi, release):
+    # The floored basis is graded to where a point release starts (bed, release height, the
+    # surface: mixing.release_graded_edges). On the floor's own edges the variance of a bed or
+    # mid-depth release was off by 14 % to 3x before tau mu_1 = 0.01 (a spike of width
+    # sqrt(2 D t) on elements of 1/4 .. 3/4), and the positions of floor_layer(2, 0.05, 0.5) at
+    # tau mu_1 = 1e-3 had a window of width 0 (a negative variance). Against the graded mesh:
+    # the distribution's basis (degree 8) to 2e-5 (measured 1.1e-5, alpha = 2 at the surface,
+    # where the mesh itself moves by 7e-6 from degree 8 to 10), the moments' (degree 14) sigma to
+    # 1e-5 from tau mu_1 = 0.01 (measured 6e-6, the same case).
+    from granudisp.physics import distribution
+    from granudisp.transverse import FloorShape, moment_models
+
+    reference = _graded_mesh_reference(alpha, phi, release)
+    lay = distribution.floor_layer(alpha, phi, release_s=release)
+    _, fine = moment_models(FloorShape(alpha, phi), release)
+    for tau_mu in (1e-3, 1e-2, 0.1, 1.0, 10.0):
+        tau = np.array([tau_mu / lay.mu1])
+        for Pe in (10.0, 1e3, 1e5):
+            exact = reference.central_moments(tau, Pe)[1][0]
+            assert abs(lay.model.variance(tau, Pe)[0] / exact - 1.0) < 2e-5, (tau_mu, Pe)
+            if tau_mu >= 1e-2:
+                assert abs(math.sqrt(fine.variance(tau, Pe)[0] / exact) - 1.0) < 1e-5, (tau_mu, Pe)

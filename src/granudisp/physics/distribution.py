@@ -326,26 +326,19 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
 
 
 #: Degrees per element (working, check) of the flux-form basis of a release at one height where
-#: D diverges at the surface (:func:`_singular_point_layer`), and the number of elements graded
-#: (ratio 1/4) towards the bed and either side of the release height.
-SINGULAR_DEGREES, SINGULAR_GRADED = (8, 10), 4
+#: D diverges at the surface (:func:`_singular_point_layer`).
+SINGULAR_DEGREES = (8, 10)
 
 
 def singular_point_edges(release_s: float) -> np.ndarray:
     """Element edges of :func:`_singular_point_layer`: geometric (ratio 1/4) from s = 1/4 down to
     4^-20 at the surface, where D diverges (as the floored basis,
-    :func:`~granudisp.physics.mixing.floor_element_edges`), and :data:`SINGULAR_GRADED` elements
-    shrinking by 1/4 towards the bed and towards the release height from either side, where the
-    point release starts (as the moments' graded mesh, :mod:`~granudisp.physics.resolvent`)."""
-    from .mixing import FLOOR_SURFACE_LAYERS
+    :func:`~granudisp.physics.mixing.floor_element_edges`), graded to where the release starts
+    (:func:`~granudisp.physics.mixing.release_graded_edges`)."""
+    from .mixing import FLOOR_SURFACE_LAYERS, release_graded_edges
 
-    shrink = 0.25 ** np.arange(SINGULAR_GRADED)
-    points = [np.array([0.0, 1.0]), 0.25 ** np.arange(FLOOR_SURFACE_LAYERS, 0, -1, dtype=float),
-              1.0 - 0.5 * shrink]
-    if 0.0 < release_s < 1.0:
-        gap = 0.5 * min(release_s, 1.0 - release_s)
-        points += [np.array([release_s]), release_s - gap * shrink, release_s + gap * shrink]
-    return np.unique(np.clip(np.concatenate(points), 0.0, 1.0))
+    surface = 0.25 ** np.arange(FLOOR_SURFACE_LAYERS, 0, -1, dtype=float)
+    return release_graded_edges(np.concatenate([[0.0], surface, [1.0]]), release_s)
 
 
 @lru_cache(maxsize=128)
@@ -386,7 +379,7 @@ def _safety_scale(sizes, measured) -> float:
 
 #: Degrees per element (working, check) of the floored Savage–Dai basis
 #: (:func:`~granudisp.physics.mixing.floor_spectrum`).
-FLOOR_DEGREES = {"uniform": (8, 10), "point": (10, 12)}
+FLOOR_DEGREES = {"uniform": (8, 10), "point": (8, 10)}
 
 
 @lru_cache(maxsize=128)
@@ -1036,10 +1029,16 @@ def flow_bounds(layer: Layer, Pe: float, tau: float):
 
 
 def _window(layer: Layer, Pe: float, tau: float):
+    """The support used for the series at tau (moving frame): the flow bounds intersected with
+    the moment window, or the flow bounds alone where the basis's variance is not positive (see
+    :func:`_lab_windows`)."""
     lo, hi = flow_bounds(layer, Pe, tau)
     m1, S2, Sd = layer.model.parts(np.array([tau]))
     mean = Pe * m1[0]
-    sd = math.sqrt(max(Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0], 0.0))
+    variance = Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0]
+    if not variance > 0.0:
+        return lo, hi
+    sd = math.sqrt(variance)
     return max(lo, mean - WINDOW_SD * sd), min(hi, mean + WINDOW_SD * sd)
 
 
@@ -1100,7 +1099,10 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
     P = b - a
     m1, S2, Sd = layer.model.parts(np.array([tau]))
     mean_aris, variance = Pe * m1[0], Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0]
-    sd = math.sqrt(max(variance, 0.0))
+    if not variance > 0.0:  # S2 and m1^2 cancel: a point release this early is below the basis's reach
+        raise ValueError("the depth basis does not resolve the release this early (its variance is not "
+                         "positive)")
+    sd = math.sqrt(variance)
     centring = lambda J: np.exp(1j * 2.0 * np.pi * np.arange(J + 1) / P * (a + 0.5 * P))  # noqa: E731
 
     def positions(phi):
@@ -1428,7 +1430,12 @@ def _lab_windows(layer: Layer, Pe: float, tau):
     tau = np.asarray(tau, dtype=float)
     m1, S2, Sd = layer.model.parts(tau)
     mean = Pe * m1 + Pe * tau
-    sd = np.sqrt(np.maximum(Pe**2 * (S2 - m1**2) + Sd, 0.0))
+    variance = Pe**2 * (S2 - m1**2) + Sd
+    # a variance that is not positive is the basis failing to resolve a point release this early
+    # (S2 and m1^2 cancel: measured on the floored basis, Savage–Dai alpha = 2, a mid-depth
+    # release at tau mu_1 = 1e-3, Pe = 1e4): the window is the flow bounds alone, not a point
+    with np.errstate(invalid="ignore"):
+        sd = np.where(variance > 0.0, np.sqrt(variance), np.inf)
     tail = TAIL_WIDTHS * np.sqrt(2.0 * layer.Dt_tail * tau)
     lo = np.maximum(Pe * tau * (1.0 + layer.w_min) - tail, mean - WINDOW_SD * sd)
     hi = np.minimum(Pe * tau * (1.0 + layer.w_max) + tail, mean + WINDOW_SD * sd)

@@ -623,8 +623,41 @@ def floor_element_edges(alpha: float, floor: float) -> np.ndarray:
     return power_side if s_star >= 1.0 else np.concatenate([power_side, [1.0]])
 
 
+#: Elements graded geometrically (ratio 1/4) towards where a release at one height starts, in
+#: the flux-form bases (:func:`release_graded_edges`).
+RELEASE_GRADED = 4
+#: A first element narrower than this is already graded to the surface (D diverging there): a
+#: surface release adds no elements inside it.
+GRADED_SURFACE = 1e-6
+
+
+def release_graded_edges(edges, release_s) -> np.ndarray:
+    """``edges`` (0 ... 1) with the elements a release at one height ``release_s`` needs, where
+    the tracer is a spike of width ``sqrt(2 D t)``: :data:`RELEASE_GRADED` elements shrinking by
+    1/4 towards the bed (from 1/2), towards the release height from either side (from half its
+    distance to the nearer end), and for a surface release inside the first element (unless
+    narrower than :data:`GRADED_SURFACE`), as the moments' graded mesh does
+    (:mod:`~granudisp.physics.resolvent`). Measured on Savage–Dai with a floor (alpha = 0.5, 1.5,
+    2, phi = 2, 0.05, 0.05), against that mesh: the variance of a bed or mid-depth release off by
+    14 % .. 3x at tau mu_1 = 1e-3 .. 10 on the floor's own edges, 1e-7 .. 3e-10 on these; at the
+    surface (alpha = 2) 2e-2 against 1e-5."""
+    edges = np.asarray(edges, dtype=float)
+    if release_s is None:
+        return edges
+    release_s = float(release_s)
+    shrink = 0.25 ** np.arange(RELEASE_GRADED)
+    points = [edges, 1.0 - 0.5 * shrink]
+    first = float(np.min(edges[edges > 0.0]))
+    if release_s == 0.0 and first > GRADED_SURFACE:
+        points.append(0.5 * first * shrink)
+    if 0.0 < release_s < 1.0:
+        gap = 0.5 * min(release_s, 1.0 - release_s)
+        points += [np.array([release_s]), release_s - gap * shrink, release_s + gap * shrink]
+    return np.unique(np.clip(np.concatenate(points), 0.0, 1.0))
+
+
 @lru_cache(maxsize=64)  # the mixing time and the moments of one row build the same degrees
-def floor_spectrum(alpha: float, floor: float, p: int) -> Spectrum:
+def floor_spectrum(alpha: float, floor: float, p: int, release_s=None) -> Spectrum:
     """Ritz spectrum of the flux form for ``D/D0 = max(s**(alpha-1), phi)`` (Savage–Dai with a
     floor; Fan, Umbanhowar, Ottino & Lueptow, PRL 115, 088001, 2015).
 
@@ -634,9 +667,11 @@ def floor_spectrum(alpha: float, floor: float, p: int) -> Spectrum:
     s*; each element's integrals by Gauss–Legendre with p + 12 points (D is smooth inside
     each). The Ritz values converge exponentially in p; ``phi_k = -Q_k'`` with the eigenvectors
     orthonormal in the stiffness ``int Q' Q' ds`` (:class:`Spectrum`). Parameters: ``alpha > 0``,
-    ``floor`` = phi = D_floor/D0 > 0, ``p >= 2``.
+    ``floor`` = phi = D_floor/D0 > 0, ``p >= 2``; ``release_s`` None, or a release at one height,
+    whose start the elements are graded to (:func:`release_graded_edges`).
     """
-    return flux_form_spectrum(float(alpha), 0.0, 1.0, float(floor), p, tuple(floor_element_edges(alpha, floor).tolist()))
+    edges = release_graded_edges(floor_element_edges(alpha, floor), release_s)
+    return flux_form_spectrum(float(alpha), 0.0, 1.0, float(floor), p, tuple(edges.tolist()))
 
 
 def _floored_log_shape(log_s, alpha, c, b, floor):

@@ -307,8 +307,9 @@ def power_moment_model(alpha: float, c: float, b: float, release_s, size: int) -
 def floor_moment_model(alpha: float, phi: float, release_s, degree: int) -> MomentModel:
     """The moment hierarchy of Savage–Dai with a floor, ``D/D0 = max(s^(alpha-1), phi)`` (Fan et
     al. 2015), on the power-family profile: the floored spectrum
-    (:func:`~granudisp.physics.mixing.floor_spectrum`, ``degree`` per element; cached)."""
-    spectrum = mixing.floor_spectrum(alpha, phi, degree)
+    (:func:`~granudisp.physics.mixing.floor_spectrum`, ``degree`` per element, graded to where a
+    release at one height starts; cached)."""
+    spectrum = mixing.floor_spectrum(alpha, phi, degree, None if release_s is None else float(release_s))
     return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
 
 
