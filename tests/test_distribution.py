@@ -818,3 +818,41 @@ def test_the_flux_form_basis_integrates_the_singular_d_exactly(alpha, phi):
     exact = s_star**alpha / alpha + phi * (1.0 - s_star)
     model = floor_moment_model(alpha, phi, None, 8)
     assert abs(model.Dm[0, 0] / exact - 1.0) < 1e-13
+
+
+def test_a_basis_variance_that_is_not_positive_gives_the_flow_bounds_and_a_clear_refusal(monkeypatch):
+    # S2 and m1^2 cancelling (a point release earlier than the basis resolves) once gave a
+    # window of width 0, a period of 0 and a division by zero; now the window is the flow bounds
+    # and the positions say why they cannot be given.
+    from granudisp.physics.moments import MomentModel
+
+    lay = layer((1.5, 0.0, 1.0), 0.5)
+    Pe, tau = 1e3, tau_at(lay, 0.01)
+    monkeypatch.setattr(MomentModel, "parts", lambda self, t: (np.zeros(np.size(t)), np.zeros(np.size(t)),
+                                                               -np.ones(np.size(t))))
+    assert dist._window(lay, Pe, tau) == dist.flow_bounds(lay, Pe, tau)
+    lo, hi = dist._lab_windows(lay, Pe, np.array([tau]))
+    assert (lo[0] - Pe * tau, hi[0] - Pe * tau) == pytest.approx(dist.flow_bounds(lay, Pe, tau), rel=1e-12)
+    with pytest.raises(ValueError, match="does not resolve the release"):
+        dist.concentration(lay, Pe, tau, at=(0.05, 0.5, 0.95))
+
+
+def test_the_pipeline_gives_the_runout_positions_of_a_bed_release_with_savage_dai_alpha_one_quarter():
+    # Before: "the distribution at the runout could not be computed (zero-size array to reduction
+    # operation maximum which has no identity)" and empty x_p05..x_p95 (the Jacobi basis's
+    # variance was negative). The positions straddle the moments' mean, the spread between the
+    # 5 and 95 % positions is that of the moments' sigma (3.29 sd for a Gaussian; this skewed
+    # patch, skewness 1.5: 3.06), and the residence-time curve is there.
+    from granudisp import estimate, scenario_from_dict
+
+    scene = scenario_from_dict({
+        "name": "convex chute, bed release", "kind": "chute", "material": {"d": "1 mm", "chi": 0.04},
+        "flow": {"h": "1 cm", "mean_speed": "0.1 m/s", "length": "20 cm", "release": "bed",
+                 "profile": {"shape": "power", "alpha": 0.25}},
+        "diffusivity": {"model": "savage-dai"}})
+    result = estimate(scene)
+    assert not any("could not be computed" in w for w in result.warnings)
+    assert result.x_p05 < result.x_mean < result.x_p95 and result.x_p50 < result.x_mean  # skewed downstream
+    assert 2.5 < (result.x_p95 - result.x_p05) / result.sigma_moments < 3.3
+    assert result.distribution_error < 1e-3
+    assert result.rtd_p05 < result.rtd_p50 < result.rtd_p95
