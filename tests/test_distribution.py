@@ -856,3 +856,23 @@ def test_the_pipeline_gives_the_runout_positions_of_a_bed_release_with_savage_da
     assert 2.5 < (result.x_p95 - result.x_p05) / result.sigma_moments < 3.3
     assert result.distribution_error < 1e-3
     assert result.rtd_p05 < result.rtd_p50 < result.rtd_p95
+
+
+@pytest.mark.parametrize("shape, release, tau_mu", [((0.25, 0.0, 1.0), 0.0, 0.3), ((0.25, 0.0, 1.0), 1.0, 0.3),
+                                                     ((0.5, 0.0, 1.0), 0.6, 0.1)])
+def test_a_point_release_where_d_diverges_matches_particle_tracking(shape, release, tau_mu):
+    # The flux-form basis's curve against tracked tracers (exact squared-Bessel depth steps),
+    # as the two-humps test: 40 bins, P(any |z| > 4.5) ~ 3e-4 under the null. Measured max |z|
+    # 2.0, 2.6 and 3.7 (the Jacobi basis: nan, or a ValueError); the surface release's particles
+    # were all nan before (D infinite at the first step's start, see particles.track).
+    Pe, n = 100.0, 40960
+    lay = layer(shape, release)
+    tau = tau_at(lay, tau_mu)
+    D = dist.concentration(lay, Pe, tau)
+    X, _ = particles.track(particles.TracerModel.power_family(*shape), Pe, n, [tau], tau / 400.0, seed=7,
+                           release_s=release)
+    edges = np.linspace(D.quantile(0.001)[0], D.quantile(0.999)[0], 41)
+    counts = np.histogram(X[:, 0], edges)[0]
+    p = np.diff(D.cdf_at(edges))
+    z = (counts - n * p) / np.sqrt(n * p * (1.0 - p))
+    assert np.all(np.isfinite(X)) and np.max(np.abs(z)) < 4.5

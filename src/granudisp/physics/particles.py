@@ -374,6 +374,11 @@ def track(model: TracerModel, Pe: float, n_particles: int, record_times, max_ste
             dtau = steps[i] - steps[i - 1]
             s = model.step(s, dtau, rng)
             w_new, D_new = model.w(s), model.Dt(s)
+            if i == 1:
+                # a release where D diverges (the surface, alpha < 1): the trapezoid's first end
+                # is infinite, while D's integral over the step is finite (the tracer leaves at
+                # once); the step's other end stands in for it (was: every position nan)
+                D_old = np.where(np.isfinite(D_old), D_old, D_new)
             advance = Pe * 0.5 * (w_old + w_new) * dtau
             X += advance + np.sqrt((D_old + D_new) * dtau) * rng.standard_normal(n)
             if shear_part:
