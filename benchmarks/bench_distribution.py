@@ -21,6 +21,9 @@ Measured:
    scenarios/dem_profile.toml and a power-family scene.
 6. The positions' coefficients at t_adv by the matrix exponential against the eigendecompositions
    (the code before), side by side over the scenes of section 1.
+7. Releases at one height on the graded flux-form bases (D diverging at the surface, alpha < 1;
+   Savage–Dai with a floor) against the bases before, side by side: cost, and the variance
+   against the moments' graded mesh.
 
 The machine is shared: wall times are medians of repeats, with the load average printed.
 """
@@ -270,6 +273,90 @@ def section_fixed_time(lines):
                  f"Load average at the end: {os.getloadavg()[0]:.1f}.\n")
 
 
+def _floor_edges_layer(alpha, phi, release_s, degrees=(10, 12)):
+    """Savage–Dai with a floor on the floor's own element edges (not graded to the release) and
+    its point degrees: the floored layer of the code before section 7's change."""
+    from granudisp.physics import mixing
+    from granudisp.physics.moments import MomentModel, speed_deviation
+
+    edges = tuple(mixing.floor_element_edges(alpha, phi).tolist())
+
+    def model(p):
+        spectrum = mixing.flux_form_spectrum(alpha, 0.0, 1.0, phi, p, edges)
+        return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
+
+    return dist.Layer(model(degrees[0]), model(degrees[1]), w_min=-1.0, w_max=1.0 / alpha,
+                      Dt_tail=max(phi, 1.0, 1e-3 ** (alpha - 1.0)), release_s=release_s)
+
+
+def _graded_mesh_variance(kind, shape, release_s, tau, Pe):
+    """The variance of the moments' graded finite-element mesh (Laplace inversion, no eigenbasis):
+    the reference of section 7."""
+    from granudisp.physics import moments, resolvent
+    from granudisp.physics.dispersion import floor_depth
+
+    if kind == "power":
+        return float(moments.power_runout_moments(*shape, release_s, np.array([tau]), Pe).variance[0])
+    alpha, phi = shape
+    D = lambda s: np.maximum(np.power(np.maximum(s, 1e-300), alpha - 1.0), phi)  # noqa: E731
+    edges = resolvent.graded_edges(D, release_s)
+    s_star = math.exp(float(floor_depth(alpha, phi)))
+    if 0.0 < s_star < 1.0:
+        edges = np.unique(np.concatenate([edges, [s_star]]))
+    model = resolvent.build(edges, D, lambda s: moments.speed_deviation(alpha, s), 10, release_s)
+    return float(model.central_moments(np.array([tau]), Pe)[1][0])
+
+
+def section_point_bases(lines):
+    lines.append("## 7. Releases at one height: the graded flux-form bases against the bases before\n")
+    lines.append("Positions at t_adv (`concentration(..., at=q)`) of a release at the surface, at s = 0.6 and "
+                 "at the bed, tau mu_1 = 0.01, 0.1, 1, Pe = 1e2 and 1e4 (18 scenes a shape), on the basis "
+                 "`estimate` now takes and on the one it took before, side by side in one run: where D "
+                 "diverges at the surface (alpha < 1; before: the Jacobi basis, 32/40 functions, without its "
+                 "refinement), and Savage–Dai with a floor (before: the floor's own edges, degrees 10/12). "
+                 "*variance error*: the series' own variance against the moments' graded mesh (an "
+                 "independent discretisation), worst over the scenes; *stated*: the largest estimated "
+                 "position error (sd); *failed*: scenes that raised.\n")
+    lines.append("| shape | basis | modes | median CPU ms | median wall ms | worst variance error | "
+                 "worst stated | failed |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    cases = [("power", (0.25, 0.0, 1.0)), ("power", (0.5, 0.0, 1.0)), ("power", (0.8, 0.2, 0.8)),
+             ("floor", (2.0, 0.05)), ("floor", (1.5, 0.05)), ("floor", (0.5, 2.0))]
+    for kind, shape in cases:
+        for label in ("now", "before"):
+            cpu, wall, errors, stated, failed, modes = [], [], [], [], 0, set()
+            for release in (0.0, 0.6, 1.0):
+                if kind == "power":
+                    lay = (dist.power_family_layer(*shape, release_s=release) if label == "now" else
+                           dist.power_family_layer(*shape, release_s=release, sizes=dist.POWER_SIZES["point"]))
+                else:
+                    lay = (dist.floor_layer(*shape, release_s=release) if label == "now" else
+                           _floor_edges_layer(*shape, release))
+                modes.add(lay.model.rates.size)
+                for tau_mu in (0.01, 0.1, 1.0):
+                    for Pe in (100.0, 1e4):
+                        tau = tau_mu / lay.mu1
+                        t, t_wall = time.process_time(), time.perf_counter()
+                        try:
+                            D = dist.concentration(lay, Pe, tau, at=Q)
+                        except (ValueError, np.linalg.LinAlgError, IndexError, ZeroDivisionError):
+                            failed += 1
+                            continue
+                        finally:
+                            cpu.append(time.process_time() - t)
+                            wall.append(time.perf_counter() - t_wall)
+                        reference = _graded_mesh_variance(kind, shape, release, tau, Pe)
+                        errors.append(abs(D.variance / reference - 1.0))
+                        stated.append(D.quantile_error)
+            name = (f"alpha {shape[0]:g}, D/D0 = {shape[1]:g} + {shape[2]:g} s^(alpha-1)" if kind == "power" else
+                    f"alpha {shape[0]:g}, floor phi = {shape[1]:g}")
+            worst = f"{max(errors):.1e}" if errors else "—"
+            lines.append(f"| {name} | {label} | {min(modes)}-{max(modes)} | {statistics.median(cpu) * 1e3:.0f} | "
+                         f"{statistics.median(wall) * 1e3:.0f} | {worst} | "
+                         f"{max(stated) if stated else float('nan'):.1e} | {failed} |")
+    lines.append(f"\nLoad average at the end: {os.getloadavg()[0]:.1f}.\n")
+
+
 def main(only=()):
     if only:
         lines = []
@@ -293,7 +380,7 @@ def main(only=()):
 
 
 SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods,
-            section_fixed_time)
+            section_fixed_time, section_point_bases)
 
 if __name__ == "__main__":
     import sys
