@@ -85,7 +85,10 @@ def section_cost(lines):
     for shape in SHAPES:
         for release in RELEASES:
             lay = dist.power_family_layer(*shape, release_s=release)  # as a caller gets it (with check basis)
-            ref = dist.power_family_layer(*shape, release_s=release, sizes=(80, 88), check=False)
+            if release is not None and shape[0] < 1.0 and shape[2] > 0.0:  # the graded flux-form basis, finer
+                ref = dist._singular_point_layer(*shape, release, check=False, degrees=(12, 12))
+            else:
+                ref = dist.power_family_layer(*shape, release_s=release, sizes=(80, 88), check=False)
             for tau_mu in TAU_MU:
                 for Pe in PECLET:
                     tau = tau_mu / lay.mu1
@@ -113,8 +116,9 @@ def section_cost(lines):
                                  f"{seconds * 1e3:.0f} | {seconds_cdf * 1e3:.0f} | {D.quantile_error:.1e} | {q_error} | "
                                  f"{moment_error:.1e} |")
     lines.append("\nThe actual error is against an 80-function basis at tolerance 1e-12 (finer than the bases "
-                 "the positions refine to: 48/56, and 56/64 for a release at one height); where that "
-                 "reference does not converge either (Pe = 1e4, tau mu1 <= 0.03) it is a lower bound.")
+                 "the positions refine to: 48/56, and 56/64 for a release at one height; for Hwang–Hogg's "
+                 "release at the bed, alpha < 1, the graded flux-form basis of degree 12 instead of 8); "
+                 "where that reference does not converge either (Pe = 1e4, tau mu1 <= 0.03) it is a lower bound.")
     load = os.getloadavg()[0]
     lines.append(f"\nPositions: median {statistics.median(times) * 1e3:.0f} ms CPU a scene, 90th percentile "
                  f"{np.percentile(times, 90) * 1e3:.0f} ms, max {max(times) * 1e3:.0f} ms; wall time (two threads, "

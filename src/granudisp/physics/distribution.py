@@ -302,7 +302,9 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
     Eq. 16), ``D/D0 = c + b s^(alpha - 1)``; ``release_s`` None (uniform) or s0 = 1 - z0/h.
     ``sizes`` (working, check) Jacobi basis sizes (default :data:`POWER_SIZES`); ``check`` build
     the check model too. Cached per arguments (~5-10 ms a spectrum), so a batch pays once per
-    unique shape and release."""
+    unique shape and release. A release at one height where D diverges at the surface (alpha <
+    1, b > 0) takes the graded flux-form basis instead (:func:`_singular_point_layer`), unless
+    ``sizes`` asks for the Jacobi one."""
     alpha, c, b = float(alpha), float(c), float(b)
     if release_s is not None and alpha < 1.0 and b > 0.0 and sizes is None:
         return _singular_point_layer(alpha, c, b, float(release_s), check=check)
@@ -342,7 +344,8 @@ def singular_point_edges(release_s: float) -> np.ndarray:
 
 
 @lru_cache(maxsize=128)
-def _singular_point_layer(alpha: float, c: float, b: float, release_s: float, check: bool = True) -> Layer:
+def _singular_point_layer(alpha: float, c: float, b: float, release_s: float, check: bool = True,
+                          degrees=SINGULAR_DEGREES) -> Layer:
     """The :class:`Layer` of a release at one height on the power family where D diverges at the
     surface (``D/D0 = c + b s^(alpha-1)``, alpha < 1): the flux-form finite-element basis
     (:func:`~granudisp.physics.mixing.flux_form_spectrum` on :func:`singular_point_edges`,
@@ -363,7 +366,7 @@ def _singular_point_layer(alpha: float, c: float, b: float, release_s: float, ch
         return MomentModel.from_spectrum(spectrum, w, release_s)
 
     Dt_tail = max(c + b, c + b * 1e-3 ** (alpha - 1.0))  # as power_family_layer's
-    return Layer(model(SINGULAR_DEGREES[0]), model(SINGULAR_DEGREES[1]) if check else None, w_min=-1.0,
+    return Layer(model(degrees[0]), model(degrees[1]) if check else None, w_min=-1.0,
                  w_max=1.0 / alpha, Dt_tail=Dt_tail, release_s=release_s)
 
 
@@ -1432,8 +1435,9 @@ def _lab_windows(layer: Layer, Pe: float, tau):
     mean = Pe * m1 + Pe * tau
     variance = Pe**2 * (S2 - m1**2) + Sd
     # a variance that is not positive is the basis failing to resolve a point release this early
-    # (S2 and m1^2 cancel: measured on the floored basis, Savage–Dai alpha = 2, a mid-depth
-    # release at tau mu_1 = 1e-3, Pe = 1e4): the window is the flow bounds alone, not a point
+    # (S2 and m1^2 cancel: seen on the floored basis before it was graded to the release,
+    # Savage–Dai alpha = 2, a mid-depth release at tau mu_1 = 1e-3, Pe = 1e4): the window is the
+    # flow bounds alone, not a point
     with np.errstate(invalid="ignore"):
         sd = np.where(variance > 0.0, np.sqrt(variance), np.inf)
     tail = TAIL_WIDTHS * np.sqrt(2.0 * layer.Dt_tail * tau)
