@@ -780,7 +780,8 @@ def test_a_point_release_where_d_diverges_has_the_variance_of_the_graded_mesh(sh
             variance = lay.model.variance(tau, Pe)[0]
             error = abs(variance / reference.variance[0] - 1.0)
             stated = abs(variance / lay.check.variance(tau, Pe)[0] - 1.0)
-            assert error <= 12.0 * stated + 1e-8 + 3.0 * reference.sigma_error[0], (tau_mu, Pe)
+            # (sigma_error is relative in sigma: the variance's is twice it)
+            assert error <= 12.0 * stated + 1e-8 + 6.0 * reference.sigma_error[0], (tau_mu, Pe)
             worst = max(worst, error)
     assert worst < 1e-5
 
@@ -876,3 +877,30 @@ def test_a_point_release_where_d_diverges_matches_particle_tracking(shape, relea
     p = np.diff(D.cdf_at(edges))
     z = (counts - n * p) / np.sqrt(n * p * (1.0 - p))
     assert np.all(np.isfinite(X)) and np.max(np.abs(z)) < 4.5
+
+
+
+@pytest.mark.parametrize("release", [np.nextafter(0.25, 1.0), np.nextafter(0.25, 0.0), 0.25 + 1e-13,
+                                     0.5 + 2.2e-16, 1.0 - 0.075 / 0.1])
+def test_a_release_a_rounding_away_from_an_element_edge(release):
+    # The review's find: h = 10 cm, z0 = 7.5 cm gives s0 = 0.25 + 1 ulp, beside the surface
+    # grading's 1/4; the release grading then left an element 1e-17 wide, the variance was off by
+    # 0.5 .. 1.8 with the check basis agreeing (the same mesh), and the moments' graded mesh had
+    # the same flaw (2 % at tau mu_1 = 0.01, stated 4e-9). Edges a rounding apart now merge
+    # (mixing.merged_edges): both agree with the exact height's to 1e-6 (measured 1e-8 .. 1e-11
+    # against each other).
+    from granudisp.physics import mixing, moments, resolvent
+
+    edges = dist.singular_point_edges(float(release))
+    assert np.min(np.diff(edges) / edges[1:]) > mixing.EDGE_MERGE
+    mesh = resolvent.graded_edges(lambda s: np.power(np.maximum(s, 1e-300), -0.75), float(release))
+    assert np.min(np.diff(mesh) / mesh[1:]) > mixing.EDGE_MERGE
+    shape, exact = (0.25, 0.0, 1.0), round(float(release), 6)
+    lay, near = layer(shape, float(release)), layer(shape, exact)
+    for tau_mu in (0.01, 0.1, 1.0):
+        tau = np.array([tau_at(lay, tau_mu)])
+        for Pe in (10.0, 1e3):
+            reference = moments.power_runout_moments(*shape, exact, tau, Pe).variance[0]
+            assert abs(moments.power_runout_moments(*shape, float(release), tau, Pe).variance[0] / reference - 1) < 1e-6
+            assert abs(lay.model.variance(tau, Pe)[0] / near.model.variance(tau, Pe)[0] - 1.0) < 1e-6
+            assert abs(lay.model.variance(tau, Pe)[0] / reference - 1.0) < 1e-5

@@ -254,3 +254,19 @@ def test_a_floored_release_at_one_height_has_the_variance_of_the_graded_mesh(alp
             assert abs(lay.model.variance(tau, Pe)[0] / exact - 1.0) < 2e-5, (tau_mu, Pe)
             if tau_mu >= 1e-2:
                 assert abs(math.sqrt(fine.variance(tau, Pe)[0] / exact) - 1.0) < 1e-5, (tau_mu, Pe)
+
+
+
+@pytest.mark.parametrize("release", [0.5 + 2.2e-16, np.nextafter(0.875, 0.0)])
+def test_a_floored_release_a_rounding_away_from_an_element_edge(release):
+    # Next to the bed grading's 1/2 and 7/8, an unmerged release left an element 1e-16 wide:
+    # variances 0.17 .. 12 off (review of the grading). Merged, they are the exact height's.
+    from granudisp.physics import distribution
+
+    exact = round(float(release), 6)
+    lay = distribution.floor_layer(2.0, 0.05, release_s=float(release))
+    near = distribution.floor_layer(2.0, 0.05, release_s=exact)
+    for tau_mu in (0.01, 0.1, 1.0):
+        tau = np.array([tau_mu / near.mu1])
+        for Pe in (10.0, 1e3):
+            assert abs(lay.model.variance(tau, Pe)[0] / near.model.variance(tau, Pe)[0] - 1.0) < 1e-6

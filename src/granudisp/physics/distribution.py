@@ -1103,8 +1103,7 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
     m1, S2, Sd = layer.model.parts(np.array([tau]))
     mean_aris, variance = Pe * m1[0], Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0]
     if not variance > 0.0:  # S2 and m1^2 cancel: a point release this early is below the basis's reach
-        raise ValueError("the depth basis does not resolve the release this early (its variance is not "
-                         "positive)")
+        raise ValueError("the depth basis's variance is not positive (it does not resolve the release)")
     sd = math.sqrt(variance)
     centring = lambda J: np.exp(1j * 2.0 * np.pi * np.arange(J + 1) / P * (a + 0.5 * P))  # noqa: E731
 
@@ -1219,6 +1218,8 @@ def _moment_gap(layer: Layer, Pe: float, tau: float) -> float:
     tau = np.array([tau])
     M1, var, third = layer.model.central_moments(tau, Pe)
     M1f, varf, thirdf = layer.check.central_moments(tau, Pe)
+    if not (var[0] > 0.0 and varf[0] > 0.0):  # as in _modal: a basis that cannot carry the release
+        raise ValueError("the depth basis's variance is not positive (it does not resolve the release)")
     sd, sdf = math.sqrt(var[0]), math.sqrt(varf[0])
     return float(abs(M1[0] - M1f[0]) / sd + 2.0 * abs(sdf / sd - 1.0) + abs(third[0] / sd**3 - thirdf[0] / sdf**3))
 

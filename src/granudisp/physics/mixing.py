@@ -631,6 +631,26 @@ RELEASE_GRADED = 4
 GRADED_SURFACE = 1e-6
 
 
+#: Element edges closer than this times their size merge (:func:`merged_edges`).
+EDGE_MERGE = 1e-9
+
+
+def merged_edges(points) -> np.ndarray:
+    """Sorted edges in [0, 1] with a point dropped where it lies within :data:`EDGE_MERGE` of its
+    own size above the one before it, 0 and 1 kept exact. A release a rounding away from an
+    edge (h = 10 cm, z0 = 7.5 cm: s0 = 0.25 + 1 ulp against the grading's 1/4) made an element
+    1e-17 wide, a stiffness matrix singular in practice, and variances off by 0.5 to 12 that the
+    check basis (the same mesh) did not see; merged, they are the neighbours' to 1e-7."""
+    points = np.unique(np.clip(np.asarray(points, dtype=float), 0.0, 1.0))
+    kept = [float(points[0])]
+    for point in points[1:].tolist():
+        if point - kept[-1] > EDGE_MERGE * point:
+            kept.append(point)
+    if points[-1] == 1.0:
+        kept[-1] = 1.0  # the bed stays an edge, in place of a point a rounding below it
+    return np.array(kept)
+
+
 def release_graded_edges(edges, release_s) -> np.ndarray:
     """``edges`` (0 ... 1) with the elements a release at one height ``release_s`` needs, where
     the tracer is a spike of width ``sqrt(2 D t)``: :data:`RELEASE_GRADED` elements shrinking by
@@ -653,7 +673,7 @@ def release_graded_edges(edges, release_s) -> np.ndarray:
     if 0.0 < release_s < 1.0:
         gap = 0.5 * min(release_s, 1.0 - release_s)
         points += [np.array([release_s]), release_s - gap * shrink, release_s + gap * shrink]
-    return np.unique(np.clip(np.concatenate(points), 0.0, 1.0))
+    return merged_edges(np.concatenate(points))
 
 
 @lru_cache(maxsize=64)  # the mixing time and the moments of one row build the same degrees
@@ -695,6 +715,8 @@ def flux_form_spectrum(alpha: float, c: float, b: float, floor: float, p: int, e
     ``int Q' Q'`` (polynomial) stays Gauss–Legendre."""
     alpha, c, b, floor = float(alpha), float(c), float(b), float(floor)
     edges = np.asarray(edges, dtype=float)
+    if not (edges[0] == 0.0 and edges[-1] == 1.0 and np.all(np.diff(edges) > 0.0)):
+        raise ValueError("the element edges must increase from 0 to 1")
     E = edges.size - 1
     xg, wg = gauss_legendre_01(p + 12)
     xi = 2.0 * xg - 1.0

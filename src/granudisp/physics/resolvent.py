@@ -95,12 +95,16 @@ def _graded(start: float, direction: float, length: float, Dt_of_s) -> list:
 
 
 def graded_edges(Dt_of_s, release_s=None) -> np.ndarray:
-    """Element edges in s: geometric towards the surface, the bed and a release height."""
+    """Element edges in s: geometric towards the surface, the bed and a release height, points a
+    rounding apart merged (:func:`~granudisp.physics.mixing.merged_edges`: a release at s0 = 1/4
+    + 1 ulp made an element 1e-17 wide and a variance 2 % off, stated to 4e-9)."""
+    from .mixing import merged_edges
+
     points = [0.0, 1.0] + _graded(0.0, 1.0, 0.5, Dt_of_s) + _graded(1.0, -1.0, 0.5, Dt_of_s)
     if release_s is not None and 0.0 < release_s < 1.0:
         gap = 0.5 * min(release_s, 1.0 - release_s)
         points += [release_s] + _graded(release_s, -1.0, gap, Dt_of_s) + _graded(release_s, 1.0, gap, Dt_of_s)
-    return np.unique(np.clip(points, 0.0, 1.0))
+    return merged_edges(points)
 
 
 @dataclass(frozen=True)
