@@ -355,7 +355,10 @@ def _singular_point_layer(alpha: float, c: float, b: float, release_s: float, ch
     alpha = 0.9) to 1e19 (the surface, alpha = 0.1), against the moments' graded mesh. On this
     basis they agree with it to 1e-5 or better over alpha = 0.1 .. 0.9, tau mu_1 = 1e-3 .. 10,
     Pe = 10 .. 1e5 (tests/test_distribution.py), and the check basis's difference follows the
-    error. No short-time kernel (a point release takes the series only) and no refinement."""
+    error (within 11 times, or below 1e-8); being of a higher degree on the same mesh, it cannot
+    see a defect of the mesh itself (as the sliver elements :func:`~granudisp.physics.mixing.
+    merged_edges` now prevents). No short-time kernel (a point release takes the series only) and
+    no refinement."""
     from .mixing import flux_form_spectrum
 
     edges = tuple(singular_point_edges(release_s).tolist())
