@@ -141,7 +141,7 @@ from functools import cache, cached_property, lru_cache, partial
 import numpy as np
 
 from .mixing import Spectrum, moment_map_exponent, power_family_spectrum
-from .moments import MomentModel, floor_moment_model
+from .moments import MomentModel, floor_moment_model, speed_deviation
 from .quadrature import gauss_legendre_01
 from .table_modes import table_spectrum as graded_table_spectrum
 
@@ -316,14 +316,10 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
 
     def model(N):
         spectrum = power_family_spectrum(alpha, c, b, N, k=moment_map_exponent(alpha, c))
-        w = 1.0 / alpha - (1.0 + alpha) / alpha * np.power(spectrum.s, alpha)
-        return MomentModel.from_spectrum(spectrum, w, release_s)
+        return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
 
-    # D/D0 for the axial tails: its largest value on [1e-3, 1] (D may diverge at the surface for
-    # alpha < 1, where a tracer spends a vanishing fraction of the time).
-    Dt_tail = max(c + b, c + b * 1e-3 ** (alpha - 1.0))
     return Layer(model(sizes[0]), model(sizes[1]) if check else None, w_min=-1.0, w_max=1.0 / alpha,
-                 Dt_tail=Dt_tail, release_s=release_s, profile=_PowerProfile(alpha, c, b),
+                 Dt_tail=_power_Dt_tail(alpha, c, b), release_s=release_s, profile=_PowerProfile(alpha, c, b),
                  finer=finer if check else None, basis_safety=_safety_scale(sizes, POWER_SIZES[kind]))
 
 
@@ -332,15 +328,20 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
 SINGULAR_DEGREES = (8, 10)
 
 
-def singular_point_edges(release_s: float) -> np.ndarray:
-    """Element edges of :func:`_singular_point_layer`: geometric (ratio 1/4) from s = 1/4 down to
-    4^-20 at the surface, where D diverges (as the floored basis,
-    :func:`~granudisp.physics.mixing.floor_element_edges`), graded to where the release starts
-    (:func:`~granudisp.physics.mixing.release_graded_edges`)."""
-    from .mixing import FLOOR_SURFACE_LAYERS, release_graded_edges
+def _power_Dt_tail(alpha: float, c: float, b: float) -> float:
+    """D/D0 for the axial tails of the power family: its largest value on [1e-3, 1] (D may
+    diverge at the surface for alpha < 1, where a tracer spends a vanishing fraction of the time)."""
+    return max(c + b, c + b * 1e-3 ** (alpha - 1.0))
 
-    surface = 0.25 ** np.arange(FLOOR_SURFACE_LAYERS, 0, -1, dtype=float)
-    return release_graded_edges(np.concatenate([[0.0], surface, [1.0]]), release_s)
+
+def singular_point_edges(release_s: float) -> np.ndarray:
+    """Element edges of :func:`_singular_point_layer`: geometric (ratio 1/4) from s = 1 down to
+    4^-20 at the surface, where D diverges (:func:`~granudisp.physics.mixing.surface_graded_edges`,
+    as the floored basis's), graded to where the release starts
+    (:func:`~granudisp.physics.mixing.release_graded_edges`)."""
+    from .mixing import release_graded_edges, surface_graded_edges
+
+    return release_graded_edges(surface_graded_edges(1.0), release_s)
 
 
 @lru_cache(maxsize=128)
@@ -365,12 +366,10 @@ def _singular_point_layer(alpha: float, c: float, b: float, release_s: float, ch
 
     def model(p):
         spectrum = flux_form_spectrum(alpha, c, b, 0.0, p, edges)
-        w = 1.0 / alpha - (1.0 + alpha) / alpha * np.power(spectrum.s, alpha)
-        return MomentModel.from_spectrum(spectrum, w, release_s)
+        return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
 
-    Dt_tail = max(c + b, c + b * 1e-3 ** (alpha - 1.0))  # as power_family_layer's
     return Layer(model(degrees[0]), model(degrees[1]) if check else None, w_min=-1.0,
-                 w_max=1.0 / alpha, Dt_tail=Dt_tail, release_s=release_s)
+                 w_max=1.0 / alpha, Dt_tail=_power_Dt_tail(alpha, c, b), release_s=release_s)
 
 
 def _safety_scale(sizes, measured) -> float:
@@ -1034,6 +1033,10 @@ def flow_bounds(layer: Layer, Pe: float, tau: float):
     return Pe * tau * layer.w_min - tail, Pe * tau * layer.w_max + tail
 
 
+#: Why the positions are refused where a depth basis's variance is not positive.
+UNRESOLVED_RELEASE = "the depth basis's variance is not positive (it does not resolve the release)"
+
+
 def _window(layer: Layer, Pe: float, tau: float):
     """The support used for the series at tau (moving frame): the flow bounds intersected with
     the moment window, or the flow bounds alone where the basis's variance is not positive (see
@@ -1106,7 +1109,7 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
     m1, S2, Sd = layer.model.parts(np.array([tau]))
     mean_aris, variance = Pe * m1[0], Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0]
     if not variance > 0.0:  # S2 and m1^2 cancel: a point release this early is below the basis's reach
-        raise ValueError("the depth basis's variance is not positive (it does not resolve the release)")
+        raise ValueError(UNRESOLVED_RELEASE)
     sd = math.sqrt(variance)
     centring = lambda J: np.exp(1j * 2.0 * np.pi * np.arange(J + 1) / P * (a + 0.5 * P))  # noqa: E731
 
@@ -1222,7 +1225,7 @@ def _moment_gap(layer: Layer, Pe: float, tau: float) -> float:
     M1, var, third = layer.model.central_moments(tau, Pe)
     M1f, varf, thirdf = layer.check.central_moments(tau, Pe)
     if not (var[0] > 0.0 and varf[0] > 0.0):  # as in _modal: a basis that cannot carry the release
-        raise ValueError("the depth basis's variance is not positive (it does not resolve the release)")
+        raise ValueError(UNRESOLVED_RELEASE)
     sd, sdf = math.sqrt(var[0]), math.sqrt(varf[0])
     return float(abs(M1[0] - M1f[0]) / sd + 2.0 * abs(sdf / sd - 1.0) + abs(third[0] / sd**3 - thirdf[0] / sdf**3))
 

@@ -64,7 +64,7 @@ from functools import cache, lru_cache
 
 import numpy as np
 
-from .quadrature import gauss_legendre_01
+from .quadrature import gauss_jacobi_01, gauss_legendre_01
 
 #: Relative agreement of two successive refinements at which mu_1 is accepted.
 DEFAULT_RTOL = 1e-11
@@ -605,6 +605,12 @@ FLOOR_RATIO = 4.0
 FLOOR_SURFACE_LAYERS, FLOOR_MAX_ELEMENTS = 20, 60
 
 
+def surface_graded_edges(top: float) -> np.ndarray:
+    """0, then ``top 4^-FLOOR_SURFACE_LAYERS``, ..., ``top/4``, ``top``: elements shrinking by 1/4
+    towards s = 0, where D diverges (alpha < 1)."""
+    return np.concatenate([[0.0], top * 0.25 ** np.arange(FLOOR_SURFACE_LAYERS, -1, -1, dtype=float)])
+
+
 def floor_element_edges(alpha: float, floor: float) -> np.ndarray:
     """Element edges in s for ``D/D0 = max(s**(alpha-1), phi)``: an edge at the kink s*
     (:func:`~granudisp.physics.dispersion.floor_depth`), one element where D is the floor
@@ -619,7 +625,7 @@ def floor_element_edges(alpha: float, floor: float) -> np.ndarray:
         power_side = np.exp(log_s_star * (1.0 - np.arange(count + 1) / count))  # s* ... 1
         return np.concatenate([[0.0], power_side]) if log_s_star < 0.0 else np.array([0.0, 1.0])
     s_star = math.exp(log_s_star)
-    power_side = np.concatenate([[0.0], s_star * 0.25 ** np.arange(FLOOR_SURFACE_LAYERS, -1, -1, dtype=float)])
+    power_side = surface_graded_edges(s_star)
     return power_side if s_star >= 1.0 else np.concatenate([power_side, [1.0]])
 
 
@@ -723,12 +729,9 @@ def flux_form_spectrum(alpha: float, c: float, b: float, floor: float, p: int, e
     values, slopes = _lobatto(p, xi)  # (q, p + 1): hats (left, right), then bubbles
     singular = alpha < 1.0 and b > 0.0  # D ~ b s^(alpha-1) diverges at the surface
     if singular:  # the plain weights of a rule exact for s^(alpha-1) times a polynomial
-        from scipy.special import roots_jacobi
-
-        y, wy = roots_jacobi(p + 12, 0.0, alpha - 1.0)
-        x_surface = 0.5 * (y + 1.0)
-        w_surface = wy * 0.5**alpha * x_surface ** (1.0 - alpha)
-        values_surface, slopes_surface = _lobatto(p, y)
+        x_surface, w_jacobi = gauss_jacobi_01(p + 12, alpha - 1.0)
+        w_surface = w_jacobi * x_surface ** (1.0 - alpha)
+        values_surface, slopes_surface = _lobatto(p, 2.0 * x_surface - 1.0)
     n_dofs = (E - 1) + E * (p - 1)  # interior vertices, then the bubbles of each element
 
     def dofs(e):

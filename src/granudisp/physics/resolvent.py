@@ -39,8 +39,9 @@ from functools import cache, lru_cache
 
 import numpy as np
 
+from .mixing import merged_edges
 from .moments import TALBOT_POINTS, talbot_contour, speed_deviation
-from .quadrature import gauss_legendre_01
+from .quadrature import gauss_jacobi_01, gauss_legendre_01
 
 #: Geometric grading: ratio of successive element sizes. Each graded sequence (towards the
 #: surface, the bed, either side of a release height) stops at the element whose diffusion time
@@ -98,8 +99,6 @@ def graded_edges(Dt_of_s, release_s=None) -> np.ndarray:
     """Element edges in s: geometric towards the surface, the bed and a release height, points a
     rounding apart merged (:func:`~granudisp.physics.mixing.merged_edges`: a release at s0 = 1/4
     + 1 ulp made an element 1e-17 wide and a variance 2 % off, stated to 4e-9)."""
-    from .mixing import merged_edges
-
     points = [0.0, 1.0] + _graded(0.0, 1.0, 0.5, Dt_of_s) + _graded(1.0, -1.0, 0.5, Dt_of_s)
     if release_s is not None and 0.0 < release_s < 1.0:
         gap = 0.5 * min(release_s, 1.0 - release_s)
@@ -220,14 +219,6 @@ def _banded(blocks, p: int, n: int) -> np.ndarray:
     return ab
 
 
-def _jacobi_rule(n: int, exponent: float):
-    """Gauss–Jacobi nodes and weights on [0, 1] for the weight ``x**exponent`` (exponent > -1)."""
-    from scipy.special import roots_jacobi
-
-    y, wy = roots_jacobi(n, 0.0, exponent)
-    return 0.5 * (y + 1.0), wy * 0.5 ** (exponent + 1.0)
-
-
 def build(edges, Dt_of_s, w_of_s, p: int, release_s=None, surface_terms=None) -> ResolventModel:
     """The hierarchy on the mesh ``edges`` (0 ... 1) with degree ``p``; ``Dt_of_s``/``w_of_s`` give
     D/D0 and v/v_mean - 1 at arrays of s (the mean of w is removed on the mesh's own rule, so the
@@ -248,7 +239,7 @@ def build(edges, Dt_of_s, w_of_s, p: int, release_s=None, surface_terms=None) ->
         """int over the first element of f phi_a phi_b (or phi_a' phi_b'), f = sum c s^e."""
         block = np.zeros((p + 1, p + 1))
         for coefficient, exponent in terms:
-            x, wx = _jacobi_rule(p + 2, float(exponent)) if exponent != 0.0 else gauss_legendre_01(p + 2)
+            x, wx = gauss_jacobi_01(p + 2, float(exponent)) if exponent != 0.0 else gauss_legendre_01(p + 2)
             V, S = _shape_functions(p, 2.0 * x - 1.0)
             B = S * (2.0 / h0) if derivative else V
             block += coefficient * h0 ** (exponent + 1.0) * np.einsum("q,qa,qb->ab", wx, B, B)
