@@ -101,6 +101,25 @@ def test_the_problem_size_stops_growing_with_the_rows():
     assert sizes[0] < 400 and sizes[1] < 1.25 * sizes[0]
 
 
+@pytest.mark.parametrize("rows, focus", [(30, None), (30, 0.4), (800, None), (800, 0.5), (5000, 0.3)])
+def test_the_element_products_are_the_dense_sums_over_the_nodes(rows, focus):
+    """The moment matrices int f phi_j phi_k (f = w and Dt; phi_0 = 1) of a table come from the
+    element matrices, Y^T G Y, instead of the dense phi^T diag(weights f) phi over the nodes
+    (0.23 s a model at 800 rows, 2.4 s at 5000). Same rule, same sums in another order: they
+    agree to rounding, measured 2.3e-13 of the largest entry at 5000 rows (39,992 nodes) and
+    below 5e-14 up to 800; 1e-12 allows the sums' rounding growth and nothing else (a sign or
+    a missed element is of order 1)."""
+    from dataclasses import replace
+
+    s, Dt, w_nodes = power_table(rows)
+    spectrum = table_modes.table_spectrum(s, Dt[:-1], Dt[1:], 8, focus=focus)
+    dense = replace(spectrum, _products=None)
+    for f in (np.interp(spectrum.s, s, w_nodes), spectrum.Dt):
+        found, expected = spectrum.products(f), dense.products(f)
+        assert found.shape == expected.shape == (spectrum.mu.size + 1,) * 2
+        assert np.max(np.abs(found - expected)) <= 1e-12 * np.max(np.abs(expected))
+
+
 def _sampled_bagnold(rows):
     """The same sampled Bagnold flow in SI units (h = 2 cm, v_mean = 0.2 m/s, D_bed = 1e-6 m^2/s),
     with the exact D_eff (paper Eq. 17, f = 3/55 on the bed scale) and lambda_1 (Bessel zero)."""

@@ -127,7 +127,8 @@ class Spectrum:
     ``mu`` (n,) ascending, the non-zero eigenvalues (the zero mode, phi_0 = 1, is implicit);
     ``s``, ``weights`` (m,) quadrature nodes and weights for ``int_0^1 . ds``; ``phi`` (m, n)
     the eigenfunctions at the nodes, orthonormal under that rule; ``Dt`` (m,) D/D0 at the nodes.
-    :meth:`values_at` evaluates the eigenfunctions anywhere in [0, 1].
+    :meth:`values_at` evaluates the eigenfunctions anywhere in [0, 1]; :meth:`products` gives
+    their weighted products.
     """
 
     mu: np.ndarray
@@ -136,10 +137,23 @@ class Spectrum:
     phi: np.ndarray
     Dt: np.ndarray
     _evaluate: object  # callable s0 (array) -> (len(s0), n)
+    #: callable f (m,) -> products (n+1, n+1), or None for the dense sum over the nodes
+    _products: object = None
 
     def values_at(self, s0) -> np.ndarray:
         """``phi_k(s0)`` for each k, shape ``(len(s0), n)`` (s0 in [0, 1])."""
         return self._evaluate(np.atleast_1d(np.asarray(s0, dtype=float)))
+
+    def products(self, f) -> np.ndarray:
+        """``int f phi_j phi_k ds`` by the spectrum's rule, j, k = 0 .. n with phi_0 = 1, for
+        ``f`` given at the nodes: shape (n+1, n+1). A dense sum over the nodes (m (n+1)^2), unless
+        the spectrum knows a cheaper way to the same sum (a profile table's finite elements:
+        :func:`~granudisp.physics.table_modes.table_spectrum`)."""
+        f = np.asarray(f, dtype=float)
+        if self._products is not None:
+            return self._products(f)
+        basis = np.column_stack([np.ones(self.s.size), self.phi])
+        return (basis * self.weights[:, None]).T @ (basis * f[:, None])
 
 
 def _log_shape(log_s, alpha, c, b):

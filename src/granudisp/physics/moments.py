@@ -182,12 +182,10 @@ class MomentModel:
         (``v/v_mean - 1``) at its nodes, and the release: ``None`` uniform over the depth, or
         ``s0 = 1 - z0/h`` in [0, 1] for a release at one height (0 surface, 1 bed)."""
         n = spectrum.mu.size
-        basis = np.column_stack([np.ones(spectrum.s.size), spectrum.phi])  # phi_0 = 1, then phi_k
-        weighted = basis * spectrum.weights[:, None]
-        W = weighted.T @ (basis * np.asarray(w, dtype=float)[:, None])
+        W = spectrum.products(w)  # phi_0 = 1, then phi_k
         W = 0.5 * (W + W.T)
         W[0, 0] = 0.0  # mean(w) = 0 exactly: the frame moves with the mean speed
-        Dm = weighted.T @ (basis * spectrum.Dt[:, None])
+        Dm = spectrum.products(spectrum.Dt)
         Dm = 0.5 * (Dm + Dm.T)
         g = np.zeros(n + 1)
         g[0] = 1.0

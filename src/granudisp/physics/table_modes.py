@@ -117,6 +117,7 @@ class _Discretisation:
         self.p, self.M = p, M
         self.n_dof = (M - 1) + M * (p - 1)
         self.cuts, self.n_q = cuts, n_q
+        self._slopes = None
         self.B = np.zeros((self.n_dof, self.n_dof))
         self.A = np.zeros((self.n_dof, self.n_dof))
         H = np.diff(self.edges)
@@ -130,18 +131,38 @@ class _Discretisation:
             self.B[np.ix_(g, g)] += (slopes * we[:, None]).T @ slopes
             self.A[np.ix_(g, g)] += (values * (we / mass_Dt[take])[:, None]).T @ values
 
+    def _node_slopes(self):
+        """Per element: the rule's nodes in it, d/ds of its kept shape functions there
+        (nodes, <= p + 1) and their global indices. Computed once."""
+        if self._slopes is None:
+            H = np.diff(self.edges)
+            self._slopes = []
+            for e in range(self.M):
+                take = slice(self.cuts[e] * self.n_q, self.cuts[e + 1] * self.n_q)
+                xi = 2.0 * (self.s[take] - self.edges[e]) / H[e] - 1.0
+                _, slopes = _lobatto(self.p, xi)
+                keep, g = self._local(e)
+                self._slopes.append((take, slopes[:, keep] * (2.0 / H[e]), g))
+        return self._slopes
+
     def derivatives_at_nodes(self, Y) -> np.ndarray:
         """``sum_i Y[i] * d/ds(basis_i)`` at the rule's nodes, element by element (each node sees
         only the p + 1 shape functions of its element), shape (nodes, Y.shape[1])."""
         out = np.empty((self.s.size, Y.shape[1]))
-        H = np.diff(self.edges)
-        for e in range(self.M):
-            take = slice(self.cuts[e] * self.n_q, self.cuts[e + 1] * self.n_q)
-            xi = 2.0 * (self.s[take] - self.edges[e]) / H[e] - 1.0
-            _, slopes = _lobatto(self.p, xi)
-            keep, g = self._local(e)
-            out[take] = (slopes[:, keep] * (2.0 / H[e])) @ Y[g]
+        for take, slopes, g in self._node_slopes():
+            out[take] = slopes @ Y[g]
         return out
+
+    def slope_products(self, f):
+        """``sum over the rule's nodes of weight f b_i' b_j'`` for the global basis functions
+        b_i (element by element: banded, n_dof x n_dof), and ``sum weight f b_i'`` (n_dof,)."""
+        G = np.zeros((self.n_dof, self.n_dof))
+        r = np.zeros(self.n_dof)
+        for take, slopes, g in self._node_slopes():
+            wf = self.weights[take] * f[take]
+            G[np.ix_(g, g)] += (slopes * wf[:, None]).T @ slopes
+            r[g] += slopes.T @ wf
+        return G, r
 
     def _local(self, e: int):
         """Local shape functions of element e that are kept (Q = 0 at both ends) and their
@@ -208,7 +229,19 @@ def table_spectrum(s_edges, Dt_left, Dt_right, p: int, elements: int | None = No
     def evaluate(s0, disc=disc, Y=Y):
         return -(disc.derivative_rows(np.clip(s0, 0.0, 1.0)) @ Y)
 
-    return Spectrum(mu=mu, s=disc.s, weights=disc.weights, phi=phi, Dt=disc.Dt, _evaluate=evaluate)
+    def products(f, disc=disc, Y=Y):
+        # The same sums as the dense phi^T diag(weights f) phi over the nodes, through the
+        # element matrices: Y^T G Y costs n_dof^2 modes instead of nodes modes^2, which for
+        # 800 rows (5593 nodes, 531 modes) took 0.23 s a model and for 5000 rows 2.4 s.
+        G, r = disc.slope_products(f)
+        out = np.empty((Y.shape[1] + 1,) * 2)
+        out[0, 0] = np.sum(disc.weights * f)
+        out[0, 1:] = out[1:, 0] = -(Y.T @ r)
+        out[1:, 1:] = Y.T @ (G @ Y)
+        return out
+
+    return Spectrum(mu=mu, s=disc.s, weights=disc.weights, phi=phi, Dt=disc.Dt, _evaluate=evaluate,
+                    _products=products)
 
 
 
