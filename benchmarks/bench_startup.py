@@ -8,11 +8,11 @@ Measured side by side, interleaved run by run so that load on a shared machine h
 - ``granudisp estimate scenarios/landslide.toml --no-distribution`` (the console script; a rich
   table; the start-up the target is about), and the default estimate beside it, which adds the
   distribution at the runout and the residence-time curve (about 0.1-0.3 s of numerics here);
-- the floor: ``python -c "import numpy, pint, pydantic, click, rich"`` plus building the pint
-  registry as granudisp does (``pint.UnitRegistry(cache_folder=":auto:")``), the target's
-  reference; the issue asks for the first to take at most 1.3 times the second;
-- the same floor with the registry built without pint's disk cache, and the bare imports
-  alone, to show what the cache saves;
+- the floor: ``python -c "import numpy, pydantic, click, rich"``, the target's reference (the
+  issue asks for the estimate to take at most 1.3 times it). A scenario in the common units
+  (``units.COMMON_FACTORS``, as every shipped one is) no longer imports pint; the floor with
+  pint and its registry (``pint.UnitRegistry(cache_folder=":auto:")``, what the estimate paid
+  before) and with the registry built without pint's disk cache are shown beside it;
 - ``granudisp --help``, which must import no numerics at all.
 
 Then the import-time profile of the estimate (``python -X importtime``, best of 5, self times
@@ -41,14 +41,14 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 SCENARIO = "scenarios/landslide.toml"
 PYTHON = sys.executable
-FLOOR_IMPORTS = "import numpy, pint, pydantic, click, rich"
+FLOOR_IMPORTS = "import numpy, pydantic, click, rich"
 
 COMMANDS = {
     "estimate": [shutil.which("granudisp") or "granudisp", "estimate", SCENARIO, "--no-distribution"],
     "estimate, with the distribution (default)": [shutil.which("granudisp") or "granudisp", "estimate", SCENARIO],
-    "floor (imports + registry, disk cache)": [PYTHON, "-c", FLOOR_IMPORTS + "; pint.UnitRegistry(cache_folder=':auto:')"],
-    "imports + registry, no disk cache": [PYTHON, "-c", FLOOR_IMPORTS + "; pint.UnitRegistry()"],
-    "imports only": [PYTHON, "-c", FLOOR_IMPORTS],
+    "floor (imports)": [PYTHON, "-c", FLOOR_IMPORTS],
+    "floor + pint registry, disk cache": [PYTHON, "-c", FLOOR_IMPORTS + ", pint; pint.UnitRegistry(cache_folder=':auto:')"],
+    "floor + pint registry, no disk cache": [PYTHON, "-c", FLOOR_IMPORTS + ", pint; pint.UnitRegistry()"],
     "granudisp --help": [shutil.which("granudisp") or "granudisp", "--help"],
     "python -c pass": [PYTHON, "-c", "pass"],
 }
@@ -122,12 +122,9 @@ def loaded_modules(argv):
 IN_PROCESS = """
 import io, time
 T = [time.perf_counter()]
-import numpy, pint, pydantic, click, rich
+import numpy, pydantic, click, rich
 T.append(time.perf_counter())
 from granudisp import cli, scenario, pipeline, report
-T.append(time.perf_counter())
-from granudisp.units import registry
-registry()
 T.append(time.perf_counter())
 scene = scenario.load_scenario({scenario!r})
 T.append(time.perf_counter())
@@ -138,8 +135,8 @@ report.print_table(result, Console(file=io.StringIO(), width=110))
 T.append(time.perf_counter())
 print(" ".join(repr(b - a) for a, b in zip(T, T[1:])))
 """
-PHASES = ("imports of the floor", "granudisp modules (+ pydantic models)", "pint registry (disk cache)",
-          "load scenario (pydantic, units)", "estimate", "rich table")
+PHASES = ("imports of the floor", "granudisp modules (+ pydantic models)", "load scenario (pydantic, units)",
+          "estimate", "rich table")
 
 
 def phases(runs=7):
@@ -179,7 +176,7 @@ def main():
     median = {name: statistics.median(values) for name, values in wall.items()}
     low = {name: min(values) for name, values in wall.items()}
     cpu_median = {name: statistics.median(values) for name, values in cpu.items()}
-    floor = "floor (imports + registry, disk cache)"
+    floor = "floor (imports)"
     ratio_median, ratio_min = median["estimate"] / median[floor], low["estimate"] / low[floor]
     ratio_cpu = cpu_median["estimate"] / cpu_median[floor]
     load = os.getloadavg()[0]
@@ -224,7 +221,8 @@ def main():
     heavy_csv, _ = loaded_modules(["granudisp", "estimate", SCENARIO, "--format", "csv"])
     heavy_help, tops_help = loaded_modules(["granudisp", "--help"])
     lines += ["Modules loaded (of " + ", ".join(HEAVY) + "):", "",
-              f"- `estimate {SCENARIO}` (table): {', '.join(heavy_estimate) or 'none'}",
+              f"- `estimate {SCENARIO}` (table): {', '.join(heavy_estimate) or 'none'}; pint "
+              f"{'imported' if 'pint' in tops else 'not imported'}",
               f"- `estimate {SCENARIO} --format csv`: {', '.join(heavy_csv) or 'none'}",
               f"- `--help`: {', '.join(heavy_help) or 'none'}; top-level packages: "
               f"{', '.join(t for t in tops_help if t in ('numpy', 'scipy', 'pint', 'pydantic', 'rich')) or 'none of numpy, scipy, pint, pydantic, rich'}",

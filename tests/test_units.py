@@ -298,6 +298,39 @@ def test_column_reader_refuses_a_bad_header_unit_for_the_whole_column():
     assert caught.value.kind == "dimension"
 
 
+def test_the_common_units_have_exactly_pints_factors():
+    """COMMON_FACTORS reads the usual units without importing pint: each entry must be the
+    factor pint gives for that unit and dimension, to the bit (a value read in them is then the
+    same float either way), and an entry asked for as another dimension must still get pint's
+    refusal."""
+    by_si_unit = {d.si_unit: d for d in (units.LENGTH, units.SPEED, units.DIFFUSIVITY, units.TIME,
+                                         units.ACCELERATION, units.ANGLE, units.MASS_FLOW, units.DENSITY)}
+    assert {si for _, si in units.COMMON_FACTORS} <= set(by_si_unit)
+    for (unit, si_unit), factor in units.COMMON_FACTORS.items():
+        from_pint = units._pint_factor(unit, by_si_unit[si_unit])
+        assert isinstance(from_pint, float) and from_pint == factor, (unit, si_unit, from_pint, factor)
+    units._unit_factor.cache_clear()
+    assert units._unit_factor("km/h", units.LENGTH) == units._pint_factor("km/h", units.LENGTH)
+    assert units._unit_factor("km/h", units.LENGTH)[0] == "dimension"
+    assert units._unit_factor("m²/s", units.DIFFUSIVITY) == 1.0 and units._unit_factor("°", units.ANGLE) == \
+        units._pint_factor("degree", units.ANGLE)
+
+
+def test_reading_the_common_units_does_not_import_pint():
+    """The start-up saving itself: a scenario in the common units (here a shipped one), read and
+    estimated in a fresh interpreter, leaves pint unimported."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    scenario = Path(__file__).resolve().parents[1] / "scenarios" / "landslide.toml"
+    code = ("import sys; from granudisp.scenario import load_scenario; from granudisp import pipeline; "
+            f"pipeline.estimate(load_scenario({str(scenario)!r}), 'auto', False, distribution=False); "
+            "print('pint' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out.stderr
+
+
 def test_column_reader_looks_each_distinct_unit_up_once():
     units._unit_factor.cache_clear()
     cells = [f"{i} {unit}" for i in range(3000) for unit in ("m", "cm", "ft")]

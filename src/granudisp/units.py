@@ -221,6 +221,25 @@ def _check_unit_syntax(unit: str) -> str | None:
     return problem
 
 
+#: The units most files are written in, with their factors to the SI unit of each dimension
+#: (keyed by ``(unit, si_unit)``) exactly as pint gives them: tests/test_units.py compares every
+#: entry with pint's own factor, bit for bit. A scenario or a batch header in these units is
+#: read without importing pint, whose import and registry were about 0.25 s of a command's
+#: 0.6 s start-up (benchmarks/bench_startup.py). Any other unit, or one of these asked for as
+#: another dimension, goes to pint as before, errors and all.
+COMMON_FACTORS = {
+    ("m", "m"): 1.0, ("cm", "m"): 0.01, ("mm", "m"): 0.001, ("um", "m"): 1e-06, ("µm", "m"): 1e-06,
+    ("km", "m"): 1000.0,
+    ("m/s", "m/s"): 1.0, ("cm/s", "m/s"): 0.01, ("mm/s", "m/s"): 0.001, ("km/h", "m/s"): 0.2777777777777778,
+    ("m^2/s", "m^2/s"): 1.0, ("cm^2/s", "m^2/s"): 0.0001, ("mm^2/s", "m^2/s"): 1e-06,
+    ("s", "s"): 1.0, ("ms", "s"): 0.001, ("min", "s"): 60.0, ("h", "s"): 3600.0,
+    ("m/s^2", "m/s^2"): 1.0,
+    ("deg", "rad"): 0.017453292519943295, ("degree", "rad"): 0.017453292519943295, ("rad", "rad"): 1.0,
+    ("kg/s", "kg/s"): 1.0, ("kg/h", "kg/s"): 0.0002777777777777778, ("t/h", "kg/s"): 0.2777777777777778,
+    ("kg/m^3", "kg/m^3"): 1.0, ("g/cm^3", "kg/m^3"): 999.9999999999999,  # pint's product of 1e-3 and 1e6
+}
+
+
 #: Held while a cell's unit is looked up in pint's registry and while the process-wide warning
 #: filters are changed to read a cell: neither is thread-safe, and batch reads chunks on several
 #: threads. (The one-scene paths, which run on one thread, do not take it.)
@@ -240,6 +259,14 @@ def _unit_factor(unit: str, dimension: Dimension) -> float | tuple[str, str]:
     problem = _check_unit_syntax(unit)
     if problem:
         return "syntax", problem
+    common = COMMON_FACTORS.get((unit, dimension.si_unit))
+    if common is not None:
+        return common
+    return _pint_factor(unit, dimension)
+
+
+def _pint_factor(unit: str, dimension: Dimension) -> float | tuple[str, str]:
+    """:func:`_unit_factor` of a unit whose syntax has been checked, from pint's registry."""
     import pint
 
     try:
