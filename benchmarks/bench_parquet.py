@@ -2,6 +2,12 @@
 
     python benchmarks/bench_parquet.py [ROWS] [--repeat N]   # N alternated runs each (default 3)
     python benchmarks/bench_parquet.py ROWS --dask     # the same Parquet sweep on 1 and 2 dask workers
+    python benchmarks/bench_parquet.py ROWS --cli [--against SRC]   # `granudisp batch` processes
+
+``--cli`` runs the console command itself, one fresh process per run (so each pays the start-up:
+imports, the scenario, the first chunk), CSV and Parquet alternated; ``--against SRC`` runs the
+same alternation with another checkout's ``src`` folder first on PYTHONPATH (e.g. a
+``git worktree`` of the previous commit), side by side in the same run.
 
 The same sweep (flow.h, material.d, flow.length varying, a bad row in every thousand) is
 written as rows.csv and rows.parquet, run through ``granudisp.run_batch`` both ways, and the
@@ -88,6 +94,42 @@ def main(n: int, repeat: int = 3) -> None:
           f"{cw / pw:.2f}x in wall time, {cc / pcpu:.2f}x in CPU time")
 
 
+def cli_runs(n: int, repeat: int, against: str | None) -> None:
+    import resource
+    import statistics
+    import subprocess
+
+    folder = Path(tempfile.mkdtemp())
+    table = rows_table(n)
+    pacsv.write_csv(table, folder / "rows.csv")
+    pq.write_table(table, folder / "rows.parquet")
+    here = str(Path(__file__).resolve().parents[1] / "src")
+    trees = {"this checkout": here, **({f"against {against}": against} if against else {})}
+    times = {(tree, kind): [] for tree in trees for kind in ("csv", "parquet")}
+    for _ in range(repeat):
+        for tree, src in trees.items():
+            env = dict(os.environ, PYTHONPATH=src)
+            env.pop("PYTHONDONTWRITEBYTECODE", None)
+            for kind in ("csv", "parquet"):
+                before = resource.getrusage(resource.RUSAGE_CHILDREN)
+                start = time.perf_counter()
+                done = subprocess.run([sys.executable, "-m", "granudisp", "batch", str(BASE), str(folder / f"rows.{kind}"),
+                                       "-o", str(folder / f"out.{kind}")], env=env, capture_output=True)
+                wall = time.perf_counter() - start
+                after = resource.getrusage(resource.RUSAGE_CHILDREN)
+                if done.returncode not in (0, 1):  # 1: the bad rows, reported in the error column
+                    raise SystemExit(done.stderr.decode()[-500:])
+                times[tree, kind].append((wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime))
+    print(f"`granudisp batch` as separate processes, {n:,} rows, {repeat} alternated runs each, medians; load "
+          f"average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    for tree in trees:
+        (cw, cc), (pw, pcpu) = ((statistics.median(w for w, _ in times[tree, k]), statistics.median(c for _, c in times[tree, k]))
+                                for k in ("csv", "parquet"))
+        each = lambda k: " ".join(f"{w:.2f}" for w, _ in times[tree, k])  # noqa: E731
+        print(f"{tree}: CSV {cw:.2f} s wall / {cc:.2f} s CPU ({each('csv')}), Parquet {pw:.2f} s / {pcpu:.2f} s "
+              f"({each('parquet')}): {cw / pw:.2f}x in wall time, {cc / pcpu:.2f}x in CPU time")
+
+
 def pc_float(column) -> np.ndarray:
     import pyarrow.compute as pc
 
@@ -120,4 +162,7 @@ def dask_scaling(n: int) -> None:
 if __name__ == "__main__":
     rows = int(sys.argv[1]) if len(sys.argv) > 1 and sys.argv[1].isdigit() else 1_000_000
     repeat = int(sys.argv[sys.argv.index("--repeat") + 1]) if "--repeat" in sys.argv else 3
-    dask_scaling(rows) if "--dask" in sys.argv else main(rows, repeat)
+    if "--cli" in sys.argv:
+        cli_runs(rows, repeat, sys.argv[sys.argv.index("--against") + 1] if "--against" in sys.argv else None)
+    else:
+        dask_scaling(rows) if "--dask" in sys.argv else main(rows, repeat)

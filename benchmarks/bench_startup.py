@@ -176,9 +176,10 @@ def main():
     median = {name: statistics.median(values) for name, values in wall.items()}
     low = {name: min(values) for name, values in wall.items()}
     cpu_median = {name: statistics.median(values) for name, values in cpu.items()}
-    floor = "floor (imports)"
+    floor, issue_floor = "floor (imports)", "floor + pint registry, disk cache"
     ratio_median, ratio_min = median["estimate"] / median[floor], low["estimate"] / low[floor]
     ratio_cpu = cpu_median["estimate"] / cpu_median[floor]
+    issue_ratio = median["estimate"] / median[issue_floor]
     load = os.getloadavg()[0]
     commit = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT, capture_output=True,
                             text=True).stdout.strip() or "unknown"
@@ -191,8 +192,10 @@ def main():
              "| command | wall, median [ms] | wall, min [ms] | CPU, median [ms] |", "|---|--:|--:|--:|"]
     for name in COMMANDS:
         lines.append(f"| {name} | {ms(median[name])} | {ms(low[name])} | {ms(cpu_median[name])} |")
-    lines += ["", f"Ratio estimate / floor, wall: **{ratio_median:.2f}** (medians), {ratio_min:.2f} (minima); "
-              f"CPU: {ratio_cpu:.2f} (medians). Target ≤ 1.3 (wall): {'met' if ratio_median <= 1.3 else 'not met'}.",
+    lines += ["", f"Ratio estimate / issue 4's floor (the imports with pint and its registry, which the estimate "
+              f"needed then), wall medians: **{issue_ratio:.2f}**; target ≤ 1.3: "
+              f"{'met' if issue_ratio <= 1.3 else 'not met'}. Against the imports alone (the floor now that the "
+              f"common units skip pint): {ratio_median:.2f} (medians), {ratio_min:.2f} (minima); CPU {ratio_cpu:.2f}.",
               ""]
 
     cache = registry_cache()
