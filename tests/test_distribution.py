@@ -590,6 +590,39 @@ def test_mixed_positions_compare_the_bases_by_their_moments(monkeypatch):
         dist.concentration(lay, 100.0, tau_at(lay, 10.0), at=[0.05, 0.5, 0.95])
 
 
+def test_threads_arriving_together_share_one_pool(monkeypatch):
+    # batch computes chunks on several threads; two that asked for the pool at once each made
+    # one (the other left with idle threads). A slow constructor widens that window: without the
+    # lock, 8 threads made up to 8 pools here.
+    import concurrent.futures
+    import threading
+    import time
+
+    made, real = [], concurrent.futures.ThreadPoolExecutor
+
+    def slow(*args, **kwargs):
+        time.sleep(0.05)
+        made.append(real(*args, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(dist, "_POOL", {})
+    monkeypatch.setattr(concurrent.futures, "ThreadPoolExecutor", slow)
+    start, got = threading.Barrier(8), []
+
+    def ask():
+        start.wait()
+        got.append(dist._pool())
+
+    threads = [threading.Thread(target=ask) for _ in range(8)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    for pool in made:
+        pool.shutdown()
+    assert len(made) == 1 and all(pool is made[0] for pool in got)
+
+
 def test_one_blas_thread_restores_the_count_when_threads_overlap():
     """OpenBLAS's thread count belongs to the process: batch threads entering and leaving the
     one-thread section in any overlap must leave it as it was (it stuck at 1 before)."""

@@ -133,6 +133,7 @@ Everything is pure numpy; scipy (``special.ndtr``) only in the short-time kernel
 from __future__ import annotations
 
 import math
+import os
 import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
@@ -536,21 +537,35 @@ def _eig_amplitudes(A, g):
 
 
 _POOL: dict = {}
+#: Held while the pool is made: batch computes chunks on several threads, and two of them
+#: arriving first together each made a pool (one left with idle threads for ever).
+_POOL_LOCK = threading.Lock()
 
 
 def _pool():
     """One thread pool per process: starting threads per batch cost ~4 ms a call (measured:
     0.85 s of 9.5 s on scenarios/chute.toml, 208 batches). Keyed by the process id, because a
     forked worker (dask, multiprocessing) inherits the pool object but not its threads, and
-    would wait on it for ever."""
-    import os
+    would wait on it for ever; for the same reason a forked child takes a fresh lock."""
     from concurrent.futures import ThreadPoolExecutor
 
     pid = os.getpid()
-    if pid not in _POOL:
-        _POOL.clear()
-        _POOL[pid] = ThreadPoolExecutor(max_workers=THREADS, thread_name_prefix="granudisp-eig")
-    return _POOL[pid]
+    pool = _POOL.get(pid)
+    if pool is None:
+        with _POOL_LOCK:
+            pool = _POOL.get(pid)
+            if pool is None:
+                _POOL.clear()
+                pool = _POOL[pid] = ThreadPoolExecutor(max_workers=THREADS, thread_name_prefix="granudisp-eig")
+    return pool
+
+
+def _fresh_pool_lock():  # in a forked child: the parent's lock may have been held at the fork
+    global _POOL_LOCK
+    _POOL_LOCK = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_fresh_pool_lock)
 
 
 #: Coefficients of the [13/13] Pade approximant of exp, and the 1-norm theta_13 up to which it is
