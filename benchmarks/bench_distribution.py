@@ -297,17 +297,10 @@ def _graded_mesh_variance(kind, shape, release_s, tau, Pe):
     """The variance of the moments' graded finite-element mesh (Laplace inversion, no eigenbasis):
     the reference of section 7."""
     from granudisp.physics import moments, resolvent
-    from granudisp.physics.dispersion import floor_depth
 
     if kind == "power":
         return float(moments.power_runout_moments(*shape, release_s, np.array([tau]), Pe).variance[0])
-    alpha, phi = shape
-    D = lambda s: np.maximum(np.power(np.maximum(s, 1e-300), alpha - 1.0), phi)  # noqa: E731
-    edges = resolvent.graded_edges(D, release_s)
-    s_star = math.exp(float(floor_depth(alpha, phi)))
-    if 0.0 < s_star < 1.0:
-        edges = np.unique(np.concatenate([edges, [s_star]]))
-    model = resolvent.build(edges, D, lambda s: moments.speed_deviation(alpha, s), 10, release_s)
+    model = resolvent.floor_resolvent_model(*shape, release_s)
     return float(model.central_moments(np.array([tau]), Pe)[1][0])
 
 

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from granudisp import estimate, scenario_from_dict
-from granudisp.physics import mixing
+from granudisp.physics import mixing, resolvent
 from granudisp.physics.dispersion import floor_depth, power_family_floor_integrals, power_family_integrals
 from granudisp.physics.moments import MomentModel
 
@@ -215,21 +215,6 @@ def test_a_floor_below_a_convex_profiles_diffusivity_is_the_unfloored_scene_exac
     assert floored.D_eff == pytest.approx(plain.D_eff, rel=1e-13)
 
 
-def _graded_mesh_reference(alpha, phi, release_s, p=10):
-    """The moments' graded finite-element mesh (:mod:`~granudisp.physics.resolvent`: the Aris
-    hierarchy solved by Laplace inversion, no eigenbasis) for the floored shape, with the kink s*
-    as an element edge: independent of the flux-form eigenbasis under test."""
-    from granudisp.physics import resolvent
-    from granudisp.physics.moments import speed_deviation
-
-    D = lambda s: np.maximum(np.power(np.maximum(s, 1e-300), alpha - 1.0), phi)  # noqa: E731
-    edges = resolvent.graded_edges(D, release_s)
-    s_star = math.exp(float(floor_depth(alpha, phi)))
-    if 0.0 < s_star < 1.0:
-        edges = np.unique(np.concatenate([edges, [s_star]]))
-    return resolvent.build(edges, D, lambda s: speed_deviation(alpha, s), p, release_s)
-
-
 @pytest.mark.parametrize("alpha, phi", [(0.5, 2.0), (1.5, 0.05), (2.0, 0.05)])
 @pytest.mark.parametrize("release", [0.0, 0.5, 1.0])
 def test_a_floored_release_at_one_height_has_the_variance_of_the_graded_mesh(alpha, phi, release):
@@ -244,7 +229,7 @@ def test_a_floored_release_at_one_height_has_the_variance_of_the_graded_mesh(alp
     from granudisp.physics import distribution
     from granudisp.transverse import FloorShape, moment_models
 
-    reference = _graded_mesh_reference(alpha, phi, release)
+    reference = resolvent.floor_resolvent_model(alpha, phi, release)
     lay = distribution.floor_layer(alpha, phi, release_s=release)
     _, fine = moment_models(FloorShape(alpha, phi), release)
     for tau_mu in (1e-3, 1e-2, 0.1, 1.0, 10.0):

@@ -306,6 +306,24 @@ def power_resolvent_model(alpha: float, c: float, b: float, release_s, p: int) -
                  surface_terms=(tuple(t for t in D_terms if t[0] != 0.0), w_terms))
 
 
+@lru_cache(maxsize=32)
+def floor_resolvent_model(alpha: float, phi: float, release_s, p: int = 10) -> ResolventModel:
+    """The graded-mesh hierarchy for Savage–Dai with a floor, ``D/D0 = max(s^(alpha-1), phi)``,
+    with the kink s* (:func:`~granudisp.physics.dispersion.floor_depth`) as an element edge:
+    independent of the floored flux-form eigenbasis, the reference that basis is tested and
+    benchmarked against (tests/test_floor.py, benchmarks/bench_distribution.py). Cached."""
+    from .dispersion import floor_depth
+
+    alpha, phi = float(alpha), float(phi)
+    release_s = None if release_s is None else float(release_s)
+    D = lambda s: np.maximum(np.power(np.maximum(s, 1e-300), alpha - 1.0), phi)  # noqa: E731
+    edges = graded_edges(D, release_s)
+    s_star = math.exp(float(floor_depth(alpha, phi)))
+    if 0.0 < s_star < 1.0:
+        edges = merged_edges(np.concatenate([edges, [s_star]]))
+    return build(edges, D, lambda s: speed_deviation(alpha, s), p, release_s)
+
+
 def power_resolvent_models(alpha: float, c: float, b: float, release_s=None) -> tuple[ResolventModel, ResolventModel]:
     """(coarse, fine) graded-mesh models (degrees :data:`FEM_DEGREES`) for a power-family shape:
     report the fine one, the difference of the two is its error."""
