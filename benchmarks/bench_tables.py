@@ -9,7 +9,12 @@ at most ~100 modes whatever the rows, README), once with a uniform
 release and once released at mid-depth. Also printed: mu_1 against the exact Bessel value of
 the continuous profile (the table's own discretisation error, piecewise-linear v and D).
 
-    python benchmarks/bench_tables.py [N ...]      (default 800 1600 5000)
+    python benchmarks/bench_tables.py [N ...] [--against SRC] [--repeat R]   (default 800 1600 5000)
+
+``--against SRC`` runs every case also with another checkout's ``src`` first on PYTHONPATH (a
+``git worktree`` of an earlier commit), interleaved case by case, so the two columns are
+measured side by side; times are medians of ``R`` runs (default 1; 3 with --against). The
+table goes to benchmarks/results/tables.md as well.
 """
 
 from __future__ import annotations
@@ -70,22 +75,51 @@ def main(argv):
     if argv[:1] == ["--one"]:
         print(json.dumps(one(int(argv[1]), argv[2] if argv[2] != "uniform" else None)))
         return
-    sizes = [int(a) for a in argv] or [800, 1600, 5000]
     import os
+    import statistics
 
-    print("synthetic Bagnold table, whole estimate with moments; shared, loaded machine: timings are noisy;"
-          f" OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')} (a loaded machine makes"
-          " threaded BLAS thrash: set it to 1 to compare)")
-    print(f"{'rows':>6} {'release':>8} {'time [s]':>9} {'peak [MB]':>10} {'mu_1/exact-1':>13} "
-          f"{'sigma_moments [m]':>20} {'moment_error':>13}")
+    against = argv[argv.index("--against") + 1] if "--against" in argv else None
+    repeat = int(argv[argv.index("--repeat") + 1]) if "--repeat" in argv else (3 if against else 1)
+    flags = {"--against", "--repeat"}
+    values = [a for i, a in enumerate(argv) if a not in flags and (i == 0 or argv[i - 1] not in flags)]
+    sizes = [int(a) for a in values] or [800, 1600, 5000]
+    here = str(Path(__file__).resolve().parents[1] / "src")
+    trees = {"this": here, **({"against": against} if against else {})}
+
+    def run(tree, rows, release):
+        env = dict(os.environ, PYTHONPATH=trees[tree])
+        out = subprocess.run([sys.executable, __file__, "--one", str(rows), release], capture_output=True,
+                             text=True, check=True, env=env)
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    commit = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=Path(__file__).resolve().parents[1],
+                            capture_output=True, text=True).stdout.strip() or "unknown"
+    lines = [f"synthetic Bagnold table (alpha = 1.5 sampled at N heights), the whole estimate with the moments, "
+             f"at {commit}{f' against {against}' if against else ''}; median of {repeat} run(s), each in a fresh "
+             f"interpreter; shared machine (timings noisy); OPENBLAS_NUM_THREADS="
+             f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}", "",
+             "| rows | release | " + " | ".join(f"time [s] ({tree})" for tree in trees) + " | "
+             + " | ".join(f"peak [MB] ({tree})" for tree in trees)
+             + " | mu_1/exact - 1 | sigma_moments [m] | moment_error |" + (" sigma rel. diff. |" if against else ""),
+             "|" + "--:|" * (5 + 2 * len(trees) + (1 if against else 0))]
+    print(lines[0])
     for rows in sizes:
         for release in ("uniform", "5 mm"):
-            out = subprocess.run([sys.executable, __file__, "--one", str(rows), release], capture_output=True,
-                                 text=True, check=True)
-            r = json.loads(out.stdout.strip().splitlines()[-1])
-            print(f"{r['rows']:>6} {r['release']:>8} {r['seconds']:>9.2f} {r['peak_MB']:>10.0f} "
-                  f"{r['mu_1 rel. to continuous']:>13.2e} {r['sigma_moments [m]']!r:>20} {r['moment_error']:>13.1e}",
-                  flush=True)
+            runs = {tree: [] for tree in trees}
+            for _ in range(repeat):
+                for tree in trees:  # interleaved: load on the machine hits both alike
+                    runs[tree].append(run(tree, rows, release))
+            seconds = {tree: statistics.median(r["seconds"] for r in rs) for tree, rs in runs.items()}
+            peak = {tree: statistics.median(r["peak_MB"] for r in rs) for tree, rs in runs.items()}
+            r = runs["this"][-1]
+            line = (f"| {rows} | {r['release']} | " + " | ".join(f"{seconds[t]:.2f}" for t in trees) + " | "
+                    + " | ".join(f"{peak[t]:.0f}" for t in trees)
+                    + f" | {r['mu_1 rel. to continuous']:.2e} | {r['sigma_moments [m]']!r} | {r['moment_error']:.1e} |")
+            if against:
+                line += f" {abs(r['sigma_moments [m]'] / runs['against'][-1]['sigma_moments [m]'] - 1.0):.1e} |"
+            lines.append(line)
+            print(line, flush=True)
+    (Path(__file__).resolve().parent / "results" / "tables.md").write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
