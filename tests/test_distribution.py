@@ -232,6 +232,32 @@ def test_release_shift_at_long_times_is_the_poisson_solution(shape, s0):
     assert D.mean == pytest.approx(Pe * poisson_shift(*shape, s0), rel=1e-8)
 
 
+@pytest.mark.parametrize("shape", [(0.1, 0.0, 1.0), (0.8, 0.2, 0.8)])
+@pytest.mark.parametrize("s0", [1e-9, 1e-7, 1e-3, 1.0 - 1e-6])
+def test_the_moments_of_a_release_next_to_a_diverging_surface(shape, s0):
+    # The moments' graded mesh (physics/resolvent.py, which gives the pipeline's sigma_moments,
+    # skewness and release shift) graded to a release that sat where D diverges: elements of
+    # 1e-7 with a stiffness D/h of 1e11 beside one of 5e-4. Its long-time mean was 0.8 % to 100 %
+    # off the Poisson shift (Savage–Dai alpha = 0.22, s0 = 1e-7 .. 1e-9) and its variance up to
+    # 2.7 times off the flux-form basis (alpha = 0.1, s0 = 1e-9), stated to 1e-9; the bases'
+    # own difference cannot see a mesh defect. Such a release is not graded to now (its element
+    # is crossed faster than the earliest time served) and its load is the shape functions there
+    # (the hat of the nearest vertex instead, alpha = 0.1 at s0 = 1e-3: the variance 1.4e-3 off).
+    # Measured after: the mean within 3e-9 of the Poisson shift (quad at 1e-13; the transient
+    # decayed by e^-50), the variance within 9.4e-6 of the flux-form basis (its own worst against
+    # the mesh, at the surface), mostly 1e-7 .. 1e-8.
+    from granudisp.physics import moments
+
+    lay = dist._singular_point_layer(*shape, s0, check=False)
+    mixed = moments.power_runout_moments(*shape, s0, np.array([50.0 / lay.mu1]), 1.0)
+    assert mixed.mean[0] == pytest.approx(poisson_shift(*shape, s0), rel=1e-7)
+    for tau_mu in (1e-3, 0.1, 10.0):
+        tau = np.array([tau_at(lay, tau_mu)])
+        for Pe in (10.0, 1e3, 1e5):
+            reference = lay.model.variance(tau, Pe)[0]
+            assert moments.power_runout_moments(*shape, s0, tau, Pe).variance[0] == pytest.approx(reference, rel=2e-5)
+
+
 # ------------------------------------------------------------------------ residence time
 def plug_flow_layer():
     """No shear (w = 0), constant D: pure advection and diffusion along the flow."""

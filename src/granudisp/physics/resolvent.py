@@ -39,7 +39,7 @@ from functools import cache, lru_cache
 
 import numpy as np
 
-from .mixing import merged_edges
+from .mixing import EDGE_MERGE, merged_edges
 from .moments import TALBOT_POINTS, talbot_contour, speed_deviation
 from .quadrature import gauss_jacobi_01, gauss_legendre_01
 
@@ -81,16 +81,21 @@ def _shape_functions(p: int, xi):
     return values, slopes
 
 
+def _small_enough(size: float, local_D: float) -> bool:
+    """An element of this size where D/D0 is ``local_D`` needs no finer neighbour (see
+    :data:`DIFFUSION_TIME_FLOOR`, :data:`STIFFNESS_CEILING`, :data:`SMALLEST_ELEMENT`)."""
+    return (size < SMALLEST_ELEMENT or size * size < DIFFUSION_TIME_FLOOR * local_D
+            or local_D > STIFFNESS_CEILING * size)
+
+
 def _graded(start: float, direction: float, length: float, Dt_of_s) -> list:
     """Points ``start + direction * length * q^j`` for j = 0, 1, ... until the element they bound
-    is small enough (see :data:`DIFFUSION_TIME_FLOOR`)."""
+    is small enough (:func:`_small_enough`)."""
     points = []
     size = length
     while True:
         points.append(start + direction * size)
-        local_D = float(Dt_of_s(np.array([start + direction * 0.5 * size]))[0])
-        if (size < SMALLEST_ELEMENT or size * size < DIFFUSION_TIME_FLOOR * local_D
-                or local_D > STIFFNESS_CEILING * size):
+        if _small_enough(size, float(Dt_of_s(np.array([start + direction * 0.5 * size]))[0])):
             return points
         size *= GRADING_RATIO
 
@@ -98,11 +103,19 @@ def _graded(start: float, direction: float, length: float, Dt_of_s) -> list:
 def graded_edges(Dt_of_s, release_s=None) -> np.ndarray:
     """Element edges in s: geometric towards the surface, the bed and a release height, points a
     rounding apart merged (:func:`~granudisp.physics.mixing.merged_edges`: a release at s0 = 1/4
-    + 1 ulp made an element 1e-17 wide and a variance 2 % off, stated to 4e-9)."""
+    + 1 ulp made an element 1e-17 wide and a variance 2 % off, stated to 4e-9).
+
+    A release where an element of half its distance to the nearer end is already small enough
+    (:func:`_small_enough`: D diverging next to the surface, alpha < 1) is not graded to: its
+    tracer crosses such an element faster than the earliest time served, and grading there made
+    elements of 1e-7 with a stiffness D/h of 1e11 beside one of 5e-4, which put the release's
+    mean (the Poisson shift) 0.8 % to 100 % off for s0 = 1e-7 .. 1e-9 (Savage–Dai alpha = 0.22),
+    stated to 1e-9. Its load is then the shape functions at s0 (:func:`build`)."""
     points = [0.0, 1.0] + _graded(0.0, 1.0, 0.5, Dt_of_s) + _graded(1.0, -1.0, 0.5, Dt_of_s)
     if release_s is not None and 0.0 < release_s < 1.0:
         gap = 0.5 * min(release_s, 1.0 - release_s)
-        points += [release_s] + _graded(release_s, -1.0, gap, Dt_of_s) + _graded(release_s, 1.0, gap, Dt_of_s)
+        if not _small_enough(gap, float(Dt_of_s(np.array([release_s]))[0])):
+            points += [release_s] + _graded(release_s, -1.0, gap, Dt_of_s) + _graded(release_s, 1.0, gap, Dt_of_s)
     return merged_edges(points)
 
 
@@ -288,7 +301,12 @@ def build(edges, Dt_of_s, w_of_s, p: int, release_s=None, surface_terms=None) ->
     if release_s is not None:
         load = np.zeros(n)
         vertex = int(np.argmin(np.abs(edges - release_s)))
-        load[vertex * p] = 1.0  # release_s is a mesh vertex: the point load is the hat there
+        if abs(edges[vertex] - release_s) <= EDGE_MERGE * max(abs(release_s), 1.0 - release_s):
+            load[vertex * p] = 1.0  # release_s is a mesh vertex (to merging): the point load is the hat there
+        else:  # inside an element (graded_edges left it ungraded): the shape functions there
+            e = min(int(np.searchsorted(edges, release_s, side="right")) - 1, len(edges) - 2)
+            xi = 2.0 * (release_s - edges[e]) / (edges[e + 1] - edges[e]) - 1.0
+            load[e * p:e * p + p + 1] = _shape_functions(p, np.array([xi]))[0][0]
     return ResolventModel(p=p, n=n, M=M, K=K, Mw=Mw, MD=MD, m=m, load=load)
 
 
