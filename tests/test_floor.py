@@ -162,6 +162,32 @@ def test_the_pipeline_with_a_floor_and_todays_verdicts_without():
         scenario_from_dict(data)
 
 
+@pytest.mark.parametrize("alpha, phi, same_as", [(1.0037, 0.05, (1.0037, 0.0, 1.0)), (0.9963, 20.0, (0.9963, 20.0, 0.0))])
+def test_a_floor_whose_kink_underflows(alpha, phi, same_as):
+    # s* = phi^(1/(alpha - 1)) is 1e-352 here: it underflowed to 0, the floored basis's edges did
+    # not increase, and estimate stopped with "internal error: ValueError: the element edges must
+    # increase from 0 to 1" (exit 3), with or without a release. The floor binds (alpha > 1) or
+    # yields (alpha < 1) only on a layer of 1e-352 there, so the answers are the unfloored
+    # shape's or those of constant D = phi: mu_1 (measured 4e-11 and 4e-16 apart) and the
+    # variance of a bed release against the graded mesh of that shape (measured within 8.6e-7).
+    from granudisp.physics import distribution, moments
+
+    floored = distribution.floor_layer(alpha, phi, 1.0)
+    assert floored.mu1 == pytest.approx(distribution.power_family_layer(*same_as, check=False).mu1, rel=1e-9)
+    for tau_mu in (1e-2, 0.3, 3.0):
+        tau = np.array([tau_mu / floored.mu1])
+        for Pe in (10.0, 1e3):
+            reference = moments.power_runout_moments(*same_as, 1.0, tau, Pe).variance[0]
+            assert floored.model.variance(tau, Pe)[0] == pytest.approx(reference, rel=2e-6)
+    data = copy.deepcopy(SCENE)
+    data["flow"]["profile"]["alpha"] = alpha
+    data["flow"]["release"] = "bed"
+    D0 = (1.0 + alpha) * 0.04 * 1e-6 * 1.0 / 0.01  # (1 + alpha) chi d^2 v/h
+    data["diffusivity"]["floor"] = f"{phi * D0!r} m^2/s"
+    found = estimate(scenario_from_dict(data))
+    assert found.D_eff > 0.0 and found.sigma_moments > 0.0 and found.x_p05 < found.x_p50 < found.x_p95
+
+
 def test_a_floor_that_never_binds_gives_the_unfloored_finite_time_answers():
     """Bagnold (alpha = 1.5) with a floor 1e-12 of D0: it binds only where s < 1e-24, so the
     moments and the distribution on the floored basis (piecewise polynomials with an edge at the

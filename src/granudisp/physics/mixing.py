@@ -625,6 +625,12 @@ def surface_graded_edges(top: float) -> np.ndarray:
     return np.concatenate([[0.0], top * 0.25 ** np.arange(FLOOR_SURFACE_LAYERS, -1, -1, dtype=float)])
 
 
+#: The element edge at the floor's kink s* is put no closer to the surface than this
+#: (:func:`floor_element_edges`): every edge of the graded surface elements below it (s* 4^-20)
+#: stays a normal float.
+SMALLEST_KINK = 1e-280
+
+
 def floor_element_edges(alpha: float, floor: float) -> np.ndarray:
     """Element edges in s for ``D/D0 = max(s**(alpha-1), phi)``: an edge at the kink s*
     (:func:`~granudisp.physics.dispersion.floor_depth`), one element where D is the floor
@@ -633,7 +639,11 @@ def floor_element_edges(alpha: float, floor: float) -> np.ndarray:
     geometrically towards s = 0 (alpha < 1, where D -> infinity)."""
     from .dispersion import floor_depth
 
-    log_s_star = float(floor_depth(alpha, floor))
+    # the kink no closer to the surface than SMALLEST_KINK: at alpha = 1.0037, phi = 0.05 it is
+    # at 1e-352, which underflowed to 0 (edges not increasing: estimate stopped with an internal
+    # error), and edges of denormal size overflowed the basis's slopes. The layer above it carries
+    # less than 1e-280 of any depth integral; D itself stays max(s^(alpha-1), phi) there.
+    log_s_star = max(float(floor_depth(alpha, floor)), math.log(SMALLEST_KINK))
     if alpha > 1.0:
         count = min(FLOOR_MAX_ELEMENTS, max(1, math.ceil(-log_s_star / math.log(FLOOR_RATIO))))
         power_side = np.exp(log_s_star * (1.0 - np.arange(count + 1) / count))  # s* ... 1
