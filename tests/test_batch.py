@@ -171,6 +171,42 @@ def test_a_row_that_changes_nothing_is_the_scenario_itself(tmp_path, path):
     assert rows[0]["error"] == ""
 
 
+def _landslide_released(folder: Path, release: str, h: str = "1 m") -> Path:
+    """The landslide scenario with ``flow.release = release`` (and depth ``h``), as a file."""
+    text = Path(LANDSLIDE).read_text(encoding="utf-8").replace('h = "1 m"', f'h = "{h}"')
+    text = text.replace("[flow]\n", f'[flow]\nrelease = "{release}"\n', 1)
+    path = folder / f"released_{release.replace(' ', '_')}_{h.replace(' ', '_')}.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("release", ["surface", "bed", "0.3 m"])
+def test_the_base_release_is_every_rows_release(tmp_path, release):
+    """The rows were built without the base's flow.release: every row ran as a uniform release
+    (a surface release in the base gave sigma_moments 0.150 m where estimate gives 0.079 m on a
+    1 cm chute). A row that changes nothing is the scenario itself, the distribution columns
+    included; a row that changes the depth keeps a surface release at its own surface (z0 = inf)
+    and a height where it was."""
+    base = _landslide_released(tmp_path, release)
+    result, rows = run(tmp_path, base, "flow.h [m],flow.length [km]\n,\n0.5,\n", "--distribution")
+    assert result.exit_code == 0, result.output
+    assert results_of(rows[0], distribution=True) == estimate_rows(base, distribution=True)[0]
+    deeper = _landslide_released(tmp_path, release, h="0.5 m")
+    got, want = results_of(rows[1], distribution=True), estimate_rows(deeper, distribution=True)[0]
+    got.pop("scenario"), want.pop("scenario")
+    assert got == want
+    uniform = estimate_rows(LANDSLIDE)[0]
+    assert results_of(rows[0])["sigma_moments [m]"] != uniform["sigma_moments [m]"]
+
+
+def test_a_base_release_height_above_a_rows_depth_fails_that_row_only(tmp_path):
+    base = _landslide_released(tmp_path, "0.8 m")
+    result, rows = run(tmp_path, base, "scenario,flow.h [m]\ndeep,1\nshallow,0.5\n")
+    assert result.exit_code == 1, result.output
+    assert rows[0]["error"] == "" and rows[0]["sigma_moments [m]"] != ""
+    assert rows[1]["error"].startswith("flow.release: z0 = 0.8 m is outside the layer")
+
+
 def _reproduce(base_rows: str, target: str, tmp_path):
     result, rows = run(tmp_path, LANDSLIDE, base_rows)
     assert result.exit_code == 0, result.output

@@ -112,6 +112,23 @@ def test_ranges_for_dimensionless_and_angle_fields():
     assert result.band("D_eff").p05 < result.band("D_eff").median < result.band("D_eff").p95
 
 
+def test_a_surface_release_stays_at_the_surface_of_every_sampled_depth():
+    # The surface release was the central depth's height (z0 = h_median): the samples shallower
+    # than it fell "outside the layer" (49 % of them left out as invalid, the band biased) and
+    # the deeper ones were released below their surface. z0 = inf now: at each sample's surface.
+    u = uncertain(**{"flow.h": {"dist": "uniform", "low": "0.5 m", "high": "1 m"}, "flow.release": "surface"})
+    result = run_uncertainty(u, 200, seed=1)
+    assert result.invalid == 0
+    columns = sample_columns(u, 200, 1)
+    assert np.all(np.isposinf(columns.numeric["release_z"]))
+    one = float(columns.numeric["h"][0])
+    at_surface = estimate(scenario_from_dict(with_fields(**{"flow.h": f"{one!r} m", "flow.release": "surface"})),
+                          distribution=False)
+    at_height = estimate(scenario_from_dict(with_fields(**{"flow.h": f"{one!r} m", "flow.release": f"{one!r} m"})),
+                         distribution=False)
+    assert at_surface.sigma_moments == at_height.sigma_moments
+
+
 @pytest.mark.parametrize("spec, field, words", [
     ({"low": "1 cm", "high": "2 cm"}, "material.d.dist", "missing"),
     ({"dist": "beta", "low": "1 cm"}, "material.d.dist", "'beta' is not allowed"),

@@ -217,6 +217,9 @@ def build_rows(cells: list[pa.Array], header: list[Column], parsers: dict[str, N
     profile, model = _filled(base.profile, n), _filled(base.diffusivity, n)
     targets = {"scenario": labels, "name": labels, "kind": kinds, "flow.profile.shape": profile,
                "diffusivity.model": model}
+    # the base's release (a row cannot set it): a height, the bed, or the surface (inf: at each
+    # row's own depth). It was left out, so every row ran as a uniform release.
+    numeric["release_z"] = np.full(n, np.nan if base.release_z is None else float(base.release_z))
     given = _read_cells(cells, header, parsers, numeric, targets, verdict)
     _speed_sources(numeric, given)
     _profile_overrides(numeric["alpha"], profile, base, given, verdict)

@@ -194,7 +194,7 @@ def _release(r: "_Rows") -> None:
     if "release_z" in col:
         z0 = col["release_z"]
         depth = np.where(is_table, columns.table.h if columns.table is not None else np.nan, col["h"])
-        fail(_given(z0) & ~((z0 >= 0.0) & (z0 <= depth * (1.0 + 1e-12))),
+        fail(_given(z0) & ~((z0 >= 0.0) & ((z0 <= depth * (1.0 + 1e-12)) | np.isposinf(z0))),
              lambda i: f"flow.release: z0 = {float(z0[i])!r} m is outside the layer (expected a height above the "
                        f"bed from 0 m to h = {float(depth[i])!r} m, or \"uniform\", \"surface\", \"bed\")")
 

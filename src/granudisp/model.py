@@ -125,7 +125,9 @@ class Scene:
     theta0: float | None = None
     theta2: float | None = None
     g: float | None = None
-    release_z: float | None = None  # release height above the bed [m]; None: uniform over the depth
+    # release height above the bed [m]; None: uniform over the depth; inf: at the free surface
+    # (a row, sample or design step that changes h keeps it there)
+    release_z: float | None = None
     notes: tuple[str, ...] = ()  # warnings found while loading (unused fields, ...)
 
     def model_parameters(self) -> ModelParameters:

@@ -22,6 +22,7 @@ The steps, and when each runs (the pipeline decides; ``Result.steps`` says what 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -382,7 +383,7 @@ def _with_warnings(result: Result, scene: Scene, computed: tuple[str, ...] = ())
 def _release_words(scene: Scene, h) -> str:
     if scene.release_z is None:
         return "uniform over the depth"
-    if h is not None and scene.release_z >= h:
+    if math.isinf(scene.release_z) or (h is not None and scene.release_z >= h):
         return "at the free surface"
     if scene.release_z == 0.0:
         return "at the bed"

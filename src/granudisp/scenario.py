@@ -22,6 +22,7 @@ import csv
 import dataclasses
 import io
 import json
+import math
 import os
 import re
 import stat
@@ -509,13 +510,14 @@ def _to_scene(parsed: ScenarioFile, source: str, base_dir: Path, default_name: s
 
 
 def _release_height(release, h):
-    """flow.release as a height above the bed [m] (None: uniform over the depth)."""
+    """flow.release as a height above the bed [m] (None: uniform over the depth; inf: at the
+    free surface, whatever the depth of a row, a sample or a design step)."""
     if release == "uniform":
         return None
     if release == "bed":
         return 0.0
     if release == "surface":
-        return h  # None when h is missing: row_errors reports flow.h first
+        return math.inf
     return float(release)
 
 

@@ -48,10 +48,10 @@ POSITION_PROBABILITIES = (0.05, 0.5, 0.95)
 def release_s(release_z: float | None, h: float) -> float | None:
     """The release height as ``s0 = 1 - z0/h`` in [0, 1] (0 the surface, 1 the bed), or None
     for a release uniform over the depth. Clamped: ``z0`` may exceed h by rounding (the loader
-    sets a surface release to ``h`` itself and allows 1e-12 relative beyond it).
+    allows 1e-12 relative beyond it), and a surface release is ``z0 = inf``.
 
-    >>> release_s(0.25, 1.0), release_s(None, 1.0), release_s(1.0 + 1e-13, 1.0)
-    (0.75, None, 0.0)
+    >>> release_s(0.25, 1.0), release_s(None, 1.0), release_s(1.0 + 1e-13, 1.0), release_s(float("inf"), 2.0)
+    (0.75, None, 0.0, 0.0)
     """
     if release_z is None:
         return None
