@@ -337,7 +337,9 @@ def floor_resolvent_model(alpha: float, phi: float, release_s, p: int = 10) -> R
     D = lambda s: np.maximum(np.power(np.maximum(s, 1e-300), alpha - 1.0), phi)  # noqa: E731
     edges = graded_edges(D, release_s)
     s_star = math.exp(float(floor_depth(alpha, phi)))
-    if 0.0 < s_star < 1.0:
+    # a kink inside the first element is left to its graded rule: an edge at s* = 1.8e-25
+    # (alpha = 1.15, phi = 2e-4) made an element [s*, 1.9e-6] and a variance 24 % off
+    if edges[1] < s_star < 1.0:
         edges = merged_edges(np.concatenate([edges, [s_star]]))
     return build(edges, D, lambda s: speed_deviation(alpha, s), p, release_s)
 
