@@ -238,3 +238,38 @@ def test_a_coarse_profile_table_is_a_warning(tmp_path):
     result = estimate(load_scenario(tmp_path / "s.toml"), distribution=False)
     (note,) = [w for w in result.warnings if w.startswith("the profile table is coarse")]
     assert "give more rows" in note
+
+
+# ------------------------------------------------- a surface release that never leaves the surface
+TRAP_SCENE = {"material": {"d": "1 mm", "chi": 0.04},
+              "flow": {"h": "1 cm", "mean_speed": "0.1 m/s", "length": "20 cm", "release": "surface",
+                       "profile": {"shape": "power", "alpha": 3.5}},
+              "diffusivity": {"model": "savage-dai"}}
+
+
+@pytest.mark.parametrize("alpha", [3.0, 3.5, 4.5])
+def test_a_surface_release_with_alpha_at_least_3_stays_a_point_at_the_surface(alpha):
+    # D = chi d^2 |dv/dz| ~ s^(alpha-1) and its gradient vanish at the surface: for alpha >= 3
+    # the scale function int ds/D diverges too fast there (a natural boundary), so a tracer
+    # released exactly there never leaves it. The moments engine, asked anyway, printed
+    # sigma_moments = 2e-8 m with a skewness of -7.5e6 and no warning, and the distribution was
+    # "not computed". Now: a point at the surface speed, said so.
+    data = copy.deepcopy(TRAP_SCENE)
+    data["flow"]["profile"]["alpha"] = alpha
+    found = estimate(scenario_from_dict(data))
+    surface_speed = 0.1 * (1.0 + 1.0 / alpha)  # paper Eq. (16) at the surface
+    assert found.sigma_moments == 0.0 and found.skewness is None and found.moment_error == 0.0
+    assert found.x_mean == found.x_p05 == found.x_p50 == found.x_p95 == pytest.approx(surface_speed * 2.0, rel=1e-15)
+    assert found.rtd_mean == found.rtd_p05 == found.rtd_p95 == pytest.approx(0.2 / surface_speed, rel=1e-15)
+    assert found.rtd_sd == 0.0
+    assert any("never leaves it" in w for w in found.warnings)
+
+
+@pytest.mark.parametrize("release, alpha", [("surface", 2.9), ("9.999 mm", 3.5)])
+def test_just_below_the_trap_the_tracer_spreads(release, alpha):
+    # alpha < 3 (an entrance boundary: the tracer enters the layer at once), or a release below
+    # the surface: the ordinary finite-time answers, no trap
+    data = copy.deepcopy(TRAP_SCENE)
+    data["flow"]["profile"]["alpha"], data["flow"]["release"] = alpha, release
+    found = estimate(scenario_from_dict(data), distribution=False)
+    assert found.sigma_moments > 0.0 and not any("never leaves it" in w for w in found.warnings)

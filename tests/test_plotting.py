@@ -473,3 +473,18 @@ def test_cli_rtd(tmp_path):
     assert svg_size(target) == pytest.approx((RTD_SIZE[0] * 72, RTD_SIZE[1] * 72), abs=1e-9)
     assert invoke("enhancement", "-o", target, "--rtd").exit_code == 2
     assert invoke(SCENARIOS / "powder_dryer.toml", "-o", target, "--rtd", "--particles", 1000).exit_code == 2
+
+
+def test_a_tracer_that_stays_at_the_surface_is_plotted_and_its_rtd_refused_plainly(tmp_path):
+    # Savage–Dai alpha = 3.5 released exactly at the surface: sigma(t_adv) = 0 (the tracer never
+    # leaves it, transverse.stays_at_surface). The headline divided Taylor's width by it
+    # (ZeroDivisionError: exit 3, "internal error"); the curves now say why there is none.
+    scene = tmp_path / "trap.toml"
+    scene.write_text('name = "trap"\n[material]\nd = "1 mm"\nchi = 0.04\n[flow]\nh = "1 cm"\nmean_speed = "0.1 m/s"\n'
+                     'length = "20 cm"\nrelease = "surface"\n[flow.profile]\nshape = "power"\nalpha = 3.5\n'
+                     '[diffusivity]\nmodel = "savage-dai"\n', encoding="utf-8")
+    result = invoke(scene, "-o", tmp_path / "trap.png")
+    assert result.exit_code == 0 and "never leaves it" in result.output
+    assert (tmp_path / "trap.png").stat().st_size > 0
+    rtd = CliRunner().invoke(main, ["rtd", str(scene)], catch_exceptions=False)
+    assert rtd.exit_code == 2 and "every arrival is at ℓ/v_surface = 1.556 s" in rtd.output

@@ -363,7 +363,7 @@ def _title(scene, result, uncertain: bool, curve: RunoutDistribution | None = No
             parts.append(rf"Taylor's $\sigma$ at the runout = {_readable(taylor, 'm')}")
         else:
             parts.append(rf"$\sigma(t_{{adv}})$ = {_readable(sigma, 'm')}")
-            if not math.isfinite(taylor) or abs(taylor / sigma - 1.0) > TAYLOR_DIFFERS:
+            if not math.isfinite(taylor) or sigma == 0.0 or abs(taylor / sigma - 1.0) > TAYLOR_DIFFERS:
                 impossible = curve is not None and taylor_impossible(result, curve)
                 verdict = ", impossible here" if impossible else ("" if taylor_applies(result, curve)
                                                                  else ", not valid here")

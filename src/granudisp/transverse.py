@@ -248,6 +248,12 @@ def _power_family_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
         groups.setdefault(key, []).append(index[j])
     for (a, cc, bb, s0), members in groups.items():
         i = np.array(members)
+        if stays_at_surface((a, cc, bb), s0):
+            # no spread at all: X = Pe tau w(0), w(0) = 1/alpha (the surface speed's excess)
+            zero = np.zeros(i.size)
+            _store_moments(out, i, h[i], zero, zero, zero, h[i] * Pe_all[i] * tau_all[i] / a)
+            out.add_note(i, _surface_trap_note(a))
+            continue
         try:
             r = moment_method.power_runout_moments(a, cc, bb, s0, tau_all[i], Pe_all[i])
         except _REFUSED as problem:
@@ -283,6 +289,28 @@ def _model_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
         _store_moments(out, i, h[i], variance, third, error, None if s0 is None else h[i] * mean)
 
 
+def stays_at_surface(shape, s0) -> bool:
+    """A tracer released exactly at the free surface that never leaves it: Savage–Dai without a
+    floor (``D/D0 = b s^(alpha-1)``, c = 0) with alpha >= 3. Near the surface D ~ s^beta with
+    beta = alpha - 1 >= 2, so the scale function ``int ds/D`` diverges faster than the depth can
+    make up: s = 0 is a natural boundary (Feller), which a process started there never leaves
+    (for 2 < alpha < 3 it is an entrance boundary: the tracer enters the layer at once). D and
+    the axial diffusion vanish there too, so the patch stays a point moving at the surface speed.
+    The moments engine, asked anyway, gave noise (variance 2e-16 h^2 with a skewness of -7e6)."""
+    if s0 is None or s0 != 0.0 or isinstance(shape, (TableShape, FloorShape)):
+        return False
+    alpha, c, b = shape
+    return c == 0.0 and b > 0.0 and alpha >= 3.0
+
+
+def _surface_trap_note(alpha: float) -> str:
+    return (f"released exactly at the free surface with D ∝ |dv/dz| and α = {alpha:g} ≥ 3, the tracer never "
+            "leaves it (D and its gradient vanish there faster than the tracer could diffuse away: the surface "
+            "is a natural boundary), so the patch stays a point moving at the surface speed: σ(t_adv) = 0, "
+            "the skewness is undefined, and x_p05 = x_p50 = x_p95 and every arrival time is ℓ/v_surface; a "
+            "release any depth below the surface, or a diffusivity floor, spreads")
+
+
 def _store_moments(out, index, h, variance, third, error, mean_shift):
     """Write the moments of the rows ``index`` (variance in h^2, third central moment in h^3)."""
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -312,6 +340,13 @@ def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
     s0_all = _release_s_column(release_z, h)
     for i, shape in shapes.items():
         s0 = None if np.isnan(s0_all[i]) else float(s0_all[i])
+        if stays_at_surface(shape, s0):  # a point at the surface speed (see stays_at_surface)
+            surface_speed = float(out.v_mean[i]) * (1.0 + 1.0 / shape[0])
+            arrival = float(out.length[i]) / surface_speed
+            out.x_mean[i] = out.x_p05[i] = out.x_p50[i] = out.x_p95[i] = surface_speed * float(out.t_advection[i])
+            out.rtd_mean[i] = out.rtd_p05[i] = out.rtd_p50[i] = out.rtd_p95[i] = arrival
+            out.rtd_sd[i] = out.distribution_error[i] = out.rtd_error[i] = 0.0
+            continue
         try:
             layer = distribution_layer(shape, s0)
         except _REFUSED as problem:
@@ -517,10 +552,17 @@ def scene_shape(scene, result):
 def scene_layer(scene, result):
     """The distribution layer of one estimated scene and its dimensionless runout:
     ``(layer, Pe, tau_adv, X_L)`` with ``tau_adv = t_adv D0/h^2`` and ``X_L = length/h``.
-    Raises ValueError without a runout length."""
+    Raises ValueError without a runout length, and where the tracer stays at the surface
+    (:func:`stays_at_surface`: a point, no curve to draw)."""
     if result.length is None or result.t_advection is None:
         raise ValueError("no runout length (flow.length)")
-    layer = distribution_layer(scene_shape(scene, result), release_s(scene.release_z, result.h))
+    shape, s0 = scene_shape(scene, result), release_s(scene.release_z, result.h)
+    if stays_at_surface(shape, s0):
+        surface_speed = result.v_mean * (1.0 + 1.0 / shape[0])
+        raise ValueError(f"released exactly at the free surface with α = {shape[0]:g} ≥ 3 the tracer never leaves "
+                         f"it: the patch is a point at x = {surface_speed * result.t_advection:.4g} m at t_adv and "
+                         f"every arrival is at ℓ/v_surface = {result.length / surface_speed:.4g} s, not a curve")
+    layer = distribution_layer(shape, s0)
     return layer, result.Pe, result.t_advection * result.D0 / result.h**2, result.length / result.h
 
 
