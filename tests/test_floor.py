@@ -188,6 +188,28 @@ def test_a_floor_whose_kink_underflows(alpha, phi, same_as):
     assert found.D_eff > 0.0 and found.sigma_moments > 0.0 and found.x_p05 < found.x_p50 < found.x_p95
 
 
+@pytest.mark.parametrize("alpha, phi, same_as", [(1.018242, 2.03e-3, (1.018242, 0.0, 1.0)),
+                                                 (1.084067, 8.29e-5, (1.084067, 0.0, 1.0)),
+                                                 (0.97175, 1.27e4, (0.97175, 1.27e4, 0.0))])
+def test_a_surface_release_beside_a_kink_far_above_the_surface(alpha, phi, same_as):
+    # s* = 1e-150, 1e-49, 1e-145 (found by a batch fuzz): the floored basis's first element was
+    # [0, s*], and a surface release takes phi_k(0) = -Q_k'(0)/sqrt(mu_k) there, whose rounding
+    # grows like 1/width: projections of 1e55, variances of -1e106 (the row's moments empty with
+    # no word why). No edge lies above 4^-20 now. The floor binds (or yields) only on that
+    # layer, so the answers are those of the unfloored shape or of constant D = phi, from the
+    # graded mesh: measured within 8.7e-10 .. 2.8e-6 (the last a surface release where D -> 0,
+    # alpha = 1.08, at tau mu_1 = 1e-3 and Pe = 1e4).
+    from granudisp import transverse
+    from granudisp.physics import moments
+
+    _, fine = transverse.moment_models(transverse.FloorShape(alpha, phi), 0.0)
+    for tau_mu in (1e-3, 0.1, 10.0):
+        tau = np.array([tau_mu / fine.rates[1]])
+        for Pe in (10.0, 1e4):
+            reference = moments.power_runout_moments(*same_as, 0.0, tau, Pe).variance[0]
+            assert fine.variance(tau, Pe)[0] == pytest.approx(reference, rel=1e-5)
+
+
 def test_a_floor_that_never_binds_gives_the_unfloored_finite_time_answers():
     """Bagnold (alpha = 1.5) with a floor 1e-12 of D0: it binds only where s < 1e-24, so the
     moments and the distribution on the floored basis (piecewise polynomials with an edge at the

@@ -273,3 +273,19 @@ def test_just_below_the_trap_the_tracer_spreads(release, alpha):
     data["flow"]["profile"]["alpha"], data["flow"]["release"] = alpha, release
     found = estimate(scenario_from_dict(data), distribution=False)
     assert found.sigma_moments > 0.0 and not any("never leaves it" in w for w in found.warnings)
+
+
+def test_a_variance_the_solver_cannot_resolve_leaves_the_moments_empty_and_says_why():
+    # Savage–Dai alpha = 4.43 with a floor 1e-4 of D0, released at the surface, t_adv = 0.004
+    # h^2/D0 at Pe = 1.8e5 (a batch fuzz row): the floored basis's variance is negative there.
+    # It was stored as nan and the row said only "σ(t_adv) could not be computed here (see the
+    # other warnings)", with no other warning; now the moments' own note says why.
+    data = {"material": {"d": "0.7647086447558324 mm", "chi": 0.04},
+            "flow": {"h": "0.1531789840909625 m", "mean_speed": "0.06178077555907335 m/s",
+                     "length": "111.29605084076154 m", "release": "surface",
+                     "profile": {"shape": "power", "alpha": 4.425335}},
+            "diffusivity": {"model": "savage-dai", "floor": "5.223327315328317e-12 m^2/s"}}
+    found = estimate(scenario_from_dict(data), distribution=False)
+    assert found.sigma_moments is None and found.skewness is None
+    assert any("the moments at the runout could not be computed (the solver's variance is not positive" in w
+               for w in found.warnings)

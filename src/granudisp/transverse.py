@@ -251,7 +251,7 @@ def _power_family_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
         if stays_at_surface((a, cc, bb), s0):
             # no spread at all: X = Pe tau w(0), w(0) = 1/alpha (the surface speed's excess)
             zero = np.zeros(i.size)
-            _store_moments(out, i, h[i], zero, zero, zero, h[i] * Pe_all[i] * tau_all[i] / a)
+            _store_moments(out, i, h[i], zero, zero, zero, h[i] * Pe_all[i] * tau_all[i] / a, exact_zero=True)
             out.add_note(i, _surface_trap_note(a))
             continue
         try:
@@ -311,8 +311,22 @@ def _surface_trap_note(alpha: float) -> str:
             "release any depth below the surface, or a diffusivity floor, spreads")
 
 
-def _store_moments(out, index, h, variance, third, error, mean_shift):
-    """Write the moments of the rows ``index`` (variance in h^2, third central moment in h^3)."""
+def _store_moments(out, index, h, variance, third, error, mean_shift, exact_zero: bool = False):
+    """Write the moments of the rows ``index`` (variance in h^2, third central moment in h^3).
+    A variance that is not positive and finite (a release at one height far below the basis's
+    reach, e.g. t_adv = 1e-12 h^2/D0 at Pe = 4e9, where S2 and m1^2 cancel) leaves the row's
+    moments empty with a note, as a solver's refusal does; it was stored as nan and the row said
+    only "σ(t_adv) could not be computed here (see the other warnings)", with no other warning.
+    ``exact_zero``: a variance of exactly 0 is the answer (:func:`stays_at_surface`)."""
+    index, variance = np.asarray(index), np.asarray(variance, dtype=float)
+    with np.errstate(invalid="ignore"):
+        resolved = np.isfinite(variance) & ((variance > 0.0) | (exact_zero & (variance == 0.0)))
+    if not resolved.all():
+        out.add_note(index[~resolved], "the moments at the runout could not be computed (the solver's variance is "
+                                       "not positive: t_adv is below what it resolves for this release)")
+        index, h, variance = index[resolved], np.asarray(h)[resolved], variance[resolved]
+        third, error = np.asarray(third)[resolved], np.asarray(error)[resolved]
+        mean_shift = None if mean_shift is None else np.asarray(mean_shift)[resolved]
     with np.errstate(invalid="ignore", divide="ignore"):
         out.sigma_moments[index] = h * np.sqrt(variance)
         out.skewness[index] = third / variance**1.5

@@ -625,10 +625,13 @@ def surface_graded_edges(top: float) -> np.ndarray:
     return np.concatenate([[0.0], top * 0.25 ** np.arange(FLOOR_SURFACE_LAYERS, -1, -1, dtype=float)])
 
 
-#: The element edge at the floor's kink s* is put no closer to the surface than this
-#: (:func:`floor_element_edges`): every edge of the graded surface elements below it (s* 4^-20)
-#: stays a normal float.
-SMALLEST_KINK = 1e-280
+#: No edge of the floored basis lies closer to the surface than this (4^-20, the singular
+#: layer's smallest element, :func:`surface_graded_edges` of 1), the kink s* included
+#: (:func:`floor_element_edges`). A surface release takes ``phi_k(0) = -Q_k'(0)/sqrt(mu_k)``
+#: from the first element, whose rounding grows like 1/width: with s* = 1e-150 (alpha = 1.018,
+#: phi = 2e-3) the release's projections came out 1e55 and the variance -1e106; and at 1e-352
+#: s* underflowed to 0 (edges not increasing: an internal error).
+SMALLEST_EDGE = 0.25**FLOOR_SURFACE_LAYERS
 
 
 def floor_element_edges(alpha: float, floor: float) -> np.ndarray:
@@ -639,17 +642,17 @@ def floor_element_edges(alpha: float, floor: float) -> np.ndarray:
     geometrically towards s = 0 (alpha < 1, where D -> infinity)."""
     from .dispersion import floor_depth
 
-    # the kink no closer to the surface than SMALLEST_KINK: at alpha = 1.0037, phi = 0.05 it is
-    # at 1e-352, which underflowed to 0 (edges not increasing: estimate stopped with an internal
-    # error), and edges of denormal size overflowed the basis's slopes. The layer above it carries
-    # less than 1e-280 of any depth integral; D itself stays max(s^(alpha-1), phi) there.
-    log_s_star = max(float(floor_depth(alpha, floor)), math.log(SMALLEST_KINK))
+    # no edge above the surface closer than SMALLEST_EDGE: a kink nearer the surface lies inside
+    # the first element, where D stays max(s^(alpha-1), phi) (the layer above s* carries less
+    # than 1e-12 of any depth integral there)
+    log_s_star = max(float(floor_depth(alpha, floor)), math.log(SMALLEST_EDGE))
     if alpha > 1.0:
         count = min(FLOOR_MAX_ELEMENTS, max(1, math.ceil(-log_s_star / math.log(FLOOR_RATIO))))
         power_side = np.exp(log_s_star * (1.0 - np.arange(count + 1) / count))  # s* ... 1
         return np.concatenate([[0.0], power_side]) if log_s_star < 0.0 else np.array([0.0, 1.0])
     s_star = math.exp(log_s_star)
     power_side = surface_graded_edges(s_star)
+    power_side = power_side[(power_side == 0.0) | (power_side >= SMALLEST_EDGE * (1.0 - 1e-12))]
     return power_side if s_star >= 1.0 else np.concatenate([power_side, [1.0]])
 
 
