@@ -258,6 +258,29 @@ def test_the_moments_of_a_release_next_to_a_diverging_surface(shape, s0):
             assert moments.power_runout_moments(*shape, s0, tau, Pe).variance[0] == pytest.approx(reference, rel=2e-5)
 
 
+@pytest.mark.parametrize("shape, s0, tau_mu, Pe", [((3.0, 1.0, 0.0), 0.0, 5e-4, 4400.0),
+                                                   ((1.5, 0.0, 1.0), 1.0, 1e-3, 1e4)])
+def test_an_early_point_release_the_jacobi_basis_cannot_carry_takes_the_graded_basis(shape, s0, tau_mu, Pe):
+    # Constant D released at the surface (a batch fuzz row): the Jacobi basis's variance was
+    # negative, so no positions, and a residence time whose mean (0.069 s) lay below its own 5 %
+    # time (0.109 s), unflagged. Bagnold released at the bed (bench_distribution section 1): the
+    # positions 24 sd off, stated so. The graded flux-form basis (Layer.graded) now takes over
+    # where the Jacobi one's variance is not positive or its estimate stays above REFINE_ABOVE:
+    # measured against the graded mesh, variance 2.2e-8 and 5.4e-7, stated 5.6e-9 and 1.7e-5.
+    from granudisp.physics import moments
+
+    lay = layer(shape, s0)
+    tau = tau_at(lay, tau_mu)
+    reference = moments.power_runout_moments(*shape, s0, np.array([tau]), Pe)
+    found = dist.concentration(lay, Pe, tau, at=(0.05, 0.5, 0.95))
+    assert found.quantile_error < 1e-4
+    assert found.variance == pytest.approx(reference.variance[0], rel=1e-5)
+    assert abs(found.mean - reference.mean[0]) < 1e-5 * math.sqrt(reference.variance[0])
+    X_L = Pe * tau  # the station the mean flow reaches at tau
+    rtd = dist.residence_time(lay, Pe, X_L, points=0)
+    assert rtd.p05 < rtd.p50 < rtd.p95 and rtd.p05 <= rtd.mean <= rtd.p95 and rtd.error < 1e-4
+
+
 # ------------------------------------------------------------------------ residence time
 def plug_flow_layer():
     """No shear (w = 0), constant D: pure advection and diffusion along the flow."""

@@ -263,6 +263,10 @@ class Layer:
     profile: object = None
     finer: object = field(default=None, compare=False, repr=False)
     basis_safety: float = 1.0
+    #: None, or a function giving the same layer on the graded flux-form basis
+    #: (:func:`_singular_point_layer`), taken where this one's variance is not positive
+    #: (:func:`resolving_layer`)
+    graded: object = field(default=None, compare=False, repr=False)
 
     @property
     def mu1(self) -> float:
@@ -313,6 +317,10 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
     # the default bases can be refined (once, to REFINED_SIZES); sizes asked for cannot. A
     # partial of this module-level function, not a lambda: layers stay picklable
     finer = None if sizes is not None else partial(power_family_layer, alpha, c, b, release_s, REFINED_SIZES[kind])
+    # a release at one height may move to the graded basis (resolving_layer, concentration): the
+    # default bases only, as with finer
+    graded = None if release_s is None or sizes is not None else partial(
+        _singular_point_layer, alpha, c, b, float(release_s), check)
     sizes = POWER_SIZES[kind] if sizes is None else sizes
 
     def model(N):
@@ -321,7 +329,24 @@ def power_family_layer(alpha: float, c: float, b: float, release_s=None, sizes=N
 
     return Layer(model(sizes[0]), model(sizes[1]) if check else None, w_min=-1.0, w_max=1.0 / alpha,
                  Dt_tail=_power_Dt_tail(alpha, c, b), release_s=release_s, profile=_PowerProfile(alpha, c, b),
-                 finer=finer if check else None, basis_safety=_safety_scale(sizes, POWER_SIZES[kind]))
+                 finer=finer if check else None, basis_safety=_safety_scale(sizes, POWER_SIZES[kind]),
+                 graded=graded)
+
+
+def resolving_layer(layer: Layer, Pe: float, tau) -> Layer:
+    """``layer``, or its graded flux-form twin (:attr:`Layer.graded`) where the layer's basis
+    variance is not positive at one of the times ``tau``: the Jacobi basis cannot carry a release
+    at one height that early (S2 and m1^2 cancel). Found by a batch fuzz: a surface release with
+    constant D at tau mu_1 = 5e-4, Pe = 4400 (and Hwang–Hogg, Savage–Dai alpha = 1.9) had no
+    positions ("the depth basis's variance is not positive") and a residence time whose mean lay
+    outside its own 5-95 % times, unflagged; on the graded basis the variance is the graded
+    mesh's to 2e-8 .. 1.5e-5, for 1-8 s a scene."""
+    if layer.graded is None:
+        return layer
+    m1, S2, Sd = layer.model.parts(np.atleast_1d(np.asarray(tau, dtype=float)))
+    with np.errstate(invalid="ignore"):
+        resolved = np.all(Pe**2 * (S2 - m1**2) + Sd > 0.0)
+    return layer if resolved else layer.graded()
 
 
 #: Degrees per element (working, check) of the flux-form basis of a release at one height where
@@ -1361,6 +1386,7 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     """
     if not tau > 0.0:
         raise ValueError("tau must be positive")
+    layer = resolving_layer(layer, Pe, tau)
     at = None if at is None else np.atleast_1d(np.asarray(at, dtype=float))
     tol = (DEFAULT_TOL if at is None else QUANTILE_TOL) if tol is None else tol
     automatic = method is None
@@ -1395,7 +1421,19 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             return best  # the coarse answer, with its (large) estimate
         if (best.method == "modal" and math.isfinite(refined.quantile_error)) or refined.quantile_error < judged:
-            return refined
+            best, judged = refined, refined.quantile_error
+    if automatic and at is not None and judged > REFINE_ABOVE and layer.graded is not None:
+        # a release at one height still off where it shows: the graded flux-form basis, taken
+        # where its estimate is smaller. Measured on the 11 bed releases of bench_distribution
+        # section 1 that stayed above REFINE_ABOVE (Bagnold, Couette, alpha = 2.5; tau mu_1 = 1e-5
+        # .. 0.03; Pe = 1e2, 1e4): estimates 5.5e-4 .. 49 sd -> 6e-8 .. 4e-4, variances against
+        # the graded mesh 3e-5 .. 2.4 -> 3e-10 .. 4e-6, for 1-17 s a scene
+        try:
+            graded = concentration(layer.graded(), Pe, tau, points, tol, check, method, at)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            return best
+        if graded.quantile_error < judged:
+            return graded
     return best
 
 
@@ -1818,6 +1856,9 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
     if not (X_L > 0.0 and Pe > 0.0):
         raise ValueError("the station and the Péclet number must be positive")
     tau_adv = X_L / Pe
+    # the basis must carry the release over the arrivals, the earliest included (its window's
+    # start is at least 1e-3 t_adv on the flow bounds: the surface's travel)
+    layer = resolving_layer(layer, Pe, tau_adv * np.array([1e-3, 1e-2, 0.1, 1.0]))
     start, end = arrival_window(layer, Pe, X_L)
     bounds, series = _arrival_pieces(layer, Pe, X_L, _piece_bounds(start, end, PIECE_RATIO), tau_adv, tol,
                                      flux=points > 0)
