@@ -77,23 +77,28 @@ REGISTRY_PROBE = """
 import json, sys
 import granudisp, granudisp.pipeline, granudisp.scenario
 lazy = "pint" not in sys.modules
-from granudisp import estimate, load_scenario
+from granudisp import estimate, load_scenario, units
 from granudisp.units import registry
 for name in ("landslide", "chute", "chute_hwang_hogg"):
     estimate(load_scenario(f"scenarios/{name}.toml"))
+common = {"pint": "pint" in sys.modules, "misses": registry.cache_info().misses}
+for text, dimension in (("3 ft", units.LENGTH), ("10 mph", units.SPEED), ("2 yd", units.LENGTH)):
+    units.to_si(text, dimension)
 info = registry.cache_info()
-print(json.dumps({"lazy": lazy, "misses": info.misses, "hits": info.hits,
+print(json.dumps({"lazy": lazy, "common": common, "misses": info.misses, "hits": info.hits,
                   "disk_cache": getattr(registry(), "_diskcache", None) is not None}))
 """
 
 
 def test_pint_registry_is_built_lazily_and_once_with_the_disk_cache():
-    """Importing the library does not import pint; three scenarios build one registry, which
-    uses pint's disk cache (about 20 ms instead of 150 ms; benchmarks/bench_startup.py)."""
+    """Importing the library does not import pint, nor do three scenarios in the common units
+    (units.COMMON_FACTORS); the first other unit builds one registry, which uses pint's disk
+    cache (about 20 ms instead of 150 ms; benchmarks/bench_startup.py), and the next ones reuse it."""
     done = subprocess.run([sys.executable, "-c", REGISTRY_PROBE], cwd=ROOT, capture_output=True, text=True, check=True)
     info = json.loads(done.stdout.splitlines()[-1])
     assert info["lazy"], "importing granudisp imported pint"
-    assert info["misses"] == 1 and info["hits"] > 3
+    assert info["common"] == {"pint": False, "misses": 0}
+    assert info["misses"] == 1 and info["hits"] >= 2
     assert info["disk_cache"]
 
 
