@@ -281,6 +281,19 @@ def test_an_early_point_release_the_jacobi_basis_cannot_carry_takes_the_graded_b
     assert rtd.p05 < rtd.p50 < rtd.p95 and rtd.p05 <= rtd.mean <= rtd.p95 and rtd.error < 1e-4
 
 
+def test_a_fits_curve_takes_the_graded_basis_where_the_residence_time_does():
+    # station_flux (the E(t) a fit compares with data) and residence_time share the choice of
+    # basis (distribution._arrival_layer): the constant-D surface release above, whose smooth
+    # basis cannot carry it, gives the same curve both ways to 1e-5 of its peak (test_fit's
+    # bound at RTD_TOL; measured 6e-11). station_flux stayed on the smooth basis before.
+    lay = layer((3.0, 1.0, 0.0), 0.0)
+    Pe = 4400.0
+    tau = tau_at(lay, 5e-4)
+    rtd = dist.residence_time(lay, Pe, Pe * tau, points=40)
+    E = dist.station_flux(lay, Pe, Pe * tau, rtd.tau)
+    assert np.max(np.abs(E - rtd.E)) < 1e-5 * np.max(rtd.E)
+
+
 # ------------------------------------------------------------------------ residence time
 def plug_flow_layer():
     """No shear (w = 0), constant D: pure advection and diffusion along the flow."""

@@ -161,7 +161,7 @@ def mixing_rates(out, columns, good, h):
 def power_moment_model(alpha: float, c: float, b: float, release_s, size: int) -> moment_method.MomentModel:
     """The moment hierarchy for a power-family shape (cached)."""
     spectrum = mixing.power_family_spectrum(alpha, c, b, size, k=mixing.moment_map_exponent(alpha, c))
-    w = 1.0 / alpha - (1.0 + alpha) / alpha * np.power(spectrum.s, alpha)
+    w = moment_method.speed_deviation(alpha, spectrum.s)
     return moment_method.MomentModel.from_spectrum(spectrum, w, release_s)
 
 
@@ -303,6 +303,11 @@ def stays_at_surface(shape, s0) -> bool:
     return c == 0.0 and b > 0.0 and alpha >= 3.0
 
 
+def surface_speed(alpha: float, v_mean: float) -> float:
+    """The power family's speed at the free surface, ``v_mean (1 + w(0))`` (paper Eq. 16)."""
+    return float(v_mean) * (1.0 + float(moment_method.speed_deviation(alpha, 0.0)))
+
+
 def _surface_trap_note(alpha: float) -> str:
     return (f"released exactly at the free surface with D ∝ |dv/dz| and α = {alpha:g} ≥ 3, the tracer never "
             "leaves it (D and its gradient vanish there faster than the tracer could diffuse away: the surface "
@@ -355,9 +360,9 @@ def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
     for i, shape in shapes.items():
         s0 = None if np.isnan(s0_all[i]) else float(s0_all[i])
         if stays_at_surface(shape, s0):  # a point at the surface speed (see stays_at_surface)
-            surface_speed = float(out.v_mean[i]) * (1.0 + 1.0 / shape[0])
-            arrival = float(out.length[i]) / surface_speed
-            out.x_mean[i] = out.x_p05[i] = out.x_p50[i] = out.x_p95[i] = surface_speed * float(out.t_advection[i])
+            speed = surface_speed(shape[0], out.v_mean[i])
+            arrival = float(out.length[i]) / speed
+            out.x_mean[i] = out.x_p05[i] = out.x_p50[i] = out.x_p95[i] = speed * float(out.t_advection[i])
             out.rtd_mean[i] = out.rtd_p05[i] = out.rtd_p50[i] = out.rtd_p95[i] = arrival
             out.rtd_sd[i] = out.distribution_error[i] = out.rtd_error[i] = 0.0
             continue
@@ -572,10 +577,10 @@ def scene_layer(scene, result):
         raise ValueError("no runout length (flow.length)")
     shape, s0 = scene_shape(scene, result), release_s(scene.release_z, result.h)
     if stays_at_surface(shape, s0):
-        surface_speed = result.v_mean * (1.0 + 1.0 / shape[0])
+        speed = surface_speed(shape[0], result.v_mean)
         raise ValueError(f"released exactly at the free surface with α = {shape[0]:g} ≥ 3 the tracer never leaves "
-                         f"it: the patch is a point at x = {surface_speed * result.t_advection:.4g} m at t_adv and "
-                         f"every arrival is at ℓ/v_surface = {result.length / surface_speed:.4g} s, not a curve")
+                         f"it: the patch is a point at x = {speed * result.t_advection:.4g} m at t_adv and "
+                         f"every arrival is at ℓ/v_surface = {result.length / speed:.4g} s, not a curve")
     layer = distribution_layer(shape, s0)
     return layer, result.Pe, result.t_advection * result.D0 / result.h**2, result.length / result.h
 

@@ -429,7 +429,7 @@ def runout_positions(out, columns, chosen):
         hi, D0 = float(h[i]), float(out.D0[i])
         s0 = None if np.isnan(release_z[i]) else transverse.release_s(float(release_z[i]), hi)
         if transverse.stays_at_surface(shapes[int(i)], s0):  # a point at the surface speed
-            x = float(out.v_mean[i]) * (1.0 + 1.0 / shapes[int(i)][0]) * float(out.t_advection[i])
+            x = transverse.surface_speed(shapes[int(i)][0], out.v_mean[i]) * float(out.t_advection[i])
             positions["x_p05"][i] = positions["x_p95"][i] = x
             continue
         try:

@@ -343,9 +343,8 @@ def resolving_layer(layer: Layer, Pe: float, tau) -> Layer:
     mesh's to 2e-8 .. 1.5e-5, for 1-8 s a scene."""
     if layer.graded is None:
         return layer
-    m1, S2, Sd = layer.model.parts(np.atleast_1d(np.asarray(tau, dtype=float)))
     with np.errstate(invalid="ignore"):
-        resolved = np.all(Pe**2 * (S2 - m1**2) + Sd > 0.0)
+        resolved = np.all(layer.model.variance(np.atleast_1d(np.asarray(tau, dtype=float)), Pe) > 0.0)
     return layer if resolved else layer.graded()
 
 
@@ -1753,6 +1752,14 @@ def arrival_window(layer: Layer, Pe: float, X_L: float) -> tuple[float, float]:
     return start, _crossing(lower, X_L, tau_adv * 1e-3, float(late[passed[0]]))
 
 
+def _arrival_layer(layer: Layer, Pe: float, X_L: float) -> Layer:
+    """The layer whose basis carries the release over the arrivals at the station, the earliest
+    included (:func:`resolving_layer`; the arrival window starts at least 1e-3 t_adv on the
+    flow bounds: the surface's travel). Shared by :func:`residence_time` and
+    :func:`station_flux`, so a fit's curve is the summary's."""
+    return resolving_layer(layer, Pe, X_L / Pe * np.array([1e-3, 1e-2, 0.1, 1.0]))
+
+
 def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
                  piece_ratio: float = PIECE_RATIO) -> np.ndarray:
     """E(tau) = dF/dtau at the station ``X_L`` (units of h) for the times ``tau`` (units of
@@ -1761,6 +1768,7 @@ def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
     function most of its time); each piece of the window is built only where there are times.
     0 outside the window of arrivals."""
     tau = np.asarray(tau, dtype=float)
+    layer = _arrival_layer(layer, Pe, X_L)
     start, end = arrival_window(layer, Pe, X_L)
     inside = (tau > start) & (tau < end)
     E = np.zeros(tau.shape)
@@ -1856,9 +1864,7 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
     if not (X_L > 0.0 and Pe > 0.0):
         raise ValueError("the station and the Péclet number must be positive")
     tau_adv = X_L / Pe
-    # the basis must carry the release over the arrivals, the earliest included (its window's
-    # start is at least 1e-3 t_adv on the flow bounds: the surface's travel)
-    layer = resolving_layer(layer, Pe, tau_adv * np.array([1e-3, 1e-2, 0.1, 1.0]))
+    layer = _arrival_layer(layer, Pe, X_L)
     start, end = arrival_window(layer, Pe, X_L)
     bounds, series = _arrival_pieces(layer, Pe, X_L, _piece_bounds(start, end, PIECE_RATIO), tau_adv, tol,
                                      flux=points > 0)

@@ -108,7 +108,7 @@ class TracerModel:
         alpha, c, b = float(alpha), float(c), float(b)
 
         def w(s):
-            return 1.0 / alpha - (1.0 + alpha) / alpha * np.power(s, alpha)
+            return speed_deviation(alpha, s)
 
         if c == 0.0:
             if not alpha < 3.0:
