@@ -516,6 +516,62 @@ def test_residence_time_local_error_bounds_the_percentiles():
         assert abs(getattr(curve, name) - getattr(found, name)) * E <= found.error + curve.error
 
 
+def station_cdf_from_the_positions(lay, Pe, X_L, t, q):
+    """F at the station at time t by another route: the positions' CDF at t (the fixed-time
+    transform, with its own basis check and choice of basis), at the station's place in the
+    moving frame."""
+    found = dist.concentration(lay, Pe, t, at=np.array([1.0 - q]))
+    return 1.0 - float(found.cdf_at(X_L - Pe * t)[0])
+
+
+@pytest.mark.parametrize("shape, release, Pe, tau_mu, before", [
+    ((1.0, 1.0, 0.0), 0.5, 1e4, 1e-3, 0.44),  # Couette, constant D, released at mid-depth
+    ((1.0, 1.0, 0.0), None, 1e3, 0.1, 2.7e-4),  # the same flow, a uniform release
+])
+def test_the_arrivals_are_checked_on_the_depth_basis(shape, release, Pe, tau_mu, before):
+    # The depth basis is checked at the 5/50/95 % times (_station_basis_error): on the working
+    # Jacobi basis alone these series converged (truncation estimates 5e-8 and 1e-7) to the wrong
+    # curve, F off by `before` at those times; residence_time moves to the graded basis (a release
+    # at one height) or the finer one (uniform). F at its percentile times must be the positions'
+    # CDF there to 1e-5: 10 times the largest measured difference (1.1e-6 on a Bagnold bed release,
+    # 3e-8 here), and below RTD_REFINE_ABOVE, the level it refines above.
+    lay = layer(shape, release)
+    X_L = Pe * tau_at(lay, tau_mu)
+    coarse = dist._residence_time_on(lay, Pe, X_L, 0, math.nan, dist.RTD_TOL)
+    found = dist.residence_time(lay, Pe, X_L, points=0)
+    assert coarse.basis_error > 1e-4 > dist.RTD_REFINE_ABOVE >= found.basis_error
+    assert found.error >= found.basis_error
+    worst_coarse = 0.0
+    for q in (0.05, 0.5, 0.95):
+        t = getattr(found, f"p{round(100 * q):02d}")
+        F = station_cdf_from_the_positions(lay, Pe, X_L, t, q)
+        assert abs(F - q) < 1e-5
+        t_coarse = getattr(coarse, f"p{round(100 * q):02d}")
+        worst_coarse = max(worst_coarse, abs(station_cdf_from_the_positions(lay, Pe, X_L, t_coarse, q) - q))
+    assert worst_coarse > 0.3 * before  # the coarse curve was wrong by about that, and its check saw it
+    assert coarse.basis_error > 0.3 * worst_coarse
+    # a fit's curve (station_flux) checks its basis the same way and lands on the same better one
+    times = np.array([found.p05, found.p50, found.p95])
+    better = (lay.graded or lay.finer)()
+    on_better, _ = dist._station_flux_on(better, Pe, X_L, times, dist.RTD_TOL, dist.PIECE_RATIO)
+    assert np.array_equal(dist.station_flux(lay, Pe, X_L, times), on_better)
+
+
+def test_a_basis_that_cannot_resolve_the_arrivals_hands_over_to_the_graded_one():
+    # Couette released at mid-depth, Pe = 1e3, the station at tau mu_1 = 1e-3: on the Jacobi basis
+    # the arrival times' variance comes out negative ("not resolved"); the graded basis has them
+    # (F at its percentile times the positions' to 1e-5, as above).
+    lay = layer((1.0, 1.0, 0.0), 0.5)
+    Pe = 1e3
+    X_L = Pe * tau_at(lay, 1e-3)
+    with pytest.raises(ValueError, match="not resolved"):
+        dist._residence_time_on(lay, Pe, X_L, 0, math.nan, dist.RTD_TOL)
+    found = dist.residence_time(lay, Pe, X_L, points=0)
+    for q in (0.05, 0.5, 0.95):
+        t = getattr(found, f"p{round(100 * q):02d}")
+        assert abs(station_cdf_from_the_positions(lay, Pe, X_L, t, q) - q) < 1e-5
+
+
 def test_shared_modes_decompose_each_wavenumber_once(monkeypatch):
     # The next rung's period is twice as long: its even wavenumbers are this rung's, so only its
     # odd ones are decomposed; each row is that of decomposing its wavenumber alone (to rounding:

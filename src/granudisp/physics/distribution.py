@@ -1461,9 +1461,11 @@ class ResidenceTime:
     integral (the fraction passed); ``mean``, ``sd`` of the arrival time; ``p05``, ``p50``,
     ``p95`` the times when 5/50/95 % has passed; ``tanks = mean^2/sd^2`` (tanks in series);
     ``bodenstein = Pe X_L/(D_eff/D0)`` when D_eff was given (nan otherwise); ``error`` the
-    estimated error of F (series truncation, at the station); ``flux_error`` that of E tau (nan
-    without a curve); ``terms`` Fourier terms used (the most of any piece). ``tau``, ``E``, ``F``
-    are empty when no curve was asked for (``points = 0``).
+    estimated error of F at the station: the series truncation plus ``basis_error``;
+    ``flux_error`` that of E tau (nan without a curve; ``basis_error`` included); ``terms``
+    Fourier terms used (the most of any piece); ``basis_error`` the depth basis's estimated
+    error of F (:func:`_station_basis_error`; 0 where the layer has no check basis). ``tau``,
+    ``E``, ``F`` are empty when no curve was asked for (``points = 0``).
     """
 
     tau: np.ndarray
@@ -1479,6 +1481,7 @@ class ResidenceTime:
     error: float
     terms: int
     flux_error: float = math.nan
+    basis_error: float = 0.0
 
 
 def bodenstein(Pe, X_L, D_eff_ratio):
@@ -1766,24 +1769,44 @@ def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
     h^2/D0): the same lab-frame series as :func:`residence_time`, evaluated at the given times
     only (no percentiles, mean or spread, which a curve fit does not need and which cost that
     function most of its time); each piece of the window is built only where there are times.
-    0 outside the window of arrivals."""
+    0 outside the window of arrivals. The depth basis is checked as :func:`residence_time`
+    checks it, at the given times nearest to where 0.1, 5, 50 and 95 % have passed, and the
+    same better bases are tried where that check is above :data:`RTD_REFINE_ABOVE`."""
     tau = np.asarray(tau, dtype=float)
     layer = _arrival_layer(layer, Pe, X_L)
+    E, basis = _station_flux_on(layer, Pe, X_L, tau, tol, piece_ratio)
+    for better in _better_layers(layer):
+        if basis <= RTD_REFINE_ABOVE:
+            break
+        try:
+            candidate, candidate_basis = _station_flux_on(better(), Pe, X_L, tau, tol, piece_ratio)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            continue
+        if candidate_basis < basis:  # the basis error: E's own truncation is judged per piece to tol
+            E, basis = candidate, candidate_basis
+    return E
+
+
+def _station_flux_on(layer: Layer, Pe: float, X_L: float, tau, tol: float, piece_ratio: float):
+    """:func:`station_flux` on this layer's basis: ``(E, basis error of F)``."""
     start, end = arrival_window(layer, Pe, X_L)
     inside = (tau > start) & (tau < end)
     E = np.zeros(tau.shape)
     if not inside.any():
-        return E
+        return E, 0.0
     t_in = tau[inside]
     bounds = _piece_bounds(start, end, piece_ratio)
     piece = _piece_of(bounds, t_in)
-    values = np.empty(t_in.shape)
+    F, values = np.empty(t_in.shape), np.empty(t_in.shape)
     shared = _SharedModes(layer.model, Pe, float(bounds[0]))
+    series = {}
     for i in np.unique(piece):
         rows = piece == i
-        values[rows] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol, shared=shared)(t_in[rows])[1]
+        series[int(i)] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol, shared=shared)
+        F[rows], values[rows] = series[int(i)](t_in[rows])
     E[inside] = values
-    return E
+    probes = t_in[np.unique([np.argmin(np.abs(F - q)) for q in (CURVE_FROM,) + BASIS_PROBES])]
+    return E, _station_basis_error(layer, Pe, lambda t: series[int(_piece_of(bounds, np.array([t]))[0])], probes)
 
 
 #: Pieces of the arrival window are computed outwards from the one holding the advection time
@@ -1859,17 +1882,55 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
     number. The summary comes from the series directly (safeguarded Newton on F for the
     percentiles; ``int (1 - F)`` and ``int tau (1 - F)`` over the window where F rises from ~0
     to ~1, exactly for the series of each piece, for the mean and spread: :func:`_arrival_moments`).
+
+    The depth basis is checked at the 5/50/95 % times (and the 0.1 % one with a curve):
+    :func:`_station_basis_error`. Where that is above :data:`RTD_REFINE_ABOVE` the curve is
+    found again on the layer's better bases (:func:`_better_layers`) and the one with the
+    smaller estimated error kept: a too-coarse basis gives a series that converges, to the
+    wrong curve (measured: Bagnold released at the bed, tau mu_1 = 1e-3 at the station, Pe =
+    1e4: the 32-function basis's 5 % time 3.3e-4 against 1.17e-3 on the graded basis, with a
+    truncation estimate of 7e-8).
     """
     Pe, X_L = float(Pe), float(X_L)
     if not (X_L > 0.0 and Pe > 0.0):
         raise ValueError("the station and the Péclet number must be positive")
-    tau_adv = X_L / Pe
+    Bo = float(bodenstein(Pe, X_L, D_eff_ratio)) if D_eff_ratio is not None else float("nan")
     layer = _arrival_layer(layer, Pe, X_L)
+    best, failure = None, None
+    try:
+        best = _residence_time_on(layer, Pe, X_L, points, Bo, tol)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+        failure = problem  # a basis too coarse may leave the arrivals unresolved: the better ones may not
+    for better in _better_layers(layer):
+        if best is not None and best.basis_error <= RTD_REFINE_ABOVE:
+            break
+        try:
+            candidate = _residence_time_on(better(), Pe, X_L, points, Bo, tol)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            continue
+        if best is None or candidate.error < best.error:
+            best = candidate
+    if best is None:
+        raise failure
+    return best
+
+
+def _better_layers(layer: Layer) -> list:
+    """The bases the arrivals are tried on where this one's check is above
+    :data:`RTD_REFINE_ABOVE`, best first: the graded flux-form basis of a release at one height
+    (:attr:`Layer.graded`; the finer Jacobi basis does not carry such a release early either:
+    measured, the Bagnold bed release of :func:`residence_time`, 56 functions, 5 % time 1.14e-3
+    and a curve with negative E), then the finer one (:attr:`Layer.finer`)."""
+    return [make for make in (layer.graded, layer.finer) if make is not None]
+
+
+def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: float, tol: float) -> ResidenceTime:
+    """:func:`residence_time` on this layer's basis, with its basis check."""
+    tau_adv = X_L / Pe
     start, end = arrival_window(layer, Pe, X_L)
     bounds, series = _arrival_pieces(layer, Pe, X_L, _piece_bounds(start, end, PIECE_RATIO), tau_adv, tol,
                                      flux=points > 0)
     start, end = float(bounds[0]), float(bounds[-1])
-    Bo = float(bodenstein(Pe, X_L, D_eff_ratio)) if D_eff_ratio is not None else float("nan")
 
     def F_and_E(t):
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -1904,13 +1965,65 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
 
     mean, sd = _arrival_moments(series, bounds, Bo)
     if points > 0:
-        t_first, t_last, p05, p50, p95 = when([1e-3, 1.0 - 1e-3, 0.05, 0.5, 0.95])
+        t_first, t_last, p05, p50, p95 = when([CURVE_FROM, 1.0 - CURVE_FROM, *BASIS_PROBES])
         t = np.linspace(t_first, t_last, points)
         F, E = F_and_E(t)
+        probes = (t_first, p05, p50, p95)
     else:  # the summary only (the pipeline's columns): no curve to evaluate
-        p05, p50, p95 = when([0.05, 0.5, 0.95])
+        p05, p50, p95 = when(list(BASIS_PROBES))
         t = F = E = np.zeros(0)
+        probes = (p05, p50, p95)
+    basis = _station_basis_error(layer, Pe, lambda t: series[int(_piece_of(bounds, np.array([t]))[0])], probes)
     return ResidenceTime(tau=t, E=E, F=F, mean=mean, sd=sd, p05=float(p05), p50=float(p50), p95=float(p95),
-                         tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series),
-                         flux_error=max(s.flux_error for s in series) if points > 0 else math.nan,
-                         terms=max(s.terms for s in series))
+                         tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series) + basis,
+                         flux_error=max(s.flux_error for s in series) + basis if points > 0 else math.nan,
+                         terms=max(s.terms for s in series), basis_error=basis)
+
+
+#: The curve of :func:`residence_time` runs from the time this fraction has passed to the time
+#: all but it has.
+CURVE_FROM = 1e-3
+#: The fractions passed at whose times the depth basis of the arrivals is checked
+#: (:func:`_station_basis_error`).
+BASIS_PROBES = (0.05, 0.5, 0.95)
+#: Above this estimated basis error of F at the station, the arrivals are found again on the
+#: layer's better bases (:func:`_better_layers`).
+RTD_REFINE_ABOVE = 1e-5
+
+
+def _station_basis_error(layer: Layer, Pe: float, series_at, times) -> float:
+    """The depth basis's estimated error of F at the station, the largest over ``times``.
+
+    At each time before :data:`BRANCH_FROM` mixing times (after, every basis has mixed the
+    release and the modes agree), the coefficients that carry the mass (up to the first stage of
+    :data:`TERMS` whose CDF bound is below :data:`CHECK_GATE`) are taken again from the check
+    basis, by the matrix exponential, as the positions' check does (:func:`_checked_positions`).
+    The estimate is the change of F they make, plus their relative change applied to the rest of
+    the series (whose weight in F is at most that bound), times the basis safety
+    (:data:`ROUGH_SAFETY` too for a release at one height not yet smoothed at the check basis's
+    own scale). ``series_at(t)`` the :class:`_LabSeries` holding t. 0 where the layer has no
+    check basis."""
+    if layer.check is None:
+        return 0.0
+    modes = layer.check.rates.size
+    worst = 0.0
+    for t in times:
+        t = float(t)
+        if not t * layer.mu1 < BRANCH_FROM:
+            continue
+        series = series_at(t)
+        J, P = series.terms, series.P
+        phi = series.transform.at(np.array([t]), J)[:, 0]
+        J_mass = next((j for j in TERMS if j <= J and _tail(phi[:j + 1, None])[0] < CHECK_GATE), J)
+        tail_mass = float(_tail(phi[:J_mass + 1, None])[0])
+        fine = _transform_at(layer.check, Pe, P, t)
+        fine.extend(J_mass)
+        difference = fine.at(t, J_mass)[:, 0] - phi[:J_mass + 1]
+        shift = np.exp(-1j * (2.0 * np.pi * np.arange(1, J_mass + 1) / P) * (Pe * t))  # to the lab frame
+        change = abs((2.0 / P) * float(np.real(series.weight[:J_mass] @ (difference[1:] * shift))))
+        relative = float(np.sum(np.abs(difference)) / max(np.sum(np.abs(phi[:J_mass + 1])), 1e-300))
+        rest = 0.0 if J_mass >= J else relative * tail_mass
+        rough = layer.release_s is not None and t * float(layer.check.rates[modes // 2]) < 1.0
+        safety = BASIS_SAFETY * layer.basis_safety * (ROUGH_SAFETY if rough else 1.0)
+        worst = max(worst, safety * (change + rest))
+    return worst
