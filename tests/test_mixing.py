@@ -190,9 +190,10 @@ def test_eigenfunctions_are_orthonormal_and_mean_free():
     for spectrum in (mixing.power_family_spectrum(1.5, 0.0, 1.0, 24, k=2.0),
                      mixing.power_family_spectrum(2.5, 0.3, 0.7, 24),
                      mixing.table_spectrum(np.linspace(0, 1, 6), [0.0, 1, 2, 3, 4], [1.0, 2, 3, 4, 5], 5)):
-        gram = (spectrum.phi * spectrum.weights[:, None]).T @ spectrum.phi
+        phi = spectrum.eigenfunctions_at_nodes()
+        gram = (phi * spectrum.weights[:, None]).T @ phi
         np.testing.assert_allclose(gram, np.eye(gram.shape[0]), atol=1e-12)
-        np.testing.assert_allclose(spectrum.weights @ spectrum.phi, 0.0, atol=1e-12)
+        np.testing.assert_allclose(spectrum.weights @ phi, 0.0, atol=1e-12)
 
 
 @pytest.mark.parametrize("alpha, c", [(1.5, 0.0), (0.7, 0.0), (2.5, 0.4), (1.0, 1.0)])

@@ -126,7 +126,8 @@ class Spectrum:
 
     ``mu`` (n,) ascending, the non-zero eigenvalues (the zero mode, phi_0 = 1, is implicit);
     ``s``, ``weights`` (m,) quadrature nodes and weights for ``int_0^1 . ds``; ``phi`` (m, n)
-    the eigenfunctions at the nodes, orthonormal under that rule; ``Dt`` (m,) D/D0 at the nodes.
+    the eigenfunctions at the nodes, orthonormal under that rule, or None where they are only
+    computed when asked for (:meth:`eigenfunctions_at_nodes`); ``Dt`` (m,) D/D0 at the nodes.
     :meth:`values_at` evaluates the eigenfunctions anywhere in [0, 1]; :meth:`products` gives
     their weighted products.
     """
@@ -134,11 +135,19 @@ class Spectrum:
     mu: np.ndarray
     s: np.ndarray
     weights: np.ndarray
-    phi: np.ndarray
+    phi: np.ndarray | None
     Dt: np.ndarray
     _evaluate: object  # callable s0 (array) -> (len(s0), n)
     #: callable f (m,) -> products (n+1, n+1), or None for the dense sum over the nodes
     _products: object = None
+    #: callable () -> phi (m, n) where ``phi`` is None
+    _phi_at_nodes: object = None
+
+    def eigenfunctions_at_nodes(self) -> np.ndarray:
+        """``phi`` (m, n), computed now where the spectrum did not keep it (a profile table's:
+        only the dense fallback of :meth:`products` and the tests read it, and at 5000 rows it
+        is 40,000 x 743, 240 MB)."""
+        return self.phi if self.phi is not None else self._phi_at_nodes()
 
     def values_at(self, s0) -> np.ndarray:
         """``phi_k(s0)`` for each k, shape ``(len(s0), n)`` (s0 in [0, 1])."""
@@ -152,7 +161,7 @@ class Spectrum:
         f = np.asarray(f, dtype=float)
         if self._products is not None:
             return self._products(f)
-        basis = np.column_stack([np.ones(self.s.size), self.phi])
+        basis = np.column_stack([np.ones(self.s.size), self.eigenfunctions_at_nodes()])
         return (basis * self.weights[:, None]).T @ (basis * f[:, None])
 
 

@@ -222,9 +222,11 @@ def table_spectrum(s_edges, Dt_left, Dt_right, p: int, elements: int | None = No
     """
     disc = _Discretisation(s_edges, Dt_left, Dt_right, p, elements, focus, grading)
     mu, Y = disc.ritz()
-    # phi_k = -Q_k': y^T B y = int Q'^2 ds = 1, so the phi_k are orthonormal in int . ds
-    # (the mixing module's convention; the sign is arbitrary).
-    phi = -disc.derivatives_at_nodes(Y)
+    def phi_at_nodes(disc=disc, Y=Y):
+        # phi_k = -Q_k': y^T B y = int Q'^2 ds = 1, so the phi_k are orthonormal in int . ds
+        # (the mixing module's convention; the sign is arbitrary). Not kept: the moments need
+        # only the products below
+        return -disc.derivatives_at_nodes(Y)
 
     def evaluate(s0, disc=disc, Y=Y):
         return -(disc.derivative_rows(np.clip(s0, 0.0, 1.0)) @ Y)
@@ -240,8 +242,8 @@ def table_spectrum(s_edges, Dt_left, Dt_right, p: int, elements: int | None = No
         out[1:, 1:] = Y.T @ (G @ Y)
         return out
 
-    return Spectrum(mu=mu, s=disc.s, weights=disc.weights, phi=phi, Dt=disc.Dt, _evaluate=evaluate,
-                    _products=products)
+    return Spectrum(mu=mu, s=disc.s, weights=disc.weights, phi=None, Dt=disc.Dt, _evaluate=evaluate,
+                    _products=products, _phi_at_nodes=phi_at_nodes)
 
 
 
