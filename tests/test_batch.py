@@ -207,6 +207,50 @@ def test_a_base_release_height_above_a_rows_depth_fails_that_row_only(tmp_path):
     assert rows[1]["error"].startswith("flow.release: z0 = 0.8 m is outside the layer")
 
 
+def test_a_release_column_sets_each_rows_release(tmp_path):
+    """flow.release per row: a word or a height (in the cell, or bare in the header's unit), an
+    empty cell the base's; each row is estimate's scenario with that release (the distribution
+    columns included). Fails without the column: it was an unknown one."""
+    base = _landslide_released(tmp_path, "bed")
+    result, rows = run(tmp_path, base, "scenario,flow.release [cm]\nsurface,surface\nheight,30\nunit,0.3 m\n"
+                                       "base,\nuniform,uniform\n", "--distribution")
+    assert result.exit_code == 0, result.output
+    for row, release in zip(rows, ("surface", "0.3 m", "0.3 m", "bed", "uniform")):
+        want = estimate_rows(_landslide_released(tmp_path, release), distribution=True)[0]
+        got = results_of(row, distribution=True)
+        got.pop("scenario"), want.pop("scenario")
+        assert got == want, release
+    sigmas = {row["sigma_moments [m]"] for row in rows}
+    assert len(sigmas) == 4  # four releases (the two 0.3 m rows the same)
+
+
+@pytest.mark.parametrize("cell, message", [
+    ("xyz", "flow.release: cannot read 'xyz' (expected a length, e.g. \"1 m\"); or one of \"uniform\", "
+            "\"surface\", \"bed\""),
+    ("0.3", "flow.release: bare number '0.3' has no unit (expected a height with its unit, e.g. \"0.3 m\", a "
+            "unit in the header, flow.release [m], or one of \"uniform\", \"surface\", \"bed\")"),
+    ("3 s", "flow.release: '3 s' has dimension [time]"),
+    ("Surface", "flow.release: cannot read 'Surface'"),  # the words as the scenario file spells them
+    ("2 m", "flow.release: z0 = 2.0 m is outside the layer"),
+    ("-1 cm", "flow.release: z0 = -0.01 m is outside the layer"),
+])
+def test_a_bad_release_cell_fails_its_row_only(tmp_path, cell, message):
+    result, rows = run(tmp_path, LANDSLIDE, f"scenario,flow.release\ngood,bed\nbad,{cell}\n")
+    assert result.exit_code == 1, result.output
+    assert rows[0]["error"] == "" and rows[0]["sigma_moments [m]"] != ""
+    assert rows[1]["error"].startswith(message), rows[1]["error"]
+    # the same words as estimate gives for the scenario file's flow.release, where a file can say it
+    if cell in ("xyz", "3 s"):
+        out = invoke("estimate", _landslide_released(tmp_path, cell), "--no-distribution")
+        assert out.exit_code != 0 and message.split(": ", 1)[1] in out.output
+
+
+def test_a_release_header_unit_must_be_a_length(tmp_path):
+    result, rows = run(tmp_path, LANDSLIDE, "flow.release [s]\n3\n")
+    assert result.exit_code != 0 and rows is None
+    assert "flow.release" in result.output and "length" in result.output
+
+
 def _reproduce(base_rows: str, target: str, tmp_path):
     result, rows = run(tmp_path, LANDSLIDE, base_rows)
     assert result.exit_code == 0, result.output

@@ -122,3 +122,21 @@ def test_a_failing_chunk_surfaces_and_leaves_no_output(sweep_files, scenarios_di
     with pytest.raises(RuntimeError, match="chunk four fails"):
         run_batch(scenarios_dir / "landslide.toml", sweep_files / "rows.parquet", out)
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_a_release_column_of_numbers_and_of_words(scenarios_dir, tmp_path):
+    # flow.release from Parquet: float64 heights in the header's unit (null: the base's), or
+    # words; the same rows as the CSV's text cells
+    base = scenarios_dir / "landslide.toml"
+    heights = pa.table({"flow.release [cm]": pa.array([30.0, None, 0.0, 250.0])})
+    words = pa.table({"flow.release": ["0.3 m", "", "bed", "2.5 m"]})
+    pq.write_table(heights, tmp_path / "heights.parquet")
+    pacsv.write_csv(words, tmp_path / "words.csv")
+    assert run_batch(base, tmp_path / "heights.parquet", tmp_path / "a.parquet").failed == 1  # 2.5 m > h
+    assert run_batch(base, tmp_path / "words.csv", tmp_path / "b.parquet").failed == 1
+    a, b = pq.read_table(tmp_path / "a.parquet"), pq.read_table(tmp_path / "b.parquet")
+    for name in ("sigma_moments [m]", "skewness", "error"):
+        assert a.column(name).to_pylist() == b.column(name).to_pylist(), name
+    sigma = a.column("sigma_moments [m]").to_pylist()
+    assert sigma[0] != sigma[1] != sigma[2] and sigma[3] is None
+    assert a.column("error").to_pylist()[3].startswith("flow.release: z0 = 2.5 m is outside the layer")

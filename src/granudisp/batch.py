@@ -26,6 +26,7 @@ results, and the other rows are computed.
 from __future__ import annotations
 
 import collections
+import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -52,6 +53,12 @@ from .scenario import load_scenario
 #: Text columns besides the choices: ``scenario`` (or ``name``) labels the rows, ``kind``.
 LABEL_COLUMNS = ("scenario", "name", "kind")
 CHOICE_COLUMNS = {"flow.profile.shape": PROFILE_SHAPES, "diffusivity.model": tuple(MODELS)}
+
+#: The release across the depth (the scenario's flow.release): a word of
+#: :data:`~granudisp.scenario.RELEASES` or a height above the bed (a length: in the cell, or a bare
+#: number in the header's unit), as release_z: nan uniform, inf the surface, 0 the bed.
+RELEASE_COLUMN = "flow.release"
+RELEASE_WORDS = {"uniform": math.nan, "surface": math.inf, "bed": 0.0}
 
 #: Fields that only the mu(I) rheology reads.
 RHEOLOGY_PARAMETERS = ("material.phi", "rheology.I0", "rheology.theta0", "rheology.theta2", "rheology.g")
@@ -89,7 +96,7 @@ class Column:
 
 def known_columns() -> list[str]:
     """Every column name a rows file may use."""
-    return [*LABEL_COLUMNS, *CHOICE_COLUMNS, *NUMERIC_FIELDS.values()]
+    return [*LABEL_COLUMNS, *CHOICE_COLUMNS, *NUMERIC_FIELDS.values(), RELEASE_COLUMN]
 
 
 def parse_header(cells: list[str], source: str) -> list[Column]:
@@ -123,6 +130,16 @@ def parse_header(cells: list[str], source: str) -> list[Column]:
                 except units.UnitError as error:
                     raise BatchError(source, name, _header_unit_problem(error, unit, name, dimension)) from None
             columns.append(Column(text, name, attribute, dimension, unit))
+        elif name == RELEASE_COLUMN:  # words or heights: a unit in the header is that of bare heights
+            if unit is not None:
+                if not unit.strip():
+                    raise BatchError(source, name, f"empty unit [] in the header (expected a length for bare "
+                                     f"heights, e.g. {name} [m])")
+                try:
+                    units.si_factor(unit, units.LENGTH)
+                except units.UnitError as error:
+                    raise BatchError(source, name, _header_unit_problem(error, unit, name, units.LENGTH)) from None
+            columns.append(Column(text, name, None, units.LENGTH, unit))
         elif name in LABEL_COLUMNS or name in CHOICE_COLUMNS:
             if unit is not None:
                 raise BatchError(source, name, f"has a unit [{unit}] in the header, but the field is text "
@@ -267,6 +284,8 @@ def _read_cells(cells, header, parsers, numeric, targets, verdict: _RowVerdicts)
             numeric[column.attribute][mask] = values[mask]
             for i, message in cell_errors.items():
                 verdict.fail_one(i, message)
+        elif column.path == RELEASE_COLUMN:
+            mask = _read_releases(array, column, numeric["release_z"], verdict)
         else:
             text = pc.utf8_trim_whitespace(array)
             mask = ~_to_numpy_bool(pc.equal(text, ""))
@@ -274,6 +293,31 @@ def _read_cells(cells, header, parsers, numeric, targets, verdict: _RowVerdicts)
                 targets[column.path][mask] = text.filter(pa.array(mask)).to_numpy(zero_copy_only=False)
         given[column.path] = mask
     return given
+
+
+def _read_releases(array, column: Column, release_z: np.ndarray, verdict: _RowVerdicts) -> np.ndarray:
+    """A ``flow.release`` column into ``release_z`` (:data:`RELEASE_WORDS`, or heights read as
+    the scenario reads flow.release: :func:`~granudisp.units.to_si_many`, a bare number in the
+    header's unit). Returns the mask of the cells given; a cell that is neither fails its row."""
+    text = pc.fill_null(pc.utf8_trim_whitespace(array if array.type == pa.string() else array.cast(pa.string())), "")
+    mask = ~_to_numpy_bool(pc.equal(text, ""))
+    words = np.zeros(mask.size, dtype=bool)
+    for word, z0 in RELEASE_WORDS.items():
+        rows = _to_numpy_bool(pc.equal(text, word))
+        release_z[rows], words = z0, words | rows
+    heights = pc.if_else(pa.array(words), "", text)  # the words read, the rest as lengths
+    values, errors = units.to_si_many(heights, units.LENGTH, header_unit=column.unit)
+    taken = mask & ~words & np.isfinite(values)
+    release_z[taken] = values[taken]
+    words_said = '"uniform", "surface", "bed"'
+    for i, error in errors.items():
+        if error.kind == "no-unit":
+            verdict.fail_one(i, f"{RELEASE_COLUMN}: bare number {error.text.strip()!r} has no unit (expected a "
+                                f'height with its unit, e.g. "0.3 m", a unit in the header, {RELEASE_COLUMN} [m], '
+                                f"or one of {words_said})")
+        else:  # as the scenario file's flow.release says it
+            verdict.fail_one(i, f"{RELEASE_COLUMN}: {error}; or one of {words_said}")
+    return mask
 
 
 def _speed_sources(numeric, given: _Given) -> None:
