@@ -537,7 +537,7 @@ def test_the_arrivals_are_checked_on_the_depth_basis(shape, release, Pe, tau_mu,
     # 3e-8 here), and below RTD_REFINE_ABOVE, the level it refines above.
     lay = layer(shape, release)
     X_L = Pe * tau_at(lay, tau_mu)
-    coarse = dist._residence_time_on(lay, Pe, X_L, 0, math.nan, dist.RTD_TOL)
+    coarse, predict = dist._residence_time_on(lay, Pe, X_L, 0, math.nan, dist.RTD_TOL)
     found = dist.residence_time(lay, Pe, X_L, points=0)
     assert coarse.basis_error > 1e-4 > dist.RTD_REFINE_ABOVE >= found.basis_error
     assert found.error >= found.basis_error
@@ -553,8 +553,34 @@ def test_the_arrivals_are_checked_on_the_depth_basis(shape, release, Pe, tau_mu,
     # a fit's curve (station_flux) checks its basis the same way and lands on the same better one
     times = np.array([found.p05, found.p50, found.p95])
     better = (lay.graded or lay.finer)()
-    on_better, _ = dist._station_flux_on(better, Pe, X_L, times, dist.RTD_TOL, dist.PIECE_RATIO)
+    on_better, _, _ = dist._station_flux_on(better, Pe, X_L, times, dist.RTD_TOL, dist.PIECE_RATIO)
     assert np.array_equal(dist.station_flux(lay, Pe, X_L, times), on_better)
+
+
+def test_a_finer_basis_whose_check_is_no_better_is_not_built(monkeypatch):
+    # residence_time checks the finer Jacobi basis at the coarse curve's times before building
+    # its curve (fixed-time transforms); where that check is no better, the coarse curve stays.
+    # The uniform Couette release above, with that prediction made to say "no better":
+    lay = layer((1.0, 1.0, 0.0))
+    Pe = 1e3
+    X_L = Pe * tau_at(lay, 0.1)
+    built, real_on, real_check = [], dist._residence_time_on, dist._station_basis_error
+
+    def on(layer_, *args):
+        built.append(layer_)
+        return real_on(layer_, *args)
+
+    def no_better(layer_, Pe_, series_at, times, own=True):
+        return real_check(layer_, Pe_, series_at, times) if own else math.inf
+
+    monkeypatch.setattr(dist, "_residence_time_on", on)
+    monkeypatch.setattr(dist, "_station_basis_error", no_better)
+    found = dist.residence_time(lay, Pe, X_L, points=0)
+    assert built == [lay] and found.basis_error > dist.RTD_REFINE_ABOVE  # stated, not hidden
+    monkeypatch.setattr(dist, "_station_basis_error", real_check)
+    built.clear()
+    refined = dist.residence_time(lay, Pe, X_L, points=0)
+    assert len(built) == 2 and refined.basis_error < found.basis_error
 
 
 def test_a_basis_that_cannot_resolve_the_arrivals_hands_over_to_the_graded_one():

@@ -1774,26 +1774,31 @@ def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
     same better bases are tried where that check is above :data:`RTD_REFINE_ABOVE`."""
     tau = np.asarray(tau, dtype=float)
     layer = _arrival_layer(layer, Pe, X_L)
-    E, basis = _station_flux_on(layer, Pe, X_L, tau, tol, piece_ratio)
+    E, basis, predict = _station_flux_on(layer, Pe, X_L, tau, tol, piece_ratio)
     for better in _better_layers(layer):
         if basis <= RTD_REFINE_ABOVE:
             break
         try:
-            candidate, candidate_basis = _station_flux_on(better(), Pe, X_L, tau, tol, piece_ratio)
+            candidate_layer = better()
+            if predict is not None and better is layer.finer and not predict(candidate_layer) < basis:
+                continue  # as residence_time does
+            candidate, candidate_basis, candidate_predict = _station_flux_on(candidate_layer, Pe, X_L, tau, tol,
+                                                                             piece_ratio)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             continue
         if candidate_basis < basis:  # the basis error: E's own truncation is judged per piece to tol
-            E, basis = candidate, candidate_basis
+            E, basis, predict = candidate, candidate_basis, candidate_predict
     return E
 
 
 def _station_flux_on(layer: Layer, Pe: float, X_L: float, tau, tol: float, piece_ratio: float):
-    """:func:`station_flux` on this layer's basis: ``(E, basis error of F)``."""
+    """:func:`station_flux` on this layer's basis: ``(E, basis error of F, predict)``
+    (``predict`` as :func:`_residence_time_on`'s; None where no time is inside the window)."""
     start, end = arrival_window(layer, Pe, X_L)
     inside = (tau > start) & (tau < end)
     E = np.zeros(tau.shape)
     if not inside.any():
-        return E, 0.0
+        return E, 0.0, None
     t_in = tau[inside]
     bounds = _piece_bounds(start, end, piece_ratio)
     piece = _piece_of(bounds, t_in)
@@ -1806,7 +1811,9 @@ def _station_flux_on(layer: Layer, Pe: float, X_L: float, tau, tol: float, piece
         F[rows], values[rows] = series[int(i)](t_in[rows])
     E[inside] = values
     probes = t_in[np.unique([np.argmin(np.abs(F - q)) for q in (CURVE_FROM,) + BASIS_PROBES])]
-    return E, _station_basis_error(layer, Pe, lambda t: series[int(_piece_of(bounds, np.array([t]))[0])], probes)
+    series_at = lambda time: series[int(_piece_of(bounds, np.array([time]))[0])]  # noqa: E731
+    return (E, _station_basis_error(layer, Pe, series_at, probes),
+            lambda other: _station_basis_error(other, Pe, series_at, probes, own=False))
 
 
 #: Pieces of the arrival window are computed outwards from the one holding the advection time
@@ -1896,20 +1903,29 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
         raise ValueError("the station and the Péclet number must be positive")
     Bo = float(bodenstein(Pe, X_L, D_eff_ratio)) if D_eff_ratio is not None else float("nan")
     layer = _arrival_layer(layer, Pe, X_L)
-    best, failure = None, None
+    best = predict = failure = None
     try:
-        best = _residence_time_on(layer, Pe, X_L, points, Bo, tol)
+        best, predict = _residence_time_on(layer, Pe, X_L, points, Bo, tol)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
         failure = problem  # a basis too coarse may leave the arrivals unresolved: the better ones may not
     for better in _better_layers(layer):
         if best is not None and best.basis_error <= RTD_REFINE_ABOVE:
             break
         try:
-            candidate = _residence_time_on(better(), Pe, X_L, points, Bo, tol)
+            candidate_layer = better()
+            # the finer Jacobi basis is checked at the same times first (fixed-time transforms):
+            # one no better there is not worth its curve (measured: Bagnold, uniform release,
+            # station at tau mu_1 = 1e-3, Pe = 1e4: that curve took 40 s and was no better; now
+            # 22 s in all). Not the graded one: it is what carries a release at one height, and
+            # its transforms on the coarse series' many terms cost as much as its own curve
+            # (Couette at mid-depth, Pe = 1e4: 15 -> 30 s)
+            if predict is not None and better is layer.finer and not predict(candidate_layer) < best.basis_error:
+                continue
+            candidate, candidate_predict = _residence_time_on(candidate_layer, Pe, X_L, points, Bo, tol)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             continue
         if best is None or candidate.error < best.error:
-            best = candidate
+            best, predict = candidate, candidate_predict
     if best is None:
         raise failure
     return best
@@ -1924,8 +1940,10 @@ def _better_layers(layer: Layer) -> list:
     return [make for make in (layer.graded, layer.finer) if make is not None]
 
 
-def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: float, tol: float) -> ResidenceTime:
-    """:func:`residence_time` on this layer's basis, with its basis check."""
+def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: float, tol: float):
+    """:func:`residence_time` on this layer's basis, with its basis check: ``(ResidenceTime,
+    predict)``, ``predict(other)`` the basis check of another layer at the same times on this
+    one's series (:func:`_station_basis_error` with ``own=False``)."""
     tau_adv = X_L / Pe
     start, end = arrival_window(layer, Pe, X_L)
     bounds, series = _arrival_pieces(layer, Pe, X_L, _piece_bounds(start, end, PIECE_RATIO), tau_adv, tol,
@@ -1973,11 +1991,13 @@ def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: flo
         p05, p50, p95 = when(list(BASIS_PROBES))
         t = F = E = np.zeros(0)
         probes = (p05, p50, p95)
-    basis = _station_basis_error(layer, Pe, lambda t: series[int(_piece_of(bounds, np.array([t]))[0])], probes)
-    return ResidenceTime(tau=t, E=E, F=F, mean=mean, sd=sd, p05=float(p05), p50=float(p50), p95=float(p95),
-                         tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series) + basis,
-                         flux_error=max(s.flux_error for s in series) + basis if points > 0 else math.nan,
-                         terms=max(s.terms for s in series), basis_error=basis)
+    series_at = lambda time: series[int(_piece_of(bounds, np.array([time]))[0])]  # noqa: E731
+    basis = _station_basis_error(layer, Pe, series_at, probes)
+    result = ResidenceTime(tau=t, E=E, F=F, mean=mean, sd=sd, p05=float(p05), p50=float(p50), p95=float(p95),
+                           tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series) + basis,
+                           flux_error=max(s.flux_error for s in series) + basis if points > 0 else math.nan,
+                           terms=max(s.terms for s in series), basis_error=basis)
+    return result, lambda other: _station_basis_error(other, Pe, series_at, probes, own=False)
 
 
 #: The curve of :func:`residence_time` runs from the time this fraction has passed to the time
@@ -1991,7 +2011,7 @@ BASIS_PROBES = (0.05, 0.5, 0.95)
 RTD_REFINE_ABOVE = 1e-5
 
 
-def _station_basis_error(layer: Layer, Pe: float, series_at, times) -> float:
+def _station_basis_error(layer: Layer, Pe: float, series_at, times, own: bool = True) -> float:
     """The depth basis's estimated error of F at the station, the largest over ``times``.
 
     At each time before :data:`BRANCH_FROM` mixing times (after, every basis has mixed the
@@ -2002,7 +2022,10 @@ def _station_basis_error(layer: Layer, Pe: float, series_at, times) -> float:
     the series (whose weight in F is at most that bound), times the basis safety
     (:data:`ROUGH_SAFETY` too for a release at one height not yet smoothed at the check basis's
     own scale). ``series_at(t)`` the :class:`_LabSeries` holding t. 0 where the layer has no
-    check basis."""
+    check basis. ``own=False``: the series is another basis's (same window and terms), and this
+    layer's coefficients come from its own fixed-time transform at each time: what its check
+    would say, before its curve is built (:func:`residence_time` skips a better basis that
+    would not be better there)."""
     if layer.check is None:
         return 0.0
     modes = layer.check.rates.size
@@ -2013,7 +2036,12 @@ def _station_basis_error(layer: Layer, Pe: float, series_at, times) -> float:
             continue
         series = series_at(t)
         J, P = series.terms, series.P
-        phi = series.transform.at(np.array([t]), J)[:, 0]
+        if own:
+            phi = series.transform.at(np.array([t]), J)[:, 0]
+        else:
+            mine = _transform_at(layer.model, Pe, P, t)
+            mine.extend(J)
+            phi = mine.at(t, J)[:, 0]
         J_mass = next((j for j in TERMS if j <= J and _tail(phi[:j + 1, None])[0] < CHECK_GATE), J)
         tail_mass = float(_tail(phi[:J_mass + 1, None])[0])
         fine = _transform_at(layer.check, Pe, P, t)
