@@ -376,8 +376,55 @@ def main(only=()):
     print(text)
 
 
+def section_rtd_basis(lines):
+    lines.append("## 8. Residence time: the depth-basis check\n")
+    lines.append("`residence_time(points=0)` checks its depth basis at the 5/50/95 % times (the mass-carrying "
+                 "coefficients again from the check basis, `_station_basis_error`) and moves to the graded basis "
+                 "(a release at one height) or the finer one (uniform) above 1e-5 of F. *Working*: the first basis "
+                 "alone (`_residence_time_on`), its truncation estimate and its basis check; *actual*: its F at the "
+                 "reference's 5/50/95 % times minus 0.05/0.5/0.95 (largest), the reference being the better basis "
+                 "(graded or finer) with its own stated error. *Chosen*: what `residence_time` returns. CPU time, "
+                 "one run each.\n")
+    lines.append("| scene | working: truncation est. | basis est. | actual F error | est. / actual | CPU s | "
+                 "chosen: basis | stated error | CPU s | reference error |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
+    scenes = [("Couette, mid-depth", (1.0, 1.0, 0.0), 0.5, 1e4, 1e-3),
+              ("Bagnold, bed", (1.5, 0.0, 1.0), 1.0, 1e4, 1e-3),
+              ("Bagnold, bed", (1.5, 0.0, 1.0), 1.0, 1e4, 0.1),
+              ("Bagnold, surface", (1.5, 0.0, 1.0), 0.0, 1e2, 1e-2),
+              ("Couette, bed", (1.0, 1.0, 0.0), 1.0, 1e2, 0.1),
+              ("Couette, uniform", (1.0, 1.0, 0.0), None, 1e3, 0.1),
+              ("Couette, uniform", (1.0, 1.0, 0.0), None, 1e3, 0.01),
+              ("Hwang–Hogg, uniform", (0.8, 0.2, 0.8), None, 1e3, 0.01),
+              ("Bagnold, uniform (chute.toml)", (1.5, 0.0, 1.0), None, 4e3, 0.16),
+              ("Bagnold, uniform", (1.5, 0.0, 1.0), None, 1e2, 1.0)]
+    for name, shape, release, Pe, tau_mu in scenes:
+        lay = dist.power_family_layer(*shape, release_s=release)
+        X_L = Pe * tau_mu / lay.mu1
+        first = dist._arrival_layer(lay, Pe, X_L)
+        seconds, (working, _) = timed(lambda: dist._residence_time_on(first, Pe, X_L, 0, math.nan, dist.RTD_TOL),
+                                      repeats=1)
+        better = (lay.graded or lay.finer)()
+        reference, _ = dist._residence_time_on(better, Pe, X_L, 0, math.nan, dist.RTD_TOL)
+        start, end = dist.arrival_window(first, Pe, X_L)
+        bounds, series = dist._arrival_pieces(first, Pe, X_L, dist._piece_bounds(start, end, dist.PIECE_RATIO),
+                                              X_L / Pe, dist.RTD_TOL, False)
+        actual = 0.0
+        for q, t in zip((0.05, 0.5, 0.95), (reference.p05, reference.p50, reference.p95)):
+            piece = series[int(dist._piece_of(bounds, np.array([t]))[0])]
+            actual = max(actual, abs(float(piece(np.array([t]))[0][0]) - q))
+        chosen_seconds, chosen = timed(lambda: dist.residence_time(lay, Pe, X_L, points=0), repeats=1)
+        basis = "graded" if chosen.p05 == reference.p05 and lay.graded else (
+            "finer" if chosen.p05 == reference.p05 else "working")
+        lines.append(f"| {name}, Pe {Pe:g}, tau mu1 {tau_mu:g} | {working.error - working.basis_error:.1e} | "
+                     f"{working.basis_error:.1e} | {actual:.1e} | {working.basis_error / max(actual, 1e-300):.2g} | "
+                     f"{seconds:.1f} | {basis} | {chosen.error:.1e} | {chosen_seconds:.1f} | {reference.error:.1e} |")
+    lines.append("\nWhere the actual error is far below the truncation estimate, it is the two series' truncation, "
+                 "not the basis, that sets the difference (the ratio means little there).\n")
+
+
 SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods,
-            section_fixed_time, section_point_bases)
+            section_fixed_time, section_point_bases, section_rtd_basis)
 
 if __name__ == "__main__":
     import sys

@@ -2041,12 +2041,13 @@ def _station_basis_error(layer: Layer, Pe: float, series_at, times, own: bool = 
         else:
             mine = _transform_at(layer.model, Pe, P, t)
             mine.extend(J)
-            phi = mine.at(t, J)[:, 0]
+            phi = mine.at(np.array([t]), J)[:, 0]
         J_mass = next((j for j in TERMS if j <= J and _tail(phi[:j + 1, None])[0] < CHECK_GATE), J)
         tail_mass = float(_tail(phi[:J_mass + 1, None])[0])
         fine = _transform_at(layer.check, Pe, P, t)
         fine.extend(J_mass)
-        difference = fine.at(t, J_mass)[:, 0] - phi[:J_mass + 1]
+        # (times as an array: the check basis may take the branch transform near tau mu_1 = 40)
+        difference = fine.at(np.array([t]), J_mass)[:, 0] - phi[:J_mass + 1]
         shift = np.exp(-1j * (2.0 * np.pi * np.arange(1, J_mass + 1) / P) * (Pe * t))  # to the lab frame
         change = abs((2.0 / P) * float(np.real(series.weight[:J_mass] @ (difference[1:] * shift))))
         relative = float(np.sum(np.abs(difference)) / max(np.sum(np.abs(phi[:J_mass + 1])), 1e-300))
