@@ -2014,8 +2014,10 @@ RTD_REFINE_ABOVE = 1e-5
 def _station_basis_error(layer: Layer, Pe: float, series_at, times, own: bool = True) -> float:
     """The depth basis's estimated error of F at the station, the largest over ``times``.
 
-    At each time before :data:`BRANCH_FROM` mixing times (after, every basis has mixed the
-    release and the modes agree), the coefficients that carry the mass (up to the first stage of
+    At each time past :data:`BRANCH_FROM` mixing times the distribution is its cumulants', and
+    the two bases' exact moments tell their difference (:func:`_moment_gap`, as the positions
+    take it): positions moved by that many standard deviations move F anywhere by at most
+    1/sqrt(2 pi) of it. Before, the coefficients that carry the mass (up to the first stage of
     :data:`TERMS` whose CDF bound is below :data:`CHECK_GATE`) are taken again from the check
     basis, by the matrix exponential, as the positions' check does (:func:`_checked_positions`).
     The estimate is the change of F they make, plus their relative change applied to the rest of
@@ -2033,6 +2035,8 @@ def _station_basis_error(layer: Layer, Pe: float, series_at, times, own: bool = 
     for t in times:
         t = float(t)
         if not t * layer.mu1 < BRANCH_FROM:
+            gap = 2.0 * BASIS_SAFETY * layer.basis_safety * _moment_gap(layer, Pe, t)
+            worst = max(worst, gap / math.sqrt(2.0 * math.pi))
             continue
         series = series_at(t)
         J, P = series.terms, series.P
