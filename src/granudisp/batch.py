@@ -48,7 +48,7 @@ from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, ColumnResu
 from .pipeline import row_errors, run
 from .report import warning_column
 from .safeio import open_output
-from .scenario import load_scenario
+from .scenario import RELEASES, load_scenario, release_height
 
 #: Text columns besides the choices: ``scenario`` (or ``name``) labels the rows, ``kind``.
 LABEL_COLUMNS = ("scenario", "name", "kind")
@@ -56,9 +56,10 @@ CHOICE_COLUMNS = {"flow.profile.shape": PROFILE_SHAPES, "diffusivity.model": tup
 
 #: The release across the depth (the scenario's flow.release): a word of
 #: :data:`~granudisp.scenario.RELEASES` or a height above the bed (a length: in the cell, or a bare
-#: number in the header's unit), as release_z: nan uniform, inf the surface, 0 the bed.
+#: number in the header's unit), as release_z (the scenario's own reading of the words; nan for
+#: uniform).
 RELEASE_COLUMN = "flow.release"
-RELEASE_WORDS = {"uniform": math.nan, "surface": math.inf, "bed": 0.0}
+RELEASE_WORDS = {word: math.nan if z0 is None else z0 for word in RELEASES for z0 in [release_height(word, None)]}
 
 #: Fields that only the mu(I) rheology reads.
 RHEOLOGY_PARAMETERS = ("material.phi", "rheology.I0", "rheology.theta0", "rheology.theta2", "rheology.g")

@@ -505,11 +505,11 @@ def _to_scene(parsed: ScenarioFile, source: str, base_dir: Path, default_name: s
         phi=parsed.material.phi, D_value=model.value, D_base=model.base, K=model.K, D_floor=model.floor,
         I0=rheo.I0 if rheo else None, theta0=rheo.theta0 if rheo else None,
         theta2=rheo.theta2 if rheo else None, g=rheo.g if rheo else None, notes=tuple(notes),
-        release_z=_release_height(flow.release, h),
+        release_z=release_height(flow.release, h),
     )
 
 
-def _release_height(release, h):
+def release_height(release, h):
     """flow.release as a height above the bed [m] (None: uniform over the depth; inf: at the
     free surface, whatever the depth of a row, a sample or a design step)."""
     if release == "uniform":
