@@ -11,6 +11,7 @@ import copy
 import csv
 import io
 import tempfile
+import tomllib
 import warnings
 from pathlib import Path
 
@@ -18,7 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from granudisp import ScenarioError, load_scenario, scenario_from_dict
+from granudisp import ScenarioError, estimate, load_scenario, scenario_from_dict
 from granudisp.batch import run_batch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -162,6 +163,47 @@ def test_random_batch_cells_give_one_row_each_and_the_verdict_of_a_scenario_file
         assert row[0]["error"].startswith("flow.h: "), (h_text, row[0]["error"])
     else:
         assert row[0]["error"] == "" and float(row[0]["h [m]"]) == scene.h, (h_text, row[0])
+
+
+RELEASE_CELL = (TEXTS | st.sampled_from(["uniform", "surface", "bed", " bed ", "Bed", "0.5 m", "50 cm", "1 m",
+                                          "0 m", "-0.1 m", "2 m", "0.5", "inf m", "1e-9 m", "0.5 s"]))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(RELEASE_CELL)
+def test_a_random_release_cell_gets_the_verdict_of_a_scenario_file(cell):
+    # flow.release as a batch column reads a cell as the scenario file reads flow.release: the
+    # same error (or none), and where none, the same moments as estimate on that scenario
+    if not cell.strip(" \t") or any(c in cell for c in '\n\r"\x00'):
+        return  # an empty cell is the base's release; the CSV layer's own cases are tested above
+    with tempfile.TemporaryDirectory() as folder:
+        rows_path, out_path = Path(folder) / "rows.csv", Path(folder) / "out.csv"
+        buffer = io.StringIO()
+        csv.writer(buffer, lineterminator="\n").writerows([["flow.release"], [cell]])
+        rows_path.write_text(buffer.getvalue(), encoding="utf-8")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            try:
+                run_batch(LANDSLIDE_FILE, rows_path, out_path)
+            except ScenarioError as error:  # a whole-file problem: one line
+                assert "\n" not in str(error), error
+                return
+        rows = list(csv.DictReader(io.StringIO(out_path.read_text(encoding="utf-8"))))
+    if not rows:
+        return
+    row = rows[0]
+    try:
+        base = tomllib.loads(Path(LANDSLIDE_FILE).read_text(encoding="utf-8"))  # the batch's base
+        scene = scenario_from_dict(_put(base, "flow.release", cell), source=SOURCE)
+        result = estimate(scene, distribution=False)
+    except ScenarioError as error:
+        said = str(error).split("flow.release: ", 1)[1]
+        assert row["error"].startswith("flow.release: "), (cell, row["error"], said)
+        # the same words, but for a bare number, where a column also has the header's unit to offer
+        assert said in row["error"] or ("has no unit" in said and "has no unit" in row["error"]), (cell, row["error"])
+        return
+    assert row["error"] == "", (cell, row["error"])
+    assert row["sigma_moments [m]"] == ("" if result.sigma_moments is None else repr(result.sigma_moments)), cell
 
 
 def test_a_bare_carriage_return_in_an_unquoted_cell_is_a_line_break_in_both_readers():

@@ -300,13 +300,17 @@ def _read_releases(array, column: Column, release_z: np.ndarray, verdict: _RowVe
     """A ``flow.release`` column into ``release_z`` (:data:`RELEASE_WORDS`, or heights read as
     the scenario reads flow.release: :func:`~granudisp.units.to_si_many`, a bare number in the
     header's unit). Returns the mask of the cells given; a cell that is neither fails its row."""
-    text = pc.fill_null(pc.utf8_trim_whitespace(array if array.type == pa.string() else array.cast(pa.string())), "")
-    mask = ~_to_numpy_bool(pc.equal(text, ""))
+    # as the scenario reads flow.release: a word once stripped of white space, else the cell
+    # itself as a length (whose reader judges its spaces and invisible characters); empty when
+    # only spaces and tabs, as a number column's cell (NumberColumn)
+    cells = pc.fill_null(array if array.type == pa.string() else array.cast(pa.string()), "")
+    mask = ~_to_numpy_bool(pc.equal(pc.utf8_trim(cells, " \t"), ""))
+    stripped = pc.utf8_trim_whitespace(cells)
     words = np.zeros(mask.size, dtype=bool)
     for word, z0 in RELEASE_WORDS.items():
-        rows = _to_numpy_bool(pc.equal(text, word))
+        rows = _to_numpy_bool(pc.equal(stripped, word))
         release_z[rows], words = z0, words | rows
-    heights = pc.if_else(pa.array(words), "", text)  # the words read, the rest as lengths
+    heights = pc.if_else(pa.array(words | ~mask), "", cells)  # the words read, the rest as lengths
     values, errors = units.to_si_many(heights, units.LENGTH, header_unit=column.unit)
     taken = mask & ~words & np.isfinite(values)
     release_z[taken] = values[taken]
