@@ -402,10 +402,10 @@ def section_rtd_basis(lines):
         lay = dist.power_family_layer(*shape, release_s=release)
         X_L = Pe * tau_mu / lay.mu1
         first = dist._arrival_layer(lay, Pe, X_L)
-        seconds, (working, _) = timed(lambda: dist._residence_time_on(first, Pe, X_L, 0, math.nan, dist.RTD_TOL),
-                                      repeats=1)
+        seconds, working = timed(lambda: dist._residence_time_on(first, Pe, X_L, 0, math.nan, dist.RTD_TOL).value,
+                           repeats=1)
         better = (lay.graded or lay.finer)()
-        reference, _ = dist._residence_time_on(better, Pe, X_L, 0, math.nan, dist.RTD_TOL)
+        reference = dist._residence_time_on(better, Pe, X_L, 0, math.nan, dist.RTD_TOL).value
         start, end = dist.arrival_window(first, Pe, X_L)
         bounds, series = dist._arrival_pieces(first, Pe, X_L, dist._piece_bounds(start, end, dist.PIECE_RATIO),
                                               X_L / Pe, dist.RTD_TOL, False)

@@ -537,7 +537,7 @@ def test_the_arrivals_are_checked_on_the_depth_basis(shape, release, Pe, tau_mu,
     # 3e-8 here), and below RTD_REFINE_ABOVE, the level it refines above.
     lay = layer(shape, release)
     X_L = Pe * tau_at(lay, tau_mu)
-    coarse, predict = dist._residence_time_on(lay, Pe, X_L, 0, math.nan, dist.RTD_TOL)
+    coarse = dist._residence_time_on(lay, Pe, X_L, 0, math.nan, dist.RTD_TOL).value
     found = dist.residence_time(lay, Pe, X_L, points=0)
     assert coarse.basis_error > 1e-4 > dist.RTD_REFINE_ABOVE >= found.basis_error
     assert found.error >= found.basis_error
@@ -553,7 +553,7 @@ def test_the_arrivals_are_checked_on_the_depth_basis(shape, release, Pe, tau_mu,
     # a fit's curve (station_flux) checks its basis the same way and lands on the same better one
     times = np.array([found.p05, found.p50, found.p95])
     better = (lay.graded or lay.finer)()
-    on_better, _, _ = dist._station_flux_on(better, Pe, X_L, times, dist.RTD_TOL, dist.PIECE_RATIO)
+    on_better = dist._station_flux_on(better, Pe, X_L, times, dist.RTD_TOL, dist.PIECE_RATIO).value
     assert np.array_equal(dist.station_flux(lay, Pe, X_L, times), on_better)
 
 

@@ -116,9 +116,10 @@ def parse_header(cells: list[str], source: str) -> list[Column]:
         if name == "flow.profile.file":
             raise BatchError(source, name, "cannot change per row: all rows share the base scenario's profile "
                              "table (expected one base scenario per table)")
-        if name in by_path:
-            attribute = by_path[name]
-            dimension = FIELD_DIMENSIONS[attribute]
+        if name in by_path or name == RELEASE_COLUMN:
+            # a release column holds words or heights: a unit in its header is that of bare heights
+            attribute = by_path.get(name)
+            dimension = FIELD_DIMENSIONS[attribute] if attribute is not None else units.LENGTH
             if unit is not None:
                 if dimension is None:
                     raise BatchError(source, name, f"has a unit [{unit}] in the header, but the field is a plain "
@@ -131,16 +132,6 @@ def parse_header(cells: list[str], source: str) -> list[Column]:
                 except units.UnitError as error:
                     raise BatchError(source, name, _header_unit_problem(error, unit, name, dimension)) from None
             columns.append(Column(text, name, attribute, dimension, unit))
-        elif name == RELEASE_COLUMN:  # words or heights: a unit in the header is that of bare heights
-            if unit is not None:
-                if not unit.strip():
-                    raise BatchError(source, name, f"empty unit [] in the header (expected a length for bare "
-                                     f"heights, e.g. {name} [m])")
-                try:
-                    units.si_factor(unit, units.LENGTH)
-                except units.UnitError as error:
-                    raise BatchError(source, name, _header_unit_problem(error, unit, name, units.LENGTH)) from None
-            columns.append(Column(text, name, None, units.LENGTH, unit))
         elif name in LABEL_COLUMNS or name in CHOICE_COLUMNS:
             if unit is not None:
                 raise BatchError(source, name, f"has a unit [{unit}] in the header, but the field is text "

@@ -137,6 +137,7 @@ import os
 import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 from functools import cache, cached_property, lru_cache, partial
 
 import numpy as np
@@ -1773,32 +1774,18 @@ def station_flux(layer: Layer, Pe: float, X_L: float, tau, tol: float = RTD_TOL,
     checks it, at the given times nearest to where 0.1, 5, 50 and 95 % have passed, and the
     same better bases are tried where that check is above :data:`RTD_REFINE_ABOVE`."""
     tau = np.asarray(tau, dtype=float)
-    layer = _arrival_layer(layer, Pe, X_L)
-    E, basis, predict = _station_flux_on(layer, Pe, X_L, tau, tol, piece_ratio)
-    for better in _better_layers(layer):
-        if basis <= RTD_REFINE_ABOVE:
-            break
-        try:
-            candidate_layer = better()
-            if predict is not None and better is layer.finer and not predict(candidate_layer) < basis:
-                continue  # as residence_time does
-            candidate, candidate_basis, candidate_predict = _station_flux_on(candidate_layer, Pe, X_L, tau, tol,
-                                                                             piece_ratio)
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-            continue
-        if candidate_basis < basis:  # the basis error: E's own truncation is judged per piece to tol
-            E, basis, predict = candidate, candidate_basis, candidate_predict
-    return E
+    return _on_the_best_basis(_arrival_layer(layer, Pe, X_L),
+                              lambda on: _station_flux_on(on, Pe, X_L, tau, tol, piece_ratio), hand_over=False)
 
 
-def _station_flux_on(layer: Layer, Pe: float, X_L: float, tau, tol: float, piece_ratio: float):
-    """:func:`station_flux` on this layer's basis: ``(E, basis error of F, predict)``
-    (``predict`` as :func:`_residence_time_on`'s; None where no time is inside the window)."""
+def _station_flux_on(layer: Layer, Pe: float, X_L: float, tau, tol: float, piece_ratio: float) -> _OnBasis:
+    """:func:`station_flux` on this layer's basis, judged by its basis check (E's own truncation
+    is judged per piece to tol); no ``predict`` where no time is inside the window."""
     start, end = arrival_window(layer, Pe, X_L)
     inside = (tau > start) & (tau < end)
     E = np.zeros(tau.shape)
     if not inside.any():
-        return E, 0.0, None
+        return _OnBasis(E, 0.0, 0.0, None)
     t_in = tau[inside]
     bounds = _piece_bounds(start, end, piece_ratio)
     piece = _piece_of(bounds, t_in)
@@ -1812,8 +1799,8 @@ def _station_flux_on(layer: Layer, Pe: float, X_L: float, tau, tol: float, piece
     E[inside] = values
     probes = t_in[np.unique([np.argmin(np.abs(F - q)) for q in (CURVE_FROM,) + BASIS_PROBES])]
     series_at = lambda time: series[int(_piece_of(bounds, np.array([time]))[0])]  # noqa: E731
-    return (E, _station_basis_error(layer, Pe, series_at, probes),
-            lambda other: _station_basis_error(other, Pe, series_at, probes, own=False))
+    basis = _station_basis_error(layer, Pe, series_at, probes)
+    return _OnBasis(E, basis, basis, lambda other: _station_basis_error(other, Pe, series_at, probes, own=False))
 
 
 #: Pieces of the arrival window are computed outwards from the one holding the advection time
@@ -1902,14 +1889,37 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
     if not (X_L > 0.0 and Pe > 0.0):
         raise ValueError("the station and the Péclet number must be positive")
     Bo = float(bodenstein(Pe, X_L, D_eff_ratio)) if D_eff_ratio is not None else float("nan")
-    layer = _arrival_layer(layer, Pe, X_L)
-    best = predict = failure = None
+    return _on_the_best_basis(_arrival_layer(layer, Pe, X_L),
+                              lambda on: _residence_time_on(on, Pe, X_L, points, Bo, tol), hand_over=True)
+
+
+class _OnBasis(NamedTuple):
+    """What the arrivals on one basis gave: ``value`` (what the caller returns), ``basis`` its
+    basis check (:func:`_station_basis_error`), ``judged`` what two bases are compared on, and
+    ``predict(other)`` another layer's basis check at the same times on this one's series
+    (``own=False``), or None."""
+
+    value: object
+    basis: float
+    judged: float
+    predict: object
+
+
+def _on_the_best_basis(layer: Layer, on, hand_over: bool):
+    """``on(layer).value``, or that of the layer's better bases (:func:`_better_layers`) tried in
+    turn while the basis check is above :data:`RTD_REFINE_ABOVE`, the one judged smaller kept
+    (shared by :func:`residence_time` and :func:`station_flux`, so a fit's curve takes the
+    summary's bases). ``hand_over``: a first basis that cannot resolve the arrivals (ValueError
+    ...) hands over to the better ones, raising only if they fail too."""
+    best = failure = None
     try:
-        best, predict = _residence_time_on(layer, Pe, X_L, points, Bo, tol)
+        best = on(layer)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as problem:
+        if not hand_over:
+            raise
         failure = problem  # a basis too coarse may leave the arrivals unresolved: the better ones may not
     for better in _better_layers(layer):
-        if best is not None and best.basis_error <= RTD_REFINE_ABOVE:
+        if best is not None and best.basis <= RTD_REFINE_ABOVE:
             break
         try:
             candidate_layer = better()
@@ -1919,16 +1929,17 @@ def residence_time(layer: Layer, Pe: float, X_L: float, points: int = 400, D_eff
             # 22 s in all). Not the graded one: it is what carries a release at one height, and
             # its transforms on the coarse series' many terms cost as much as its own curve
             # (Couette at mid-depth, Pe = 1e4: 15 -> 30 s)
-            if predict is not None and better is layer.finer and not predict(candidate_layer) < best.basis_error:
+            if (best is not None and best.predict is not None and better is layer.finer
+                    and not best.predict(candidate_layer) < best.basis):
                 continue
-            candidate, candidate_predict = _residence_time_on(candidate_layer, Pe, X_L, points, Bo, tol)
+            candidate = on(candidate_layer)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             continue
-        if best is None or candidate.error < best.error:
-            best, predict = candidate, candidate_predict
+        if best is None or candidate.judged < best.judged:
+            best = candidate
     if best is None:
         raise failure
-    return best
+    return best.value
 
 
 def _better_layers(layer: Layer) -> list:
@@ -1940,10 +1951,9 @@ def _better_layers(layer: Layer) -> list:
     return [make for make in (layer.graded, layer.finer) if make is not None]
 
 
-def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: float, tol: float):
-    """:func:`residence_time` on this layer's basis, with its basis check: ``(ResidenceTime,
-    predict)``, ``predict(other)`` the basis check of another layer at the same times on this
-    one's series (:func:`_station_basis_error` with ``own=False``)."""
+def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: float, tol: float) -> _OnBasis:
+    """:func:`residence_time` on this layer's basis, with its basis check, judged by its whole
+    stated error."""
     tau_adv = X_L / Pe
     start, end = arrival_window(layer, Pe, X_L)
     bounds, series = _arrival_pieces(layer, Pe, X_L, _piece_bounds(start, end, PIECE_RATIO), tau_adv, tol,
@@ -1997,7 +2007,8 @@ def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: flo
                            tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series) + basis,
                            flux_error=max(s.flux_error for s in series) + basis if points > 0 else math.nan,
                            terms=max(s.terms for s in series), basis_error=basis)
-    return result, lambda other: _station_basis_error(other, Pe, series_at, probes, own=False)
+    return _OnBasis(result, basis, result.error,
+                    lambda other: _station_basis_error(other, Pe, series_at, probes, own=False))
 
 
 #: The curve of :func:`residence_time` runs from the time this fraction has passed to the time
