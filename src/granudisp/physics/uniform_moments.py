@@ -192,13 +192,35 @@ def _piece(value, edges):
 
 def _chebyshev_rows(u, degree):
     """T_0..T_degree at each u, (len(u), degree + 1), by the recurrence."""
-    T = np.empty((u.size, degree + 1))
-    T[:, 0] = 1.0
+    return _chebyshev_columns(u, degree).T
+
+
+def _chebyshev_columns(u, degree):
+    """T_0..T_degree at each u, (degree + 1, len(u)), by the recurrence: each T_k one
+    contiguous array (built and read a whole polynomial at a time, 3-4x faster than by rows)."""
+    u = np.asarray(u, dtype=float)
+    T = np.empty((degree + 1, u.size))
+    T[0] = 1.0
     if degree:
-        T[:, 1] = u
+        T[1] = u
+    two_u = 2.0 * u
     for k in range(2, degree + 1):
-        T[:, k] = 2.0 * u * T[:, k - 1] - T[:, k - 2]
+        T[k] = two_u * T[k - 1] - T[k - 2]
     return T
+
+
+def _chebyshev_sum(coefficients, T, pick=None):
+    """sum_l coefficients[l] T[l], highest degree first (the small terms added first), each
+    row's own arithmetic whatever the number of rows (elementwise operations only): the
+    coefficients are ``(degree + 1, k)``, of row r ``coefficients[:, pick[r]]`` (one shape,
+    k = 1: the same numbers, as scalars; ``pick`` None: row r its own column)."""
+    total = np.zeros(T.shape[1])
+    for l in range(T.shape[0] - 1, -1, -1):
+        c = coefficients[l]
+        if pick is not None:
+            c = c[0] if c.size == 1 else c[pick]
+        total += c * T[l]
+    return total
 
 
 def _distinct(values):
@@ -222,7 +244,7 @@ def _of_rows(per_shape, index, rows=slice(None)):
 def tabulated_parts(family: str, alpha, tau):
     """``(S2, A3, B3)`` of the unit-scale family at rows (alpha, tau) inside the table
     (``THETA_SHORT <= mu_1 tau``, alpha in :data:`ALPHA_RANGE`); row by row the same arithmetic
-    whatever the number of rows (einsum loops, no BLAS blocking).
+    whatever the number of rows or their order (einsum loops and elementwise sums, no BLAS blocking).
 
     What depends on alpha alone (mu_1, the shape's Chebyshev row, its contraction with each
     coefficient block, the long-time rates) is computed once per distinct alpha: a sweep
@@ -247,19 +269,24 @@ def tabulated_parts(family: str, alpha, tau):
     inside = ~long
     if inside.any():
         time_piece, v = _piece(np.log(theta[inside]), X_EDGES)
-        Tv = _chebyshev_rows(v, X_DEGREE)
         shape_inside = np.flatnonzero(inside) if shape_of is None else shape_of[inside]
-        f = np.empty((3, Tv.shape[0]))
         n_time = len(X_EDGES) - 1
         key = shape_piece[shape_inside] * n_time + time_piece
-        for k in np.unique(key):  # one coefficient block per (shape piece, time piece)
-            rows = np.flatnonzero(key == k)
-            here, local = _distinct(shape_inside[rows])
-            Tv_rows = Tv[rows]
+        # the rows sorted by coefficient block (shape piece, time piece), so that each block's
+        # rows are one slice of the Chebyshev polynomials: no gathers of them
+        order = np.argsort(key, kind="stable")
+        key, shape_sorted = key[order], shape_inside[order]
+        Tv = _chebyshev_columns(v[order], X_DEGREE)
+        f = np.empty((3, order.size))
+        keys, starts = np.unique(key, return_index=True)
+        for k, start, stop in zip(keys.tolist(), starts.tolist(), [*starts[1:].tolist(), order.size]):
+            rows = slice(start, stop)
+            here, local = _distinct(shape_sorted[rows])
             for i in range(3):
                 block = table[i, k // n_time, k % n_time]
                 partial = np.einsum("rk,kl->rl", Tu[here], block)  # 25 x 29 once per shape
-                f[i, rows] = np.einsum("rl,rl->r", partial if local is None else partial[local], Tv_rows)
+                f[i, rows] = _chebyshev_sum(partial.T, Tv[:, rows], local)
+        f[:, order] = f.copy()  # back to the rows' own order
         N2, N3 = _normalisers(theta[inside])
         out[:, inside] = f * np.stack([N2, N3, N2 / _b3_weight(family, shapes)[shape_inside]])
     return out
