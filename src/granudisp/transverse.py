@@ -25,7 +25,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .model import SceneColumns
+from .model import SceneColumns, the_one_text
 from .physics import mixing, moments as moment_method
 from .physics.diffusivity import MODELS, power_family_scale
 
@@ -72,9 +72,9 @@ def power_shapes(columns, rows, h, v_mean):
     b = np.empty(alpha.shape)
     names = columns.diffusivity[rows]
     # a sweep usually keeps one model: then no sort of the strings (0.14 s per 200,000 rows)
-    one_model = names.size > 0 and bool(np.all(names == names[0]))
-    for name in ([names[0]] if one_model else np.unique(names)):
-        sub = names == name
+    one = the_one_text(names)
+    for name in ([one] if one is not None else np.unique(names)):
+        sub = np.ones(names.shape, dtype=bool) if one is not None else names == name
         index = np.flatnonzero(rows)[sub]
         mask = np.zeros(rows.shape, dtype=bool)
         mask[index] = True
