@@ -140,3 +140,13 @@ def test_a_release_column_of_numbers_and_of_words(scenarios_dir, tmp_path):
     sigma = a.column("sigma_moments [m]").to_pylist()
     assert sigma[0] != sigma[1] != sigma[2] and sigma[3] is None
     assert a.column("error").to_pylist()[3].startswith("flow.release: z0 = 2.5 m is outside the layer")
+
+
+@pytest.mark.parametrize("cells", [["", "", ""], ["a", "", "σ(t_adv) = 3 km", ""], ["x", "y", ""], [], [""] * 9 + ["last"]])
+def test_a_mostly_empty_text_column_is_the_plain_conversion(cells):
+    """sweeps._mostly_empty_text converts the non-empty cells only and places them by an index:
+    it must give exactly pa.array's column, whatever the share and place of the empty ones."""
+    from granudisp.sweeps import _mostly_empty_text
+
+    values = np.array(cells, dtype=object)
+    assert _mostly_empty_text(values).equals(pa.array(values, type=pa.string()))

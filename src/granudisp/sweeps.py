@@ -124,12 +124,12 @@ def result_table(echo: list[pa.Array], header: list[batch.Column], rows: batch.R
             values = np.where(good, np.asarray(getattr(out, f.name), dtype=float), np.nan)
             arrays.append(pa.array(values, type=pa.float64(), mask=np.isnan(values)))
     names.append("error")
-    arrays.append(pa.array(rows.errors, type=pa.string()))
+    arrays.append(_mostly_empty_text(rows.errors))
     values = {name: getattr(out, name) for name in batch._WARNING_INPUTS}
     values["d"] = rows.columns.numeric["d"]
     values["notes"] = getattr(out, "notes", None)  # the engine's own warnings, where it has them
     names.append("warnings")
-    arrays.append(pa.array(warning_column(values, good), type=pa.string()))
+    arrays.append(_mostly_empty_text(warning_column(values, good)))
     return pa.Table.from_arrays(arrays, names=names)
 
 
@@ -138,14 +138,28 @@ def _text_array(values, good: np.ndarray | None = None) -> pa.Array:
     holds one text on every row (a sweep's profile, model, method ...) is built without
     converting each cell."""
     values = np.asarray(values, dtype=object)
-    one = the_one_text(values)
+    blanked = good is not None and not good.all()
+    one = the_one_text(values[good] if blanked else values)  # the blanked rows' text does not count
     if one is not None:
         array = pa.repeat(pa.scalar(one, pa.string()), values.size)
     else:
         array = pa.array(values, type=pa.string())
-    if good is not None and not good.all():
+    if blanked:
         array = pc.if_else(pa.array(good), array, "")
     return array
+
+
+def _mostly_empty_text(values) -> pa.Array:
+    """An object array of str, most of them ``""`` (the error and warnings columns), as a
+    string array: only the non-empty cells converted (each conversion holds the GIL), then
+    placed by an index taken in Arrow's C++."""
+    values = np.asarray(values, dtype=object)
+    filled = np.flatnonzero(values != "")
+    if filled.size > values.size // 2:
+        return pa.array(values, type=pa.string())
+    place = np.zeros(values.size, dtype=np.int32)
+    place[filled] = np.arange(1, filled.size + 1, dtype=np.int32)
+    return pa.array(["", *values[filled].tolist()], type=pa.string()).take(pa.array(place))
 
 
 def run_table(scene: Scene, table: pa.Table, source: str = "<table>", method: str = "auto",
