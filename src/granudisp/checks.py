@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .model import (MAX_ASPECT_RATIO, MIN_GRAINS_DEEP, NUMERIC_FIELDS, PROFILE_SHAPES, SI_UNITS, TABLE_AGREEMENT,
-                    Method, SceneColumns, is_one_of)
+                    Method, SceneColumns)
 from .physics import rheology
 from .physics.diffusivity import MODELS
 
@@ -33,7 +33,7 @@ class _Rows:
         n = len(columns)
         self.columns, self.col = columns, columns.numeric
         self.profile, self.model = columns.profile, columns.diffusivity
-        self.is_table = self.profile == "table"
+        self.is_table = columns.on_table
         self.power = ~self.is_table
         self.errors = np.full(n, "", dtype=object)
         self.failed = np.zeros(n, dtype=bool)  # errors != "", kept as a mask: cheap for a million rows
@@ -67,9 +67,9 @@ def _choices(r: "_Rows") -> None:
     """The profile shape and the model are known ones; a table shape has its table."""
     profile, model, is_table, fail = r.profile, r.model, r.is_table, r.fail
     columns = r.columns
-    fail(~is_one_of(profile, PROFILE_SHAPES),
+    fail(~columns.profile_is_one_of(PROFILE_SHAPES),
          lambda i: f"flow.profile.shape: {profile[i]!r} is not one of {', '.join(PROFILE_SHAPES)}")
-    fail(~is_one_of(model, MODELS),
+    fail(~columns.model_is_one_of(MODELS),
          lambda i: f"diffusivity.model: {model[i]!r} is not one of {', '.join(MODELS)}")
     fail(is_table & (columns.table is None), "flow.profile.file: shape = 'table' needs a profile table file")
 
@@ -202,7 +202,7 @@ def _release(r: "_Rows") -> None:
 def _closed_form(r: "_Rows") -> None:
     """With ``--method closed``: a closed form exists for the row."""
     profile, model, power, fail = r.profile, r.model, r.power, r.fail
-    closed = power & is_one_of(model, [m for m, e in MODELS.items() if e.has_closed_form])
+    closed = power & r.columns.model_is_one_of([m for m, e in MODELS.items() if e.has_closed_form])
     fail(~closed, lambda i: f"diffusivity.model: no closed form for {model[i]} with a "
                             f"{profile[i]} profile (expected --method auto or quadrature)")
     floor = r.col["D_floor"]

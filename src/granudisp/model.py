@@ -152,19 +152,39 @@ class SceneColumns:
     def __len__(self) -> int:
         return len(self.profile)
 
+    # The steps ask these of the same two text columns many times; each comparison of a
+    # million-row object array holds the GIL, so each is made once (the arrays are not changed
+    # after the columns are built).
+    @cached_property
+    def one_profile(self) -> str | None:
+        """The profile shape of every row, or None where they differ (:func:`the_one_text`)."""
+        return the_one_text(self.profile)
+
+    @cached_property
+    def one_model(self) -> str | None:
+        """The diffusivity model of every row (a sweep's usual case), or None where they differ."""
+        return the_one_text(self.diffusivity)
+
     @cached_property
     def on_table(self) -> np.ndarray:
         """The rows whose profile is a table (a mask; computed once, as many steps ask)."""
-        return np.asarray(self.profile == "table", dtype=bool)
+        return self.profile_is_one_of(["table"])
 
     @cached_property
     def rows_of_model(self) -> dict[str, np.ndarray]:
         """``{model name: mask of its rows}`` for the models the rows use (computed once)."""
         names = self.diffusivity
-        one = the_one_text(names)  # a sweep's usual case: one model
-        if one is not None:
-            return {one: np.ones(names.shape, dtype=bool)}
+        if self.one_model is not None:
+            return {self.one_model: np.ones(names.shape, dtype=bool)}
         return {name: np.asarray(names == name, dtype=bool) for name in sorted(set(names.tolist()))}
+
+    def profile_is_one_of(self, choices) -> np.ndarray:
+        """Per row, whether its profile shape is one of ``choices``."""
+        return _is_one_of(self.profile, self.one_profile, choices)
+
+    def model_is_one_of(self, choices) -> np.ndarray:
+        """Per row, whether its diffusivity model is one of ``choices``."""
+        return _is_one_of(self.diffusivity, self.one_model, choices)
 
     def model_parameters(self, rows) -> ModelParameters:
         """The diffusivity models' inputs of the rows ``rows`` (a mask or an index)."""
@@ -466,7 +486,11 @@ def is_one_of(texts: np.ndarray, choices) -> np.ndarray:
     """``np.isin(texts, choices)`` for an object array of str (a profile or model name per row),
     at a few times less cost where all rows hold the same text (:func:`the_one_text`)."""
     texts = np.asarray(texts)
-    one = the_one_text(texts)
+    return _is_one_of(texts, the_one_text(texts), choices)
+
+
+def _is_one_of(texts: np.ndarray, one: str | None, choices) -> np.ndarray:
+    """:func:`is_one_of` with ``one`` = ``the_one_text(texts)`` already known."""
     if one is not None:
         return np.full(texts.shape, one in list(choices))
     return np.isin(texts, list(choices))

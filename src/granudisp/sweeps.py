@@ -113,13 +113,14 @@ def result_table(echo: list[pa.Array], header: list[batch.Column], rows: batch.R
             arrays.append(array)
     text_sources = {"scenario": rows.labels, "kind": rows.kinds, "profile": rows.columns.profile,
                     "diffusivity": rows.columns.diffusivity}
+    known = {"profile": rows.columns.one_profile, "diffusivity": rows.columns.one_model}  # found once already
     for f in fields(Result):
         if not f.metadata.get("column"):
             continue
         names.append(f.metadata["column"])
         if f.metadata["unit"] is None:
             values = text_sources[f.name] if f.name in text_sources else getattr(out, f.name)
-            arrays.append(_text_array(values, None if f.name in ("scenario", "kind") else good))
+            arrays.append(_text_array(values, None if f.name in ("scenario", "kind") else good, known.get(f.name)))
         else:
             values = np.where(good, np.asarray(getattr(out, f.name), dtype=float), np.nan)
             arrays.append(pa.array(values, type=pa.float64(), mask=np.isnan(values)))
@@ -133,13 +134,14 @@ def result_table(echo: list[pa.Array], header: list[batch.Column], rows: batch.R
     return pa.Table.from_arrays(arrays, names=names)
 
 
-def _text_array(values, good: np.ndarray | None = None) -> pa.Array:
+def _text_array(values, good: np.ndarray | None = None, one: str | None = None) -> pa.Array:
     """An object array of str as a string array, ``""`` where ``good`` is False. A column that
-    holds one text on every row (a sweep's profile, model, method ...) is built without
-    converting each cell."""
+    holds one text on every row (a sweep's profile, model, method ...; ``one``, where known) is
+    built without converting each cell."""
     values = np.asarray(values, dtype=object)
     blanked = good is not None and not good.all()
-    one = the_one_text(values[good] if blanked else values)  # the blanked rows' text does not count
+    if one is None:
+        one = the_one_text(values[good] if blanked else values)  # the blanked rows' text does not count
     if one is not None:
         array = pa.repeat(pa.scalar(one, pa.string()), values.size)
     else:

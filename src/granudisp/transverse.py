@@ -72,7 +72,7 @@ def power_shapes(columns, rows, h, v_mean):
     b = np.empty(alpha.shape)
     names = columns.diffusivity[rows]
     # a sweep usually keeps one model: then no sort of the strings (0.14 s per 200,000 rows)
-    one = the_one_text(names)
+    one = columns.one_model if columns.one_model is not None else the_one_text(names)
     for name in ([one] if one is not None else np.unique(names)):
         sub = np.ones(names.shape, dtype=bool) if one is not None else names == name
         index = np.flatnonzero(rows)[sub]
