@@ -151,22 +151,22 @@ def _rheology_inputs(r: "_Rows") -> None:
 
 def _model_inputs(r: "_Rows") -> None:
     """Each diffusivity model's inputs (the registry's ``needs``); a table model has its D column."""
-    col, profile, model, is_table, fail = r.col, r.profile, r.model, r.is_table, r.fail
+    col, is_table, fail = r.col, r.is_table, r.fail
     columns = r.columns
-    for name, entry in MODELS.items():
-        rows = model == name
-        for path in entry.needs:
+    for name, rows in columns.rows_of_model.items():
+        entry = MODELS.get(name)
+        for path in entry.needs if entry is not None else ():  # an unknown model: _choices said so
             attribute = next(a for a, p in NUMERIC_FIELDS.items() if p == path)
             fail(rows & ~_given(col[attribute]), f"{path}: missing (diffusivity model {name} needs it)")
     if columns.table is not None:
         unsheared = np.flatnonzero(columns.table.shear_rate == 0.0)
         if unsheared.size:
             i = int(unsheared[0])
-            fail(is_table & (model == "savage-dai"),
+            fail(is_table & columns.model_is_one_of(["savage-dai"]),
                  f"flow.profile.file: v is the same on table rows {i + 2} and {i + 3}, so D = chi d^2 |dv/dz| "
                  "vanishes inside the layer (expected a sheared profile, or another diffusivity model)")
     has_D_column = columns.table is not None and columns.table.D is not None
-    fail((model == "table") & ~(is_table & has_D_column),
+    fail(columns.model_is_one_of(["table"]) & ~(is_table & has_D_column),
          "diffusivity.model: 'table' needs a profile table (shape = 'table') with a D column")
 
 
