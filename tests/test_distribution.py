@@ -1081,3 +1081,35 @@ def test_a_release_a_rounding_away_from_an_element_edge(release):
             assert abs(moments.power_runout_moments(*shape, float(release), tau, Pe).variance[0] / reference - 1) < 1e-6
             assert abs(lay.model.variance(tau, Pe)[0] / near.model.variance(tau, Pe)[0] - 1.0) < 1e-6
             assert abs(lay.model.variance(tau, Pe)[0] / reference - 1.0) < 1e-5
+
+
+def test_a_converged_position_is_not_sent_back_to_bisect(monkeypatch):
+    """Distribution.quantile: at the root x is the bracket's end and x - step rounds onto it,
+    so the Newton step is not strictly inside the bracket. The old rule then bisected from the
+    bracket's middle, 20-30 more evaluations of the series to the same position (measured on
+    this scene: 24 and 32 where 4-6 settle it). Each call must stay within 8 evaluations, and
+    land on the root: F(X_q) = q to 1e-12 (the series' rounding is ~1e-16 per term)."""
+    Q = np.array([0.05, 0.5, 0.95])
+    lay = dist.power_family_layer(1.5, 0.0, 1.0, release_s=1.0)
+    evaluations = []
+    original = dist.Distribution.quantile
+
+    def counting(self, q):
+        cdf = self._cdf
+        count = [0]
+
+        def counted(*args, **kwargs):
+            count[0] += 1
+            return cdf(*args, **kwargs)
+
+        object.__setattr__(self, "_cdf", counted)
+        try:
+            return original(self, q)
+        finally:
+            object.__setattr__(self, "_cdf", cdf)
+            evaluations.append(count[0])
+
+    monkeypatch.setattr(dist.Distribution, "quantile", counting)
+    D = dist.concentration(lay, 100.0, 1.0 / lay.mu1, at=Q)
+    assert len(evaluations) >= 3 and max(evaluations) <= 8, evaluations
+    assert np.max(np.abs(D.cdf_at(D.quantile(Q)) - Q)) < 1e-12

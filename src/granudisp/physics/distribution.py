@@ -1059,7 +1059,11 @@ class Distribution:
             newton = x - step
             ok = (density > 0.0) & (newton > lo) & (newton < hi)
             x_next = np.where(ok, newton, 0.5 * (lo + hi))
-            done = (f == 0.0) | (ok & (np.abs(step) <= resolution)) | (hi - lo <= resolution)
+            # a Newton step below the resolution ends it whether or not x - step lands strictly
+            # inside the bracket: at the root, x is the bracket's end and x - step rounds to it
+            # (requiring it inside sent a converged position back to bisect from the bracket's
+            # middle, 20-30 evaluations more, to the same position)
+            done = (f == 0.0) | ((density > 0.0) & (np.abs(step) <= resolution)) | (hi - lo <= resolution)
             x = np.where(done, x, x_next)
             if np.all(done):
                 break
