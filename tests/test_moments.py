@@ -586,3 +586,19 @@ def test_tabulated_moments_of_one_shape_are_those_of_mixed_shapes_to_the_last_bi
         mixed = uniform_moments.tabulated_parts(family, np.append(alpha, alpha + 1e-9), np.append(tau, tau))
         assert np.array_equal(one, mixed[:, :alpha.size])
         assert not np.array_equal(mixed[:, alpha.size:], one)  # the other alpha is other rows
+
+
+def test_power_shapes_of_no_rows_ask_no_model():
+    """transverse.power_shapes on an empty mask returns empty shapes, whatever the columns' one
+    model is (the table model has no power-family coefficients: asked, it raises)."""
+    import dataclasses
+
+    from granudisp.model import SceneColumns
+    from granudisp.scenario import load_scenario
+    from granudisp.transverse import power_shapes
+
+    scene = dataclasses.replace(load_scenario(Path(__file__).parents[1] / "scenarios" / "landslide.toml"),
+                                diffusivity="table")
+    columns = SceneColumns.from_scenes([scene, scene])
+    alpha, c, b = power_shapes(columns, np.zeros(2, dtype=bool), np.ones(2), np.ones(2))
+    assert alpha.size == c.size == b.size == 0

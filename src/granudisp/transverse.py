@@ -71,6 +71,8 @@ def power_shapes(columns, rows, h, v_mean):
     c = np.empty(alpha.shape)
     b = np.empty(alpha.shape)
     names = columns.diffusivity[rows]
+    if not names.size:  # no rows: no model to ask (the one model of the others may have no power family)
+        return alpha, c, b
     # a sweep usually keeps one model: then no sort of the strings (0.14 s per 200,000 rows)
     one = columns.one_model if columns.one_model is not None else the_one_text(names)
     for name in ([one] if one is not None else np.unique(names)):
