@@ -137,8 +137,8 @@ import os
 import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
 from functools import cache, cached_property, lru_cache, partial
+from typing import NamedTuple
 
 import numpy as np
 
@@ -1199,7 +1199,7 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
     if at is not None and layer.check is not None and tau * layer.mu1 >= BRANCH_FROM:
         # mixed: the distribution is its cumulants', so the two bases' first three moments tell
         # their difference (measured, see _moment_gap); no eigendecompositions of the check basis
-        settled += 2.0 * BASIS_SAFETY * layer.basis_safety * _moment_gap(layer, Pe, tau)
+        settled += _mixed_basis_error(layer, Pe, tau)
     elif at is not None and layer.check is not None:
         # the positions mode: the basis check goes into quantile_error, and the coefficients that
         # carry the mass are the check basis's (``error`` stays the truncation bound)
@@ -1249,12 +1249,24 @@ def _checked_positions(layer: Layer, Pe: float, P: float, tau: float, phi, J_mas
     relative = float(np.sum(np.abs(low - phi[:J_mass + 1])) / max(np.sum(np.abs(phi[:J_mass + 1])), 1e-300))
     floor = float(np.min(density))
     rest = 0.0 if J_mass >= phi.size - 1 else (relative * tail_mass / floor if floor > 0.0 else math.inf)
-    # a release at one height not yet smoothed at the check basis's own scale (mode N/2 not
-    # decayed): the bases converge like N^-1 there, not N^-2
+    return mended, _mending_safety(layer, tau) * float(np.max(np.abs(after - before))) + rest
+
+
+def _mending_safety(layer: Layer, tau: float) -> float:
+    """The factor on what mending from the check basis moved (the positions' check and the
+    arrivals'): :data:`BASIS_SAFETY`, and :data:`ROUGH_SAFETY` too for a release at one height not
+    yet smoothed at the check basis's own scale (mode N/2 not decayed: the bases converge like
+    N^-1 there, not N^-2)."""
     modes = layer.check.rates.size
     rough = layer.release_s is not None and tau * float(layer.check.rates[modes // 2]) < 1.0
-    safety = BASIS_SAFETY * layer.basis_safety * (ROUGH_SAFETY if rough else 1.0)
-    return mended, safety * float(np.max(np.abs(after - before))) + rest
+    return BASIS_SAFETY * layer.basis_safety * (ROUGH_SAFETY if rough else 1.0)
+
+
+def _mixed_basis_error(layer: Layer, Pe: float, tau: float) -> float:
+    """Past :data:`BRANCH_FROM` mixing times, how far the bases' 5-95 % positions can be apart,
+    in standard deviations, with the basis safety: twice :func:`_moment_gap` (the positions add
+    it to their settled change; the arrivals' check scales it to F)."""
+    return 2.0 * BASIS_SAFETY * layer.basis_safety * _moment_gap(layer, Pe, tau)
 
 
 def _moment_gap(layer: Layer, Pe: float, tau: float) -> float:
@@ -1745,6 +1757,11 @@ def _piece_of(bounds, t) -> np.ndarray:
     return np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, bounds.size - 2)
 
 
+def _series_holding(bounds, series, time: float):
+    """The series (of ``series``, one per piece of ``bounds``) of the piece holding ``time``."""
+    return series[int(_piece_of(bounds, np.array([time]))[0])]
+
+
 def arrival_window(layer: Layer, Pe: float, X_L: float) -> tuple[float, float]:
     """``(start, end)``: from when the front of the tracer's extent (:func:`_lab_windows`) reaches
     the station ``X_L`` to when its rear has passed it (:func:`_crossing`). Raises ValueError
@@ -1802,7 +1819,7 @@ def _station_flux_on(layer: Layer, Pe: float, X_L: float, tau, tol: float, piece
         F[rows], values[rows] = series[int(i)](t_in[rows])
     E[inside] = values
     probes = t_in[np.unique([np.argmin(np.abs(F - q)) for q in (CURVE_FROM,) + BASIS_PROBES])]
-    series_at = lambda time: series[int(_piece_of(bounds, np.array([time]))[0])]  # noqa: E731
+    series_at = partial(_series_holding, bounds, series)
     basis = _station_basis_error(layer, Pe, series_at, probes)
     return _OnBasis(E, basis, basis, lambda other: _station_basis_error(other, Pe, series_at, probes, own=False))
 
@@ -2005,7 +2022,7 @@ def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: flo
         p05, p50, p95 = when(list(BASIS_PROBES))
         t = F = E = np.zeros(0)
         probes = (p05, p50, p95)
-    series_at = lambda time: series[int(_piece_of(bounds, np.array([time]))[0])]  # noqa: E731
+    series_at = partial(_series_holding, bounds, series)
     basis = _station_basis_error(layer, Pe, series_at, probes)
     result = ResidenceTime(tau=t, E=E, F=F, mean=mean, sd=sd, p05=float(p05), p50=float(p50), p95=float(p95),
                            tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series) + basis,
@@ -2038,20 +2055,18 @@ def _station_basis_error(layer: Layer, Pe: float, series_at, times, own: bool = 
     The estimate is the change of F they make, plus their relative change applied to the rest of
     the series (whose weight in F is at most that bound), times the basis safety
     (:data:`ROUGH_SAFETY` too for a release at one height not yet smoothed at the check basis's
-    own scale). ``series_at(t)`` the :class:`_LabSeries` holding t. 0 where the layer has no
+    own scale; :func:`_mending_safety`). ``series_at(t)`` the :class:`_LabSeries` holding t. 0 where the layer has no
     check basis. ``own=False``: the series is another basis's (same window and terms), and this
     layer's coefficients come from its own fixed-time transform at each time: what its check
     would say, before its curve is built (:func:`residence_time` skips a better basis that
     would not be better there)."""
     if layer.check is None:
         return 0.0
-    modes = layer.check.rates.size
     worst = 0.0
     for t in times:
         t = float(t)
         if not t * layer.mu1 < BRANCH_FROM:
-            gap = 2.0 * BASIS_SAFETY * layer.basis_safety * _moment_gap(layer, Pe, t)
-            worst = max(worst, gap / math.sqrt(2.0 * math.pi))
+            worst = max(worst, _mixed_basis_error(layer, Pe, t) / math.sqrt(2.0 * math.pi))
             continue
         series = series_at(t)
         J, P = series.terms, series.P
@@ -2071,7 +2086,5 @@ def _station_basis_error(layer: Layer, Pe: float, series_at, times, own: bool = 
         change = abs((2.0 / P) * float(np.real(series.weight[:J_mass] @ (difference[1:] * shift))))
         relative = float(np.sum(np.abs(difference)) / max(np.sum(np.abs(phi[:J_mass + 1])), 1e-300))
         rest = 0.0 if J_mass >= J else relative * tail_mass
-        rough = layer.release_s is not None and t * float(layer.check.rates[modes // 2]) < 1.0
-        safety = BASIS_SAFETY * layer.basis_safety * (ROUGH_SAFETY if rough else 1.0)
-        worst = max(worst, safety * (change + rest))
+        worst = max(worst, _mending_safety(layer, t) * (change + rest))
     return worst
