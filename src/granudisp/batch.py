@@ -48,7 +48,7 @@ from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, ColumnResu
 from .pipeline import row_errors, run
 from .report import warning_column
 from .safeio import open_output
-from .scenario import RELEASES, load_scenario, release_height
+from .scenario import RELEASES, RELEASES_SAID, load_scenario, release_height
 
 #: Text columns besides the choices: ``scenario`` (or ``name``) labels the rows, ``kind``.
 LABEL_COLUMNS = ("scenario", "name", "kind")
@@ -305,14 +305,13 @@ def _read_releases(array, column: Column, release_z: np.ndarray, verdict: _RowVe
     values, errors = units.to_si_many(heights, units.LENGTH, header_unit=column.unit)
     taken = mask & ~words & np.isfinite(values)
     release_z[taken] = values[taken]
-    words_said = '"uniform", "surface", "bed"'
     for i, error in errors.items():
         if error.kind == "no-unit":
             verdict.fail_one(i, f"{RELEASE_COLUMN}: bare number {error.text.strip()!r} has no unit (expected a "
                                 f'height with its unit, e.g. "0.3 m", a unit in the header, {RELEASE_COLUMN} [m], '
-                                f"or one of {words_said})")
+                                f"or one of {RELEASES_SAID})")
         else:  # as the scenario file's flow.release says it
-            verdict.fail_one(i, f"{RELEASE_COLUMN}: {error}; or one of {words_said}")
+            verdict.fail_one(i, f"{RELEASE_COLUMN}: {error}; or one of {RELEASES_SAID}")
     return mask
 
 

@@ -100,6 +100,8 @@ class ProfileSection(_Strict):
 
 #: Named releases across the depth (flow.release); a length is a release height z0 above the bed.
 RELEASES = ("uniform", "surface", "bed")
+#: The named releases as the messages list them.
+RELEASES_SAID = ", ".join(f'"{word}"' for word in RELEASES)
 
 
 def _release(value):
@@ -109,8 +111,8 @@ def _release(value):
         try:
             return units.to_si(value, units.LENGTH)
         except units.UnitError as error:
-            raise ValueError(f"{error}; or one of \"uniform\", \"surface\", \"bed\"") from None
-    raise ValueError(f"{value!r} is not a release (expected \"uniform\", \"surface\", \"bed\" or a height above "
+            raise ValueError(f"{error}; or one of {RELEASES_SAID}") from None
+    raise ValueError(f"{value!r} is not a release (expected {RELEASES_SAID} or a height above "
                      "the bed with its unit, e.g. \"0.3 m\")")
 
 
