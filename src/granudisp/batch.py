@@ -43,19 +43,19 @@ from .csvio import read_header_cells as _read_header_cells
 from .physics import spreading
 from .physics.diffusivity import MODEL_ONLY_PARAMETERS, MODELS, unused_parameter, users_of
 from .physics.profiles import NAMED_SHAPES
-from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, ColumnResults, Result, ScenarioError, Scene,
-                    SceneColumns, is_one_of)
+from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, RELEASES, RELEASES_SAID, ColumnResults, Result,
+                    ScenarioError, Scene, SceneColumns, is_one_of)
 from .pipeline import row_errors, run
 from .report import warning_column
 from .safeio import open_output
-from .scenario import RELEASES, RELEASES_SAID, load_scenario, release_height
+from .scenario import load_scenario, release_height
 
 #: Text columns besides the choices: ``scenario`` (or ``name``) labels the rows, ``kind``.
 LABEL_COLUMNS = ("scenario", "name", "kind")
 CHOICE_COLUMNS = {"flow.profile.shape": PROFILE_SHAPES, "diffusivity.model": tuple(MODELS)}
 
 #: The release across the depth (the scenario's flow.release): a word of
-#: :data:`~granudisp.scenario.RELEASES` or a height above the bed (a length: in the cell, or a bare
+#: :data:`~granudisp.model.RELEASES` or a height above the bed (a length: in the cell, or a bare
 #: number in the header's unit), as release_z (the scenario's own reading of the words; nan for
 #: uniform).
 RELEASE_COLUMN = "flow.release"

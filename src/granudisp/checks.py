@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import (MAX_ASPECT_RATIO, MIN_GRAINS_DEEP, NUMERIC_FIELDS, PROFILE_SHAPES, SI_UNITS, TABLE_AGREEMENT,
-                    Method, SceneColumns)
+from .model import (MAX_ASPECT_RATIO, MIN_GRAINS_DEEP, NUMERIC_FIELDS, PROFILE_SHAPES, RELEASES_SAID, SI_UNITS,
+                    TABLE_AGREEMENT, Method, SceneColumns)
 from .physics import rheology
 from .physics.diffusivity import MODELS
 
@@ -196,7 +196,7 @@ def _release(r: "_Rows") -> None:
         depth = np.where(is_table, columns.table.h if columns.table is not None else np.nan, col["h"])
         fail(_given(z0) & ~((z0 >= 0.0) & ((z0 <= depth * (1.0 + 1e-12)) | np.isposinf(z0))),
              lambda i: f"flow.release: z0 = {float(z0[i])!r} m is outside the layer (expected a height above the "
-                       f"bed from 0 m to h = {float(depth[i])!r} m, or \"uniform\", \"surface\", \"bed\")")
+                       f"bed from 0 m to h = {float(depth[i])!r} m, or {RELEASES_SAID})")
 
 
 def _closed_form(r: "_Rows") -> None:

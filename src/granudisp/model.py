@@ -25,6 +25,10 @@ from .physics.profiles import SHAPES, TableProfile
 Method = Literal["auto", "closed", "quadrature"]
 #: The profile shape names, from the registry physics.profiles.SHAPES.
 PROFILE_SHAPES = tuple(SHAPES)
+#: Named releases across the depth (flow.release); a length is a release height z0 above the bed.
+RELEASES = ("uniform", "surface", "bed")
+#: The named releases as the messages list them.
+RELEASES_SAID = ", ".join(f'"{word}"' for word in RELEASES)
 
 # ------------------------------------------------------------------------------ thresholds
 #: Below this many grains across the depth the continuum picture is doubtful (the mu(I) law and

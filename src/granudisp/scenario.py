@@ -37,7 +37,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter,
 from . import units
 from .checks import row_errors
 from .display import HEADER
-from .model import NUMERIC_FIELDS, Scene, SceneColumns, ScenarioError
+from .model import NUMERIC_FIELDS, RELEASES, RELEASES_SAID, Scene, SceneColumns, ScenarioError
 from .physics.diffusivity import MODEL_ONLY_PARAMETERS, MODELS, unused_parameter
 from .physics.profiles import NAMED_SHAPES, SHAPES, TableProfile
 from .ranges import Distribution, RangeError, UncertainScene, parse_range
@@ -98,10 +98,6 @@ class ProfileSection(_Strict):
     file: str | None = Field(None, description='profile table, e.g. "profile.csv"')
 
 
-#: Named releases across the depth (flow.release); a length is a release height z0 above the bed.
-RELEASES = ("uniform", "surface", "bed")
-#: The named releases as the messages list them.
-RELEASES_SAID = ", ".join(f'"{word}"' for word in RELEASES)
 
 
 def _release(value):
