@@ -24,6 +24,9 @@ Measured:
 7. Releases at one height on the graded flux-form bases (D diverging at the surface, alpha < 1;
    Savage–Dai with a floor) against the bases before, side by side: cost, and the variance
    against the moments' graded mesh.
+8. The residence time's depth-basis check: the working basis against the better one.
+9. The short-time kernel against converged series: CDF error in units of tau mu_1, variance
+   against the exact one, the grid's CDF at the flow's reach.
 
 The machine is shared: wall times are medians of repeats, with the load average printed.
 """
@@ -85,7 +88,9 @@ def section_cost(lines):
     for shape in SHAPES:
         for release in RELEASES:
             lay = dist.power_family_layer(*shape, release_s=release)  # as a caller gets it (with check basis)
-            if release is not None and shape[0] < 1.0 and shape[2] > 0.0:  # the graded flux-form basis, finer
+            if release is not None:  # the graded flux-form basis, finer: a Jacobi basis converges
+                # slowly on a point (80 and 120 functions differed by up to 2.4 sd at tau mu_1 = 1e-3,
+                # Pe = 1e4, where degrees 12 and 16 agree to 7e-8)
                 ref = dist._singular_point_layer(*shape, release, check=False, degrees=(12, 12))
             else:
                 ref = dist.power_family_layer(*shape, release_s=release, sizes=(80, 88), check=False)
@@ -115,10 +120,13 @@ def section_cost(lines):
                     lines.append(f"| {shape} | {release} | {tau_mu:g} | {Pe:g} | {D.method} | {D.terms} | "
                                  f"{seconds * 1e3:.0f} | {seconds_cdf * 1e3:.0f} | {D.quantile_error:.1e} | {q_error} | "
                                  f"{moment_error:.1e} |")
-    lines.append("\nThe actual error is against an 80-function basis at tolerance 1e-12 (finer than the bases "
-                 "the positions refine to: 48/56, and 56/64 for a release at one height; for Hwang–Hogg's "
-                 "release at the bed, alpha < 1, the graded flux-form basis of degree 12 instead of 8); "
-                 "where that reference does not converge either (Pe = 1e4, tau mu1 <= 0.03) it is a lower bound.")
+    lines.append("\nThe actual error is against a reference at tolerance 1e-12: for a uniform release an "
+                 "80-function basis (finer than the 48/56 the positions refine to), where it does not converge "
+                 "either (Pe = 1e4, tau mu1 <= 0.03) a lower bound; for a release at the bed the graded "
+                 "flux-form basis of degree 12 (the positions' is 8), which agrees with degree 16 to 1e-9 .. "
+                 "1e-5 sd (2e-6 .. 1e-5 at Pe = 1e4, tau mu1 = 0.03; measured at every row). Until 2026-12-21 "
+                 "the bed rows were measured against an 80-function Jacobi basis, which does not converge on a "
+                 "point: it put 'actual' errors of 2.4 and 0.3 sd on rows now 2e-6 and 1.4e-7 off.")
     load = os.getloadavg()[0]
     lines.append(f"\nPositions: median {statistics.median(times) * 1e3:.0f} ms CPU a scene, 90th percentile "
                  f"{np.percentile(times, 90) * 1e3:.0f} ms, max {max(times) * 1e3:.0f} ms; wall time (two threads, "
@@ -423,8 +431,44 @@ def section_rtd_basis(lines):
                  "not the basis, that sets the difference (the ratio means little there).\n")
 
 
+def section_kernel(lines):
+    lines.append("## 9. The short-time kernel against converged series (uniform release)\n")
+    lines.append("`concentration(..., method=\"shear-kernel\")` against a 48-function basis at tolerance 1e-12 "
+                 "(where that reference's own CDF error is below 0.05 tau mu1): the largest CDF difference on 401 "
+                 "points over the flow bounds, in units of tau mu1 (the kernel states 50 tau mu1, "
+                 "`KERNEL_ERROR_FACTOR`); its variance over the exact one; its grid's CDF at the flow's reach "
+                 "(what lies beyond it, the quantiles find by bracketing outwards).\n")
+    lines.append("| shape (alpha, c, b) | tau mu1 | Pe | reference CDF error | kernel CDF error / tau mu1 | "
+                 "variance / exact | grid-end F | CPU ms |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    worst = []
+    for shape in [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (0.8, 0.2, 0.8), (2.5, 0.0, 1.0), (0.5, 0.0, 1.0), (0.3, 0.0, 1.0)]:
+        lay = dist.power_family_layer(*shape, check=False)
+        ref_layer = dist.power_family_layer(*shape, sizes=(48, 56), check=False)
+        for tau_mu in (1e-5, 1e-4, 1e-3, 1e-2):
+            for Pe in (100.0, 1e3, 1e4):
+                tau = tau_mu / lay.mu1
+                X = np.linspace(*dist.flow_bounds(lay, Pe, tau), 401)
+                seconds, K = timed(lambda: dist.concentration(lay, Pe, tau, method="shear-kernel"), repeats=1)
+                R = dist.concentration(ref_layer, Pe, tau, tol=1e-12, method="modal")
+                exact = float(lay.model.variance(np.array([tau]), Pe)[0])
+                if R.error < 0.05 * tau_mu:
+                    error = float(np.max(np.abs(K.cdf_at(X) - R.cdf_at(X)))) / tau_mu
+                    worst.append(error)
+                    shown = f"{error:.2f}"
+                else:
+                    shown = "(reference unconverged)"
+                lines.append(f"| {shape} | {tau_mu:g} | {Pe:g} | {R.error:.0e} | {shown} | {K.variance / exact:.3g} | "
+                             f"{K.cdf[-1]:.6f} | {seconds * 1e3:.0f} |")
+    lines.append(f"\nLargest CDF error where the reference converged: {max(worst):.1f} tau mu1 over {len(worst)} "
+                 "scenes. Before the kernel took the depths its tracers sample (2026-12-21; the same run's scenes, "
+                 "the code before alongside): the same errors within 0.6 tau mu1 except Savage–Dai alpha = 0.5 at "
+                 "1e-5, Pe = 1e4 (46 -> 31) and 1e-4, Pe = 100 (5.2 -> 2.2); variances up to 3.5e10 times the "
+                 "exact one for alpha = 0.3 and 1.4e4 for 0.5 (now 0.9 .. 1.7), grid-end F down to 0.974.\n")
+
+
 SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods,
-            section_fixed_time, section_point_bases, section_rtd_basis)
+            section_fixed_time, section_point_bases, section_rtd_basis, section_kernel)
 
 if __name__ == "__main__":
     import sys

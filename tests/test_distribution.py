@@ -704,7 +704,7 @@ def test_arrival_moments_are_the_exact_integrals_of_the_series():
 def test_kernel_position_error_is_in_standard_deviations_and_bounds_the_error(shape, Pe):
     # At tau mu_1 = 1e-5 the kernel's positions were 7e-4 to 1e-3 sd off (against a converged
     # 48-function series) while it reported its CDF error, 1e-5, as theirs. Its CDF error is now
-    # 50 tau mu_1 (measured up to 47) and the positions' that over density x sd. For positions
+    # 50 tau mu_1 (measured up to 34) and the positions' that over density x sd. For positions
     # the series is tried first, and here it settles, far better than the kernel.
     Q3 = np.array([0.05, 0.5, 0.95])
     lay = layer(shape)
@@ -1113,3 +1113,52 @@ def test_a_converged_position_is_not_sent_back_to_bisect(monkeypatch):
     D = dist.concentration(lay, 100.0, 1.0 / lay.mu1, at=Q)
     assert len(evaluations) >= 3 and max(evaluations) <= 8, evaluations
     assert np.max(np.abs(D.cdf_at(D.quantile(Q)) - Q)) < 1e-12
+
+
+@pytest.mark.parametrize("shape, tau_mu", [((0.5, 0.0, 1.0), 1e-4), ((0.5, 0.0, 1.0), 1e-3), ((0.3, 0.0, 1.0), 1e-3)])
+def test_kernel_stays_bounded_where_D_diverges_at_the_surface(shape, tau_mu):
+    """Savage–Dai alpha < 1: D and dv/dz diverge at the surface, and the kernel's Gaussians
+    there had the local Dt(s) of a depth its tracers leave at once: a variance 140 to 3e9 times
+    the exact one at these scenes (Pe = 1e4), mass past the flow's reach. With the depths a tracer
+    samples (_excursion) its variance is within 0.89 .. 1.25 of the exact one over tau mu_1 = 1e-5
+    .. 1e-3, Pe = 1e2 .. 1e4, alpha = 0.3 and 0.5 (the kernel misses the wall reflection and the
+    tau^3 term): 0.75 .. 1.35 allows for that."""
+    lay = layer(shape, check=False)
+    Pe = 1e4
+    tau = tau_at(lay, tau_mu)
+    K = dist.concentration(lay, Pe, tau, method="shear-kernel")
+    exact = float(lay.model.variance(np.array([tau]), Pe)[0])
+    assert 0.75 < K.variance / exact < 1.35
+    # the mass the flow cannot carry (past the surface speed by more than the axial tails) stays
+    # within the kernel's stated CDF error
+    assert 1.0 - K.cdf[-1] < K.error
+
+
+def test_kernel_parts_are_the_local_expansion_in_the_interior():
+    """Away from the walls the bounded widths (_excursion) are the local expansion's, ``2 Dt tau +
+    (2/3) Pe^2 Dt w'^2 tau^3`` and the Ito drift, to O(delta^2) = O(tau): at tau = 1e-9 the
+    relative difference is ~1e-8 (1e-6 allows for the drift's cap and the profile's curvature)."""
+    profile = dist.power_family_layer(0.5, 0.2, 0.8, check=False).profile
+    s, tau, Pe = np.array([0.2, 0.5, 0.8]), 1e-9, 1e6
+    mean, sd = dist._kernel_parts(profile, Pe, tau, s)
+    Dt, dw = profile.Dt(s), profile.dw(s)
+    local_var = 2.0 * Dt * tau + (2.0 / 3.0) * Pe**2 * Dt * dw**2 * tau**3
+    local_mean = Pe * (tau * profile.w(s) + 0.5 * tau**2 * profile.drift(s))
+    np.testing.assert_allclose(sd**2, local_var, rtol=1e-6)
+    np.testing.assert_allclose(mean, local_mean, rtol=1e-6)
+
+
+def test_positions_beyond_the_grid_are_found_not_clipped_to_it():
+    """The short-time kernel's Gaussians can reach past the flow bounds that make its grid (at
+    Pe = 1e4, tau mu_1 = 0.01 the grid's CDF ends near 0.99 for alpha = 0.5). A position above
+    the grid's last CDF value came back as the grid's end (F - q of 1e-3 .. 1e-2, unsaid); it is
+    now bracketed outwards on the exact CDF: F(X_q) = q to 1e-12, at either end."""
+    lay = layer((0.5, 0.0, 1.0), check=False)
+    K = dist.concentration(lay, 1e4, tau_at(lay, 1e-2), method="shear-kernel")
+    top = 0.5 * (K.cdf[-1] + 1.0)
+    assert K.cdf[-1] < 1.0 - 1e-4  # the scene still shows it
+    bottom = 0.5 * K.cdf[0] if K.cdf[0] > 0.0 else 1e-300
+    q = np.array([bottom, 0.5, top])
+    x = K.quantile(q)
+    assert x[2] > K.X[-1]
+    np.testing.assert_allclose(K.cdf_at(x), q, rtol=1e-12, atol=1e-12)

@@ -68,13 +68,15 @@ costs no eigendecomposition. Where the needed wavenumbers reach its radius (larg
 *Short-time kernel* (``method = "shear-kernel"``, uniform release on the power family). Each
 tracer stays near its depth; its position is a Gaussian with mean ``Pe (tau w + tau^2/2 (Dt
 w')')`` (Ito drift of w along the depth walk) and variance ``2 Dt tau + (2/3) Pe^2 Dt w'^2
-tau^3`` (axial diffusion, and shear acting on the depth excursion), so cbar is the pure-shear
+tau^3`` (axial diffusion, and shear acting on the depth excursion; both taken over the depths a
+tracer samples, :func:`_excursion`, so that they stay bounded where D or w' diverges at the
+surface), so cbar is the pure-shear
 distribution of ``Pe tau w(s)`` over the release smoothed by these kernels: ``F(X) = int_0^1
 Phi((X - m(s))/sigma(s)) ds``, integrated on panels graded about the depth ``s*`` where
 ``Pe tau w(s*) = X``. It reproduces ``Pe^2 tau^2 <w^2> + 2 <Dt> tau`` but not the tau^3 term of
 the exact variance: it ignores the reflection at the walls (its Ito drift integrates to
 ``[Dt w']`` at the ends instead of 0), an O(tau) effect. Measured against converged series
-(:data:`KERNEL_ERROR_FACTOR`): CDF error 0.0 to 47 ``tau mu_1``, and it reports 50 ``tau mu_1``.
+(:data:`KERNEL_ERROR_FACTOR`): CDF error 0.0 to 34 ``tau mu_1``, and it reports 50 ``tau mu_1``.
 Sharp fronts are exact in it, so it gets better as Pe grows, where the series needs most terms.
 
 Which treatment where (``concentration`` chooses; ``Distribution.method`` and ``.error`` say)
@@ -171,6 +173,9 @@ QUANTILE_TOL = 1e-7
 #: of the grid spacing it started from or four roundings of the position (where bisection got in
 #: 50-60 halvings), or after QUANTILE_STEPS steps.
 QUANTILE_WIDTH, QUANTILE_STEPS = 1e-15, 60
+#: Outward steps (each twice the last, from the grid's span) that look for a position beyond the
+#: grid (:meth:`Distribution._beyond_the_grid`): 2^40 spans.
+BEYOND_STEPS = 40
 EPS = float(np.finfo(float).eps)
 #: Default tolerance of F for the residence-time curve (its window spans many spreads, so the
 #: series needs more terms; 1e-7 keeps the arrival-time percentiles to ~1e-6 of the spread).
@@ -290,6 +295,14 @@ class _PowerProfile:
 
     def Dt(self, s):
         return self.c + self.b * np.power(s, self.alpha - 1.0)
+
+    def mean_Dt(self, lo, hi):
+        """The average of Dt over [lo, hi] (0 <= lo < hi <= 1), in closed form; ``hi^a - lo^a`` as
+        ``lo^a expm1(a log1p(width/lo))`` so that a narrow interval keeps its digits."""
+        a, width = self.alpha, hi - lo
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rise = np.where(lo > 0.0, np.power(lo, a) * np.expm1(a * np.log1p(width / lo)), np.power(hi, a))
+        return self.c + self.b * rise / (a * width)
 
     def drift(self, s):
         """``d/ds (Dt dw/ds)``."""
@@ -1044,10 +1057,11 @@ class Distribution:
         i = np.clip(np.searchsorted(self.cdf, q), 1, self.X.size - 1)
         # the grid CDF is exact at the nodes, so the root lies in [lo, hi] unless the CDF ripples
         lo, hi = self.X[i - 1].copy(), self.X[i].copy()
-        f_lo = self.cdf[i - 1] - q
+        F_lo, F_hi = self.cdf[i - 1].copy(), self.cdf[i].copy()
+        self._beyond_the_grid(q, lo, hi, F_lo, F_hi)
+        f_lo = F_lo - q
         with np.errstate(divide="ignore", invalid="ignore"):
-            x = np.where(self.cdf[i] > self.cdf[i - 1], lo - f_lo * (hi - lo) / (self.cdf[i] - self.cdf[i - 1]),
-                         0.5 * (lo + hi))
+            x = np.where(F_hi > F_lo, lo - f_lo * (hi - lo) / (F_hi - F_lo), 0.5 * (lo + hi))
         x = np.clip(x, lo, hi)
         resolution = np.maximum(QUANTILE_WIDTH * (hi - lo), 4.0 * EPS * np.abs(x))
         for _ in range(QUANTILE_STEPS):
@@ -1068,6 +1082,27 @@ class Distribution:
             if np.all(done):
                 break
         return x
+
+    def _beyond_the_grid(self, q, lo, hi, F_lo, F_hi):
+        """Brackets (in place) the positions whose q lies beyond the grid's CDF at either end:
+        outwards in steps of the grid's span, doubling, on the exact CDF. The grid holds the flow's
+        reach; the short-time kernel's Gaussians can reach past it (found: Savage–Dai alpha = 0.5,
+        uniform, Pe = 1e4, tau mu_1 = 1e-3, where the grid's CDF ended at 0.9954 and positions
+        above it came back as the grid's end, F - q = 4.6e-3, unsaid)."""
+        span = float(self.X[-1] - self.X[0])
+        for j in np.flatnonzero((q > self.cdf[-1]) | (q < self.cdf[0])):
+            up = q[j] > self.cdf[-1]
+            edge, F_edge = (self.X[-1], self.cdf[-1]) if up else (self.X[0], self.cdf[0])
+            step = span
+            for _ in range(BEYOND_STEPS):
+                far = edge + step if up else edge - step
+                F_far = float(self._cdf(np.array([far]))[0])
+                if (F_far >= q[j]) if up else (F_far <= q[j]):
+                    break
+                edge, F_edge, step = far, F_far, 2.0 * step
+            else:  # no bracket: left at the grid's end, as before
+                continue
+            lo[j], hi[j], F_lo[j], F_hi[j] = (edge, far, F_edge, F_far) if up else (far, edge, F_far, F_edge)
 
 
 def flow_bounds(layer: Layer, Pe: float, tau: float):
@@ -1305,9 +1340,10 @@ ROUGH_SAFETY = 2.0
 
 # ------------------------------------------------------------------------ short-time kernel
 #: The kernel's CDF error in units of tau mu_1. Measured against converged series (48 functions,
-#: tolerance 1e-12) over six power-family shapes, tau mu_1 from 1e-5 to 1e-2, Pe from 1e2 to 1e4:
-#: 0.0 to 47 tau mu_1, the largest for Savage–Dai alpha = 0.5 (D diverges at the surface) at large
-#: Pe, 24 for Bagnold at Pe = 100 (axial diffusion), mostly 0.1 to 10.
+#: tolerance 1e-12) over six power-family shapes, tau mu_1 from 1e-5 to 1e-2, Pe from 1e2 to 1e4
+#: (benchmarks/results/distribution.md, section 9): 0.0 to 34 tau mu_1, the largest for Savage–Dai
+#: alpha = 0.5 (D diverges at the surface) at large Pe, 24 for Bagnold at Pe = 100 (axial
+#: diffusion), mostly 0.1 to 10 (before :func:`_excursion`, up to 46).
 KERNEL_ERROR_FACTOR = 50.0
 #: Graded panels about the split depth: ratio and count per side, Gauss–Legendre points each.
 KERNEL_RATIO, KERNEL_PANELS, KERNEL_POINTS = 0.3, 18, 10
@@ -1316,19 +1352,31 @@ KERNEL_RATIO, KERNEL_PANELS, KERNEL_POINTS = 0.3, 18, 10
 KERNEL_SURFACE = 1e-12
 
 
+def _excursion(profile, tau, s):
+    """The depths a tracer from s samples over tau: ``s -+ sqrt(2 Dt(s) tau)``, clipped to [0, 1].
+    Next to a surface where D diverges (alpha < 1) ``Dt(s)`` is unbounded, and so was the kernel
+    that used it (Savage–Dai alpha = 0.5, Pe = 1e4, tau mu_1 = 1e-3: a variance of 358 h^2 against
+    the exact 0.25, 0.5 % of its mass beyond the flow's reach); over the clipped interval the
+    averages are finite. Solving ``delta^2 = 2 <Dt> tau`` self-consistently instead (4 and 8
+    fixed-point steps) changed the kernel's CDF error by at most 0.6 tau mu_1 (of 0.1 .. 34) over 40
+    scenes, for 2-3 times the time (the table in :data:`KERNEL_ERROR_FACTOR`)."""
+    delta = np.sqrt(2.0 * profile.Dt(s) * tau)
+    return np.maximum(s - delta, 0.0), np.minimum(s + delta, 1.0)
+
+
 def _kernel_parts(profile, Pe, tau, s):
     """Mean and standard deviation of a tracer's position after tau from depth s (moving frame),
-    to second order in tau (see the module docstring); the Ito drift term is capped at the shear
-    displacement of a one-sigma depth excursion, where the expansion stops holding (next to a
-    surface where D vanishes or diverges)."""
-    Dt = profile.Dt(s)
-    dw = profile.dw(s)
-    excursion = np.sqrt(2.0 * Dt * tau)
-    drift = 0.5 * tau**2 * profile.drift(s)
-    cap = tau * np.abs(dw) * excursion
-    drift = np.clip(drift, -cap, cap)
+    to second order in tau (see the module docstring), written with the depths the tracer samples
+    (:func:`_excursion`) so that they stay bounded where the expansion stops holding (next to a
+    surface where D vanishes or diverges): the axial diffusivity is Dt averaged over them, the
+    shear's spread ``|w'| delta`` is half the range of w over them, and the Ito drift term is capped
+    at that spread's displacement. In the interior these are the local expansion's to O(delta^2)."""
+    lo, hi = _excursion(profile, tau, s)
+    spread = 0.5 * (profile.w(lo) - profile.w(hi))  # w decreases with s
+    drift = np.clip(0.5 * tau**2 * profile.drift(s), -tau * spread, tau * spread)
     mean = Pe * (tau * profile.w(s) + drift)
-    var = 2.0 * Dt * tau + (2.0 / 3.0) * Pe**2 * Dt * dw**2 * tau**3
+    # 2 Dt tau + (2/3) Pe^2 Dt w'^2 tau^3 in the interior, where spread = |w'| sqrt(2 Dt tau)
+    var = 2.0 * profile.mean_Dt(lo, hi) * tau + (Pe * tau * spread) ** 2 / 3.0
     return mean, np.sqrt(var)
 
 
@@ -1415,14 +1463,14 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     if method == "shear-kernel":
         if not kernel_possible:
             raise ValueError("the short-time kernel needs a power-family layer and a uniform release")
-        return _with_kernel_error(_kernel(layer, Pe, tau, points), at)
+        return _with_kernel_error(_kernel(layer, Pe, tau, points), at, layer)
     # at small times the basis itself may be too coarse for the oscillations across the depth,
     # which the truncation estimate cannot see: compare with the check basis there
     check = check or tau * layer.mu1 < CHECK_BELOW
     best = _modal(layer, Pe, tau, points, tol, check, at)
     judged = best.error if at is None else best.quantile_error
     if automatic and kernel_possible and judged > FALLBACK_ERROR and tau * layer.mu1 < FALLBACK_BELOW:
-        kernel = _with_kernel_error(_kernel(layer, Pe, tau, points), at)
+        kernel = _with_kernel_error(_kernel(layer, Pe, tau, points), at, layer)
         kernel_judged = kernel.error if at is None else kernel.quantile_error
         if kernel_judged < judged:
             best, judged = kernel, kernel_judged
@@ -1453,13 +1501,16 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     return best
 
 
-def _with_kernel_error(kernel: Distribution, at) -> Distribution:
-    """The kernel with the error of the positions ``at`` (standard deviations): its CDF error
-    over the density there (times the standard deviation)."""
+def _with_kernel_error(kernel: Distribution, at, layer: Layer) -> Distribution:
+    """The kernel with the error of the positions ``at`` (standard deviations, the exact one of
+    the layer's moments, as the series' are: the kernel's own was 37 times too large at Savage–Dai
+    alpha = 0.5 before :func:`_excursion`, which made its estimate that much too small): its CDF
+    error over the density there (times the standard deviation)."""
     if at is None:
         return kernel
     found = kernel.quantile(at)
-    floor = float(np.min(np.interp(found, kernel.X, kernel.density))) * math.sqrt(kernel.variance)
+    variance = float(layer.model.variance(np.array([kernel.tau]), kernel.Pe)[0])
+    floor = float(np.min(np.interp(found, kernel.X, kernel.density))) * math.sqrt(max(variance, 0.0))
     return replace(kernel, quantile_error=kernel.error / floor if floor > 0.0 else math.inf)
 
 
