@@ -204,9 +204,10 @@ def json_text(results: list[Result]) -> str:
 
 def print_table(result: Result, console, verbose: bool = False) -> None:
     """Print one result as a rich table, then the regime and warnings in words."""
+    from rich.markup import escape
     from rich.table import Table
 
-    title = f"{result.scenario}" + (f"  ({result.kind})" if result.kind else "")
+    title = escape(f"{result.scenario}" + (f"  ({result.kind})" if result.kind else ""))
     table = Table(title=title, title_justify="left", show_header=True, header_style="bold")
     table.add_column("quantity")
     table.add_column("symbol", justify="center")
@@ -242,19 +243,20 @@ def print_table(result: Result, console, verbose: bool = False) -> None:
     else:
         console.print("No runout length given (flow.length): no time scales, regime or width at the runout.")
     for warning in result.warnings:
-        console.print(f"[yellow]warning:[/yellow] {warning}")
+        console.print(f"[yellow]warning:[/yellow] {escape(warning)}")
     if verbose:
         for step in result.steps:
-            console.print(f"[dim]step: {step}[/dim]")
+            console.print(f"[dim]step: {escape(step)}[/dim]")
 
 
 # ------------------------------------------------------------------------------- verify
 def print_verify(report, console) -> bool:
     """Print a :class:`~granudisp.verify.VerifyReport` as a rich table; return whether every
     engine value lies inside the particles' 95 % confidence interval."""
+    from rich.markup import escape
     from rich.table import Table
 
-    table = Table(title=f"{report.scenario}: particle check", title_justify="left", header_style="bold")
+    table = Table(title=escape(f"{report.scenario}: particle check"), title_justify="left", header_style="bold")
     table.add_column("quantity")
     table.add_column("engine", justify="right")
     table.add_column("particles (95 % interval)", justify="right")

@@ -579,6 +579,8 @@ def json_text(results: list[UncertaintyResult]) -> str:
 
 def print_table(result: UncertaintyResult, console) -> None:
     """Inputs, bands, regime shares and drivers as rich tables, then the warnings in words."""
+    from rich.markup import escape
+
     _print_inputs(result, console)
     _print_bands(result, console)
     _print_shares(result, console)
@@ -587,14 +589,16 @@ def print_table(result: UncertaintyResult, console) -> None:
     if result.sobol:
         _print_sobol(result, console)
     for warning in result.warnings:
-        console.print(f"[yellow]warning:[/yellow] {warning}")
+        console.print(f"[yellow]warning:[/yellow] {escape(warning)}")
 
 
 def _print_inputs(result: UncertaintyResult, console) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     title = f"{result.scenario}" + (f"  ({result.kind})" if result.kind else "")
     title += f": {result.samples} samples, seed {result.seed}"
+    title = escape(title)
     inputs = Table(title=title, title_justify="left", header_style="bold")
     inputs.add_column("uncertain input")
     inputs.add_column("distribution")
@@ -608,6 +612,7 @@ def _print_inputs(result: UncertaintyResult, console) -> None:
 
 
 def _print_bands(result: UncertaintyResult, console) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     from .report import readable
@@ -634,7 +639,7 @@ def _print_bands(result: UncertaintyResult, console) -> None:
         bands.add_row(label, band.symbol, *(readable(v, band.unit) for v in (band.median, band.p05, band.p95)))
     console.print(bands)
     for note in notes:
-        console.print(f"  {note}")
+        console.print(f"  {escape(note)}")
 
 
 def _print_shares(result: UncertaintyResult, console) -> None:
@@ -648,6 +653,7 @@ def _print_shares(result: UncertaintyResult, console) -> None:
 
 
 def _print_drivers(result: UncertaintyResult, console) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     drivers = Table(title="What drives the spread (Spearman rank correlation, −1 to 1)", title_justify="left",
@@ -668,6 +674,7 @@ def _print_drivers(result: UncertaintyResult, console) -> None:
 
 
 def _print_sobol(result: UncertaintyResult, console) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     sobol = Table(title="Share of the variance of ln(quantity) (Sobol: first-order S1, total ST, ± 95 %)",

@@ -71,11 +71,13 @@ def design(scenario, vary, target, fmt, output, search_range, no_distribution, m
     value = readable(answer.value, answer.unit) if answer.unit else f"{answer.value:.6g}"
     if vary == "flow.incline":
         value = f"{answer.value * 180 / 3.141592653589793:.4g}°"
+    from rich.markup import escape
+
     with console_for(output, highlight=False) as console:
         console.print(f"{answer.extreme} {vary} meeting {answer.target.words}: [bold]{value}[/bold] "
                       f"({answer.evaluations} engine rows)")
         for note in answer.notes:
-            console.print(f"note: {note}")
+            console.print(f"note: {escape(note)}")
         report.print_table(answer.result, console)
 
 

@@ -78,12 +78,13 @@ def fit(scenario, data, parameters, time, fmt, output, curve_path, plot_path):
 
 
 def _print(result, output) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     from ..display import readable
 
     d = result.data
-    table = Table(title=f"{result.scene.name}: fit to {d.source} ({d.kind}, {result.points} points)",
+    table = Table(title=escape(f"{result.scene.name}: fit to {d.source} ({d.kind}, {result.points} points)"),
                   title_justify="left", header_style="bold")
     for name, justify in (("parameter", "left"), ("value", "right"), ("95 % interval", "right")):
         table.add_column(name, justify=justify)
@@ -100,4 +101,4 @@ def _print(result, output) -> None:
                       + (f" (t_adv/t_mix = {result.mixing_ratio:.3g})" if result.mixing_ratio else "")
                       + f"; {result.evaluations} engine evaluations")
         for warning in result.warnings:
-            console.print(f"[yellow]warning:[/yellow] {warning}")
+            console.print(f"[yellow]warning:[/yellow] {escape(warning)}")

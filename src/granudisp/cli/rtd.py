@@ -119,11 +119,12 @@ def _json(result, summary, warnings, t, E, F) -> str:
 
 
 def _print(result, summary, warnings, output) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     from ..display import readable
 
-    table = Table(title=f"{result.scenario}: residence-time curve at x = {readable(result.length, 'm')}",
+    table = Table(title=escape(f"{result.scenario}: residence-time curve at x = {readable(result.length, 'm')}"),
                   title_justify="left", header_style="bold")
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -134,4 +135,4 @@ def _print(result, summary, warnings, output) -> None:
         console.print(table)
         console.print(CURVE_WORDS)
         for warning in warnings:
-            console.print(f"[yellow]warning:[/yellow] {warning}")
+            console.print(f"[yellow]warning:[/yellow] {escape(warning)}")
