@@ -466,7 +466,11 @@ REFINE_CASES = [((1.5, 0.0, 1.0), 1.0, 1e-3, 100.0, 1e-6), ((1.5, 0.2, 0.8), 1.0
 
 
 @pytest.mark.parametrize("shape, release, tau_mu, Pe, within", REFINE_CASES)
-def test_positions_refine_the_depth_basis_where_it_is_too_coarse(shape, release, tau_mu, Pe, within):
+def test_positions_refine_the_depth_basis_where_it_is_too_coarse(shape, release, tau_mu, Pe, within, monkeypatch):
+    # The finer Jacobi step on its own: both releases here are still rough (_rough), which now sends
+    # them to the graded basis first (test_a_rough_point_release_takes_the_graded_basis_from_the_
+    # warning_level); that rule is off in this test.
+    monkeypatch.setattr(dist, "ROUGH_REFINE_ABOVE", math.inf)
     # Where the default bases' positions are estimated worse than REFINE_ABOVE (1e-4 sd), the
     # finer bases (REFINED_SIZES) are used. Measured against an 80/88-function reference, surface
     # releases at Pe = 100, tau mu_1 = 1e-3: Bagnold 2.2e-5 -> 6e-8 sd (estimates 3.1e-4 ->
@@ -1162,3 +1166,22 @@ def test_positions_beyond_the_grid_are_found_not_clipped_to_it():
     x = K.quantile(q)
     assert x[2] > K.X[-1]
     np.testing.assert_allclose(K.cdf_at(x), q, rtol=1e-12, atol=1e-12)
+
+
+def test_a_rough_point_release_takes_the_graded_basis_from_the_warning_level():
+    """Couette, released at the bed, tau mu_1 = 1e-5, Pe = 100: the Jacobi bases do not converge
+    on the point that early (32 to 120 functions all 5e-5 .. 8.5e-5 sd off a degree-16 graded
+    reference), and the 32/40 difference stated 3.0e-5 sd for an error of 8.5e-5. A rough release
+    whose estimate is above the warning level now takes the graded basis: measured 1.2e-8 sd off,
+    stated 1.7e-7. Asserted: the estimate bounds the error against the reference (degrees 12 and
+    16 agree to 2e-9 sd here), and both are below the warning level (1e-6 sd)."""
+    Q3 = np.array([0.05, 0.5, 0.95])
+    lay = layer((1.0, 1.0, 0.0), release=1.0)
+    Pe, tau = 100.0, tau_at(lay, 1e-5)
+    assert dist._rough(lay, tau)
+    found = dist.concentration(lay, Pe, tau, at=Q3)
+    reference = dist._singular_point_layer(1.0, 1.0, 0.0, 1.0, check=False, degrees=(16, 16))
+    exact = dist.concentration(reference, Pe, tau, tol=1e-12, method="modal").quantile(Q3)
+    sd = math.sqrt(float(reference.model.variance(np.array([tau]), Pe)[0]))
+    actual = float(np.max(np.abs(found.quantile(Q3) - exact))) / sd
+    assert actual <= found.quantile_error < dist.ROUGH_REFINE_ABOVE

@@ -95,10 +95,15 @@ Measured in benchmarks/results/distribution.md (percentile errors in units of th
   depth basis is checked at every time (:func:`_checked_positions` before ``tau mu_1 = 40``,
   :func:`_moment_gap` after: up to 2e-3 sd off measured for Savage–Dai alpha = 0.5 at
   ``tau mu_1 = 0.3``, 1e-7 still at 10, where this rule checks nothing);
-* a release at one height: the series only. At Pe = 100: 1e-6 at ``tau mu_1 = 0.03``, 1e-4 at
-  1e-3, 1e-3 at 1e-5 (a point is not smooth in any basis, and the check underestimates by up to
-  1.7x there even with :data:`ROUGH_SAFETY`); at Pe = 1e4 the series fails below
-  ``tau mu_1 ~ 0.3`` and says so (``error`` of order 1 and more). From ``tau mu_1 = 0.3`` on it is converged at both Pe (1e-6 .. 1e-10);
+* a release at one height: the series only, on the Jacobi bases, and for positions on the graded
+  flux-form basis where their estimate shows (above :data:`REFINE_ABOVE`, or above the warning
+  level while the release is still rough, :func:`_rough`): a point is not smooth in any basis,
+  and early on the Jacobi ones do not converge on it. Measured against the graded basis of
+  degree 16 (bed and surface releases, four shapes, ``tau mu_1 = 1e-5 .. 1e-2``, Pe = 1e2 ..
+  1e4, 84 scenes): every estimate at or above the actual error, which is 1e-11 .. 2.7e-5 sd;
+  the whole CDF (no ``at``) stays on the Jacobi basis and at Pe = 1e4 fails below ``tau mu_1
+  ~ 0.3``, saying so (``error`` of order 1 and more). From ``tau mu_1 = 0.3`` on it is
+  converged at both Pe (1e-6 .. 1e-10);
 * a release at one height where D diverges at the surface (power family, alpha < 1): the
   flux-form finite-element basis (:func:`_singular_point_layer`) instead of the Jacobi one,
   whose series' variance was off by 1e-2 to 1e19 there; variances to 1e-5 of the moments'
@@ -219,6 +224,9 @@ REFINED_SIZES = {"uniform": (48, 56), "point": (56, 64)}
 #: removed warnings (the pipeline warns above 1e-6, model.DISTRIBUTION_WARN_ERROR), at 1.5 times
 #: the median time and 2-4 times the scene's (scenarios/chute.toml: 5.7 -> 10 s for 1e-5 -> 1e-8).
 REFINE_ABOVE = 1e-4
+#: A rough release at one height (:func:`_rough`) whose positions' estimate is above this (the
+#: pipeline's warning level, model.DISTRIBUTION_WARN_ERROR) takes the graded flux-form basis.
+ROUGH_REFINE_ABOVE = 1e-6
 TABLE_DEGREES = {"uniform": (3, 4), "point": (7, 8)}
 #: Macro elements of a table's basis for the distribution (table_modes.element_edges): at most
 #: 1/12 wide, growing twice as fast from the ends as the moments' (grading 1, not 0.5). Measured on
@@ -1292,9 +1300,15 @@ def _mending_safety(layer: Layer, tau: float) -> float:
     arrivals'): :data:`BASIS_SAFETY`, and :data:`ROUGH_SAFETY` too for a release at one height not
     yet smoothed at the check basis's own scale (mode N/2 not decayed: the bases converge like
     N^-1 there, not N^-2)."""
-    modes = layer.check.rates.size
-    rough = layer.release_s is not None and tau * float(layer.check.rates[modes // 2]) < 1.0
-    return BASIS_SAFETY * layer.basis_safety * (ROUGH_SAFETY if rough else 1.0)
+    return BASIS_SAFETY * layer.basis_safety * (ROUGH_SAFETY if _rough(layer, tau) else 1.0)
+
+
+def _rough(layer: Layer, tau: float) -> bool:
+    """A release at one height not yet smoothed by depth diffusion at the check basis's own scale
+    (its mode N/2 not decayed by tau)."""
+    if layer.release_s is None or layer.check is None:
+        return False
+    return tau * float(layer.check.rates[layer.check.rates.size // 2]) < 1.0
 
 
 def _mixed_basis_error(layer: Layer, Pe: float, tau: float) -> float:
@@ -1474,7 +1488,12 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
         kernel_judged = kernel.error if at is None else kernel.quantile_error
         if kernel_judged < judged:
             best, judged = kernel, kernel_judged
-    if automatic and at is not None and judged > REFINE_ABOVE and layer.finer is not None:
+    # a rough release at one height (_rough) goes to the graded basis from the warning level on, and
+    # without the finer Jacobi step: on a point the Jacobi bases do not converge that early, and
+    # their difference is no estimate (Couette, a bed release, tau mu_1 = 1e-5, Pe = 100: 32 to 120
+    # functions all 5e-5 .. 8.5e-5 sd off, the 32/40 estimate 3.0e-5; the graded basis 1.2e-8 off)
+    graded_first = layer.graded is not None and judged > ROUGH_REFINE_ABOVE and _rough(layer, tau)
+    if automatic and at is not None and judged > REFINE_ABOVE and layer.finer is not None and not graded_first:
         # the positions may be off where it shows (REFINE_ABOVE): mostly the depth basis (large Pe
         # before mixing, a release at one height), so the same on finer bases. Their series is taken
         # (a finer basis is the better one even where its estimate is not smaller: measured, a
@@ -1486,7 +1505,7 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
             return best  # the coarse answer, with its (large) estimate
         if (best.method == "modal" and math.isfinite(refined.quantile_error)) or refined.quantile_error < judged:
             best, judged = refined, refined.quantile_error
-    if automatic and at is not None and judged > REFINE_ABOVE and layer.graded is not None:
+    if automatic and at is not None and layer.graded is not None and (judged > REFINE_ABOVE or graded_first):
         # a release at one height still off where it shows: the graded flux-form basis, taken
         # where its estimate is smaller. Measured on the 11 bed releases of bench_distribution
         # section 1 that stayed above REFINE_ABOVE (Bagnold, Couette, alpha = 2.5; tau mu_1 = 1e-5
