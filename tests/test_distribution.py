@@ -1185,3 +1185,19 @@ def test_a_rough_point_release_takes_the_graded_basis_from_the_warning_level():
     sd = math.sqrt(float(reference.model.variance(np.array([tau]), Pe)[0]))
     actual = float(np.max(np.abs(found.quantile(Q3) - exact))) / sd
     assert actual <= found.quantile_error < dist.ROUGH_REFINE_ABOVE
+
+
+def test_a_finer_basis_that_fails_still_hands_over_to_the_graded_one(monkeypatch):
+    """Bagnold, released at the surface, tau mu_1 = 1e-3, Pe = 1e4: the default bases' estimate is
+    780 sd, and the finer Jacobi bases cannot carry the release (their variance is not positive).
+    That failure returned the coarse answer without trying the graded basis (7.2 sd off the
+    degree-16 graded reference); the graded one states 2.4e-6 sd and is 2.3e-10 off. Tested with
+    the rough rule off, which otherwise skips the finer step here."""
+    monkeypatch.setattr(dist, "ROUGH_REFINE_ABOVE", math.inf)
+    Q3 = np.array([0.05, 0.5, 0.95])
+    lay = layer((1.5, 0.0, 1.0), release=0.0)
+    tau = tau_at(lay, 1e-3)
+    with pytest.raises(ValueError):
+        dist.concentration(lay.finer(), 1e4, tau, at=Q3)
+    found = dist.concentration(lay, 1e4, tau, at=Q3)
+    assert found.quantile_error < dist.REFINE_ABOVE

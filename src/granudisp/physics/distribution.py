@@ -1502,8 +1502,11 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
         try:
             refined = concentration(layer.finer(), Pe, tau, points, tol, check, method, at)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-            return best  # the coarse answer, with its (large) estimate
-        if (best.method == "modal" and math.isfinite(refined.quantile_error)) or refined.quantile_error < judged:
+            refined = None  # the coarse answer stays, with its (large) estimate, and the graded
+            # basis below is still tried (returning here had skipped it: a Bagnold surface release
+            # at tau mu_1 = 1e-3, Pe = 1e4 came back 7.2 sd off, stated 780)
+        if refined is not None and ((best.method == "modal" and math.isfinite(refined.quantile_error))
+                                    or refined.quantile_error < judged):
             best, judged = refined, refined.quantile_error
     if automatic and at is not None and layer.graded is not None and (judged > REFINE_ABOVE or graded_first):
         # a release at one height still off where it shows: the graded flux-form basis, taken
