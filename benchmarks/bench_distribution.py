@@ -461,10 +461,11 @@ def section_kernel(lines):
                 lines.append(f"| {shape} | {tau_mu:g} | {Pe:g} | {R.error:.0e} | {shown} | {K.variance / exact:.3g} | "
                              f"{K.cdf[-1]:.6f} | {seconds * 1e3:.0f} |")
     lines.append(f"\nLargest CDF error where the reference converged: {max(worst):.1f} tau mu1 over {len(worst)} "
-                 "scenes. Before the kernel took the depths its tracers sample (2026-12-21; the same run's scenes, "
-                 "the code before alongside): the same errors within 0.6 tau mu1 except Savage–Dai alpha = 0.5 at "
-                 "1e-5, Pe = 1e4 (46 -> 31) and 1e-4, Pe = 100 (5.2 -> 2.2); variances up to 3.5e10 times the "
-                 "exact one for alpha = 0.3 and 1.4e4 for 0.5 (now 0.9 .. 1.7), grid-end F down to 0.974.\n")
+                 "scenes. Before the kernel took the depths its tracers sample (2026-12-21, the same scenes, the code "
+                 "before run against the same references): the largest error was 46 tau mu1 (Savage–Dai alpha = 0.5, "
+                 "tau mu1 = 1e-5, Pe = 1e4, now 34); over the 53 scenes the errors moved by -12.7 .. +1.3 tau mu1 "
+                 "(alpha = 0.3 at 1e-3, Pe = 1e4: 21.8 -> 23.1); variances were up to 3.5e10 times the exact one "
+                 "for alpha = 0.3 and 1.4e4 for 0.5 (now 0.9 .. 1.8), and the grid-end F down to 0.974.\n")
 
 
 SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods,

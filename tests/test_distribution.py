@@ -708,7 +708,7 @@ def test_arrival_moments_are_the_exact_integrals_of_the_series():
 def test_kernel_position_error_is_in_standard_deviations_and_bounds_the_error(shape, Pe):
     # At tau mu_1 = 1e-5 the kernel's positions were 7e-4 to 1e-3 sd off (against a converged
     # 48-function series) while it reported its CDF error, 1e-5, as theirs. Its CDF error is now
-    # 50 tau mu_1 (measured up to 34) and the positions' that over density x sd. For positions
+    # 50 tau mu_1 (measured up to 35) and the positions' that over density x sd. For positions
     # the series is tried first, and here it settles, far better than the kernel.
     Q3 = np.array([0.05, 0.5, 0.95])
     lay = layer(shape)

@@ -76,7 +76,7 @@ Phi((X - m(s))/sigma(s)) ds``, integrated on panels graded about the depth ``s*`
 ``Pe tau w(s*) = X``. It reproduces ``Pe^2 tau^2 <w^2> + 2 <Dt> tau`` but not the tau^3 term of
 the exact variance: it ignores the reflection at the walls (its Ito drift integrates to
 ``[Dt w']`` at the ends instead of 0), an O(tau) effect. Measured against converged series
-(:data:`KERNEL_ERROR_FACTOR`): CDF error 0.0 to 34 ``tau mu_1``, and it reports 50 ``tau mu_1``.
+(:data:`KERNEL_ERROR_FACTOR`): CDF error 0.0 to 35 ``tau mu_1``, and it reports 50 ``tau mu_1``.
 Sharp fronts are exact in it, so it gets better as Pe grows, where the series needs most terms.
 
 Which treatment where (``concentration`` chooses; ``Distribution.method`` and ``.error`` say)
@@ -1355,7 +1355,7 @@ ROUGH_SAFETY = 2.0
 # ------------------------------------------------------------------------ short-time kernel
 #: The kernel's CDF error in units of tau mu_1. Measured against converged series (48 functions,
 #: tolerance 1e-12) over six power-family shapes, tau mu_1 from 1e-5 to 1e-2, Pe from 1e2 to 1e4
-#: (benchmarks/results/distribution.md, section 9): 0.0 to 34 tau mu_1, the largest for Savage–Dai
+#: (benchmarks/results/distribution.md, section 9): 0.0 to 35 tau mu_1, the largest for Savage–Dai
 #: alpha = 0.5 (D diverges at the surface) at large Pe, 24 for Bagnold at Pe = 100 (axial
 #: diffusion), mostly 0.1 to 10 (before :func:`_excursion`, up to 46).
 KERNEL_ERROR_FACTOR = 50.0
@@ -1371,9 +1371,10 @@ def _excursion(profile, tau, s):
     Next to a surface where D diverges (alpha < 1) ``Dt(s)`` is unbounded, and so was the kernel
     that used it (Savage–Dai alpha = 0.5, Pe = 1e4, tau mu_1 = 1e-3: a variance of 358 h^2 against
     the exact 0.25, 0.5 % of its mass beyond the flow's reach); over the clipped interval the
-    averages are finite. Solving ``delta^2 = 2 <Dt> tau`` self-consistently instead (4 and 8
-    fixed-point steps) changed the kernel's CDF error by at most 0.6 tau mu_1 (of 0.1 .. 34) over 40
-    scenes, for 2-3 times the time (the table in :data:`KERNEL_ERROR_FACTOR`)."""
+    averages are finite. Solving ``delta^2 = 2 <Dt> tau`` self-consistently instead (1 to 8
+    fixed-point steps) changed the kernel's CDF error by at most 3.3 tau mu_1 (of 0.1 .. 35; most
+    by < 0.4) over 40 scenes of section 9 of benchmarks/results/distribution.md, for 1.2 to 3
+    times the time."""
     delta = np.sqrt(2.0 * profile.Dt(s) * tau)
     return np.maximum(s - delta, 0.0), np.minimum(s + delta, 1.0)
 
