@@ -308,9 +308,10 @@ class _PowerProfile:
         """The average of Dt over [lo, hi] (0 <= lo < hi <= 1), in closed form; ``hi^a - lo^a`` as
         ``lo^a expm1(a log1p(width/lo))`` so that a narrow interval keeps its digits."""
         a, width = self.alpha, hi - lo
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             rise = np.where(lo > 0.0, np.power(lo, a) * np.expm1(a * np.log1p(width / lo)), np.power(hi, a))
-        return self.c + self.b * rise / (a * width)
+            # an interval of no width (Dt(s) = 0 to rounding): the value at its point
+            return self.c + self.b * np.where(width > 0.0, rise / (a * width), np.power(lo, a - 1.0))
 
     def drift(self, s):
         """``d/ds (Dt dw/ds)``."""
