@@ -167,15 +167,16 @@ def test_python_dash_m_and_help_in_a_fresh_interpreter():
 def test_text_from_the_scenario_and_the_warnings_is_printed_as_written(tmp_path):
     """rich reads [words] in what it prints as markup and drops them: the warning 'The [rheology]
     table is not used' came out as 'The  table is not used', and a scenario named 'Chute [run 3]'
-    as 'Chute '. Text that is not ours to style is escaped: names, warnings, notes."""
+    as 'Chute ', and ':fire:' became an emoji. Text that is not ours to style is escaped (names,
+    warnings, notes), and the console makes no emoji."""
     text = (SCENARIOS / "chute.toml").read_text()
-    text = text.replace('name = "Laboratory chute, glass beads"', 'name = "Chute [run 3]"')
+    text = text.replace('name = "Laboratory chute, glass beads"', 'name = "Chute [run 3] :fire:"')
     text = text.replace('incline = "24 deg"', 'mean_speed = "0.5 m/s"')
     scene = tmp_path / "bracketed.toml"
     scene.write_text(text)
     table = invoke("estimate", str(scene), "--no-distribution")
     assert table.exit_code == 0
-    assert "Chute [run 3]" in table.stdout
+    assert "Chute [run 3] :fire:" in table.stdout
     assert "The [rheology] table is not used" in " ".join(table.stdout.split())
     uncertain = invoke("estimate", str(scene), "--samples", "8", "--seed", "1", "--position-samples", "0")
     assert uncertain.exit_code == 0 and "Chute [run 3]" in uncertain.stdout

@@ -1156,16 +1156,20 @@ def test_positions_beyond_the_grid_are_found_not_clipped_to_it():
     """The short-time kernel's Gaussians can reach past the flow bounds that make its grid (at
     Pe = 1e4, tau mu_1 = 0.01 the grid's CDF ends near 0.99 for alpha = 0.5). A position above
     the grid's last CDF value came back as the grid's end (F - q of 1e-3 .. 1e-2, unsaid); it is
-    now bracketed outwards on the exact CDF: F(X_q) = q to 1e-12, at either end."""
+    now bracketed outwards on the exact CDF: F(X_q) = q to 1e-12 at the top, and to 1e-6 relative at
+    the bottom, where the grid's F is ~1e-21 and the grid's end would be twice q."""
     lay = layer((0.5, 0.0, 1.0), check=False)
     K = dist.concentration(lay, 1e4, tau_at(lay, 1e-2), method="shear-kernel")
     top = 0.5 * (K.cdf[-1] + 1.0)
     assert K.cdf[-1] < 1.0 - 1e-4  # the scene still shows it
-    bottom = 0.5 * K.cdf[0] if K.cdf[0] > 0.0 else 1e-300
+    bottom = 0.5 * K.cdf[0]  # ~5e-22: its F must hold to relative accuracy, not to 1e-12
+    assert bottom > 0.0
     q = np.array([bottom, 0.5, top])
     x = K.quantile(q)
-    assert x[2] > K.X[-1]
-    np.testing.assert_allclose(K.cdf_at(x), q, rtol=1e-12, atol=1e-12)
+    assert x[0] < K.X[0] and x[2] > K.X[-1]
+    F = K.cdf_at(x)
+    np.testing.assert_allclose(F[1:], q[1:], rtol=1e-12, atol=1e-12)
+    assert abs(F[0] / q[0] - 1.0) < 1e-6  # the grid's end has F = 2 q there
 
 
 def test_a_rough_point_release_takes_the_graded_basis_from_the_warning_level():
@@ -1201,3 +1205,19 @@ def test_a_finer_basis_that_fails_still_hands_over_to_the_graded_one(monkeypatch
         dist.concentration(lay.finer(), 1e4, tau, at=Q3)
     found = dist.concentration(lay, 1e4, tau, at=Q3)
     assert found.quantile_error < dist.REFINE_ABOVE
+
+
+def test_a_rough_release_keeps_the_graded_answer_where_its_estimate_is_not_smaller():
+    """Bagnold released at the bed, tau mu_1 = 1e-6, Pe = 1e4 (found by a second read): the coarse
+    Jacobi basis states 3.6e-4 sd and is 1.9e-3 off a degree-16 graded reference; the finer one
+    states 1.0e-3, 1.6e-3 off; the graded one states 8.3e-4 and is 2.5e-5 off. Judging the graded
+    answer against the coarse estimate kept the coarse answer (its estimate 5 times below its
+    error); on a rough release the graded answer is taken wherever its estimate is finite."""
+    Q3 = np.array([0.05, 0.5, 0.95])
+    lay = layer((1.5, 0.0, 1.0), release=1.0)
+    Pe, tau = 1e4, tau_at(lay, 1e-6)
+    found = dist.concentration(lay, Pe, tau, at=Q3)
+    reference = dist._singular_point_layer(1.5, 0.0, 1.0, 1.0, check=False, degrees=(16, 16))
+    exact = dist.concentration(reference, Pe, tau, tol=1e-12, method="modal").quantile(Q3)
+    sd = math.sqrt(float(reference.model.variance(np.array([tau]), Pe)[0]))
+    assert float(np.max(np.abs(found.quantile(Q3) - exact))) / sd <= found.quantile_error

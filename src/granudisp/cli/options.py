@@ -213,7 +213,9 @@ def console_for(output: str | None, **options):
 
     to_file = bool(output) and output != "-"
     with open_output(output or "-") as out:
-        yield Console(file=out, **({"width": 110} if to_file else {}), **options)
+        # emoji=False: ":fire:" in a scenario's name is text, not an emoji (its [words] are escaped
+        # where printed)
+        yield Console(file=out, **({"width": 110} if to_file else {}), **{"emoji": False, **options})
 
 
 # ---------------------------------------------------------------------- the one handler

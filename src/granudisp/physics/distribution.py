@@ -1494,8 +1494,20 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     # without the finer Jacobi step: on a point the Jacobi bases do not converge that early, and
     # their difference is no estimate (Couette, a bed release, tau mu_1 = 1e-5, Pe = 100: 32 to 120
     # functions all 5e-5 .. 8.5e-5 sd off, the 32/40 estimate 3.0e-5; the graded basis 1.2e-8 off)
-    graded_first = layer.graded is not None and judged > ROUGH_REFINE_ABOVE and _rough(layer, tau)
-    if automatic and at is not None and judged > REFINE_ABOVE and layer.finer is not None and not graded_first:
+    graded_first = (automatic and at is not None and layer.graded is not None and judged > ROUGH_REFINE_ABOVE
+                    and _rough(layer, tau))
+    graded_tried = False
+    if graded_first:
+        # taken wherever its estimate is finite, as the finer bases are below (the Jacobi estimate it
+        # would be judged against is no estimate here); where it fails, the finer step as before
+        graded_tried = True
+        try:
+            graded = concentration(layer.graded(), Pe, tau, points, tol, check, method, at)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            graded = None
+        if graded is not None and math.isfinite(graded.quantile_error):
+            return graded
+    if automatic and at is not None and judged > REFINE_ABOVE and layer.finer is not None:
         # the positions may be off where it shows (REFINE_ABOVE): mostly the depth basis (large Pe
         # before mixing, a release at one height), so the same on finer bases. Their series is taken
         # (a finer basis is the better one even where its estimate is not smaller: measured, a
@@ -1510,7 +1522,7 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
         if refined is not None and ((best.method == "modal" and math.isfinite(refined.quantile_error))
                                     or refined.quantile_error < judged):
             best, judged = refined, refined.quantile_error
-    if automatic and at is not None and layer.graded is not None and (judged > REFINE_ABOVE or graded_first):
+    if automatic and at is not None and judged > REFINE_ABOVE and layer.graded is not None and not graded_tried:
         # a release at one height still off where it shows: the graded flux-form basis, taken
         # where its estimate is smaller. Measured on the 11 bed releases of bench_distribution
         # section 1 that stayed above REFINE_ABOVE (Bagnold, Couette, alpha = 2.5; tau mu_1 = 1e-5
@@ -1534,7 +1546,9 @@ def _with_kernel_error(kernel: Distribution, at, layer: Layer) -> Distribution:
         return kernel
     found = kernel.quantile(at)
     variance = float(layer.model.variance(np.array([kernel.tau]), kernel.Pe)[0])
-    floor = float(np.min(np.interp(found, kernel.X, kernel.density))) * math.sqrt(max(variance, 0.0))
+    # the exact density there (a position can lie beyond the grid, where interpolating held the
+    # grid end's: 1.3-1.6 times too large at Savage–Dai alpha = 0.5)
+    floor = float(np.min(kernel._cdf(found, True)[1])) * math.sqrt(max(variance, 0.0))
     return replace(kernel, quantile_error=kernel.error / floor if floor > 0.0 else math.inf)
 
 
