@@ -1058,8 +1058,8 @@ class Distribution:
         return self._cdf(np.atleast_1d(np.asarray(X, dtype=float)))
 
     def quantile(self, q) -> np.ndarray:
-        """Positions X_q with ``F(X_q) = q`` (q in (0, 1)) on the exact CDF: bracketed by the grid,
-        then Newton steps with the exact density (4-6 evaluations of the series where bisection to
+        """Positions X_q with ``F(X_q) = q`` (q in (0, 1)) on the exact CDF: bracketed by the grid
+        (or outwards past it, :meth:`_beyond_the_grid`), then Newton steps with the exact density (4-6 evaluations of the series where bisection to
         rounding took 60, measured 15 % of a scene's time); a step that would leave the bracket,
         or meets a density <= 0 (a CDF that ripples), bisects instead."""
         q = np.atleast_1d(np.asarray(q, dtype=float))
