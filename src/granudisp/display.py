@@ -77,3 +77,13 @@ def readable(value, si_unit: str) -> str:
             return f"{value / factor:.4g} {name}"
     name, factor = choices[-1]
     return f"{value / factor:.4g} {name}"
+
+
+def print_warnings(console, warnings) -> None:
+    """Each warning as one ``warning:`` line on a rich ``console``, its text escaped: rich reads
+    ``[words]`` as markup and drops them ("The [rheology] table is not used" printed as "The  table
+    is not used"). rich is imported here, when something is printed, not with this module."""
+    from rich.markup import escape
+
+    for warning in warnings:
+        console.print(f"[yellow]warning:[/yellow] {escape(warning)}")

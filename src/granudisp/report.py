@@ -22,7 +22,7 @@ from dataclasses import fields
 import numpy as np
 
 from .checks import doubtful
-from .display import DISPLAY_UNITS, format_number, readable  # noqa: F401
+from .display import DISPLAY_UNITS, format_number, print_warnings, readable  # noqa: F401
 from .model import MIN_GRAINS_DEEP, MOMENT_WARN_ERROR, Result
 from .physics import rheology
 
@@ -242,8 +242,7 @@ def print_table(result: Result, console, verbose: bool = False) -> None:
         console.print(f"[bold]{REGIME_WORDS[result.regime]}[/bold]")
     else:
         console.print("No runout length given (flow.length): no time scales, regime or width at the runout.")
-    for warning in result.warnings:
-        console.print(f"[yellow]warning:[/yellow] {escape(warning)}")
+    print_warnings(console, result.warnings)
     if verbose:
         for step in result.steps:
             console.print(f"[dim]step: {escape(step)}[/dim]")

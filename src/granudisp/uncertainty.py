@@ -579,7 +579,7 @@ def json_text(results: list[UncertaintyResult]) -> str:
 
 def print_table(result: UncertaintyResult, console) -> None:
     """Inputs, bands, regime shares and drivers as rich tables, then the warnings in words."""
-    from rich.markup import escape
+    from .display import print_warnings
 
     _print_inputs(result, console)
     _print_bands(result, console)
@@ -588,8 +588,7 @@ def print_table(result: UncertaintyResult, console) -> None:
         _print_drivers(result, console)
     if result.sobol:
         _print_sobol(result, console)
-    for warning in result.warnings:
-        console.print(f"[yellow]warning:[/yellow] {escape(warning)}")
+    print_warnings(console, result.warnings)
 
 
 def _print_inputs(result: UncertaintyResult, console) -> None:
@@ -653,7 +652,6 @@ def _print_shares(result: UncertaintyResult, console) -> None:
 
 
 def _print_drivers(result: UncertaintyResult, console) -> None:
-    from rich.markup import escape
     from rich.table import Table
 
     drivers = Table(title="What drives the spread (Spearman rank correlation, −1 to 1)", title_justify="left",
@@ -674,7 +672,6 @@ def _print_drivers(result: UncertaintyResult, console) -> None:
 
 
 def _print_sobol(result: UncertaintyResult, console) -> None:
-    from rich.markup import escape
     from rich.table import Table
 
     sobol = Table(title="Share of the variance of ln(quantity) (Sobol: first-order S1, total ST, ± 95 %)",

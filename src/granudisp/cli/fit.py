@@ -81,7 +81,7 @@ def _print(result, output) -> None:
     from rich.markup import escape
     from rich.table import Table
 
-    from ..display import readable
+    from ..display import print_warnings, readable
 
     d = result.data
     table = Table(title=escape(f"{result.scene.name}: fit to {d.source} ({d.kind}, {result.points} points)"),
@@ -100,5 +100,4 @@ def _print(result, output) -> None:
                       + f"regime of the fitted scene: {result.regime or '-'}"
                       + (f" (t_adv/t_mix = {result.mixing_ratio:.3g})" if result.mixing_ratio else "")
                       + f"; {result.evaluations} engine evaluations")
-        for warning in result.warnings:
-            console.print(f"[yellow]warning:[/yellow] {escape(warning)}")
+        print_warnings(console, result.warnings)

@@ -122,7 +122,7 @@ def _print(result, summary, warnings, output) -> None:
     from rich.markup import escape
     from rich.table import Table
 
-    from ..display import readable
+    from ..display import print_warnings, readable
 
     table = Table(title=escape(f"{result.scenario}: residence-time curve at x = {readable(result.length, 'm')}"),
                   title_justify="left", header_style="bold")
@@ -134,5 +134,4 @@ def _print(result, summary, warnings, output) -> None:
     with console_for(output, highlight=False) as console:
         console.print(table)
         console.print(CURVE_WORDS)
-        for warning in warnings:
-            console.print(f"[yellow]warning:[/yellow] {escape(warning)}")
+        print_warnings(console, warnings)
