@@ -1494,17 +1494,20 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     # without the finer Jacobi step: on a point the Jacobi bases do not converge that early, and
     # their difference is no estimate (Couette, a bed release, tau mu_1 = 1e-5, Pe = 100: 32 to 120
     # functions all 5e-5 .. 8.5e-5 sd off, the 32/40 estimate 3.0e-5; the graded basis 1.2e-8 off)
+    def on(basis) -> Distribution | None:
+        """The same positions on another basis (``layer.finer``, ``layer.graded``), or None where
+        it cannot carry them."""
+        try:
+            return concentration(basis(), Pe, tau, points, tol, check, method, at)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            return None
+
     graded_first = (automatic and at is not None and layer.graded is not None and judged > ROUGH_REFINE_ABOVE
                     and _rough(layer, tau))
-    graded_tried = False
     if graded_first:
         # taken wherever its estimate is finite, as the finer bases are below (the Jacobi estimate it
         # would be judged against is no estimate here); where it fails, the finer step as before
-        graded_tried = True
-        try:
-            graded = concentration(layer.graded(), Pe, tau, points, tol, check, method, at)
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-            graded = None
+        graded = on(layer.graded)
         if graded is not None and math.isfinite(graded.quantile_error):
             return graded
     if automatic and at is not None and judged > REFINE_ABOVE and layer.finer is not None:
@@ -1512,27 +1515,22 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
         # before mixing, a release at one height), so the same on finer bases. Their series is taken
         # (a finer basis is the better one even where its estimate is not smaller: measured, a
         # Bagnold surface release at tau mu_1 = 1e-5, Pe = 100, estimates 1.4e-4 and 1.5e-4, actual
-        # errors 3.4e-4 and 1.1e-4); against the kernel, the smaller estimate
-        try:
-            refined = concentration(layer.finer(), Pe, tau, points, tol, check, method, at)
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-            refined = None  # the coarse answer stays, with its (large) estimate, and the graded
-            # basis below is still tried (returning here had skipped it: a Bagnold surface release
-            # at tau mu_1 = 1e-3, Pe = 1e4 came back 7.2 sd off, stated 780)
+        # errors 3.4e-4 and 1.1e-4); against the kernel, the smaller estimate. Where it fails
+        # (None) the coarse answer stays, with its (large) estimate, and the graded
+        # basis below is still tried (returning here had skipped it: a Bagnold surface release at
+        # tau mu_1 = 1e-3, Pe = 1e4 came back 7.2 sd off, stated 780)
+        refined = on(layer.finer)
         if refined is not None and ((best.method == "modal" and math.isfinite(refined.quantile_error))
                                     or refined.quantile_error < judged):
             best, judged = refined, refined.quantile_error
-    if automatic and at is not None and judged > REFINE_ABOVE and layer.graded is not None and not graded_tried:
+    if automatic and at is not None and judged > REFINE_ABOVE and layer.graded is not None and not graded_first:
         # a release at one height still off where it shows: the graded flux-form basis, taken
         # where its estimate is smaller. Measured on the 11 bed releases of bench_distribution
         # section 1 that stayed above REFINE_ABOVE (Bagnold, Couette, alpha = 2.5; tau mu_1 = 1e-5
         # .. 0.03; Pe = 1e2, 1e4): estimates 5.5e-4 .. 49 sd -> 6e-8 .. 4e-4, variances against
         # the graded mesh 3e-5 .. 2.4 -> 3e-10 .. 4e-6, for 1-17 s a scene
-        try:
-            graded = concentration(layer.graded(), Pe, tau, points, tol, check, method, at)
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-            return best
-        if graded.quantile_error < judged:
+        graded = on(layer.graded)
+        if graded is not None and graded.quantile_error < judged:
             return graded
     return best
 
