@@ -1221,3 +1221,11 @@ def test_a_rough_release_keeps_the_graded_answer_where_its_estimate_is_not_small
     exact = dist.concentration(reference, Pe, tau, tol=1e-12, method="modal").quantile(Q3)
     sd = math.sqrt(float(reference.model.variance(np.array([tau]), Pe)[0]))
     assert float(np.max(np.abs(found.quantile(Q3) - exact))) / sd <= found.quantile_error
+
+
+def test_the_rough_rule_refines_from_the_pipelines_warning_level():
+    """ROUGH_REFINE_ABOVE is documented as the pipeline's warning level; physics cannot import
+    model (a layer above it), so the two literals are tied here."""
+    from granudisp import model
+
+    assert dist.ROUGH_REFINE_ABOVE == model.DISTRIBUTION_WARN_ERROR
