@@ -474,6 +474,13 @@ def table_layer(s_nodes, w_nodes, Dt_left, Dt_right, release_s=None, degrees=Non
 #: axial k^2 Dm, 1/tau, mu_1) are eliminated adiabatically: they are slaved to the slow ones
 #: (error of order (coupling/rate)^2), and keeping them would put rounding of order
 #: eps * (largest rate) into every eigenvalue (the Ritz basis carries rates up to ~1e12).
+#: Not lower for the positions' matrix exponential, although the kept modes set its squarings
+#: (measured 2026-12-21 over bench_distribution's 128 scenes, side by side): at 1e2 the median
+#: scene took 17 % less CPU time, but a coefficient moved by 5e-9 against 30-digit mpmath.expm of
+#: the whole matrix (8e-14 at 1e3; a Bagnold release at the bed, tau mu_1 = 1, Pe = 100: the
+#: first-order slaving of the release's fast modes); eliminating the same modes exactly, on their
+#: invariant subspace (a Riccati iteration, 4-6 steps), was back at 1e-13, but the iteration cost
+#: about what the smaller exponentials saved (total -4 %, the median scene no faster).
 SLAVED_ABOVE = 1e3
 
 
