@@ -27,6 +27,8 @@ Measured:
 8. The residence time's depth-basis check: the working basis against the better one.
 9. The short-time kernel against converged series: CDF error in units of tau mu_1, variance
    against the exact one, the grid's CDF at the flow's reach.
+10. Early releases at one height on the local mesh (fine only where the tracer can be) against
+    the full graded mesh, side by side: cost, estimates, how far the positions move.
 
 The machine is shared: wall times are medians of repeats, with the load average printed.
 """
@@ -104,7 +106,11 @@ def section_cost(lines):
                     sd = var[0] ** 0.5  # the exact sd, the unit of quantile_error (a series far from
                     # converged can have a variance <= 0)
                     if D.method == "modal":
-                        R = dist.concentration(ref, Pe, tau, tol=1e-12, method="modal")
+                        reach, dist.LOCAL_REACH = dist.LOCAL_REACH, math.inf  # the reference on its full mesh
+                        try:
+                            R = dist.concentration(ref, Pe, tau, tol=1e-12, method="modal")
+                        finally:
+                            dist.LOCAL_REACH = reach
                         actual = float(np.max(np.abs(D.quantile(Q) - R.quantile(Q))))
                         q_error = f"{actual / sd:.1e} | {actual / patch:.1e}"
                         if R.error < 1e-9 and actual / sd > D.quantile_error:  # a converged reference disagrees
@@ -468,8 +474,60 @@ def section_kernel(lines):
                  "for alpha = 0.3 and 1.4e4 for 0.5 (now 0.9 .. 1.8), and the grid-end F down to 0.974.\n")
 
 
+def section_local_mesh(lines):
+    lines.append("## 10. Early releases at one height: the local mesh against the full graded mesh\n")
+    lines.append("Positions at t_adv (`concentration(..., at=q)`, the pipeline's path) of a release at the bed and "
+                 "at s = 0.6 while the tracer cannot have diffused to half the release depth (`LOCAL_REACH`): on the "
+                 "local mesh (`_local_point_layer`: 4 elements graded towards the surface instead of 20), and with it "
+                 "switched off (`LOCAL_REACH = inf`: the full graded mesh), side by side in one run (alternated, "
+                 "minimum of 2). D bounded at the surface only (alpha >= 1 or b = 0): where it diverges (alpha = 0.8 "
+                 "and 0.5, a bed release, tau mu1 = 1e-5) the local mesh moved the exact mean by 6e-7 and 2e-6 of "
+                 "itself (the surface's singular D reaches the bed through the mass matrix), so those keep the full "
+                 "mesh.\n")
+    lines.append("| shape (alpha, c, b) | release s0 | tau mu1 | Pe | modes full / local | CPU ms full | CPU ms local | "
+                 "est. full | est. local | position change / sd |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
+    reach = dist.LOCAL_REACH
+    full_ms, local_ms, changes = [], [], []
+    for shape in [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (2.0, 0.0, 1.0), (2.5, 0.0, 1.0)]:
+        for release in (1.0, 0.6):
+            lay = dist.power_family_layer(*shape, release_s=release)
+            graded = lay.graded()
+            for tau_mu in (1e-5, 1e-4, 1e-3):
+                tau = tau_mu / lay.mu1
+                local = graded.local(tau)
+                if local is None:
+                    continue
+                for Pe in PECLET:
+                    best = {}
+                    for _ in range(2):
+                        for name, value in (("full", math.inf), ("local", reach)):
+                            dist.LOCAL_REACH = value
+                            try:
+                                seconds, D = timed(lambda: dist.concentration(lay, Pe, tau, at=Q), repeats=1)
+                            finally:
+                                dist.LOCAL_REACH = reach
+                            if name not in best or seconds < best[name][0]:
+                                best[name] = (seconds, D)
+                    (t_full, D_full), (t_local, D_local) = best["full"], best["local"]
+                    sd = math.sqrt(float(lay.model.variance(np.array([tau]), Pe)[0]))
+                    change = float(np.max(np.abs(D_local.quantile(Q) - D_full.quantile(Q)))) / sd
+                    full_ms.append(t_full * 1e3)
+                    local_ms.append(t_local * 1e3)
+                    changes.append(change)
+                    lines.append(f"| {shape} | {release} | {tau_mu:g} | {Pe:g} | {graded.model.rates.size} / "
+                                 f"{local.model.rates.size} | {t_full * 1e3:.0f} | {t_local * 1e3:.0f} | "
+                                 f"{D_full.quantile_error:.1e} | {D_local.quantile_error:.1e} | {change:.1e} |")
+    ratio = np.array(full_ms) / np.array(local_ms)
+    lines.append(f"\n{len(changes)} scenes: CPU time median {statistics.median(full_ms):.0f} -> "
+                 f"{statistics.median(local_ms):.0f} ms, total {sum(full_ms) / 1e3:.1f} -> {sum(local_ms) / 1e3:.1f} s "
+                 f"(ratio per scene {ratio.min():.1f} .. {ratio.max():.1f}); positions moved by at most "
+                 f"{max(changes):.1e} sd. The estimates on the local mesh are up to twice the full mesh's: its smaller "
+                 "check basis counts as not yet smoothed (`_rough`, ROUGH_SAFETY) longer.\n")
+
+
 SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods,
-            section_fixed_time, section_point_bases, section_rtd_basis, section_kernel)
+            section_fixed_time, section_point_bases, section_rtd_basis, section_kernel, section_local_mesh)
 
 if __name__ == "__main__":
     import sys

@@ -935,6 +935,59 @@ def test_matrices_too_stiff_for_squaring_take_their_modes(shape, tau_mu):
     assert np.all(np.isfinite(fixed)) and np.max(np.abs(fixed - modal)) < 1e-13
 
 
+# ---------------------------------------------- an early release at one height: the local mesh
+@pytest.mark.parametrize("shape, release, tau_mu", [((1.5, 0.0, 1.0), 1.0, 1e-5), ((1.5, 0.0, 1.0), 1.0, 1e-3),
+                                                    ((2.5, 0.0, 1.0), 0.6, 1e-5), ((1.0, 1.0, 0.0), 1.0, 1e-3),
+                                                    ((2.0, 0.0, 1.0), 0.3, 1e-5)])
+def test_an_early_release_at_one_height_has_the_same_moments_on_the_local_mesh(shape, release, tau_mu):
+    # Before the tracer can have diffused to half the release depth (LOCAL_REACH), the graded
+    # basis takes a mesh with 4 elements graded towards the surface instead of 20
+    # (_local_point_layer): 33-45 % fewer modes. Its exact Aris moments agree with the full mesh's
+    # to 1e-12 (measured 2.8e-14 at worst); with one element from the surface to s0/2 instead, the
+    # mean was 6.8e-9 off (Bagnold, the bed).
+    graded = layer(shape, release).graded()
+    tau = tau_at(graded, tau_mu)
+    local = graded.local(tau)
+    assert local is not None and local.model.rates.size < 0.7 * graded.model.rates.size
+    M1, var, third = (m[0] for m in graded.model.central_moments(np.array([tau]), 100.0))
+    M1_l, var_l, third_l = (m[0] for m in local.model.central_moments(np.array([tau]), 100.0))
+    sd = math.sqrt(var)
+    assert abs(M1_l - M1) / sd < 1e-12 and abs(var_l / var - 1.0) < 1e-12 and abs(third_l - third) / sd**3 < 1e-12
+
+
+@pytest.mark.parametrize("shape, tau_mu, Pe", [((1.5, 0.0, 1.0), 1e-5, 100.0), ((1.0, 1.0, 0.0), 1e-3, 1e4)])
+def test_an_early_release_at_the_bed_has_the_same_positions_on_the_local_mesh(monkeypatch, shape, tau_mu, Pe):
+    # The positions the pipeline asks for (through the smooth basis to the graded one, there on the
+    # local mesh) against those on the full graded mesh (LOCAL_REACH = inf): within 1e-8 sd
+    # (measured at most 3e-9 sd over 46 scenes: 4 shapes, the bed and s0 = 0.6, tau mu_1 = 1e-5 ..
+    # 1e-3, Pe = 1e2 and 1e4; mostly 1e-11), for 1.1 to 19 times less CPU time (bench_distribution
+    # section 10).
+    jacobi = layer(shape, 1.0)
+    graded = jacobi.graded()
+    tau = tau_at(graded, tau_mu)
+    sizes, real = [], dist._modal
+    monkeypatch.setattr(dist, "_modal", lambda lay, *args, **kw: sizes.append(lay.model.rates.size) or real(lay, *args, **kw))
+    on_local = dist.concentration(jacobi, Pe, tau, at=(0.05, 0.5, 0.95))
+    assert sizes[-1] == graded.local(tau).model.rates.size < graded.model.rates.size
+    sizes.clear()
+    monkeypatch.setattr(dist, "LOCAL_REACH", math.inf)
+    full = dist.concentration(jacobi, Pe, tau, at=(0.05, 0.5, 0.95))
+    assert sizes[-1] == graded.model.rates.size
+    sd = math.sqrt(full.variance)
+    assert np.max(np.abs(on_local.quantile([0.05, 0.5, 0.95]) - full.quantile([0.05, 0.5, 0.95]))) / sd < 1e-8
+    assert on_local.quantile_error < 1e-5
+
+
+def test_the_local_mesh_is_not_taken_where_d_diverges_at_the_surface_or_the_tracer_can_reach_half_depth():
+    singular = layer((0.8, 0.2, 0.8), 1.0)  # D = 0.2 + 0.8 s^-0.2 diverges at the surface: the full mesh
+    assert singular.local is not None and singular.local(tau_at(singular, 1e-5)) is None
+    graded = layer((1.5, 0.0, 1.0), 1.0).graded()
+    # Savage–Dai D/D0 = s^(1/2): at most 1 below s0/2 = 1/2, so the reach ends at tau = 0.25/LOCAL_REACH
+    edge = 0.25 / dist.LOCAL_REACH
+    assert graded.local(0.99 * edge) is not None and graded.local(1.01 * edge) is None
+    assert layer((1.5, 0.0, 1.0), 0.0).graded().local(1e-9) is None  # a surface release: no room
+
+
 # ------------------------------------------- a point release where D diverges at the surface
 SINGULAR_SHAPES = [(0.1, 0.0, 1.0), (0.25, 0.0, 1.0), (0.5, 0.0, 1.0), (0.9, 0.0, 1.0), (0.5, 0.5, 0.5)]
 
@@ -1172,7 +1225,7 @@ def test_positions_beyond_the_grid_are_found_not_clipped_to_it():
     assert abs(F[0] / q[0] - 1.0) < 1e-6  # the grid's end has F = 2 q there
 
 
-def test_a_rough_point_release_takes_the_graded_basis_from_the_warning_level():
+def test_a_rough_point_release_takes_the_graded_basis_from_the_warning_level(monkeypatch):
     """Couette, released at the bed, tau mu_1 = 1e-5, Pe = 100: the Jacobi bases do not converge
     on the point that early (32 to 120 functions all 5e-5 .. 8.5e-5 sd off a degree-16 graded
     reference), and the 32/40 difference stated 3.0e-5 sd for an error of 8.5e-5. A rough release
@@ -1184,6 +1237,7 @@ def test_a_rough_point_release_takes_the_graded_basis_from_the_warning_level():
     Pe, tau = 100.0, tau_at(lay, 1e-5)
     assert dist._rough(lay, tau)
     found = dist.concentration(lay, Pe, tau, at=Q3)
+    monkeypatch.setattr(dist, "LOCAL_REACH", math.inf)  # the reference on the full mesh
     reference = dist._singular_point_layer(1.0, 1.0, 0.0, 1.0, check=False, degrees=(16, 16))
     exact = dist.concentration(reference, Pe, tau, tol=1e-12, method="modal").quantile(Q3)
     sd = math.sqrt(float(reference.model.variance(np.array([tau]), Pe)[0]))
@@ -1207,7 +1261,7 @@ def test_a_finer_basis_that_fails_still_hands_over_to_the_graded_one(monkeypatch
     assert found.quantile_error < dist.REFINE_ABOVE
 
 
-def test_a_rough_release_keeps_the_graded_answer_where_its_estimate_is_not_smaller():
+def test_a_rough_release_keeps_the_graded_answer_where_its_estimate_is_not_smaller(monkeypatch):
     """Bagnold released at the bed, tau mu_1 = 1e-6, Pe = 1e4 (found by a second read): the coarse
     Jacobi basis states 3.6e-4 sd and is 1.9e-3 off a degree-16 graded reference; the finer one
     states 1.0e-3, 1.6e-3 off; the graded one states 8.3e-4 and is 2.5e-5 off. Judging the graded
@@ -1217,6 +1271,7 @@ def test_a_rough_release_keeps_the_graded_answer_where_its_estimate_is_not_small
     lay = layer((1.5, 0.0, 1.0), release=1.0)
     Pe, tau = 1e4, tau_at(lay, 1e-6)
     found = dist.concentration(lay, Pe, tau, at=Q3)
+    monkeypatch.setattr(dist, "LOCAL_REACH", math.inf)  # the reference on the full mesh
     reference = dist._singular_point_layer(1.5, 0.0, 1.0, 1.0, check=False, degrees=(16, 16))
     exact = dist.concentration(reference, Pe, tau, tol=1e-12, method="modal").quantile(Q3)
     sd = math.sqrt(float(reference.model.variance(np.array([tau]), Pe)[0]))

@@ -281,6 +281,10 @@ class Layer:
     #: (:func:`_singular_point_layer`), taken where this one's variance is not positive
     #: (:func:`resolving_layer`)
     graded: object = field(default=None, compare=False, repr=False)
+    #: None, or a function of tau giving the same layer on a mesh fine only where the tracer can
+    #: be by then (:func:`_local_point_layer`), or None where it can be anywhere (taken by
+    #: :func:`concentration`; ``LOCAL_REACH = inf`` switches it off)
+    local: object = field(default=None, compare=False, repr=False)
 
     @property
     def mu1(self) -> float:
@@ -417,7 +421,56 @@ def _singular_point_layer(alpha: float, c: float, b: float, release_s: float, ch
         return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
 
     return Layer(model(degrees[0]), model(degrees[1]) if check else None, w_min=-1.0,
+                 w_max=1.0 / alpha, Dt_tail=_power_Dt_tail(alpha, c, b), release_s=release_s,
+                 local=partial(_local_for, alpha, c, b, release_s, check, degrees))
+
+
+#: A release at one height is on the local mesh (:func:`_local_point_layer`) while
+#: ``(s0/2)^2 >= LOCAL_REACH * tau * max D/D0`` below s0/2: the tracer's chance of having
+#: diffused s0/2 towards the surface is then below ``exp(-LOCAL_REACH/4)`` = 2e-22.
+LOCAL_REACH = 200.0
+#: Elements of the local mesh graded by 1/4 towards the surface from s0/2 (the full mesh: 20
+#: from 1). The discrete problem is not quite local (the mass matrix's inverse couples the
+#: elements): with one element from the surface to s0/2 the exact mean of a Bagnold bed release
+#: at tau mu_1 = 1e-5 moved by 6.8e-9 of itself; with 4, by 3e-14, as its variance and third
+#: moment (tests/test_distribution.py). Where D diverges at the surface (alpha < 1, b > 0) even 4
+#: moved it by 6e-7 (alpha = 0.8) and 2e-6 (0.5): those keep the full mesh.
+LOCAL_SURFACE_LAYERS = 4
+
+
+@lru_cache(maxsize=128)
+def _local_point_layer(alpha: float, c: float, b: float, release_s: float, check: bool = True,
+                       degrees=SINGULAR_DEGREES) -> Layer:
+    """:func:`_singular_point_layer` on a mesh that is fine only below s0/2: above it
+    :data:`LOCAL_SURFACE_LAYERS` elements graded towards the surface in place of 20, the
+    release's grading kept (:func:`~granudisp.physics.mixing.release_graded_edges`). Before the
+    tracer can reach s0/2 (:data:`LOCAL_REACH`) the depth problem where it is is the same, and so
+    are its positions (within 3e-9 sd, bench_distribution section 10), on a basis 16-64 % smaller
+    (the matrix exponentials cubic in it: 1.1 to 19 times less CPU time a scene)."""
+    from .mixing import flux_form_spectrum, release_graded_edges
+
+    top = 0.5 * release_s * 0.25 ** np.arange(LOCAL_SURFACE_LAYERS, -1, -1, dtype=float)
+    edges = tuple(release_graded_edges(np.concatenate([[0.0], top, [1.0]]), release_s).tolist())
+
+    def model(p):
+        spectrum = flux_form_spectrum(alpha, c, b, 0.0, p, edges)
+        return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
+
+    return Layer(model(degrees[0]), model(degrees[1]) if check else None, w_min=-1.0,
                  w_max=1.0 / alpha, Dt_tail=_power_Dt_tail(alpha, c, b), release_s=release_s)
+
+
+def _local_for(alpha: float, c: float, b: float, release_s: float, check: bool, degrees, tau: float) -> Layer | None:
+    """The local layer of a release at ``release_s`` where the tracer cannot yet have diffused to
+    half its depth (:data:`LOCAL_REACH`) and D is bounded at the surface
+    (:data:`LOCAL_SURFACE_LAYERS`), else None."""
+    half = 0.5 * release_s
+    if not half > 0.0 or (alpha < 1.0 and b > 0.0):
+        return None
+    Dt_most = max(c + b * half ** (alpha - 1.0), c + b)  # D/D0 = c + b s^(alpha-1) is monotone in s
+    if half * half < LOCAL_REACH * tau * Dt_most:
+        return None
+    return _local_point_layer(alpha, c, b, release_s, check, degrees)
 
 
 def _safety_scale(sizes, measured) -> float:
@@ -1474,6 +1527,8 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     if not tau > 0.0:
         raise ValueError("tau must be positive")
     layer = resolving_layer(layer, Pe, tau)
+    if layer.local is not None:  # a release at one height, early: the mesh where the tracer can be
+        layer = layer.local(tau) or layer
     at = None if at is None else np.atleast_1d(np.asarray(at, dtype=float))
     tol = (DEFAULT_TOL if at is None else QUANTILE_TOL) if tol is None else tol
     automatic = method is None
