@@ -655,6 +655,31 @@ def test_pieces_on_shared_periods_agree_with_their_own(shape, release, Pe, tadv_
     assert longer >= 3  # pieces whose shared period is longer than their own were compared
 
 
+def test_a_piece_is_converged_no_further_than_the_worst_piece_before_it(monkeypatch):
+    # Bagnold, uniform release, Pe = 1e4, t_adv mu_1 = 0.1 (sharp fronts in F(t)): the piece
+    # holding t_adv (built first) stops short of RTD_TOL with every term the shared wavenumbers
+    # allow, so the pieces after it need not go below its error (PIECE_BUDGET). The curve's stated
+    # error, the largest of its pieces', is no larger; fewer terms in all; F at times across each
+    # piece within the two pieces' own estimates of each other.
+    lay = layer((1.5, 0.0, 1.0), check=False)
+    Pe = 1e4
+    X_L = Pe * tau_at(lay, 0.1)
+    start, end = dist.arrival_window(lay, Pe, X_L)
+    built = {}
+    for budget in (False, True):
+        monkeypatch.setattr(dist, "PIECE_BUDGET", budget)
+        built[budget] = dist._arrival_pieces(lay, Pe, X_L, dist._piece_bounds(start, end, dist.PIECE_RATIO),
+                                             X_L / Pe, dist.RTD_TOL, False)
+    (bounds, plain), (bounds_b, budgeted) = built[False], built[True]
+    assert max(s.error for s in plain) > 10.0 * dist.RTD_TOL  # the scene has a piece beyond tol
+    assert max(s.error for s in budgeted) <= max(s.error for s in plain)
+    assert sum(s.terms for s in budgeted) < sum(s.terms for s in plain)
+    assert np.array_equal(bounds, bounds_b)
+    for i, (a, b) in enumerate(zip(plain, budgeted)):
+        t = np.geomspace(bounds[i], bounds[i + 1], 9)
+        assert np.max(np.abs(a(t)[0] - b(t)[0])) <= a.error + b.error
+
+
 def test_phi_functions_against_mpmath():
     # g1 = (1 - e^-x)/x and g2 = (1 - (1 + x) e^-x)/x^2 at 40 digits: moduli on both sides of the
     # series/direct switch (|x| = 1) and where e^-x underflows (|x| > 745), phases from real to
@@ -938,21 +963,42 @@ def test_matrices_too_stiff_for_squaring_take_their_modes(shape, tau_mu):
 # ---------------------------------------------- an early release at one height: the local mesh
 @pytest.mark.parametrize("shape, release, tau_mu", [((1.5, 0.0, 1.0), 1.0, 1e-5), ((1.5, 0.0, 1.0), 1.0, 1e-3),
                                                     ((2.5, 0.0, 1.0), 0.6, 1e-5), ((1.0, 1.0, 0.0), 1.0, 1e-3),
-                                                    ((2.0, 0.0, 1.0), 0.3, 1e-5)])
+                                                    ((2.0, 0.0, 1.0), 0.3, 1e-5), ((1.5, 0.0, 1.0), 0.6, 1e-3),
+                                                    ((2.0, 0.0, 1.0), 0.8, 1e-5), ((1.0, 1.0, 0.0), 0.3, 1e-4),
+                                                    ((2.5, 0.0, 1.0), 0.05, 1e-5)])
 def test_an_early_release_at_one_height_has_the_same_moments_on_the_local_mesh(shape, release, tau_mu):
-    # Before the tracer can have diffused to half the release depth (LOCAL_REACH), the graded
-    # basis takes a mesh with 4 elements graded towards the surface instead of 20
-    # (_local_point_layer): 33-45 % fewer modes. Its exact Aris moments agree with the full mesh's
-    # to 1e-12 (measured 2.8e-14 at worst); with one element from the surface to s0/2 instead, the
-    # mean was 6.8e-9 off (Bagnold, the bed).
+    # Before the tracer can have diffused half way to the surface or to the bed (LOCAL_REACH), the
+    # graded basis takes a mesh with 4 elements graded towards the surface instead of 20, and 2
+    # towards the bed instead of 4 (_local_point_layer): 3-45 % fewer modes. Its exact Aris moments
+    # agree with the full mesh's to 1e-12, or to the full mesh's own difference from its check
+    # basis where that is larger (measured 2.5e-14 at worst, and 3.1e-12 in the third moment of
+    # alpha = 2.5 released at s0 = 0.05, where the check basis differs by 1.2e-11); with one element
+    # from the surface to s0/2 instead, the mean was 6.8e-9 off (Bagnold, the bed), with one from
+    # (1 + s0)/2 to the bed 1.1e-10 (Bagnold, s0 = 0.6, tau mu_1 = 1e-3).
     graded = layer(shape, release).graded()
-    tau = tau_at(graded, tau_mu)
-    local = graded.local(tau)
-    assert local is not None and local.model.rates.size < 0.7 * graded.model.rates.size
-    M1, var, third = (m[0] for m in graded.model.central_moments(np.array([tau]), 100.0))
-    M1_l, var_l, third_l = (m[0] for m in local.model.central_moments(np.array([tau]), 100.0))
+    tau = np.array([tau_at(graded, tau_mu)])
+    local = graded.local(float(tau[0]))
+    assert local is not None and local.model.rates.size < graded.model.rates.size
+    M1, var, third = (m[0] for m in graded.model.central_moments(tau, 100.0))
+    M1_l, var_l, third_l = (m[0] for m in local.model.central_moments(tau, 100.0))
+    M1_c, var_c, third_c = (m[0] for m in graded.check.central_moments(tau, 100.0))
     sd = math.sqrt(var)
-    assert abs(M1_l - M1) / sd < 1e-12 and abs(var_l / var - 1.0) < 1e-12 and abs(third_l - third) / sd**3 < 1e-12
+    assert abs(M1_l - M1) / sd <= max(1e-12, abs(M1_c - M1) / sd)
+    assert abs(var_l / var - 1.0) <= max(1e-12, abs(var_c / var - 1.0))
+    assert abs(third_l - third) / sd**3 <= max(1e-12, abs(third_c - third) / sd**3)
+
+
+def test_the_local_mesh_coarsens_each_side_the_tracer_cannot_reach():
+    # Bagnold (D/D0 = s^(1/2) <= 1) released at s0 = 0.6: the bed is 0.2 away at half way, the
+    # surface 0.3. While LOCAL_REACH tau < 0.04 both sides are coarse; up to 0.09 the surface side
+    # only; beyond, neither (the full mesh). Released near the surface (s0 = 0.05), the bed side alone.
+    graded = layer((1.5, 0.0, 1.0), 0.6).graded()
+    both, surface = (graded.local(reach / dist.LOCAL_REACH) for reach in (0.03, 0.06))
+    assert both.model.rates.size < surface.model.rates.size < graded.model.rates.size
+    assert graded.local(0.1 / dist.LOCAL_REACH) is None
+    near_top = layer((1.5, 0.0, 1.0), 0.05).graded()
+    bed_only = near_top.local(0.1 / dist.LOCAL_REACH)
+    assert bed_only is not None and bed_only.model.rates.size < near_top.model.rates.size
 
 
 @pytest.mark.parametrize("shape, tau_mu, Pe", [((1.5, 0.0, 1.0), 1e-5, 100.0), ((1.0, 1.0, 0.0), 1e-3, 1e4)])
@@ -986,6 +1032,10 @@ def test_the_local_mesh_is_not_taken_where_d_diverges_at_the_surface_or_the_trac
     edge = 0.25 / dist.LOCAL_REACH
     assert graded.local(0.99 * edge) is not None and graded.local(1.01 * edge) is None
     assert layer((1.5, 0.0, 1.0), 0.0).graded().local(1e-9) is None  # a surface release: no room
+    # alpha < 1 with constant D: the shear diverges at the surface, and the coarse surface moved
+    # the third moment by 9e-6 (tau mu_1 = 1e-3, Pe = 1e4; the check basis 9e-8)
+    convex = layer((0.8, 1.0, 0.0), 1.0).graded()
+    assert convex.local is not None and convex.local(tau_at(convex, 1e-5)) is None
 
 
 # ------------------------------------------- a point release where D diverges at the surface

@@ -425,32 +425,54 @@ def _singular_point_layer(alpha: float, c: float, b: float, release_s: float, ch
                  local=partial(_local_for, alpha, c, b, release_s, check, degrees))
 
 
-#: A release at one height is on the local mesh (:func:`_local_point_layer`) while
-#: ``(s0/2)^2 >= LOCAL_REACH * tau * max D/D0`` below s0/2: the tracer's chance of having
-#: diffused s0/2 towards the surface is then below ``exp(-LOCAL_REACH/4)`` = 2e-22.
+#: A release at one height is on the local mesh (:func:`_local_point_layer`) while a side of it is
+#: out of reach: ``(s0/2)^2`` towards the surface, ``((1 - s0)/2)^2`` towards the bed, at least
+#: ``LOCAL_REACH * tau * max D/D0``; the tracer's chance of having diffused that far is then
+#: below ``exp(-LOCAL_REACH/4)`` = 2e-22.
 LOCAL_REACH = 200.0
 #: Elements of the local mesh graded by 1/4 towards the surface from s0/2 (the full mesh: 20
 #: from 1). The discrete problem is not quite local (the mass matrix's inverse couples the
 #: elements): with one element from the surface to s0/2 the exact mean of a Bagnold bed release
 #: at tau mu_1 = 1e-5 moved by 6.8e-9 of itself; with 4, by 3e-14, as its variance and third
 #: moment (tests/test_distribution.py). Where D diverges at the surface (alpha < 1, b > 0) even 4
-#: moved it by 6e-7 (alpha = 0.8) and 2e-6 (0.5): those keep the full mesh.
+#: moved it by 6e-7 (alpha = 0.8) and 2e-6 (0.5), and where only the shear does (alpha < 1, b =
+#: 0: constant D on a convex profile) the third moment by 9e-6 (alpha = 0.8, tau mu_1 = 1e-3,
+#: Pe = 1e4; the full mesh's check basis 9e-8): alpha < 1 keeps the full mesh.
 LOCAL_SURFACE_LAYERS = 4
+#: Elements of the local mesh graded by 1/4 towards the bed from (1 + s0)/2 where the bed is out
+#: of reach (the full mesh: 4 from 1/2). Measured on four shapes (alpha 1 to 2.5) released at
+#: s0 = 0.3, 0.6 and 0.8, tau mu_1 = 1e-5 and 1e-3, against the local mesh with the bed's grading:
+#: with 0 such elements (one from (1 + s0)/2 to the bed) the mean, variance and third moment moved
+#: by up to 3e-9 (2e-7 for the third moment of alpha = 2.5 at s0 = 0.3); with 1, by at most
+#: 2e-12 (in standard deviations, relative, and sd^3), for 128 modes instead of 152 (s0 = 0.6).
+#: Against the full mesh (s0 = 0.05 .. 0.95, tau mu_1 = 1e-6 .. 1e-3, Pe 1e2 and 1e4) the changes
+#: are of the order of the full mesh's own against its check basis (rounding, growing with Pe).
+LOCAL_BED_LAYERS = 1
 
 
 @lru_cache(maxsize=128)
 def _local_point_layer(alpha: float, c: float, b: float, release_s: float, check: bool = True,
-                       degrees=SINGULAR_DEGREES) -> Layer:
-    """:func:`_singular_point_layer` on a mesh that is fine only below s0/2: above it
-    :data:`LOCAL_SURFACE_LAYERS` elements graded towards the surface in place of 20, the
-    release's grading kept (:func:`~granudisp.physics.mixing.release_graded_edges`). Before the
-    tracer can reach s0/2 (:data:`LOCAL_REACH`) the depth problem where it is is the same, and so
-    are its positions (within 3e-9 sd, bench_distribution section 10), on a basis 16-64 % smaller
+                       degrees=SINGULAR_DEGREES, surface: bool = True, bed: bool = False) -> Layer:
+    """:func:`_singular_point_layer` on a mesh that is fine only where the tracer can be by then:
+    with ``surface``, above s0/2 :data:`LOCAL_SURFACE_LAYERS` elements graded towards the
+    surface in place of 20; with ``bed``, below (1 + s0)/2 :data:`LOCAL_BED_LAYERS` + 1 in place
+    of the bed's 4; the release's grading kept
+    (:func:`~granudisp.physics.mixing.release_graded_edges`). Before the tracer can reach those
+    sides (:data:`LOCAL_REACH`) the depth problem where it is is the same, and so are its
+    positions (within 3e-9 sd, bench_distribution section 10), on a basis 16-64 % smaller
     (the matrix exponentials cubic in it: 1.1 to 19 times less CPU time a scene)."""
-    from .mixing import flux_form_spectrum, release_graded_edges
+    from .mixing import flux_form_spectrum, merged_edges, release_graded_edges
 
-    top = 0.5 * release_s * 0.25 ** np.arange(LOCAL_SURFACE_LAYERS, -1, -1, dtype=float)
-    edges = tuple(release_graded_edges(np.concatenate([[0.0], top, [1.0]]), release_s).tolist())
+    if surface:
+        top = 0.5 * release_s * 0.25 ** np.arange(LOCAL_SURFACE_LAYERS, -1, -1, dtype=float)
+        edges = release_graded_edges(np.concatenate([[0.0], top, [1.0]]), release_s)
+    else:
+        edges = singular_point_edges(release_s)
+    if bed:
+        middle = 0.5 * (1.0 + release_s)
+        bottom = 1.0 - (1.0 - middle) * 0.25 ** np.arange(LOCAL_BED_LAYERS, -1, -1, dtype=float)
+        edges = merged_edges(np.concatenate([edges[edges < middle], bottom, [1.0]]))
+    edges = tuple(edges.tolist())
 
     def model(p):
         spectrum = flux_form_spectrum(alpha, c, b, 0.0, p, edges)
@@ -461,16 +483,19 @@ def _local_point_layer(alpha: float, c: float, b: float, release_s: float, check
 
 
 def _local_for(alpha: float, c: float, b: float, release_s: float, check: bool, degrees, tau: float) -> Layer | None:
-    """The local layer of a release at ``release_s`` where the tracer cannot yet have diffused to
-    half its depth (:data:`LOCAL_REACH`) and D is bounded at the surface
-    (:data:`LOCAL_SURFACE_LAYERS`), else None."""
-    half = 0.5 * release_s
-    if not half > 0.0 or (alpha < 1.0 and b > 0.0):
+    """The local layer of a release at ``release_s`` below the surface where the tracer cannot
+    yet have diffused half way to the surface or to the bed (:data:`LOCAL_REACH`), for alpha >= 1
+    (:data:`LOCAL_SURFACE_LAYERS`), else None. Not for a surface release: there the bed's
+    coarsening moved the third moment of Bagnold (tau mu_1 = 1e-5 .. 1e-4, Pe = 1e4) by 2 to 4 times
+    what the full mesh's own check basis does."""
+    if alpha < 1.0 or not release_s > 0.0:
         return None
-    Dt_most = max(c + b * half ** (alpha - 1.0), c + b)  # D/D0 = c + b s^(alpha-1) is monotone in s
-    if half * half < LOCAL_REACH * tau * Dt_most:
+    reach = LOCAL_REACH * tau * max(c + b, c)  # D/D0 = c + b s^(alpha-1), monotone in s for alpha >= 1
+    surface = (0.5 * release_s) ** 2 >= reach
+    bed = release_s < 1.0 and (0.5 * (1.0 - release_s)) ** 2 >= reach
+    if not (surface or bed):
         return None
-    return _local_point_layer(alpha, c, b, release_s, check, degrees)
+    return _local_point_layer(alpha, c, b, release_s, check, degrees, surface, bed)
 
 
 def _safety_scale(sizes, measured) -> float:
@@ -1777,7 +1802,8 @@ class _LabSeries:
     same of E tau (estimated whether judged or not)."""
 
     def __init__(self, layer: Layer, Pe: float, X_L: float, t0: float, t1: float, tol: float, flux: bool = True,
-                 shared: _SharedModes | None = None):
+                 shared: _SharedModes | None = None, flux_tol: float | None = None):
+        flux_tol = tol if flux_tol is None else flux_tol
         probe = np.geomspace(t0, t1, PIECE_PROBES)
         lo, hi = _lab_windows(layer, Pe, probe)
         a, b = float(np.min(lo)), float(np.max(hi))
@@ -1813,7 +1839,7 @@ class _LabSeries:
             self.flux_error = _settled([c[1] for c in changes], stages, float(np.max(_tail(rates * probe))))
             # the global bound below tol is enough (the rule the curves were validated with:
             # fit's chi and interval to 4 digits, benchmarks/bench_fit.py); else the local one
-            if bound < tol or (bound < LOCAL_GATE and self.error < tol and (self.flux_error < tol or not flux)):
+            if bound < tol or (bound < LOCAL_GATE and self.error < tol and (self.flux_error < flux_tol or not flux)):
                 break
 
     def _use_terms(self, J: int):
@@ -1981,6 +2007,15 @@ def _station_flux_on(layer: Layer, Pe: float, X_L: float, tau, tol: float, piece
 NEGLIGIBLE_MASS = 1e-12
 
 
+#: A piece of the arrival window is converged to ``tol`` or to the largest error of the pieces
+#: built before it, whichever is larger: the curve states the largest of its pieces' errors (and
+#: the basis check's), so converging one piece further than another has been cannot make the
+#: stated error smaller (measured: scenarios/dem_profile.toml, whose first piece stops at 3.3e-6
+#: with every term the shared wavenumbers allow, while the next two went on to 1536 and 2048
+#: terms for 1e-9).
+PIECE_BUDGET = True
+
+
 def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float, tol: float, flux: bool):
     """The series of the pieces ``[bounds[i], bounds[i+1]]`` that the arrivals need: from the
     piece holding tau_adv outwards, earlier ones until F at a piece's start is below
@@ -1991,7 +2026,12 @@ def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float,
 
     def piece(i):
         if i not in series:  # each piece built once, on first use
-            series[i] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol, flux, shared=shared)
+            # converged no further than the worst piece already built: the curve's stated error
+            # is the largest of its pieces' (PIECE_BUDGET)
+            budget = max([tol] + [s.error for s in series.values()]) if PIECE_BUDGET else tol
+            flux_budget = max([tol] + [s.flux_error for s in series.values()]) if PIECE_BUDGET else tol
+            series[i] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], budget, flux, shared=shared,
+                                   flux_tol=flux_budget)
         return series[i]
 
     def passed(i, t):
