@@ -366,12 +366,15 @@ def _with_warnings(result: Result, scene: Scene, computed: tuple[str, ...] = ())
                 f"The μ(I) rheology gives a Bagnold profile, but the scenario uses shape = '{scene.profile}'; "
                 "the speed comes from the rheology, the profile from the scenario."
             )
-    if flags["infinite"]:
+    if flags["infinite"] and result.alpha is not None and result.alpha >= 4.0:
         notes.append(
             f"𝒟 is infinite. With D ∝ |dv/dz| the diffusivity vanishes at the free surface as s^(α−1), so "
             f"V²/D grows like s^(3−α), which cannot be integrated for α ≥ 4 (here α = {result.alpha:g}). "
             "Tracer near the surface barely mixes across the depth, and Taylor–Aris dispersion does not apply."
         )
+    elif flags["infinite"]:  # not the physics: a float overflowed (a profile table has no α)
+        notes.append("𝒟 overflowed to infinity: the inputs are too extreme for floating-point numbers, and the "
+                     "numbers computed from 𝒟 are empty or meaningless.")
     notes += _finite_time_warnings(result)
     if scene.D_floor and scene.profile == "table":
         notes.append("With a diffusivity floor on a profile table, the moments at the runout (σ(t_adv), skewness) "
@@ -392,7 +395,14 @@ def _release_words(scene: Scene, h) -> str:
 
 def _finite_time_warnings(result: Result) -> list[str]:
     notes = []
-    if result.t_mix is None and result.D0 is not None:
+    if result.t_mix is None and result.D0 is not None and result.alpha is None:  # a profile table
+        notes.append("No finite mixing time for this profile table: its spectrum of transverse mixing has no gap "
+                     "(the diffusivity vanishes at the free surface too fast), or a number overflowed. The regime is "
+                     "reported as pre-asymptotic and t_mix is left empty.")
+    elif result.t_mix is None and result.D0 is not None and result.alpha <= 3.0:  # every such shape mixes
+        notes.append("No finite mixing time could be computed: the inputs are too extreme for floating-point "
+                     "numbers (a time scale overflowed or underflowed), not a property of the flow.")
+    elif result.t_mix is None and result.D0 is not None:
         notes.append(
             f"No finite mixing time. With D ∝ |dv/dz| and α = {result.alpha:g} > 3 the diffusivity vanishes at "
             "the free surface faster than the square of the distance to it, so in diffusion time the surface "

@@ -76,7 +76,8 @@ def warning_column(values: dict, good) -> np.ndarray:
             (flags["not_dense"], lambda i: f"inertial number I = {inertial[i]:.3g} outside the dense-flow range "
                                            f"{low:g} to {high:g} (the mu(I) speed is doubtful)"),
             (flags["infinite"], lambda i: f"D_eff is infinite (D proportional to |dv/dz| with alpha = {alpha[i]:g} "
-                                          ">= 4: Taylor-Aris dispersion does not apply)"),
+                                          ">= 4: Taylor-Aris dispersion does not apply)" if alpha[i] >= 4.0 else
+                                          "D_eff overflowed to infinity (inputs too extreme)"),
             (np.isnan(col("t_mix")) & np.isfinite(col("D0")),
              lambda i: "no finite mixing time (no spectral gap): t_mix is empty and the regime pre-asymptotic; the "
                        "moments and the distribution at t_adv are finite-time results (their errors are checked)"),

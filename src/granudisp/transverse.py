@@ -375,10 +375,27 @@ def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
                               "x_p05..x_p95 and rtd_* are empty")
             continue
         hi, D0 = float(h[i]), float(out.D0[i])
-        tau = float(out.t_advection[i]) * D0 / hi**2
-        Pe = float(out.v_mean[i]) * hi / D0
+        tau, Pe = _dimensionless(out.t_advection[i], D0, hi, out.v_mean[i])
+        if tau is None:
+            out.add_note([i], "the distribution at the runout could not be computed (t_adv D0/h^2 or v_mean h/D0 "
+                              "is not a finite positive number: the inputs are too extreme): x_mean, x_p05..x_p95 and "
+                              "rtd_* are empty")
+            continue
         _fill_positions(out, i, layer, Pe, tau, hi, warn_error)
         _fill_residence_time(out, i, layer, Pe, hi, D0, warn_error)
+
+
+def _dimensionless(t_advection, D0, h, v_mean):
+    """``(tau, Pe) = (t_adv D0/h^2, v_mean h/D0)``, or ``(None, None)`` where either is not a finite
+    positive number: valid but extreme inputs (h = 1e-300 m, 1e200 m, a grain of 1e-300 m) overflow
+    or underflow there, as Python floats raise and numpy's give inf or 0."""
+    t_advection, D0, h, v_mean = (math.nan if x is None else np.float64(x) for x in (t_advection, D0, h, v_mean))
+    with np.errstate(all="ignore"):
+        tau = t_advection * D0 / h**2
+        Pe = v_mean * h / D0
+    if not (np.isfinite(tau) and np.isfinite(Pe) and tau > 0.0 and Pe > 0.0):
+        return None, None
+    return float(tau), float(Pe)
 
 
 def _fill_positions(out, i, layer, Pe, tau, hi, warn_error):
@@ -439,7 +456,8 @@ def residence_curve(scene, result, points: int = 400):
     from .physics import distribution
 
     layer, Pe, _, X_L = scene_layer(scene, result)
-    D_eff_ratio = result.D_eff / result.D0 if np.isfinite(result.D_eff) else None  # no Bo without a finite 𝒟
+    # no Bodenstein number without a finite 𝒟 (None where it overflowed)
+    D_eff_ratio = result.D_eff / result.D0 if result.D_eff is not None and np.isfinite(result.D_eff) else None
     rtd = distribution.residence_time(layer, Pe, X_L, points=points, D_eff_ratio=D_eff_ratio)
     scale = result.h**2 / result.D0
     return rtd.tau * scale, rtd.E / scale, rtd.F, rtd
@@ -583,8 +601,14 @@ def scene_layer(scene, result):
         raise ValueError(f"released exactly at the free surface with α = {shape[0]:g} ≥ 3 the tracer never leaves "
                          f"it: the patch is a point at x = {speed * result.t_advection:.4g} m at t_adv and "
                          f"every arrival is at ℓ/v_surface = {result.length / speed:.4g} s, not a curve")
+    tau, Pe = _dimensionless(result.t_advection, result.D0, result.h, result.v_mean)
+    with np.errstate(all="ignore"):
+        X_L = np.float64(result.length) / np.float64(result.h) if tau is not None else math.nan
+    if tau is None or not (np.isfinite(X_L) and X_L > 0.0):
+        raise ValueError("the inputs are too extreme for the distribution at the runout (t_adv D0/h^2, v_mean h/D0 "
+                         "or length/h is not a finite positive number)")
     layer = distribution_layer(shape, s0)
-    return layer, result.Pe, result.t_advection * result.D0 / result.h**2, result.length / result.h
+    return layer, Pe, tau, float(X_L)
 
 
 @dataclass
