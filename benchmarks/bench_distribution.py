@@ -29,6 +29,9 @@ Measured:
    against the exact one, the grid's CDF at the flow's reach.
 10. Early releases at one height on the local mesh (fine only where the tracer can be) against
     the full graded mesh, side by side: cost, estimates, how far the positions move.
+11. The residence time's pieces converged no further than the worst piece before them
+    (``PIECE_BUDGET``) against every piece to ``RTD_TOL``, side by side: counts, CPU time, the
+    stated error, how far the arrival times move.
 
 The machine is shared: wall times are medians of repeats, with the load average printed.
 """
@@ -476,21 +479,22 @@ def section_kernel(lines):
 
 def section_local_mesh(lines):
     lines.append("## 10. Early releases at one height: the local mesh against the full graded mesh\n")
-    lines.append("Positions at t_adv (`concentration(..., at=q)`, the pipeline's path) of a release at the bed and "
-                 "at s = 0.6 while the tracer cannot have diffused to half the release depth (`LOCAL_REACH`): on the "
-                 "local mesh (`_local_point_layer`: 4 elements graded towards the surface instead of 20), and with it "
-                 "switched off (`LOCAL_REACH = inf`: the full graded mesh), side by side in one run (alternated, "
-                 "minimum of 2). D bounded at the surface only (alpha >= 1 or b = 0): where it diverges (alpha = 0.8 "
-                 "and 0.5, a bed release, tau mu1 = 1e-5) the local mesh moved the exact mean by 6e-7 and 2e-6 of "
-                 "itself (the surface's singular D reaches the bed through the mass matrix), so those keep the full "
-                 "mesh.\n")
+    lines.append("Positions at t_adv (`concentration(..., at=q)`, the pipeline's path) of a release at the bed, "
+                 "at s = 0.6 and at s = 0.8 while the tracer cannot have diffused half way to the surface or to the "
+                 "bed (`LOCAL_REACH`): on the local mesh (`_local_point_layer`: 4 elements graded towards the surface "
+                 "instead of 20 where the surface is out of reach, 2 towards the bed instead of 4 where the bed is), "
+                 "and with it switched off (`LOCAL_REACH = inf`: the full graded mesh), side by side in one run "
+                 "(alternated, minimum of 2). alpha >= 1 only: where D diverges at the surface (alpha = 0.8 and 0.5, "
+                 "a bed release, tau mu1 = 1e-5) the local mesh moved the exact mean by 6e-7 and 2e-6 of itself (the "
+                 "surface's singular D reaches the bed through the mass matrix), and with constant D on a convex "
+                 "profile (alpha = 0.8) the third moment by 9e-6, so those keep the full mesh.\n")
     lines.append("| shape (alpha, c, b) | release s0 | tau mu1 | Pe | modes full / local | CPU ms full | CPU ms local | "
                  "est. full | est. local | position change / sd |")
     lines.append("|---|---|---|---|---|---|---|---|---|---|")
     reach = dist.LOCAL_REACH
     full_ms, local_ms, changes = [], [], []
     for shape in [(1.5, 0.0, 1.0), (1.0, 1.0, 0.0), (2.0, 0.0, 1.0), (2.5, 0.0, 1.0)]:
-        for release in (1.0, 0.6):
+        for release in (1.0, 0.6, 0.8):
             lay = dist.power_family_layer(*shape, release_s=release)
             graded = lay.graded()
             for tau_mu in (1e-5, 1e-4, 1e-3):
@@ -526,8 +530,62 @@ def section_local_mesh(lines):
                  "check basis counts as not yet smoothed (`_rough`, ROUGH_SAFETY) longer.\n")
 
 
+def section_piece_budget(lines):
+    lines.append("## 11. Residence time: each piece converged no further than the worst piece before it\n")
+    lines.append("`residence_time(points=0)` (what `estimate` runs) with `PIECE_BUDGET` (a piece of the arrival "
+                 "window stops at `RTD_TOL` or at the largest error of the pieces built before it, whichever is "
+                 "larger: the stated error is the largest of the pieces') and without (every piece to `RTD_TOL`), "
+                 "side by side in this run. Eigendecompositions and Fourier terms are deterministic counts; CPU "
+                 "time is process time, one run each; arrival times relative to the curve's spread.\n")
+    lines.append("| scene | budget | eigendecompositions | terms, all pieces | CPU s | stated F error | "
+                 "t05, t50, t95 | largest change / sd_t |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    from granudisp import pipeline
+    from granudisp.scenario import load_scenario
+    from granudisp.transverse import scene_layer
+
+    cases = []
+    for name in ("dem_profile", "chute"):
+        scene = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+        lay, Pe, _, X_L = scene_layer(scene, pipeline.estimate(scene, "auto", False, distribution=False))[:4]
+        cases.append((f"{name}.toml", lay, Pe, X_L))
+    bagnold = dist.power_family_layer(1.5, 0.0, 1.0)
+    couette = dist.power_family_layer(1.0, 1.0, 0.0)
+    cases += [("Bagnold uniform, Pe 1e4, t_adv mu1 0.1", bagnold, 1e4, 1e4 * 0.1 / bagnold.mu1),
+              ("Couette uniform, Pe 1e3, t_adv mu1 0.03", couette, 1e3, 1e3 * 0.03 / couette.mu1)]
+    real_modal, real_init, budget = dist._modal_terms, dist._LabSeries.__init__, dist.PIECE_BUDGET
+    counts = {}
+
+    def counting(model, Pe, k, tau_min):
+        counts["eig"] += k.size
+        return real_modal(model, Pe, k, tau_min)
+
+    def init(self, *args, **kwargs):
+        real_init(self, *args, **kwargs)
+        counts["terms"] += self.terms
+
+    for name, lay, Pe, X_L in cases:
+        found = {}
+        for flag in (False, True):
+            counts.update(eig=0, terms=0)
+            dist._modal_terms, dist._LabSeries.__init__, dist.PIECE_BUDGET = counting, init, flag
+            try:
+                seconds, R = timed(lambda: dist.residence_time(lay, Pe, X_L, points=0), repeats=1)
+            finally:
+                dist._modal_terms, dist._LabSeries.__init__, dist.PIECE_BUDGET = real_modal, real_init, budget
+            found[flag] = R
+            change = ""
+            if flag:
+                old = found[False]
+                change = f"{max(abs(getattr(R, f) - getattr(old, f)) for f in ('p05', 'p50', 'p95', 'mean', 'sd')) / old.sd:.1e}"
+            lines.append(f"| {name} | {'on' if flag else 'off'} | {counts['eig']} | {counts['terms']} | {seconds:.1f} | "
+                         f"{R.error:.1e} | {R.p05:.9g}, {R.p50:.9g}, {R.p95:.9g} | {change} |")
+    lines.append("")
+
+
 SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods,
-            section_fixed_time, section_point_bases, section_rtd_basis, section_kernel, section_local_mesh)
+            section_fixed_time, section_point_bases, section_rtd_basis, section_kernel, section_local_mesh,
+            section_piece_budget)
 
 if __name__ == "__main__":
     import sys

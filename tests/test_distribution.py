@@ -1005,8 +1005,8 @@ def test_the_local_mesh_coarsens_each_side_the_tracer_cannot_reach():
 def test_an_early_release_at_the_bed_has_the_same_positions_on_the_local_mesh(monkeypatch, shape, tau_mu, Pe):
     # The positions the pipeline asks for (through the smooth basis to the graded one, there on the
     # local mesh) against those on the full graded mesh (LOCAL_REACH = inf): within 1e-8 sd
-    # (measured at most 3e-9 sd over 46 scenes: 4 shapes, the bed and s0 = 0.6, tau mu_1 = 1e-5 ..
-    # 1e-3, Pe = 1e2 and 1e4; mostly 1e-11), for 1.1 to 19 times less CPU time (bench_distribution
+    # (measured at most 3e-9 sd over 70 scenes: 4 shapes, the bed, s0 = 0.6 and 0.8, tau mu_1 = 1e-5 ..
+    # 1e-3, Pe = 1e2 and 1e4; mostly 1e-11), for up to 27 times less CPU time (bench_distribution
     # section 10).
     jacobi = layer(shape, 1.0)
     graded = jacobi.graded()

@@ -459,8 +459,8 @@ def _local_point_layer(alpha: float, c: float, b: float, release_s: float, check
     of the bed's 4; the release's grading kept
     (:func:`~granudisp.physics.mixing.release_graded_edges`). Before the tracer can reach those
     sides (:data:`LOCAL_REACH`) the depth problem where it is is the same, and so are its
-    positions (within 3e-9 sd, bench_distribution section 10), on a basis 16-64 % smaller
-    (the matrix exponentials cubic in it: 1.1 to 19 times less CPU time a scene)."""
+    positions (within 3e-9 sd over 70 scenes, bench_distribution section 10), on a basis 16-64 %
+    smaller (the matrix exponentials cubic in it: up to 27 times less CPU time a scene)."""
     from .mixing import flux_form_spectrum, merged_edges, release_graded_edges
 
     if surface:
