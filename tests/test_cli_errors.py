@@ -137,3 +137,31 @@ def test_a_closed_standard_output_is_one_line_and_exit_2():
                              capture_output=False, stderr=subprocess.PIPE, timeout=120)
     assert process.returncode == 2
     assert process.stderr.decode().splitlines() == ["error: <stdout>: cannot write: standard output is closed"]
+
+
+def test_a_bug_in_one_of_several_scenarios_loses_none_of_the_others(tmp_path, monkeypatch):
+    # An internal error (here a planted one) in one of three scenario files made the command exit 3
+    # with no output at all, and the line did not say which file. Now: one line naming the file,
+    # the two good scenarios written, exit status 3; with one file, or --debug, as before.
+    import granudisp.pipeline as pipeline
+
+    real = pipeline.estimate
+    planted = str(ROOT / "scenarios" / "chute.toml")
+
+    def estimate(scene, *args, **kwargs):
+        if "chute" in str(scene.name).lower() or "chute" in str(getattr(scene, "kind", "")):
+            raise RuntimeError("planted")
+        return real(scene, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "estimate", estimate)
+    out = tmp_path / "out.csv"
+    powder = str(ROOT / "scenarios" / "powder_dryer.toml")
+    result = invoke("estimate", LANDSLIDE, planted, powder, "--no-distribution", "--format", "csv", "-o", out)
+    assert result.exit_code == 3
+    line = one_error_line(result)
+    assert planted in line and "internal error: RuntimeError: planted" in line
+    assert len(out.read_text().splitlines()) == 3  # the header and the two good scenarios
+    alone = invoke("estimate", planted, "--no-distribution", catch=True)
+    assert alone.exit_code == 3 and planted not in alone.stderr and "RuntimeError: planted" in alone.stderr
+    debug = invoke("--debug", "estimate", LANDSLIDE, planted, "--no-distribution", catch=True)
+    assert isinstance(debug.exception, RuntimeError)

@@ -128,7 +128,7 @@ def test_a_bare_number_takes_the_default_unit_or_is_refused():
     with pytest.raises(UnitError, match=r"^bare number 1\.0 has no unit \(expected a length") as caught:
         to_si(1.0, LENGTH)
     assert caught.value.kind == "no-unit"
-    with pytest.raises(UnitError, match="bare number True"):
+    with pytest.raises(UnitError, match="^true is a boolean, not a quantity"):
         to_si(True, LENGTH)
 
 

@@ -476,7 +476,7 @@ def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | B
         return _run(scene, rows_path, source, header_cells, header, output, method, taylor_ratio, marginal_ratio,
                     progress, moments, distribution)
     try:
-        with open_output(str(output), "wb") as handle:
+        with open_output(str(output), "wb", inputs=[p for p in (base, rows) if isinstance(p, (str, Path))]) as handle:
             return _run(scene, rows_path, source, header_cells, header, handle, method, taylor_ratio,
                         marginal_ratio, progress, moments, distribution)
     except OSError as error:  # reading the rows file failed mid-way (writes fail as OutputError)

@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import transverse, units
+from . import csvio, transverse, units
 from .display import HEADER
 from .model import FIELD_DIMENSIONS, NUMERIC_FIELDS, SI_UNITS, EstimateError, Scene, SceneColumns
 from .physics.diffusivity import users_of
@@ -118,8 +118,13 @@ def read_data(path_or_text, source: str | None = None) -> Data:
     if source is None:
         source = str(path_or_text)
         try:
-            with open(path_or_text, newline="", encoding="utf-8") as handle:
+            csvio._check_regular(path_or_text)  # a FIFO or a device: refused before it can block
+            with open(path_or_text, newline="", encoding="utf-8-sig") as handle:  # -sig: a leading BOM dropped
                 text = handle.read(8 << 20)
+        except csvio.CsvError as error:
+            raise FitError(f"{source}: {error.message}") from None
+        except UnicodeDecodeError as error:
+            raise FitError(f"{source}: is not UTF-8 text (byte {error.start}; expected a text file)") from None
         except OSError as error:
             raise FitError(f"{source}: cannot read ({error.strerror or error})") from None
     else:
@@ -149,6 +154,9 @@ def read_data(path_or_text, source: str | None = None) -> Data:
         unit = header[names.index(name)][1]
         if dimension is not None and unit is None:
             raise FitError(f"{source}: column {name!r} has no unit (expected e.g. '{name} [{dimension.si_unit}]')")
+        if dimension is None and unit is not None:  # a breakthrough curve's c: relative, any scale
+            raise FitError(f"{source}: column {name!r}: is a plain number (no unit), not [{unit}] (expected "
+                           f"'{name}' without a unit, or 'E [1/s]' for a flux)")
         index = names.index(name)
         cells = [row[index] if index < len(row) else "" for row in rows[1:]]
         try:
@@ -165,7 +173,16 @@ def read_data(path_or_text, source: str | None = None) -> Data:
     if x.size < 3:
         raise FitError(f"{source}: fewer than 3 complete rows (expected a curve of several points)")
     if kind == "sigma" and not (np.all(x > 0) and np.all(y > 0)):
-        raise FitError(f"{source}: stations and spreads must be positive")
+        bad = int(np.flatnonzero(~((x > 0) & (y > 0)))[0])
+        raise FitError(f"{source}: stations and spreads must be positive (row {int(np.flatnonzero(keep)[bad]) + 2}: "
+                       f"{x_name} = {x[bad]:g}, {y_name} = {y[bad]:g})")
+    if kind == "rtd" and not np.all(x >= 0):  # times since the release
+        bad = int(np.flatnonzero(~(x >= 0))[0])
+        raise FitError(f"{source}: row {int(np.flatnonzero(keep)[bad]) + 2}: {x_name} = {x[bad]:g} s is before the "
+                       "release (expected times since the release, >= 0)")
+    if kind != "sigma" and not np.any(y != 0):
+        raise FitError(f"{source}: column {y_name!r} is zero in every row (expected a measured curve: a fit to "
+                       "no tracer says nothing)")
     order = np.argsort(x, kind="stable")
     return Data(kind, x[order], y[order], x_name, y_name, "" if y_dim is None else y_dim.si_unit, source)
 

@@ -41,7 +41,14 @@ class PlotError(ValueError):
 
 
 def image_format(path) -> str:
-    """``png``, ``svg`` or ``pdf`` from the file name; raises :class:`PlotError` otherwise."""
+    """``png``, ``svg`` or ``pdf`` from the file name; raises :class:`PlotError` otherwise (an
+    empty path or one ending in ``/`` too: :func:`granudisp.safeio.check_target`)."""
+    from .safeio import OutputError, check_target
+
+    try:
+        check_target(path)
+    except OutputError as error:
+        raise PlotError(str(error)) from None
     suffix = Path(path).suffix.lower()
     if suffix not in FORMATS:
         raise PlotError(f"{path}: cannot tell the image format from {suffix or 'no extension'!r} "

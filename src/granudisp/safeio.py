@@ -14,6 +14,8 @@ what the target is:
   exception the temporary file is removed and the old target is untouched; two concurrent
   writers each produce a whole file (the last rename wins). A replaced file keeps its mode;
   a new one gets ``0o666 & ~umask``.
+- refused before anything is written (:func:`check_target`): an empty path, a path ending in
+  ``/`` that is no folder, and a file that is one of the command's inputs.
 
 While a temporary file is open, SIGTERM and SIGINT remove it before the process ends (the
 previous handler then runs, or the process dies of the signal: exit status 128 + signum).
@@ -245,13 +247,46 @@ class _GuardedFile:
 
 
 # ------------------------------------------------------------------------------ writing
+def check_target(target, inputs=()) -> None:
+    """Refuse, before anything is written, an output path that cannot be what was meant: empty
+    (``-o ''``), ending in ``/`` without being a folder (``-o new.csv/``), or the same file as one
+    of ``inputs`` (the command's input paths; ``-`` and non-paths are skipped). ``target``
+    ``"-"`` or None (standard output) passes. Raises :class:`OutputError`."""
+    if target is None or (isinstance(target, str) and target == "-"):
+        return
+    shown = os.fspath(target)
+    if isinstance(shown, bytes):
+        shown = os.fsdecode(shown)
+    if shown == "":
+        raise OutputError("''", "empty output path (expected a file name)")
+    if shown.endswith(("/", os.sep)) and not os.path.isdir(shown):
+        raise OutputError(shown, "cannot write: ends with '/' but is not a folder (expected a file name)")
+    try:
+        info = os.stat(shown)
+    except OSError:
+        return  # a new name is no input; open_output says what else is wrong
+    if not stat.S_ISREG(info.st_mode):
+        return  # a device or FIFO is written through, nothing replaced
+    for given in inputs:
+        if given is None or not isinstance(given, (str, bytes, os.PathLike)) or os.fspath(given) in ("-", b"-"):
+            continue
+        try:
+            same = os.path.samefile(given, shown)
+        except OSError:
+            continue
+        if same:
+            raise OutputError(shown, f"would overwrite its own input {os.fsdecode(os.fspath(given))} (expected "
+                              "another file name for the output)")
+
+
 @contextmanager
-def open_output(target, mode: str = "w", *, encoding: str = "utf-8", newline: str | None = None
-                ) -> Iterator[IO]:
+def open_output(target, mode: str = "w", *, encoding: str = "utf-8", newline: str | None = None,
+                inputs=()) -> Iterator[IO]:
     """Open ``target`` for writing as described in the module docstring; yield a file object.
 
     ``target``: a path, ``"-"`` or None (standard output). ``mode``: ``"w"`` (text, in
-    ``encoding``, ``newline`` as for :func:`open`) or ``"wb"``. Raises :class:`OutputError`
+    ``encoding``, ``newline`` as for :func:`open`) or ``"wb"``. ``inputs``: the command's input
+    paths, which the output must not replace (:func:`check_target`). Raises :class:`OutputError`
     for anything that stops the output being written whole; an exception from the body
     propagates unchanged after the temporary file is removed.
     """
@@ -261,6 +296,7 @@ def open_output(target, mode: str = "w", *, encoding: str = "utf-8", newline: st
     if target is None or (isinstance(target, str) and target == "-"):
         yield from _write_stdout(binary)
         return
+    check_target(target, inputs)
     shown = os.fspath(target)
     if isinstance(shown, bytes):
         shown = os.fsdecode(shown)

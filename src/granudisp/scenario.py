@@ -287,10 +287,13 @@ def read_limited(path: str | Path) -> bytes:
 
 
 def _decode(data: bytes) -> str:
+    """UTF-8 text; a leading byte-order mark (an editor's UTF-8 "with BOM") is dropped."""
+    bom = 3 if data.startswith(b"\xef\xbb\xbf") else 0  # byte numbers below stay the file's
     try:
-        return data.decode("utf-8")
+        return data[bom:].decode("utf-8")
     except UnicodeDecodeError as error:
-        raise ValueError(f"is not UTF-8 text (byte {error.start}: {data[error.start:error.start + 1]!r}; "
+        start = bom + error.start
+        raise ValueError(f"is not UTF-8 text (byte {start}: {data[start:start + 1]!r}; "
                          "expected a text file)") from None
 
 

@@ -421,14 +421,28 @@ def _arithmetic(text: str, number: str, match: re.Match, dimension: Dimension | 
 def to_si(value, dimension: Dimension, *, finite: bool = True) -> float:
     """Convert a user quantity (a string with its unit) to a float in ``dimension.si_unit``.
 
-    A bare number (or a number that is not a string) is refused: the user must say what unit
-    they mean. See :func:`parse_quantity` for what is read.
+    A bare number is refused (kind no-unit): the user must say what unit they mean; a boolean,
+    an array, a table or a date/time (a TOML value that is no quantity) is refused as what it is
+    (kind syntax). See :func:`parse_quantity` for what is read.
 
     >>> to_si("36 km/h", SPEED)
     10.0
     """
-    if isinstance(value, bool) or not isinstance(value, str):
+    if isinstance(value, bool):  # before the numbers: a bool is an int
+        raise UnitError("syntax", f"{str(value).lower()} is a boolean, not a quantity (expected {_example(dimension)})")
+    if isinstance(value, (int, float)):
         raise UnitError("no-unit", f"bare number {value!r} has no unit (expected {_example(dimension)})")
+    if not isinstance(value, str):
+        import datetime
+
+        if isinstance(value, (datetime.date, datetime.time)):
+            shown, what = value.isoformat(), "a date/time"
+        else:
+            shown = repr(value)
+            shown = shown if len(shown) <= 40 else shown[:37] + "..."
+            what = {"list": "an array", "tuple": "an array", "dict": "a table"}.get(type(value).__name__,
+                                                                                     f"a {type(value).__name__}")
+        raise UnitError("syntax", f"{shown} is {what}, not a quantity (expected {_example(dimension)})")
     return parse_quantity(value, dimension, finite=finite)
 
 

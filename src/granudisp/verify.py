@@ -33,6 +33,10 @@ VERIFY_STEPS_PER_MIX = {"exact": 25.0, "euler": 100.0}
 VERIFY_BUDGET = {"exact": 1.2e8, "euler": 6.0e7}
 #: The range of the default particle number.
 VERIFY_PARTICLES = (4096, 40960)
+#: The most time steps a check takes: 1e7 steps hold 80 MB of step times and, with the fewest
+#: particles the command allows (200), 2e9 particle steps, some minutes of tracking; a time step
+#: that needs more is a mistake (a unit off by orders of magnitude), refused before any array is made.
+VERIFY_MAX_STEPS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -101,12 +105,29 @@ def tracking_plan(result, exact_depth: bool, n_particles: int | None = None,
     tau_adv = None if result.t_advection is None else result.t_advection / T
     records = np.unique(np.concatenate([grid, [tau_adv] if tau_adv else []]))
     early = dtau if tau_adv is None else min(dtau, tau_adv / 50.0)  # at least 50 steps to an early runout
+    if time_step:
+        _check_steps(records, dtau, tau_adv or 0.0, early, T, time_step)
     n_steps = particles.time_grid(records, dtau, tau_adv or 0.0, early)[0].size - 1
     if n_particles is None:
         n_particles = int(np.clip(VERIFY_BUDGET[kind] / n_steps, *VERIFY_PARTICLES))
         n_particles = particles.CHUNK * max(1, round(n_particles / particles.CHUNK))
     return TrackingPlan(T, result.v_mean * h / D0, kind, dtau, start, lag, grid, tau_adv, records, early, n_steps,
                         n_particles)
+
+
+def _check_steps(records, dtau: float, fine_until: float, early: float, T: float, time_step: float) -> None:
+    """Refuse a ``time_step`` [s] that needs more than :data:`VERIFY_MAX_STEPS` steps, counted as
+    :func:`~granudisp.physics.particles.time_grid` makes them (without making them)."""
+    edges = np.unique(np.concatenate([[0.0], records]))
+    gaps = np.diff(edges)
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        steps = gaps / np.where(edges[1:] <= fine_until, early, dtau)
+    total = float(np.sum(np.maximum(1.0, np.ceil(steps - 1e-9))))
+    if not total <= VERIFY_MAX_STEPS:
+        smallest = edges[-1] * T / VERIFY_MAX_STEPS
+        raise EstimateError(f"--time-step {time_step:.4g} s is too small for the run: it would take "
+                            f"{total:.3g} steps (expected at most {VERIFY_MAX_STEPS:.0e} steps: a time step of "
+                            f"at least about {smallest:.2g} s)")
 
 
 def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_step: float | None = None,

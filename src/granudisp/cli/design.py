@@ -59,12 +59,13 @@ def design(scenario, vary, target, fmt, output, search_range, no_distribution, m
         except DesignError as error:
             raise CommandError(f"{scenario}: {error}") from None
     if fmt == "csv":
-        write_text(output, report.csv_text([answer.result]))
+        write_text(output, report.csv_text([answer.result]), (scenario,))
         return
     if fmt == "json":
         import json
 
-        write_text(output, json.dumps(as_dict(answer), indent=2, ensure_ascii=False, allow_nan=False) + "\n")
+        write_text(output, json.dumps(as_dict(answer), indent=2, ensure_ascii=False, allow_nan=False) + "\n",
+                   (scenario,))
         return
     from ..display import readable
 
@@ -73,7 +74,7 @@ def design(scenario, vary, target, fmt, output, search_range, no_distribution, m
         value = f"{answer.value * 180 / 3.141592653589793:.4g}°"
     from rich.markup import escape
 
-    with console_for(output, highlight=False) as console:
+    with console_for(output, (scenario,), highlight=False) as console:
         console.print(f"{answer.extreme} {vary} meeting {answer.target.words}: [bold]{value}[/bold] "
                       f"({answer.evaluations} engine rows)")
         for note in answer.notes:

@@ -37,7 +37,7 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
     """Estimate the effective dispersivity of each SCENARIO file (TOML).
 
     Files that fail give one error line per mistake; the others are still estimated, and the
-    exit status is 2 if any failed. - reads a scenario from standard input. A field given as a range, e.g.
+    exit status is 2 if any failed (3 if one met a bug). - reads a scenario from standard input. A field given as a range, e.g.
     d = { dist = "loguniform", low = "1 cm", high = "10 cm" }, is estimated at its median
     unless --samples is given.
 
@@ -71,23 +71,23 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
         return run_estimate(uncertain.at_median(), method=method, check=check, taylor_ratio=taylor_ratio,
                             marginal_ratio=marginal_ratio, distribution=distribution)
 
-    results, failed = each_scenario(scenarios, estimate_one)
+    results, status = each_scenario(scenarios, estimate_one)
     if results:
-        _write(results, fmt, output, verbose)
-    sys.exit(EXIT_BAD_INPUT if failed else 0)
+        _write(results, fmt, output, verbose, scenarios)
+    sys.exit(status)
 
 
-def _write(results, fmt, output, verbose):
+def _write(results, fmt, output, verbose, inputs=()):
     from .. import report
 
     if fmt == "table":
         # highlight=False: rich's automatic highlighting of numbers in the verdict and warnings
         # compiles a large regex on first use (~5 ms of a 0.3 s run) and adds nothing here
-        with console_for(output, highlight=False) as console:
+        with console_for(output, inputs, highlight=False) as console:
             for result in results:
                 report.print_table(result, console, verbose)
         return
-    write_text(output, report.csv_text(results) if fmt == "csv" else report.json_text(results))
+    write_text(output, report.csv_text(results) if fmt == "csv" else report.json_text(results), inputs)
     if verbose:
         for result in results:
             for step in result.steps:
@@ -114,21 +114,22 @@ def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, tayl
         return run_uncertainty(uncertain, samples, seed, method, taylor_ratio, marginal_ratio,
                                position_samples=position_samples)
 
-    results, failed = each_scenario(scenarios, sample_one)
+    results, status = each_scenario(scenarios, sample_one)
     for result in results:
         if result.invalid == result.samples:
             reasons = "; ".join(result.invalid_examples.values())
             echo_error(f"{result.source}: none of the {result.samples} samples is valid ({reasons})")
-            failed = True
+            status = max(status, EXIT_BAD_INPUT)
         if verbose:
             click.echo(f"{result.scenario}: seed {result.seed}", err=True)
     if results:
         from .. import uncertainty
 
         if fmt == "table":
-            with console_for(output) as console:
+            with console_for(output, scenarios) as console:
                 for result in results:
                     uncertainty.print_table(result, console)
         else:
-            write_text(output, uncertainty.csv_text(results[0]) if fmt == "csv" else uncertainty.json_text(results))
-    return EXIT_BAD_INPUT if failed else 0
+            write_text(output, uncertainty.csv_text(results[0]) if fmt == "csv" else uncertainty.json_text(results),
+                       scenarios)
+    return status

@@ -43,7 +43,12 @@ def fit(scenario, data, parameters, time, fmt, output, curve_path, plot_path):
     """
     from .. import units
     from ..fit import FitError, as_dict, curve_csv, fit as run_fit, parameters_csv, plot, read_data
+    from ..safeio import check_target
     from ..scenario import load_scenario
+
+    inputs = (scenario, data)
+    for target in (output, curve_path, plot_path):  # before the fit: an empty path, 'name/', an input
+        check_target(target, inputs)
 
     seconds = None
     if time is not None:
@@ -60,24 +65,24 @@ def fit(scenario, data, parameters, time, fmt, output, curve_path, plot_path):
             result = run_fit(scene, measured, parameters, time=seconds)
         except FitError as error:
             raise CommandError(str(error)) from None
-    if curve_path:
-        write_text(curve_path, curve_csv(result))
-    if plot_path:
+    if curve_path is not None:
+        write_text(curve_path, curve_csv(result), inputs)
+    if plot_path is not None:
         try:
             plot(result, plot_path)
         except ImportError:
             raise CommandError("--plot needs matplotlib (pip install 'granudisp[plot]')") from None
     if fmt == "csv":
-        write_text(output, parameters_csv(result))
+        write_text(output, parameters_csv(result), inputs)
     elif fmt == "json":
         import json
 
-        write_text(output, json.dumps(as_dict(result), indent=2, ensure_ascii=False, allow_nan=False) + "\n")
+        write_text(output, json.dumps(as_dict(result), indent=2, ensure_ascii=False, allow_nan=False) + "\n", inputs)
     else:
-        _print(result, output)
+        _print(result, output, inputs)
 
 
-def _print(result, output) -> None:
+def _print(result, output, inputs=()) -> None:
     from rich.markup import escape
     from rich.table import Table
 
@@ -91,7 +96,7 @@ def _print(result, output) -> None:
     for p in result.parameters:
         show = (lambda v: readable(v, p.unit)) if p.unit else (lambda v: f"{v:.4g}")
         table.add_row(p.parameter, show(p.value), f"{show(p.ci_low)} .. {show(p.ci_high)}")
-    with console_for(output, highlight=False) as console:
+    with console_for(output, inputs, highlight=False) as console:
         console.print(table)
         unit = f" {d.y_unit}" if d.y_unit else ""
         console.print(f"interval: {result.interval_method}")

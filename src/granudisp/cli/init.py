@@ -47,6 +47,9 @@ def init(kind, output, force):
       granudisp init table -o dem.toml
       granudisp init chute | less
     """
+    from ..safeio import check_target
+
+    check_target(output)  # an empty path or 'name/' before anything (the profile table) is written
     template, _ = KINDS[kind]
     text = template_text(template)
     to_file = bool(output) and output != "-"

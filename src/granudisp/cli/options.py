@@ -10,6 +10,7 @@ import atexit
 import contextlib
 import functools
 import gc
+import math
 
 import click
 
@@ -82,18 +83,38 @@ def library_errors(where: str | None = None):
 
 def each_scenario(paths, work):
     """``work(path)`` for every scenario file; each library failure becomes one error line and
-    the others still run. Returns the results and whether any file failed."""
-    results, failed = [], False
+    the others still run. Returns the results and the exit status so far: 0, or
+    :data:`EXIT_BAD_INPUT` where a file failed. An unexpected error (a bug) in one of several
+    files is one line naming it, the others still run and are written, and the status is
+    :data:`EXIT_INTERNAL`; with one file, or with ``--debug``, it propagates (the one handler,
+    :func:`run_guarded`, or the traceback)."""
+    results, status = [], 0
     for path in paths:
         try:
             results.append(work(path))
-        except (ValueError, NotImplementedError) as error:
-            message = library_message(error, path)
+        except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort, BrokenPipeError):
+            raise  # the command's own answers, and standard output's reader gone: the one handler's
+        except Exception as error:  # noqa: BLE001 (a library error, or a bug: _bug_in_one_of_several)
+            message = library_message(error, path) if isinstance(error, (ValueError, NotImplementedError)) else None
             if message is None:
-                raise
+                status = max(status, _bug_in_one_of_several(paths, path, error))
+                continue
             echo_error(message)
-            failed = True
-    return results, failed
+            status = max(status, EXIT_BAD_INPUT)
+    return results, status
+
+
+def _bug_in_one_of_several(paths, path, error) -> int:
+    """Report a bug met on ``path`` as one line and return :data:`EXIT_INTERNAL`, so that the other
+    files' results are not lost with it; re-raise it where there is no other file or ``--debug``
+    asks for the traceback (called inside the ``except``)."""
+    context = click.get_current_context(silent=True)
+    debug = bool(context is not None and context.find_root().params.get("debug"))
+    if len(paths) < 2 or debug:
+        raise error
+    detail = " ".join(str(error).split())[:300]
+    echo_error(f"{path}: internal error: {type(error).__name__}{': ' + detail if detail else ''} ({REPORT_HINT})")
+    return EXIT_INTERNAL
 
 
 def collector_paused(command):
@@ -137,13 +158,33 @@ def ratio_options(command):
             raise click.BadParameter("must not exceed --taylor-ratio", param_hint="--marginal-ratio")
         return command(*args, **kwargs)
 
-    positive = click.FloatRange(min=0, min_open=True)
+    positive = PositiveRatio()
     checked = click.option(
         "--marginal-ratio", type=positive, default=defaults.MARGINAL_RATIO, show_default=True,
         help="Regime 'marginal' from this ratio up to --taylor-ratio; 'pre-asymptotic' below.")(checked)
     return click.option(
         "--taylor-ratio", type=positive, default=defaults.TAYLOR_RATIO, show_default=True,
         help="Regime 'taylor' when t_adv/t_mix (runout over true mixing time) is at least this.")(checked)
+
+
+class PositiveRatio(click.FloatRange):
+    """A regime threshold: a finite number above 0 (``nan``, ``inf``, ``1e400`` refused); a wrong
+    value is one error line. A FloatRange still, so ``--help`` shows ``FLOAT RANGE [x>0]``."""
+
+    def __init__(self):
+        super().__init__(min=0, min_open=True)
+
+    def convert(self, value, param, ctx):
+        hint = param.opts[0] if param is not None and param.opts else "value"
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            number = None
+        problem = ("is not a number" if number is None else "is not a finite number" if not math.isfinite(number)
+                   else "is not positive" if not number > 0 else None)
+        if problem:
+            raise CommandError(f"{hint}: {value!r} {problem} (expected a positive ratio, e.g. 10)")
+        return number
 
 
 # A plain string, not click.Path: open_output says what is wrong with a target in one line, and
@@ -194,25 +235,26 @@ class AlphaSpec(click.ParamType):
 
 
 # ------------------------------------------------------------------------------ output
-def write_text(output: str | None, text: str) -> None:
+def write_text(output: str | None, text: str, inputs=()) -> None:
     """``text`` to the file ``output`` (UTF-8, through :func:`~granudisp.safeio.open_output`), or
-    to standard output (None or ``-``). Raises :class:`~granudisp.safeio.OutputError`."""
+    to standard output (None or ``-``); never onto one of the command's ``inputs``. Raises
+    :class:`~granudisp.safeio.OutputError` (an empty ``output`` too)."""
     from ..safeio import open_output
 
-    with open_output(output or "-") as out:
+    with open_output("-" if output is None else output, inputs=inputs) as out:
         out.write(text)
 
 
 @contextlib.contextmanager
-def console_for(output: str | None, **options):
+def console_for(output: str | None, inputs=(), **options):
     """A rich console on the file ``output`` (110 columns wide) or on standard output, written
-    through :func:`~granudisp.safeio.open_output`."""
+    through :func:`~granudisp.safeio.open_output` (never onto one of the command's ``inputs``)."""
     from rich.console import Console
 
     from ..safeio import open_output
 
     to_file = bool(output) and output != "-"
-    with open_output(output or "-") as out:
+    with open_output("-" if output is None else output, inputs=inputs) as out:
         # emoji=False: ":fire:" in a scenario's name is text, not an emoji (its [words] are escaped
         # where printed)
         yield Console(file=out, **({"width": 110} if to_file else {}), **{"emoji": False, **options})

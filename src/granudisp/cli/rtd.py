@@ -34,7 +34,7 @@ SUMMARY = {
               help="table: the summary in readable units; csv: the curve, columns t [s],E [1/s],F; json: summary "
                    "and curve.")
 @output_option
-@click.option("--points", type=click.IntRange(min=2), default=400, show_default=True,
+@click.option("--points", type=click.IntRange(min=2, max=100_000), default=400, show_default=True,
               help="Times on the curve (uniform between the 0.1 % and 99.9 % arrivals).")
 @method_option
 @collector_paused
@@ -74,11 +74,11 @@ def rtd(scenario, fmt, output, points, method):
                "bodenstein": result.bodenstein, "tanks": curve.tanks, "error": curve.error}
     warnings = _warnings(result, curve)
     if fmt == "csv":
-        write_text(output, _curve_csv(t, E, F))
+        write_text(output, _curve_csv(t, E, F), (scenario,))
     elif fmt == "json":
-        write_text(output, _json(result, summary, warnings, t, E, F))
+        write_text(output, _json(result, summary, warnings, t, E, F), (scenario,))
     else:
-        _print(result, summary, warnings, output)
+        _print(result, summary, warnings, output, (scenario,))
 
 
 def _warnings(result, curve) -> list[str]:
@@ -118,7 +118,7 @@ def _json(result, summary, warnings, t, E, F) -> str:
     return json.dumps(data, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
-def _print(result, summary, warnings, output) -> None:
+def _print(result, summary, warnings, output, inputs=()) -> None:
     from rich.markup import escape
     from rich.table import Table
 
@@ -131,7 +131,7 @@ def _print(result, summary, warnings, output) -> None:
     for name, (label, unit) in SUMMARY.items():
         value = float(summary[name])
         table.add_row(label, readable(value, unit) if unit else (f"{value:.1g}" if name == "error" else f"{value:.4g}"))
-    with console_for(output, highlight=False) as console:
+    with console_for(output, inputs, highlight=False) as console:
         console.print(table)
         console.print(CURVE_WORDS)
         print_warnings(console, warnings)

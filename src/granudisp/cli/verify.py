@@ -61,10 +61,10 @@ def verify(scenario, particles, seed, time_step, threads, fmt, output):
         import json
 
         record = verify_record(result)
-        write_text(output, json.dumps(record, indent=2, ensure_ascii=False, allow_nan=False) + "\n")
+        write_text(output, json.dumps(record, indent=2, ensure_ascii=False, allow_nan=False) + "\n", (scenario,))
         agree = record["agree"]
     else:
-        with console_for(output) as out:
+        with console_for(output, (scenario,)) as out:
             agree = report.print_verify(result, out)
     sys.exit(0 if agree else EXIT_DISAGREES)
 

@@ -1,0 +1,242 @@
+"""Edges of the input a fuzzing pass found: each one line and exit status 2, or accepted.
+
+A fit's data with a unit on a relative c, or a FIFO; a verify time step that needs too many
+steps; rtd --points beyond plot's cap; non-finite regime ratios; empty, trailing-slash and
+own-input output paths; a UTF-8 byte-order mark; TOML values that are no quantity. Special
+files are made in tmp_path only.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from granudisp import fit as F
+from granudisp.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "scenarios"
+LANDSLIDE = SCENARIOS / "landslide.toml"
+LAB = SCENARIOS / "lab_chute.toml"
+LAB_RTD = SCENARIOS / "data" / "lab_chute_rtd.csv"
+BOM = b"\xef\xbb\xbf"
+
+
+def invoke(*args):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+def one_error_line(result) -> str:
+    """The one ``error:`` line on stderr (blank lines aside: rich's progress bar leaves one)."""
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert "Traceback" not in result.output and "internal error" not in result.output, result.output
+    return lines[0]
+
+
+def with_header(tmp_path, header: str, name: str = "data.csv") -> Path:
+    """The lab chute's breakthrough curve under another header."""
+    path = tmp_path / name
+    body = LAB_RTD.read_text(encoding="utf-8").split("\n", 1)[1]
+    path.write_text(f"{header}\n{body}", encoding="utf-8")
+    return path
+
+
+# ------------------------------------------------------------------------ 1, 2: fit data
+@pytest.mark.parametrize("unit", ["kg", "1/s"])
+def test_a_breakthrough_curves_c_with_a_unit_is_one_line(tmp_path, unit):
+    data = with_header(tmp_path, f"t [s],c [{unit}]", "uc.csv")
+    result = invoke("fit", LAB, data, "--parameter", "material.chi")
+    assert result.exit_code == 2
+    line = one_error_line(result)
+    assert line.startswith(f"error: {data}: column 'c': is a plain number (no unit)"), line
+    assert "E [1/s]" in line and f"[{unit}]" in line, line
+
+
+def test_a_fifo_as_fit_data_is_refused_at_once(tmp_path):
+    fifo = tmp_path / "data.fifo"
+    os.mkfifo(fifo)
+    done = subprocess.run([sys.executable, "-m", "granudisp", "fit", str(LAB), str(fifo), "--parameter",
+                           "material.chi"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr.strip() == f"error: {fifo}: is a FIFO (named pipe), not a regular file (expected a CSV file)"
+
+
+# ------------------------------------------------------------------- 3: verify's time step
+def test_a_time_step_needing_too_many_steps_is_one_line():
+    result = invoke("verify", "--time-step", "1e-300 s", "-n", "200", SCENARIOS / "powder_dryer.toml")
+    assert result.exit_code == 2
+    line = one_error_line(result)
+    assert "--time-step 1e-300 s is too small for the run" in line and "steps" in line, line
+    assert "at most 1e+07 steps" in line, line
+
+
+# -------------------------------------------------------------------------- 4: rtd --points
+def test_rtd_points_have_plots_cap():
+    result = invoke("rtd", SCENARIOS / "powder_dryer.toml", "--points", "100000000", "--format", "csv")
+    assert result.exit_code == 2
+    assert "'--points': 100000000 is not in the range 2<=x<=100000" in result.stderr, result.stderr
+
+
+# ------------------------------------------------------------------------ 5: regime ratios
+@pytest.mark.parametrize("value", ["nan", "inf", "1e400", "0"])
+@pytest.mark.parametrize("option", ["--taylor-ratio", "--marginal-ratio"])
+@pytest.mark.parametrize("command", ["estimate", "batch"])
+def test_a_ratio_must_be_finite_and_positive(tmp_path, command, option, value):
+    rows = tmp_path / "rows.csv"
+    rows.write_text("scenario,flow.h [m]\na,2\n")
+    args = [LANDSLIDE, "--format", "csv"] if command == "estimate" else [LANDSLIDE, rows, "-o", tmp_path / "out.csv"]
+    result = invoke(command, *args, option, value)
+    assert result.exit_code == 2
+    line = one_error_line(result)
+    assert line.startswith(f"error: {option}: '{value}' is not"), line
+    assert ("finite" if value != "0" else "positive") in line, line
+    assert not (tmp_path / "out.csv").exists()
+
+
+# ---------------------------------------------------------------------- 6: output paths
+@pytest.mark.parametrize("command", [
+    ("estimate", LANDSLIDE), ("estimate", LANDSLIDE, "--format", "csv"), ("init", "landslide"), ("init", "table"),
+    ("table", "enhancement"), ("batch", LANDSLIDE, "ROWS"), ("plot", "enhancement"),
+])
+def test_an_empty_output_path_is_one_line(tmp_path, monkeypatch, command):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ROWS").write_text("scenario,flow.h [m]\na,2\n")
+    result = invoke(*command, "-o", "")
+    assert result.exit_code == 2
+    assert one_error_line(result) == "error: '': empty output path (expected a file name)"
+    assert result.stdout == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ROWS"]  # nothing written (init table: no profile)
+
+
+@pytest.mark.parametrize("command", [("estimate", LANDSLIDE, "--format", "csv"), ("init", "table"),
+                                     ("batch", LANDSLIDE, "ROWS")])
+def test_an_output_path_ending_in_a_slash_is_one_line(tmp_path, monkeypatch, command):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ROWS").write_text("scenario,flow.h [m]\na,2\n")
+    result = invoke(*command, "-o", "new.csv/")
+    assert result.exit_code == 2
+    assert one_error_line(result) == "error: new.csv/: cannot write: ends with '/' but is not a folder (expected " \
+                                     "a file name)"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ROWS"]
+
+
+def test_fits_curve_and_plot_paths_are_checked_before_the_fit(tmp_path):
+    for option in ("--curve", "--plot"):
+        result = invoke("fit", LAB, LAB_RTD, "--parameter", "material.chi", option, "")
+        assert result.exit_code == 2
+        assert one_error_line(result) == "error: '': empty output path (expected a file name)"
+
+
+# -------------------------------------------------------------------- 7: onto its own input
+def test_estimate_refuses_to_overwrite_its_scenario(tmp_path):
+    scenario = tmp_path / "self.toml"
+    scenario.write_text(LANDSLIDE.read_text(encoding="utf-8"), encoding="utf-8")
+    link = tmp_path / "link.toml"
+    link.symlink_to(scenario)
+    for target in (scenario, link):
+        result = invoke("estimate", scenario, "--format", "csv", "-o", target)
+        assert result.exit_code == 2
+        assert one_error_line(result) == f"error: {target}: would overwrite its own input {scenario} (expected " \
+                                         "another file name for the output)"
+    assert scenario.read_text(encoding="utf-8") == LANDSLIDE.read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("which", ["rows", "base"])
+def test_batch_refuses_to_overwrite_its_rows_or_base(tmp_path, which):
+    base, rows = tmp_path / "base.toml", tmp_path / "rows.csv"
+    base.write_text(LANDSLIDE.read_text(encoding="utf-8"), encoding="utf-8")
+    rows.write_text("scenario,flow.h [m]\na,2\n")
+    target = rows if which == "rows" else base
+    before = target.read_bytes()
+    result = invoke("batch", base, rows, "-o", target)
+    assert result.exit_code == 2
+    assert "would overwrite its own input" in one_error_line(result)
+    assert target.read_bytes() == before
+
+
+def test_a_fifo_output_is_still_written_through_whatever_the_inputs(tmp_path):
+    from granudisp.safeio import check_target
+
+    fifo = tmp_path / "out"
+    os.mkfifo(fifo)
+    check_target(str(fifo), [str(fifo)])  # nothing replaced: not refused
+
+
+# ----------------------------------------------------------------------- 8: byte-order mark
+def test_a_scenario_with_a_bom_reads_as_without(tmp_path):
+    scenario = tmp_path / "bom.toml"
+    scenario.write_bytes(BOM + LANDSLIDE.read_bytes())
+    with_bom = invoke("estimate", scenario, "--format", "csv", "--no-distribution")
+    plain = invoke("estimate", LANDSLIDE, "--format", "csv", "--no-distribution")
+    assert with_bom.exit_code == 0, with_bom.stderr
+    assert with_bom.stdout == plain.stdout
+    scenario.write_bytes(BOM + b'name = "\xff"\n')  # bad UTF-8 after a BOM: the file's byte number
+    assert one_error_line(invoke("estimate", scenario)) == \
+        f"error: {scenario}: is not UTF-8 text (byte 11: b'\\xff'; expected a text file)"
+
+
+def test_a_profile_table_with_a_bom_reads_as_without(tmp_path):
+    from granudisp.scenario import load_scenario
+
+    (tmp_path / "profiles").mkdir()
+    table = SCENARIOS / "profiles" / "dem_bagnold.csv"
+    (tmp_path / "profiles" / "dem_bagnold.csv").write_bytes(BOM + table.read_bytes())
+    (tmp_path / "dem.toml").write_bytes((SCENARIOS / "dem_profile.toml").read_bytes())
+    with_bom = load_scenario(tmp_path / "dem.toml")
+    plain = load_scenario(SCENARIOS / "dem_profile.toml")
+    assert with_bom.table.z.tolist() == plain.table.z.tolist()
+
+
+def test_fit_data_with_a_bom_reads_as_without(tmp_path):
+    data = tmp_path / "bom.csv"
+    data.write_bytes(BOM + LAB_RTD.read_bytes())
+    with_bom, plain = F.read_data(data), F.read_data(LAB_RTD)
+    assert (with_bom.kind, with_bom.x_name, with_bom.y_name) == ("rtd", "t", "c")
+    assert with_bom.x.tolist() == plain.x.tolist() and with_bom.y.tolist() == plain.y.tolist()
+
+
+def test_fit_data_that_is_not_utf8_is_one_error(tmp_path):
+    # Latin-1 bytes in the data file were a UnicodeDecodeError, an internal error (exit 3).
+    data = tmp_path / "latin1.csv"
+    data.write_bytes("t [s],c\n1,0.5 \u00b5\n".encode("latin-1"))
+    with pytest.raises(F.FitError, match="latin1.csv: is not UTF-8 text"):
+        F.read_data(data)
+
+
+# ------------------------------------------------------------- 9: TOML values that are no quantity
+@pytest.mark.parametrize("value, said", [
+    ("true", "true is a boolean, not a quantity"),
+    ("false", "false is a boolean, not a quantity"),
+    ("[1]", "[1] is an array, not a quantity"),
+    ("1979-05-27T07:32:00Z", "1979-05-27T07:32:00+00:00 is a date/time, not a quantity"),
+    ("1979-05-27", "1979-05-27 is a date/time, not a quantity"),
+    ("07:32:00", "07:32:00 is a date/time, not a quantity"),
+])
+def test_a_toml_value_that_is_no_quantity_says_what_it_is(tmp_path, value, said):
+    text = LANDSLIDE.read_text(encoding="utf-8")
+    lines = [f"h = {value}" if line.startswith("h = ") else line for line in text.splitlines()]
+    scenario = tmp_path / "s.toml"
+    scenario.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    result = invoke("estimate", scenario)
+    assert result.exit_code == 2
+    line = one_error_line(result)
+    assert line == f'error: {scenario}: flow.h: {said} (expected a length, e.g. "1 m")', line
+
+
+@pytest.mark.parametrize("text, said", [
+    ("t [s],c\n1,0\n2,0\n3,0\n", "is zero in every row"),
+    ("t [s],c\n-3,0.1\n-2,0.5\n-1,0.2\n", "row 2: t = -3 s is before the release"),
+    ("x [m],sigma [m]\n1,0.1\n2,-0.2\n3,0.3\n", "row 3: x = 2, sigma = -0.2"),
+])
+def test_fit_data_that_can_say_nothing_is_one_error(text, said):
+    # An all-zero curve and times before the release were fitted (exit 0, amplitude 0, an interval
+    # from nothing); a negative spread was refused without saying which row.
+    with pytest.raises(F.FitError, match=re.escape(said)):
+        F.read_data(text, source="d.csv")
