@@ -211,7 +211,8 @@ def _write_table(tmp_path, text, model="table"):
 TABLES = [
     ("z [m],v [m/s],D [m^2/s]\n0.001,0,1e-6\n0.01,1,1e-6\n", r"must start at the bed, z = 0 \(first z is 0\.001 m\); "
      r"a table of bin centres \(e\.g\. from a DEM\) needs a row at the bed: add a first row with z = 0 and v = 0"),
-    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.005,1,1e-6\n", r"z must be strictly increasing"),
+    # (row 4: the header is row 1, as in the cell errors)
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.005,1,1e-6\n", r"z must be strictly increasing \(row 4 "),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.01,1,1e-6\n", r"z must be strictly increasing"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,0\n0.01,1,1e-6\n", r"D must be positive inside the layer"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,-1e-6\n0.01,1,1e-6\n", r"D must not be negative"),

@@ -136,7 +136,8 @@ class TableProfile:
         return np.abs(np.diff(self.v) / np.diff(self.z))
 
     def check(self) -> str | None:
-        """Return what is wrong with the table, or None when it is usable."""
+        """Return what is wrong with the table, or None when it is usable. Rows are numbered as
+        the table file's reader numbers them (its header is row 1, so data row i is row i + 1)."""
         z, v = self.z, self.v
         if z.ndim != 1 or z.size < 2 or v.shape != z.shape:
             return "needs at least two rows with one z and one v each"
@@ -149,7 +150,7 @@ class TableProfile:
             return f"must start at the bed, z = 0 (first z is {z[0]!r} m)"
         if np.any(np.diff(z) <= 0.0):
             bad = int(np.argmax(np.diff(z) <= 0.0)) + 1
-            return f"z must be strictly increasing (row {bad + 1} has z = {z[bad]!r} m after {z[bad - 1]!r} m)"
+            return f"z must be strictly increasing (row {bad + 2} has z = {z[bad]!r} m after {z[bad - 1]!r} m)"
         if self.v_mean <= 0.0:
             return "the depth-averaged speed must be positive"
         if self.D is not None:
