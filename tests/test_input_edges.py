@@ -240,3 +240,14 @@ def test_fit_data_that_can_say_nothing_is_one_error(text, said):
     # from nothing); a negative spread was refused without saying which row.
     with pytest.raises(F.FitError, match=re.escape(said)):
         F.read_data(text, source="d.csv")
+
+
+@pytest.mark.parametrize("text, said", [
+    ("x [m],sigma\n1,0.1\n2,0.2\n3,0.3\n", "column 'sigma' has no unit (expected e.g. 'sigma [m]')"),
+    ("t [s],c,x\n1,0.1,0\n2,0.5,0\n3,0.2,0\n", "unknown column 'x' for a breakthrough curve"),
+])
+def test_fit_data_is_read_as_strictly_as_batch_rows(text, said):
+    # A spread without a unit was taken as metres, and a column the fit does not read was ignored
+    # (batch rows and profile tables refuse both).
+    with pytest.raises(F.FitError, match=re.escape(said)):
+        F.read_data(text, source="d.csv")

@@ -145,9 +145,16 @@ def read_data(path_or_text, source: str | None = None) -> Data:
         raise FitError(f"{source}: header {','.join(rows[0])!r} is none of the data kinds (expected 't [s]' with "
                        "'E [1/s]' or 'c' for a breakthrough curve, 'x [m]' with 'c' for a profile at one time, or "
                        "'x [m]' with 'sigma [m]' for spreads at stations)")
+    # as batch and the profile tables do, a column the fit cannot read is a mistake; the kind's other
+    # columns pass (F of `granudisp rtd --format csv`: that file is fit data as it is)
+    known = {x_name, *ordinates, *(("F",) if kind == "rtd" else ())}
+    extra = [cell.strip() for cell, name in zip(rows[0], names) if name not in known]
+    if extra:
+        what = {"rtd": "a breakthrough curve", "profile": "a profile", "sigma": "spreads at stations"}[kind]
+        raise FitError(f"{source}: unknown column {extra[0]!r} for {what} (expected {x_name!r} and {y_name!r})")
     y_dim = ordinates[y_name]
     y_unit_text = header[names.index(y_name)][1]
-    if y_unit_text is None:
+    if y_unit_text is None and y_name != "sigma":  # a curve's scale is fitted: relative values will do
         y_dim = None
     columns = []
     for name, dimension in ((x_name, x_dim), (y_name, y_dim)):
