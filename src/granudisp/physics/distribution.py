@@ -428,7 +428,10 @@ def _singular_point_layer(alpha: float, c: float, b: float, release_s: float, ch
 #: A release at one height is on the local mesh (:func:`_local_point_layer`) while a side of it is
 #: out of reach: ``(s0/2)^2`` towards the surface, ``((1 - s0)/2)^2`` towards the bed, at least
 #: ``LOCAL_REACH * tau * max D/D0``; the tracer's chance of having diffused that far is then
-#: below ``exp(-LOCAL_REACH/4)`` = 2e-22.
+#: below ``exp(-LOCAL_REACH/4)`` = 2e-22. Past it the coarse mesh is not the full one: measured
+#: 2026-12-21, a release near the surface (s0 = 0.05; Bagnold and alpha = 2) at tau mu_1 = 0.01 to
+#: 0.1 was 1e-6 to 2e-2 sd off the full mesh (its own estimate said up to 0.2), although mid-depth
+#: and bed releases at tau mu_1 = 0.03 and 0.3 stayed within 2.3e-8 sd, inside their estimates.
 LOCAL_REACH = 200.0
 #: Elements of the local mesh graded by 1/4 towards the surface from s0/2 (the full mesh: 20
 #: from 1). The discrete problem is not quite local (the mass matrix's inverse couples the
