@@ -412,17 +412,25 @@ def _singular_point_layer(alpha: float, c: float, b: float, release_s: float, ch
     see a defect of the mesh itself (as the sliver elements :func:`~granudisp.physics.mixing.
     merged_edges` now prevents). No short-time kernel (a point release takes the series only) and
     no refinement."""
+    return _flux_form_layer(alpha, c, b, release_s, singular_point_edges(release_s), check, degrees,
+                            local=partial(_local_for, alpha, c, b, release_s, check, degrees))
+
+
+def _flux_form_layer(alpha: float, c: float, b: float, release_s: float, edges, check: bool, degrees,
+                     local=None) -> Layer:
+    """The :class:`Layer` of a release at ``release_s`` on the power family, on the flux-form
+    basis of ``edges`` (degrees ``degrees``, the second the check basis where ``check``): what
+    :func:`_singular_point_layer` and :func:`_local_point_layer` build on their meshes."""
     from .mixing import flux_form_spectrum
 
-    edges = tuple(singular_point_edges(release_s).tolist())
+    edges = tuple(np.asarray(edges, dtype=float).tolist())
 
     def model(p):
         spectrum = flux_form_spectrum(alpha, c, b, 0.0, p, edges)
         return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
 
     return Layer(model(degrees[0]), model(degrees[1]) if check else None, w_min=-1.0,
-                 w_max=1.0 / alpha, Dt_tail=_power_Dt_tail(alpha, c, b), release_s=release_s,
-                 local=partial(_local_for, alpha, c, b, release_s, check, degrees))
+                 w_max=1.0 / alpha, Dt_tail=_power_Dt_tail(alpha, c, b), release_s=release_s, local=local)
 
 
 #: A release at one height is on the local mesh (:func:`_local_point_layer`) while a side of it is
@@ -464,7 +472,7 @@ def _local_point_layer(alpha: float, c: float, b: float, release_s: float, check
     sides (:data:`LOCAL_REACH`) the depth problem where it is is the same, and so are its
     positions (within 3e-9 sd over 70 scenes, bench_distribution section 10), on a basis 16-64 %
     smaller (the matrix exponentials cubic in it: up to 27 times less CPU time a scene)."""
-    from .mixing import flux_form_spectrum, merged_edges, release_graded_edges
+    from .mixing import merged_edges, release_graded_edges
 
     if surface:
         top = 0.5 * release_s * 0.25 ** np.arange(LOCAL_SURFACE_LAYERS, -1, -1, dtype=float)
@@ -475,14 +483,7 @@ def _local_point_layer(alpha: float, c: float, b: float, release_s: float, check
         middle = 0.5 * (1.0 + release_s)
         bottom = 1.0 - (1.0 - middle) * 0.25 ** np.arange(LOCAL_BED_LAYERS, -1, -1, dtype=float)
         edges = merged_edges(np.concatenate([edges[edges < middle], bottom, [1.0]]))
-    edges = tuple(edges.tolist())
-
-    def model(p):
-        spectrum = flux_form_spectrum(alpha, c, b, 0.0, p, edges)
-        return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
-
-    return Layer(model(degrees[0]), model(degrees[1]) if check else None, w_min=-1.0,
-                 w_max=1.0 / alpha, Dt_tail=_power_Dt_tail(alpha, c, b), release_s=release_s)
+    return _flux_form_layer(alpha, c, b, release_s, edges, check, degrees)
 
 
 def _local_for(alpha: float, c: float, b: float, release_s: float, check: bool, degrees, tau: float) -> Layer | None:
@@ -2031,10 +2032,9 @@ def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float,
         if i not in series:  # each piece built once, on first use
             # converged no further than the worst piece already built: the curve's stated error
             # is the largest of its pieces' (PIECE_BUDGET)
-            budget = max([tol] + [s.error for s in series.values()]) if PIECE_BUDGET else tol
-            flux_budget = max([tol] + [s.flux_error for s in series.values()]) if PIECE_BUDGET else tol
-            series[i] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], budget, flux, shared=shared,
-                                   flux_tol=flux_budget)
+            built = list(series.values()) if PIECE_BUDGET else []
+            series[i] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], max([tol, *(s.error for s in built)]),
+                                   flux, shared=shared, flux_tol=max([tol, *(s.flux_error for s in built)]))
         return series[i]
 
     def passed(i, t):
