@@ -105,29 +105,17 @@ def tracking_plan(result, exact_depth: bool, n_particles: int | None = None,
     tau_adv = None if result.t_advection is None else result.t_advection / T
     records = np.unique(np.concatenate([grid, [tau_adv] if tau_adv else []]))
     early = dtau if tau_adv is None else min(dtau, tau_adv / 50.0)  # at least 50 steps to an early runout
-    if time_step:
-        _check_steps(records, dtau, tau_adv or 0.0, early, T, time_step)
-    n_steps = particles.time_grid(records, dtau, tau_adv or 0.0, early)[0].size - 1
+    n_steps = particles.step_count(records, dtau, tau_adv or 0.0, early)
+    if time_step and not n_steps <= VERIFY_MAX_STEPS:
+        raise EstimateError(f"--time-step {time_step:.4g} s is too small for the run: it would take {n_steps:.3g} "
+                            f"steps (expected at most {VERIFY_MAX_STEPS:.0e} steps: a time step of at least about "
+                            f"{records[-1] * T / VERIFY_MAX_STEPS:.2g} s)")
+    n_steps = int(n_steps)
     if n_particles is None:
         n_particles = int(np.clip(VERIFY_BUDGET[kind] / n_steps, *VERIFY_PARTICLES))
         n_particles = particles.CHUNK * max(1, round(n_particles / particles.CHUNK))
     return TrackingPlan(T, result.v_mean * h / D0, kind, dtau, start, lag, grid, tau_adv, records, early, n_steps,
                         n_particles)
-
-
-def _check_steps(records, dtau: float, fine_until: float, early: float, T: float, time_step: float) -> None:
-    """Refuse a ``time_step`` [s] that needs more than :data:`VERIFY_MAX_STEPS` steps, counted as
-    :func:`~granudisp.physics.particles.time_grid` makes them (without making them)."""
-    edges = np.unique(np.concatenate([[0.0], records]))
-    gaps = np.diff(edges)
-    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-        steps = gaps / np.where(edges[1:] <= fine_until, early, dtau)
-    total = float(np.sum(np.maximum(1.0, np.ceil(steps - 1e-9))))
-    if not total <= VERIFY_MAX_STEPS:
-        smallest = edges[-1] * T / VERIFY_MAX_STEPS
-        raise EstimateError(f"--time-step {time_step:.4g} s is too small for the run: it would take "
-                            f"{total:.3g} steps (expected at most {VERIFY_MAX_STEPS:.0e} steps: a time step of "
-                            f"at least about {smallest:.2g} s)")
 
 
 def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_step: float | None = None,

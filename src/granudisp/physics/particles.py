@@ -328,14 +328,28 @@ def reflect(start, end, dtau, rng):
 
 
 # ------------------------------------------------------------------------- tracking
+def _steps_between(record_times, max_step: float, fine_until: float, fine_step: float | None):
+    """The record times with 0 (sorted, unique) and the number of steps between each two of them
+    (floats: a mistaken step can ask for more than any array holds) for :func:`time_grid`."""
+    times = np.unique(np.concatenate([[0.0], np.asarray(record_times, dtype=float)]))
+    ends = times[1:]
+    step = np.full(ends.shape, max_step) if fine_step is None else np.where(ends <= fine_until, fine_step, max_step)
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        return times, np.maximum(1.0, np.ceil(np.diff(times) / step - 1e-9))
+
+
+def step_count(record_times, max_step: float, fine_until: float = 0.0, fine_step: float | None = None) -> float:
+    """How many steps :func:`time_grid` makes (its steps' size minus one), without making them."""
+    return float(np.sum(_steps_between(record_times, max_step, fine_until, fine_step)[1]))
+
+
 def time_grid(record_times, max_step: float, fine_until: float = 0.0, fine_step: float | None = None):
     """Step boundaries through every record time with steps no longer than ``max_step``
     (``fine_step`` up to ``fine_until``). Returns ``(steps, records)``, both starting after 0."""
-    record_times = np.unique(np.concatenate([[0.0], np.asarray(record_times, dtype=float)]))
+    record_times, counts = _steps_between(record_times, max_step, fine_until, fine_step)
     pieces = []
-    for a, b in zip(record_times[:-1], record_times[1:]):
-        step = fine_step if (fine_step is not None and b <= fine_until) else max_step
-        n = max(1, int(math.ceil((b - a) / step - 1e-9)))
+    for a, b, n in zip(record_times[:-1], record_times[1:], counts):
+        n = int(n)
         piece = a + (b - a) * np.arange(1, n + 1) / n
         piece[-1] = b
         pieces.append(piece)
