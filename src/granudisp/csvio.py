@@ -202,7 +202,7 @@ class _Fallback(Exception):
     module reads the rest."""
 
 
-def _check_regular(path: Path) -> None:
+def check_regular(path: Path) -> None:
     """Refuse a FIFO, a device or a socket before reading it (a FIFO with no writer would block
     and a device such as /dev/zero never ends): opened without blocking, judged by ``fstat``."""
     try:
@@ -221,7 +221,7 @@ def _check_regular(path: Path) -> None:
 
 def read_header_cells(path: Path) -> list[str]:
     """The first non-empty record of ``path``, read by the csv module. Raises :class:`CsvError`."""
-    _check_regular(path)
+    check_regular(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as handle:
             for record in csv.reader(handle):

@@ -118,7 +118,7 @@ def read_data(path_or_text, source: str | None = None) -> Data:
     if source is None:
         source = str(path_or_text)
         try:
-            csvio._check_regular(path_or_text)  # a FIFO or a device: refused before it can block
+            csvio.check_regular(path_or_text)  # a FIFO or a device: refused before it can block
             with open(path_or_text, newline="", encoding="utf-8-sig") as handle:  # -sig: a leading BOM dropped
                 text = handle.read(8 << 20)
         except csvio.CsvError as error:
@@ -179,14 +179,17 @@ def read_data(path_or_text, source: str | None = None) -> Data:
     x, y = x[keep], y[keep]
     if x.size < 3:
         raise FitError(f"{source}: fewer than 3 complete rows (expected a curve of several points)")
+    def row(bad):  # the file's row of the kept value ``bad`` (the header is row 1)
+        return int(np.flatnonzero(keep)[bad]) + 2
+
     if kind == "sigma" and not (np.all(x > 0) and np.all(y > 0)):
         bad = int(np.flatnonzero(~((x > 0) & (y > 0)))[0])
-        raise FitError(f"{source}: stations and spreads must be positive (row {int(np.flatnonzero(keep)[bad]) + 2}: "
+        raise FitError(f"{source}: stations and spreads must be positive (row {row(bad)}: "
                        f"{x_name} = {x[bad]:g}, {y_name} = {y[bad]:g})")
     if kind == "rtd" and not np.all(x >= 0):  # times since the release
         bad = int(np.flatnonzero(~(x >= 0))[0])
-        raise FitError(f"{source}: row {int(np.flatnonzero(keep)[bad]) + 2}: {x_name} = {x[bad]:g} s is before the "
-                       "release (expected times since the release, >= 0)")
+        raise FitError(f"{source}: row {row(bad)}: {x_name} = {x[bad]:g} s is before the release (expected times "
+                       "since the release, >= 0)")
     if kind != "sigma" and not np.any(y != 0):
         raise FitError(f"{source}: column {y_name!r} is zero in every row (expected a measured curve: a fit to "
                        "no tracer says nothing)")

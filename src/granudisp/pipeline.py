@@ -395,14 +395,15 @@ def _release_words(scene: Scene, h) -> str:
 
 def _finite_time_warnings(result: Result) -> list[str]:
     notes = []
-    if result.t_mix is None and result.D0 is not None and result.alpha is None:  # a profile table
+    no_mixing_time = result.t_mix is None and result.D0 is not None
+    if no_mixing_time and result.alpha is None:  # a profile table
         notes.append("No finite mixing time for this profile table: its spectrum of transverse mixing has no gap "
                      "(the diffusivity vanishes at the free surface too fast), or a number overflowed. The regime is "
                      "reported as pre-asymptotic and t_mix is left empty.")
-    elif result.t_mix is None and result.D0 is not None and result.alpha <= 3.0:  # every such shape mixes
+    elif no_mixing_time and result.alpha <= 3.0:  # every such shape mixes: floating point, not the flow
         notes.append("No finite mixing time could be computed: the inputs are too extreme for floating-point "
                      "numbers (a time scale overflowed or underflowed), not a property of the flow.")
-    elif result.t_mix is None and result.D0 is not None:
+    elif no_mixing_time:
         notes.append(
             f"No finite mixing time. With D ∝ |dv/dz| and α = {result.alpha:g} > 3 the diffusivity vanishes at "
             "the free surface faster than the square of the distance to it, so in diffusion time the surface "

@@ -220,7 +220,7 @@ def _parquet_chunks(path: Path, source: str):
     import pyarrow.parquet as pq
 
     try:
-        csvio._check_regular(path)
+        csvio.check_regular(path)
         handle = pq.ParquetFile(path)
     except csvio.CsvError as error:
         raise batch.BatchError(source, None, error.message) from None

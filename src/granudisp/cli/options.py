@@ -112,9 +112,15 @@ def _bug_in_one_of_several(paths, path, error) -> int:
     debug = bool(context is not None and context.find_root().params.get("debug"))
     if len(paths) < 2 or debug:
         raise error
-    detail = " ".join(str(error).split())[:300]
-    echo_error(f"{path}: internal error: {type(error).__name__}{': ' + detail if detail else ''} ({REPORT_HINT})")
+    echo_error(f"{path}: {_internal_error_line(error)}")
     return EXIT_INTERNAL
+
+
+def _internal_error_line(error) -> str:
+    """``internal error: Type: what it said`` (on one line, at most 300 characters of it) with the
+    hint to report it: how :func:`run_guarded` and :func:`each_scenario` show a bug."""
+    detail = " ".join(str(error).split())[:300]
+    return f"internal error: {type(error).__name__}{': ' + detail if detail else ''} ({REPORT_HINT})"
 
 
 def collector_paused(command):
@@ -295,6 +301,5 @@ def run_guarded(invoke, debug: bool = False):
             raise CommandError(message) from None
         if debug:
             raise
-        detail = " ".join(str(error).split())[:300]
-        echo_error(f"internal error: {type(error).__name__}{': ' + detail if detail else ''} ({REPORT_HINT})")
+        echo_error(_internal_error_line(error))
         sys.exit(EXIT_INTERNAL)
