@@ -161,6 +161,54 @@ def test_batch_refuses_to_overwrite_its_rows_or_base(tmp_path, which):
     assert target.read_bytes() == before
 
 
+def _table_scenario(tmp_path) -> tuple[Path, Path]:
+    """scenarios/dem_profile.toml and its profile table, copied into tmp_path (the table in a
+    subfolder, named relative to the scenario as there)."""
+    scenario = tmp_path / "dem.toml"
+    scenario.write_text((SCENARIOS / "dem_profile.toml").read_text(encoding="utf-8"), encoding="utf-8")
+    (tmp_path / "profiles").mkdir()
+    table = tmp_path / "profiles" / "dem_bagnold.csv"
+    table.write_bytes((SCENARIOS / "profiles" / "dem_bagnold.csv").read_bytes())
+    return scenario, table
+
+
+@pytest.mark.parametrize("command", [
+    ["estimate", "{scenario}", "--no-distribution", "--format", "csv"],
+    ["estimate", "{scenario}", "--samples", "4", "--seed", "1", "--format", "csv"],
+    ["rtd", "{scenario}", "--format", "csv"],
+    ["verify", "{scenario}", "--particles", "200"],
+    ["design", "{scenario}", "--vary", "flow.length", "--target", "regime=taylor", "--no-distribution"],
+    ["batch", "{scenario}", "{rows}"],
+])
+def test_no_command_writes_over_the_scenarios_profile_table(tmp_path, command):
+    # -o onto the table a scenario reads had replaced it (and the scenario then failed to load)
+    scenario, table = _table_scenario(tmp_path)
+    rows = tmp_path / "rows.csv"
+    rows.write_text("scenario,flow.length [m]\na,3\n")
+    before = table.read_bytes()
+    args = [part.format(scenario=scenario, rows=rows) for part in command]
+    result = invoke(*args, "-o", table)
+    assert result.exit_code == 2
+    assert one_error_line(result) == f"error: {table}: would overwrite its own input {table} (expected another " \
+                                     "file name for the output)"
+    assert table.read_bytes() == before
+
+
+def test_files_read_names_the_profile_table_and_nothing_for_what_it_cannot_read(tmp_path):
+    from granudisp.scenario import files_read
+
+    scenario, table = _table_scenario(tmp_path)
+    assert [p.resolve() for p in files_read(scenario)] == [table.resolve()]
+    assert files_read(LANDSLIDE) == []  # no table
+    assert files_read("-") == []  # standard input is read once, by the load
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[flow\n")
+    assert files_read(broken) == [] and files_read(tmp_path / "missing.toml") == []
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    assert files_read(fifo) == []  # refused, not waited on
+
+
 def test_a_fifo_output_is_still_written_through_whatever_the_inputs(tmp_path):
     from granudisp.safeio import check_target
 

@@ -48,7 +48,7 @@ from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, RELEASES, 
 from .pipeline import row_errors, run
 from .report import warning_column
 from .safeio import open_output
-from .scenario import load_scenario, release_height
+from .scenario import files_read, load_scenario, release_height
 
 #: Text columns besides the choices: ``scenario`` (or ``name``) labels the rows, ``kind``.
 LABEL_COLUMNS = ("scenario", "name", "kind")
@@ -434,6 +434,13 @@ def _from_run(out: ColumnResults, rows: Rows, name: str):
 
 
 # ------------------------------------------------------------------------------ reading
+def output_inputs(base, rows) -> list:
+    """The paths an output of a run over ``rows`` on ``base`` must not replace: the rows file, the
+    base scenario (where it is a path) and the files it reads (its profile table)."""
+    paths = [p for p in (base, rows) if isinstance(p, (str, Path))]
+    return paths + (files_read(base) if isinstance(base, (str, Path)) else [])
+
+
 def read_header_cells(path: Path, source: str) -> list[str]:
     """The header record of the rows file. Raises :class:`BatchError`."""
     try:
@@ -476,7 +483,7 @@ def run_batch(base: str | Path | Scene, rows: str | Path, output: str | Path | B
         return _run(scene, rows_path, source, header_cells, header, output, method, taylor_ratio, marginal_ratio,
                     progress, moments, distribution)
     try:
-        with open_output(str(output), "wb", inputs=[p for p in (base, rows) if isinstance(p, (str, Path))]) as handle:
+        with open_output(str(output), "wb", inputs=output_inputs(base, rows)) as handle:
             return _run(scene, rows_path, source, header_cells, header, handle, method, taylor_ratio,
                         marginal_ratio, progress, moments, distribution)
     except OSError as error:  # reading the rows file failed mid-way (writes fail as OutputError)

@@ -323,6 +323,24 @@ def _structure_problems(data, source: str) -> list[ScenarioError]:
     return problems
 
 
+def files_read(path: str | Path) -> list[Path]:
+    """The files a scenario file reads besides itself (its profile table, ``flow.profile.file``,
+    resolved against the scenario's folder as :func:`load_uncertain_scenario` resolves it): what a
+    command's output must not replace (``-o`` onto the table had overwritten it, and the
+    scenario was then unreadable). [] for standard input (read once, by the load itself) and for
+    a file that cannot be read or parsed (its load says why)."""
+    if str(path) == STDIN:
+        return []
+    try:
+        data = tomllib.loads(_decode(read_limited(Path(path))))
+    except (ValueError, RecursionError):  # TOMLDecodeError is a ValueError
+        return []
+    flow = data.get("flow")
+    profile = flow.get("profile") if isinstance(flow, dict) else None
+    table = profile.get("file") if isinstance(profile, dict) else None
+    return [Path(path).parent / table] if isinstance(table, str) and table else []
+
+
 # ----------------------------------------------------------------------------- loading
 def load_scenario(path: str | Path) -> Scene:
     """Read, check and convert a scenario file. Raises :class:`ScenarioError`.
@@ -692,4 +710,5 @@ def json_schema() -> dict:
     return schema
 
 __all__ = ["ScenarioError", "load_scenario", "scenario_from_dict", "load_uncertain_scenario",
-           "uncertain_scenario_from_dict", "read_profile_table", "json_schema", "NUMERIC_FIELDS", "MODELS"]
+           "uncertain_scenario_from_dict", "read_profile_table", "files_read", "json_schema", "NUMERIC_FIELDS",
+           "MODELS"]

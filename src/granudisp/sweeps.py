@@ -423,7 +423,7 @@ def run_batch(base, rows, output, method: str = "auto", taylor_ratio: float = sp
                 pass
 
     try:
-        with open_output(str(output), "wb", inputs=[p for p in (base, rows) if isinstance(p, (str, Path))]) as handle:
+        with open_output(str(output), "wb", inputs=batch.output_inputs(base, rows)) as handle:
             sink = (_ParquetSink if is_parquet(output) else _CsvSink)(handle, header)
             try:
                 write_all(sink)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from .options import CommandError, collector_paused, console_for, library_errors, method_option, output_option, \
-    ratio_options, write_text
+    ratio_options, scenario_inputs, write_text
 
 VARY_CHOICES = ("flow.length", "flow.h", "flow.mean_speed", "flow.incline", "material.d")
 
@@ -44,8 +44,11 @@ def design(scenario, vary, target, fmt, output, search_range, no_distribution, m
     """
     from .. import report
     from ..design import DesignError, as_dict, design as run_design, parse_target
+    from ..safeio import check_target
     from ..scenario import load_scenario
 
+    inputs = scenario_inputs(scenario)
+    check_target(output, inputs)  # before the search: onto the scenario or its table, an empty path
     low = high = None
     if search_range is not None:
         low, high = _range(search_range, vary)
@@ -59,13 +62,13 @@ def design(scenario, vary, target, fmt, output, search_range, no_distribution, m
         except DesignError as error:
             raise CommandError(f"{scenario}: {error}") from None
     if fmt == "csv":
-        write_text(output, report.csv_text([answer.result]), (scenario,))
+        write_text(output, report.csv_text([answer.result]), inputs)
         return
     if fmt == "json":
         import json
 
         write_text(output, json.dumps(as_dict(answer), indent=2, ensure_ascii=False, allow_nan=False) + "\n",
-                   (scenario,))
+                   inputs)
         return
     from ..display import readable
 
@@ -74,7 +77,7 @@ def design(scenario, vary, target, fmt, output, search_range, no_distribution, m
         value = f"{answer.value * 180 / 3.141592653589793:.4g}°"
     from rich.markup import escape
 
-    with console_for(output, (scenario,), highlight=False) as console:
+    with console_for(output, inputs, highlight=False) as console:
         console.print(f"{answer.extreme} {vary} meeting {answer.target.words}: [bold]{value}[/bold] "
                       f"({answer.evaluations} engine rows)")
         for note in answer.notes:

@@ -8,7 +8,7 @@ import click
 
 from .. import defaults
 from .options import (EXIT_BAD_INPUT, collector_paused, console_for, each_scenario, echo_error, method_option,
-                      output_option, ratio_options, write_text)
+                      output_option, ratio_options, scenario_inputs, write_text)
 
 
 @click.command()
@@ -51,7 +51,11 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
       granudisp init landslide | granudisp estimate -
     """
     from ..pipeline import estimate as run_estimate
+    from ..safeio import check_target
     from ..scenario import load_uncertain_scenario
+
+    inputs = scenario_inputs(*scenarios)
+    check_target(output, inputs)  # before any estimate: onto a scenario or its table, an empty path
 
     if samples is not None:
         if not distribution:
@@ -73,7 +77,7 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
 
     results, status = each_scenario(scenarios, estimate_one)
     if results:
-        _write(results, fmt, output, verbose, scenarios)
+        _write(results, fmt, output, verbose, inputs)
     sys.exit(status)
 
 
@@ -126,10 +130,10 @@ def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, tayl
         from .. import uncertainty
 
         if fmt == "table":
-            with console_for(output, scenarios) as console:
+            with console_for(output, scenario_inputs(*scenarios)) as console:
                 for result in results:
                     uncertainty.print_table(result, console)
         else:
             write_text(output, uncertainty.csv_text(results[0]) if fmt == "csv" else uncertainty.json_text(results),
-                       scenarios)
+                       scenario_inputs(*scenarios))
     return status

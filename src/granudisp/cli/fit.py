@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import click
 
-from .options import CommandError, collector_paused, console_for, library_errors, output_option, write_text
+from .options import (CommandError, collector_paused, console_for, library_errors, output_option, scenario_inputs,
+                      write_text)
 
 
 @click.command()
@@ -46,7 +47,7 @@ def fit(scenario, data, parameters, time, fmt, output, curve_path, plot_path):
     from ..safeio import check_target
     from ..scenario import load_scenario
 
-    inputs = (scenario, data)
+    inputs = (*scenario_inputs(scenario), data)
     for target in (output, curve_path, plot_path):  # before the fit: an empty path, 'name/', an input
         check_target(target, inputs)
 

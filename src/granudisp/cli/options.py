@@ -241,6 +241,14 @@ class AlphaSpec(click.ParamType):
 
 
 # ------------------------------------------------------------------------------ output
+def scenario_inputs(*scenarios) -> list:
+    """The scenario paths given and the files they read (their profile tables,
+    :func:`~granudisp.scenario.files_read`): the ``inputs`` an output must not replace."""
+    from ..scenario import files_read
+
+    return [*scenarios, *(table for path in scenarios for table in files_read(path))]
+
+
 def write_text(output: str | None, text: str, inputs=()) -> None:
     """``text`` to the file ``output`` (UTF-8, through :func:`~granudisp.safeio.open_output`), or
     to standard output (None or ``-``); never onto one of the command's ``inputs``. Raises

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from .options import CommandError, collector_paused, console_for, library_errors, method_option, output_option, \
-    write_text
+    scenario_inputs, write_text
 
 #: What the curve is, in words (the summary, the JSON and ``--help`` say it).
 CURVE_WORDS = ("E(t) is the net tracer flux through the section x = length (the runout station) over the released "
@@ -58,6 +58,10 @@ def rtd(scenario, fmt, output, points, method):
     from ..scenario import load_scenario
     from ..transverse import residence_curve
 
+    from ..safeio import check_target
+
+    inputs = scenario_inputs(scenario)
+    check_target(output, inputs)  # before the curve: onto the scenario or its table, an empty path
     with library_errors(scenario):
         scene = load_scenario(scenario)
         if scene.length is None:
@@ -74,11 +78,11 @@ def rtd(scenario, fmt, output, points, method):
                "bodenstein": result.bodenstein, "tanks": curve.tanks, "error": curve.error}
     warnings = _warnings(result, curve)
     if fmt == "csv":
-        write_text(output, _curve_csv(t, E, F), (scenario,))
+        write_text(output, _curve_csv(t, E, F), inputs)
     elif fmt == "json":
-        write_text(output, _json(result, summary, warnings, t, E, F), (scenario,))
+        write_text(output, _json(result, summary, warnings, t, E, F), inputs)
     else:
-        _print(result, summary, warnings, output, (scenario,))
+        _print(result, summary, warnings, output, inputs)
 
 
 def _warnings(result, curve) -> list[str]:

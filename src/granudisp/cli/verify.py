@@ -7,7 +7,7 @@ import sys
 import click
 
 from .. import defaults
-from .options import Quantity, console_for, library_errors, output_option, write_text
+from .options import Quantity, console_for, library_errors, output_option, scenario_inputs, write_text
 
 #: Exit status when an engine value lies outside its measured interval.
 EXIT_DISAGREES = 1
@@ -47,6 +47,10 @@ def verify(scenario, particles, seed, time_step, threads, fmt, output):
     from ..scenario import load_scenario
     from ..verify import verify as track_particles
 
+    from ..safeio import check_target
+
+    inputs = scenario_inputs(scenario)
+    check_target(output, inputs)  # before the tracking: onto the scenario or its table, an empty path
     with library_errors(scenario):
         scene = load_scenario(scenario)
         console = Console(stderr=True)
@@ -61,10 +65,10 @@ def verify(scenario, particles, seed, time_step, threads, fmt, output):
         import json
 
         record = verify_record(result)
-        write_text(output, json.dumps(record, indent=2, ensure_ascii=False, allow_nan=False) + "\n", (scenario,))
+        write_text(output, json.dumps(record, indent=2, ensure_ascii=False, allow_nan=False) + "\n", inputs)
         agree = record["agree"]
     else:
-        with console_for(output, (scenario,)) as out:
+        with console_for(output, inputs) as out:
             agree = report.print_verify(result, out)
     sys.exit(0 if agree else EXIT_DISAGREES)
 
