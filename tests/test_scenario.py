@@ -211,20 +211,20 @@ def _write_table(tmp_path, text, model="table"):
 TABLES = [
     ("z [m],v [m/s],D [m^2/s]\n0.001,0,1e-6\n0.01,1,1e-6\n", r"must start at the bed, z = 0 \(first z is 0\.001 m\); "
      r"a table of bin centres \(e\.g\. from a DEM\) needs a row at the bed: add a first row with z = 0 and v = 0"),
-    # (row 4: the header is row 1, as in the cell errors)
-    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.005,1,1e-6\n", r"z must be strictly increasing \(row 4 "),
+    # (line 4 of the file, as an editor numbers it)
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.005,1,1e-6\n", r"z must be strictly increasing \(line 4 "),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.01,1,1e-6\n", r"z must be strictly increasing"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,0\n0.01,1,1e-6\n", r"D must be positive inside the layer"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,-1e-6\n0.01,1,1e-6\n", r"D must not be negative"),
-    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,abc,1e-6\n", r"row 3: column v: cannot read 'abc' \(expected a speed"),
-    ("z [m],v [m/s]\n0,0\n0.01,1_000\n", r"row 3: column v: cannot read '1_000'"),
-    ("z [m],v [m/s]\n0,0\n0.01,inf\n", r"row 3: column v: 'inf' is not a finite number"),
-    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1\n", r"row 3 has 2 values \(expected 3\)"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,abc,1e-6\n", r"line 3: column v: cannot read 'abc' \(expected a speed"),
+    ("z [m],v [m/s]\n0,0\n0.01,1_000\n", r"line 3: column v: cannot read '1_000'"),
+    ("z [m],v [m/s]\n0,0\n0.01,inf\n", r"line 3: column v: 'inf' is not a finite number"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1\n", r"line 3 has 2 values \(expected 3\)"),
     ("z [m],v [s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n", r"column v: .*expected a speed"),
     ("z,v [m/s]\n0,0\n0.01,1\n", r"column z has no unit"),
     ("z [m],w [m/s]\n0,0\n0.01,1\n", r"unknown column 'w \[m/s\]'"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n", r"needs at least two rows"),
-    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,nan,1e-6\n", r"row 3: column v: 'nan' is not a finite number"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,nan,1e-6\n", r"line 3: column v: 'nan' is not a finite number"),
     ("", r"is empty"),
 ]
 
@@ -233,6 +233,24 @@ TABLES = [
 def test_malformed_profile_tables(tmp_path, text, message):
     with pytest.raises(ScenarioError, match=r"flow\.profile\.file: p\.csv: " + message):
         load_scenario(_write_table(tmp_path, text))
+
+
+@pytest.mark.parametrize("text, message", [
+    # a comment and a blank line before the bad row: counting kept rows had said "row 5"
+    ("z [mm],v [m/s]\n# measured 2026-12-01\n\n0,0\n1,0.5\n2,abc\n", r"line 6: column v: cannot read 'abc'"),
+    ("z [mm],v [m/s]\n0,0\n# z steps back below\n2,0.5\n1,0.6\n", r"z must be strictly increasing \(line 5 "),
+    ("z [mm],v [m/s],D [m^2/s]\n0,0,1e-6\n\n1,0.5\n", r"line 4 has 2 values \(expected 3\)"),
+])
+def test_profile_table_errors_name_the_files_line(tmp_path, text, message):
+    with pytest.raises(ScenarioError, match=r"flow\.profile\.file: p\.csv: " + message):
+        load_scenario(_write_table(tmp_path, text))
+
+
+def test_an_unsheared_table_interval_is_named_by_its_file_lines(tmp_path):
+    path = _write_table(tmp_path, "z [m],v [m/s]\n# bed\n0,0\n0.005,1\n# plug\n0.01,1\n", model="savage-dai")
+    path.write_text(path.read_text() + '[material]\nd = "1 mm"\nchi = 0.04\n')
+    with pytest.raises(ScenarioError, match=r"v is the same on table line 4 and line 6"):
+        load_scenario(path)
 
 
 def test_table_model_needs_a_D_column(tmp_path):
@@ -245,7 +263,7 @@ def test_savage_dai_on_a_table_with_an_unsheared_interval(tmp_path):
     """D = chi d^2 |dv/dz| would vanish on the plug interval: an error, not a division by zero."""
     path = _write_table(tmp_path, "z [m],v [m/s]\n0,0\n0.005,1\n0.01,1\n", model="savage-dai")
     path.write_text(path.read_text() + '[material]\nd = "1 mm"\nchi = 0.04\n')
-    with pytest.raises(ScenarioError, match=r"flow\.profile\.file: v is the same on table rows 3 and 4"):
+    with pytest.raises(ScenarioError, match=r"flow\.profile\.file: v is the same on table line 3 and line 4"):
         load_scenario(path)
 
 

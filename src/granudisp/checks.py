@@ -162,8 +162,9 @@ def _model_inputs(r: "_Rows") -> None:
         unsheared = np.flatnonzero(columns.table.shear_rate == 0.0)
         if unsheared.size:
             i = int(unsheared[0])
+            first, second = columns.table.row_name(i), columns.table.row_name(i + 1)
             fail(is_table & columns.model_is_one_of(["savage-dai"]),
-                 f"flow.profile.file: v is the same on table rows {i + 2} and {i + 3}, so D = chi d^2 |dv/dz| "
+                 f"flow.profile.file: v is the same on table {first} and {second}, so D = chi d^2 |dv/dz| "
                  "vanishes inside the layer (expected a sheared profile, or another diffusivity model)")
     has_D_column = columns.table is not None and columns.table.D is not None
     fail(columns.model_is_one_of(["table"]) & ~(is_table & has_D_column),

@@ -552,21 +552,25 @@ def read_profile_table(path: Path, source: str) -> TableProfile:
 
     try:
         text = _decode(read_limited(path))
-        rows = [row for row in csv.reader(io.StringIO(text, newline="")) if row and any(cell.strip() for cell in row)
+        reader = csv.reader(io.StringIO(text, newline=""))
+        # each kept row with the file line it ends on (what an editor shows; comment and blank
+        # lines are skipped, so counting kept rows pointed past the bad one)
+        kept = [(reader.line_num, row) for row in reader if row and any(cell.strip() for cell in row)
                 and not row[0].lstrip().startswith("#")]
     except ValueError as exc:
         hint = " (paths are relative to the scenario file)" if str(exc) == "file not found" else ""
         raise error(f"{exc}{hint}") from None
     except csv.Error as exc:
         raise error(f"is not valid CSV ({exc})") from None
-    if not rows:
+    if not kept:
         raise error("is empty (expected a header `z [m], v [m/s]` and rows)")
+    lines, rows = [line for line, _ in kept[1:]], [row for _, row in kept]
     names, factors = _table_header(rows[0], error)
-    for line, row in enumerate(rows[1:], start=2):
+    for line, row in zip(lines, rows[1:]):
         if len(row) != len(names):
-            raise error(f"row {line} has {len(row)} values (expected {len(names)})")
-    values = _table_values(rows[1:], names, factors, error)
-    table = TableProfile(values["z"], values["v"], values.get("D"), source=path.name)
+            raise error(f"line {line} has {len(row)} values (expected {len(names)})")
+    values = _table_values(rows[1:], lines, names, factors, error)
+    table = TableProfile(values["z"], values["v"], values.get("D"), source=path.name, lines=lines)
     problem = table.check()
     if problem:
         problem = re.sub(r"np\.float64\(([^()]*)\)", r"\1", problem)  # the number, not numpy's repr
@@ -601,10 +605,11 @@ def _table_header(cells: list[str], error) -> tuple[list[str], dict[str, str]]:
     return list(factors), factors
 
 
-def _table_values(rows: list[list[str]], names: list[str], factors: dict[str, str], error) -> dict[str, list[float]]:
+def _table_values(rows: list[list[str]], lines: list[int], names: list[str], factors: dict[str, str],
+                  error) -> dict[str, list[float]]:
     """Each column's cells in SI through the reader of scenario fields and batch cells (a bare
-    number takes the header's unit); the first bad or empty cell is the error (row numbers
-    count the header as row 1)."""
+    number takes the header's unit); the first bad or empty cell is the error, named by the
+    file ``lines`` of the rows."""
     values: dict[str, list[float]] = {}
     for position, name in enumerate(names):
         cells = [row[position] for row in rows]
@@ -613,7 +618,7 @@ def _table_values(rows: list[list[str]], names: list[str], factors: dict[str, st
         if problems or empty is not None:
             first = min([*problems, *([empty] if empty is not None else [])])
             reason = problems[first] if first in problems else "is empty (expected a number)"
-            raise error(f"row {first + 2}: column {name}: {reason}")
+            raise error(f"line {lines[first]}: column {name}: {reason}")
         values[name] = column.tolist()
     return values
 

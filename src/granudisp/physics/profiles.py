@@ -114,11 +114,12 @@ class TableProfile:
     (see :func:`granudisp.physics.dispersion.table_integrals`).
     """
 
-    def __init__(self, z, v, D=None, source: str = "table"):
+    def __init__(self, z, v, D=None, source: str = "table", lines=None):
         self.z = np.asarray(z, dtype=float)
         self.v = np.asarray(v, dtype=float)
         self.D = None if D is None else np.asarray(D, dtype=float)
         self.source = source
+        self.lines = None if lines is None else tuple(int(n) for n in lines)  # the file line of each row
 
     @property
     def h(self) -> float:
@@ -135,9 +136,15 @@ class TableProfile:
         """``|dv/dz|`` on each interval [1/s] (piecewise constant)."""
         return np.abs(np.diff(self.v) / np.diff(self.z))
 
+    def row_name(self, i: int) -> str:
+        """Data row i (from 0) as a message names it: ``line N`` of the file where the reader gave
+        ``lines`` (an editor's numbering; comment lines are skipped), else ``row i + 2`` (the
+        header is row 1)."""
+        return f"line {self.lines[i]}" if self.lines is not None else f"row {i + 2}"
+
     def check(self) -> str | None:
-        """Return what is wrong with the table, or None when it is usable. Rows are numbered as
-        the table file's reader numbers them (its header is row 1, so data row i is row i + 1)."""
+        """Return what is wrong with the table, or None when it is usable (rows named by
+        :meth:`row_name`)."""
         z, v = self.z, self.v
         if z.ndim != 1 or z.size < 2 or v.shape != z.shape:
             return "needs at least two rows with one z and one v each"
@@ -150,7 +157,7 @@ class TableProfile:
             return f"must start at the bed, z = 0 (first z is {z[0]!r} m)"
         if np.any(np.diff(z) <= 0.0):
             bad = int(np.argmax(np.diff(z) <= 0.0)) + 1
-            return f"z must be strictly increasing (row {bad + 2} has z = {z[bad]!r} m after {z[bad - 1]!r} m)"
+            return f"z must be strictly increasing ({self.row_name(bad)} has z = {z[bad]!r} m after {z[bad - 1]!r} m)"
         if self.v_mean <= 0.0:
             return "the depth-averaged speed must be positive"
         if self.D is not None:
