@@ -280,8 +280,12 @@ def test_a_toml_value_that_is_no_quantity_says_what_it_is(tmp_path, value, said)
 
 @pytest.mark.parametrize("text, said", [
     ("t [s],c\n1,0\n2,0\n3,0\n", "is zero in every row"),
-    ("t [s],c\n-3,0.1\n-2,0.5\n-1,0.2\n", "row 2: t = -3 s is before the release"),
-    ("x [m],sigma [m]\n1,0.1\n2,-0.2\n3,0.3\n", "row 3: x = 2, sigma = -0.2"),
+    ("t [s],c\n-3,0.1\n-2,0.5\n-1,0.2\n", "line 2: t = -3 s is before the release"),
+    ("x [m],sigma [m]\n1,0.1\n2,-0.2\n3,0.3\n", "line 3: x = 2, sigma = -0.2"),
+    # the file's line, blank lines counted (counting kept rows had named the row before)
+    ("x [m],sigma [m]\n\n1,0.1\n2,-0.2\n3,0.3\n", "line 4: x = 2, sigma = -0.2"),
+    ("t [s],c\n1,0.1\n\n2,abc\n3,0.2\n", "line 4, column 'c': cannot read 'abc'"),
+    ("t [s],c\n1,0.1\n,\n2,0.5\n-1,0.2\n", "line 5: t = -1 s is before the release"),
 ])
 def test_fit_data_that_can_say_nothing_is_one_error(text, said):
     # An all-zero curve and times before the release were fitted (exit 0, amplitude 0, an interval

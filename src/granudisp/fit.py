@@ -129,7 +129,11 @@ def read_data(path_or_text, source: str | None = None) -> Data:
             raise FitError(f"{source}: cannot read ({error.strerror or error})") from None
     else:
         text = path_or_text
-    rows = [row for row in csv.reader(io.StringIO(text)) if row and any(cell.strip() for cell in row)]
+    reader = csv.reader(io.StringIO(text))
+    # each kept row with the file line it ends on (blank lines are skipped: counting kept rows
+    # named the row before the bad one after a blank line)
+    kept = [(reader.line_num, row) for row in reader if row and any(cell.strip() for cell in row)]
+    lines, rows = [line for line, _ in kept[1:]], [row for _, row in kept]
     if len(rows) < 2:
         raise FitError(f"{source}: no data rows (expected a header such as 't [s],E [1/s]' and rows)")
     header = []
@@ -172,23 +176,23 @@ def read_data(path_or_text, source: str | None = None) -> Data:
             raise FitError(f"{source}: column {name!r}: {error}") from None
         if errors:
             i, error = next(iter(errors.items()))
-            raise FitError(f"{source}: row {i + 2}, column {name!r}: {error}")
+            raise FitError(f"{source}: line {lines[i]}, column {name!r}: {error}")
         columns.append(values)
     x, y = columns
     keep = ~(np.isnan(x) | np.isnan(y))
     x, y = x[keep], y[keep]
     if x.size < 3:
         raise FitError(f"{source}: fewer than 3 complete rows (expected a curve of several points)")
-    def row(bad):  # the file's row of the kept value ``bad`` (the header is row 1)
-        return int(np.flatnonzero(keep)[bad]) + 2
+    def row(bad):  # the file's line of the kept value ``bad``
+        return lines[int(np.flatnonzero(keep)[bad])]
 
     if kind == "sigma" and not (np.all(x > 0) and np.all(y > 0)):
         bad = int(np.flatnonzero(~((x > 0) & (y > 0)))[0])
-        raise FitError(f"{source}: stations and spreads must be positive (row {row(bad)}: "
+        raise FitError(f"{source}: stations and spreads must be positive (line {row(bad)}: "
                        f"{x_name} = {x[bad]:g}, {y_name} = {y[bad]:g})")
     if kind == "rtd" and not np.all(x >= 0):  # times since the release
         bad = int(np.flatnonzero(~(x >= 0))[0])
-        raise FitError(f"{source}: row {row(bad)}: {x_name} = {x[bad]:g} s is before the release (expected times "
+        raise FitError(f"{source}: line {row(bad)}: {x_name} = {x[bad]:g} s is before the release (expected times "
                        "since the release, >= 0)")
     if kind != "sigma" and not np.any(y != 0):
         raise FitError(f"{source}: column {y_name!r} is zero in every row (expected a measured curve: a fit to "
