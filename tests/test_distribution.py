@@ -631,6 +631,46 @@ def test_shared_modes_decompose_each_wavenumber_once(monkeypatch):
         assert np.max(np.abs(from_shared - direct)) < 1e-12
 
 
+@pytest.mark.parametrize("span", [dist.SHARE_SPAN, math.inf])
+def test_a_late_piece_keeps_no_modes_set_by_the_windows_start(monkeypatch, span):
+    # Couette released at s0 = 0.6 on the graded mesh, Pe = 100, the station at tau mu_1 = 1e-4:
+    # the window starts at tau = 6e-9, and modes shared from there kept rates up to 1e3/6e-9; an
+    # eigenvalue is good to eps times the matrix, so at tau ~ 1 the piece's 1 - F came out 1e-6
+    # (where it is 1e-12: every tracer has passed), 27 times its own estimate, and the arrival
+    # time's sd 1.16e-2, 24 times a particle simulation's (120,000 particles: 4.85e-4 +- 0.21e-4, the
+    # mean 1.7525e-4 +- 0.010e-4; now 5.13e-4 and 1.7512e-4, as on the Jacobi basis).
+    # Sharing within spans of SHARE_SPAN (each eliminated from its own start) gives the piece's
+    # series on its own transform; one span for the whole window (inf, the code before) does not.
+    monkeypatch.setattr(dist, "SHARE_SPAN", span)
+    lay = dist._singular_point_layer(1.0, 1.0, 0.0, 0.6, check=False)
+    Pe = 100.0
+    X_L = Pe * tau_at(lay, 1e-4)
+    start, end = dist.arrival_window(lay, Pe, X_L)
+    bounds = dist._piece_bounds(start, end, dist.PIECE_RATIO)
+    assert start < 1e-8 and end > 1.0
+    i = int(np.searchsorted(bounds, 1.0))
+    modes = dist._WindowModes(lay.model, Pe, float(bounds[0]))
+    shared = dist._LabSeries(lay, Pe, X_L, bounds[i], bounds[i + 1], dist.RTD_TOL, flux=False,
+                             shared=modes(float(bounds[i])))
+    own = dist._LabSeries(lay, Pe, X_L, bounds[i], bounds[i + 1], dist.RTD_TOL, flux=False)
+    t = np.geomspace(bounds[i], bounds[i + 1], 7)
+    assert np.max(np.abs(1.0 - own(t)[0])) < 1e-10
+    off = float(np.max(np.abs(shared(t)[0] - own(t)[0])))
+    if math.isfinite(span):
+        assert off <= shared.error + own.error
+    else:
+        assert off > 10.0 * (shared.error + own.error)
+
+
+def test_window_modes_share_within_a_span_and_eliminate_from_its_start():
+    lay = layer((1.5, 0.0, 1.0), check=False)
+    modes = dist._WindowModes(lay.model, 100.0, 1e-6)
+    first = modes(1e-6)
+    assert modes(9.9e-6) is first and first.tau_min == 1e-6
+    assert modes(1e-5) is not first and modes(1e-5).tau_min == pytest.approx(1e-6 * dist.SHARE_SPAN)
+    assert modes(3e-3).tau_min == pytest.approx(1e-6 * dist.SHARE_SPAN**3)
+
+
 @pytest.mark.parametrize("shape, release, Pe, tadv_mu", [((1.5, 0.0, 1.0), None, 1e4, 0.1),
                                                          ((0.8, 0.2, 0.8), 1.0, 1e3, 1.0)])
 def test_pieces_on_shared_periods_agree_with_their_own(shape, release, Pe, tadv_mu):

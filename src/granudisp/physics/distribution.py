@@ -867,6 +867,35 @@ class _SharedModes:
         return lam, amp
 
 
+#: The pieces of an arrival window share their modes (:class:`_SharedModes`) within spans of
+#: this factor in start time, each span's adiabatic elimination set by its own earliest time
+#: (:class:`_WindowModes`). One set for the whole window, eliminated at its start, kept modes with
+#: rates up to 1e3 / start (1e11 on a graded mesh whose window starts at tau = 6e-9), and an
+#: eigenvalue is good only to eps times the matrix: late in the window tau times that error put
+#: 1 - F at 1e-5 where it is 1e-12 (measured: Couette released at s0 = 0.6, Pe = 100, the station
+#: at tau mu_1 = 1e-4; the arrival time's sd came out 1.16e-2, against 4.85e-4 +- 0.21e-4 from
+#: 120,000 tracked particles and 5.13e-4 now). Measured on the scenarios' residence times, side by
+#: side: the same CPU time within the machine's noise, their rtd_* moved by at most 7e-9 relative.
+SHARE_SPAN = 10.0
+
+
+class _WindowModes:
+    """The :class:`_SharedModes` of the pieces of one arrival window: one per span of
+    :data:`SHARE_SPAN` in the pieces' start times from ``tau_min`` (the window's start), its
+    adiabatic elimination set by the span's earliest time, so no piece keeps modes faster than
+    1e3 / (its start / SHARE_SPAN)."""
+
+    def __init__(self, model: MomentModel, Pe: float, tau_min: float):
+        self.model, self.Pe, self.tau_min = model, Pe, tau_min
+        self.spans: dict[int, _SharedModes] = {}
+
+    def __call__(self, t0: float) -> _SharedModes:
+        span = max(0, math.floor(math.log(t0 / self.tau_min) / math.log(SHARE_SPAN) + 1e-9))
+        if span not in self.spans:
+            self.spans[span] = _SharedModes(self.model, self.Pe, self.tau_min * SHARE_SPAN**span)
+        return self.spans[span]
+
+
 @dataclass
 class _Transform:
     """``cbar_hat(k_j, tau) = sum_m amp[j, m] exp(-tau lam[j, m])`` for k_j = 2 pi j / P.
@@ -1990,11 +2019,11 @@ def _station_flux_on(layer: Layer, Pe: float, X_L: float, tau, tol: float, piece
     bounds = _piece_bounds(start, end, piece_ratio)
     piece = _piece_of(bounds, t_in)
     F, values = np.empty(t_in.shape), np.empty(t_in.shape)
-    shared = _SharedModes(layer.model, Pe, float(bounds[0]))
+    shared = _WindowModes(layer.model, Pe, float(bounds[0]))
     series = {}
     for i in np.unique(piece):
         rows = piece == i
-        series[int(i)] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol, shared=shared)
+        series[int(i)] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], tol, shared=shared(float(bounds[i])))
         F[rows], values[rows] = series[int(i)](t_in[rows])
     E[inside] = values
     probes = t_in[np.unique([np.argmin(np.abs(F - q)) for q in (CURVE_FROM,) + BASIS_PROBES])]
@@ -2026,7 +2055,7 @@ def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float,
     :data:`NEGLIGIBLE_MASS`, later ones until 1 - F at its end is (``flux``: judge E too, see
     :class:`_LabSeries`). Returns the bounds kept and their series."""
     series = {}
-    shared = _SharedModes(layer.model, Pe, float(bounds[0]))
+    shared = _WindowModes(layer.model, Pe, float(bounds[0]))
 
     def piece(i):
         if i not in series:  # each piece built once, on first use
@@ -2034,7 +2063,8 @@ def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float,
             # is the largest of its pieces' (PIECE_BUDGET)
             built = list(series.values()) if PIECE_BUDGET else []
             series[i] = _LabSeries(layer, Pe, X_L, bounds[i], bounds[i + 1], max([tol, *(s.error for s in built)]),
-                                   flux, shared=shared, flux_tol=max([tol, *(s.flux_error for s in built)]))
+                                   flux, shared=shared(float(bounds[i])),
+                                   flux_tol=max([tol, *(s.flux_error for s in built)]))
         return series[i]
 
     def passed(i, t):
