@@ -32,6 +32,9 @@ Measured:
 11. The residence time's pieces converged no further than the worst piece before them
     (``PIECE_BUDGET``) against every piece to ``RTD_TOL``, side by side: counts, CPU time, the
     stated error, how far the arrival times move.
+12. The residence time's arrival moments and times against tracked particles, with the pieces'
+    modes shared within spans of ``SHARE_SPAN`` in start time (now) and over the whole window
+    (before), side by side.
 
 The machine is shared: wall times are medians of repeats, with the load average printed.
 """
@@ -583,9 +586,80 @@ def section_piece_budget(lines):
     lines.append("")
 
 
+def _particle_arrivals(shape, release, Pe, X_L, t_end, n=20000, seed=3):
+    """Mean, sd and 5/50/95 % arrival times at the station X_L from tracked particles (the
+    independent reference of section 12), each with the half-width of its 95 % interval from
+    20 independent batches (Student's t): F(t) is the fraction of particles past the station at
+    each of 1500 log-spaced times, the moments ``int (1 - F)`` and ``int 2 t (1 - F)`` by the
+    trapezoid rule on them (``F = 0`` before the first)."""
+    from scipy import stats
+
+    model = particles.TracerModel.power_family(*shape)
+    tau_adv = X_L / Pe
+    times = np.geomspace(1e-3 * tau_adv, t_end, 1500)
+    X, times = particles.track(model, Pe, n, times, max_step=t_end / 3000, seed=seed, release_s=release,
+                               fine_until=3.0 * tau_adv, fine_step=tau_adv / 100)
+    past = (X + Pe * times[None, :]) > X_L
+
+    def summary(rows):
+        F = np.mean(past[rows], axis=0)
+        rest = 1.0 - F
+        mean = times[0] + np.trapezoid(rest, times)
+        second = times[0] ** 2 + np.trapezoid(2.0 * times * rest, times)
+        cuts = [float(np.interp(q, np.maximum.accumulate(F), times)) for q in (0.05, 0.5, 0.95)]
+        return np.array([mean, math.sqrt(max(second - mean**2, 0.0)), *cuts])
+
+    whole = summary(slice(None))
+    batches = np.array([summary(rows) for rows in np.array_split(np.arange(n), 20)])
+    half = stats.t.ppf(0.975, 19) * batches.std(axis=0, ddof=1) / math.sqrt(20)
+    return whole, half, float(np.mean(past[:, -1]))
+
+
+def section_rtd_particles(lines):
+    lines.append("## 12. Residence time against tracked particles; the span of shared modes\n")
+    lines.append("`residence_time(points=0)` on the basis named (the graded mesh of a release at one height, as "
+                 "`residence_time` takes it where the Jacobi basis's check fails), with the pieces sharing their "
+                 "modes within spans of 10 in start time, each eliminated from its own start (`SHARE_SPAN = 10`, "
+                 "now), and with one set eliminated at the window's start (`inf`, the code before), side by side; "
+                 "against 20,000 tracked particles (`particles.track`, 95 % intervals from 20 batches; F sampled "
+                 "at 1500 log-spaced times, so the particles' moments carry a quadrature error of order 1e-3 "
+                 "too). Times in units of h^2/D0.\n")
+    lines.append("| scene | basis | SHARE_SPAN | CPU s | stated F error | mean | sd | t05 | t50 | t95 |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
+    cases = [("Couette, s0 = 0.6, Pe 100, t_adv mu1 1e-4", (1.0, 1.0, 0.0), 0.6, 100.0, 1e-4, "graded"),
+             ("Bagnold, bed, Pe 100, t_adv mu1 1e-3", (1.5, 0.0, 1.0), 1.0, 100.0, 1e-3, "graded"),
+             ("Bagnold, uniform, Pe 1e3, t_adv mu1 0.1", (1.5, 0.0, 1.0), None, 1e3, 0.1, "Jacobi"),
+             ("Hwang–Hogg (0.8, 0.2, 0.8), bed, Pe 100, t_adv mu1 0.1", (0.8, 0.2, 0.8), 1.0, 100.0, 0.1, "graded")]
+    span = dist.SHARE_SPAN
+    for name, shape, release, Pe, tadv_mu, basis in cases:
+        lay = dist.power_family_layer(*shape, release_s=release)
+        X_L = Pe * tadv_mu / lay.mu1
+        on = dist._arrival_layer(lay, Pe, X_L)
+        if basis == "graded" and on.graded is not None:  # (alpha < 1: the layer is the graded one already)
+            on = on.graded()
+        found = {}
+        for share in (span, math.inf):
+            dist.SHARE_SPAN = share
+            try:
+                seconds, R = timed(lambda: dist.residence_time(on, Pe, X_L, points=0), repeats=1)
+            finally:
+                dist.SHARE_SPAN = span
+            found[share] = R
+            lines.append(f"| {name} | {basis} ({on.model.rates.size} modes) | {share:g} | {seconds:.1f} | {R.error:.1e} | "
+                         f"{R.mean:.6g} | {R.sd:.6g} | {R.p05:.6g} | {R.p50:.6g} | {R.p95:.6g} |")
+        R = found[span]
+        t_end = max(50.0 * R.p95, 5.0 / lay.mu1)
+        started = time.process_time()
+        value, half, passed = _particle_arrivals(shape, release, Pe, X_L, t_end)
+        seconds = time.process_time() - started
+        cells = " | ".join(f"{v:.4g} ± {h:.2g}" for v, h in zip(value, half))
+        lines.append(f"| {name} | particles (20,000; {passed:.4%} past at the end) | | {seconds:.1f} | | {cells} |")
+    lines.append("")
+
+
 SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods,
             section_fixed_time, section_point_bases, section_rtd_basis, section_kernel, section_local_mesh,
-            section_piece_budget)
+            section_piece_budget, section_rtd_particles)
 
 if __name__ == "__main__":
     import sys

@@ -520,6 +520,27 @@ def test_residence_time_local_error_bounds_the_percentiles():
         assert abs(getattr(curve, name) - getattr(found, name)) * E <= found.error + curve.error
 
 
+def test_an_F_that_misses_its_ends_is_in_the_stated_error(monkeypatch):
+    # Coefficients that converge to wrong values are invisible to the pieces' own estimates; F at
+    # the window's end short of 1 (by more than the last piece's error) is what shows them (1 - F
+    # at 1e-5 before _WindowModes, with estimates of 1e-8). Here F is made to miss 1 by 3e-6 after
+    # the 95 % time and the spread: the stated error takes it; untouched, it stays below 1e-6.
+    lay = layer((1.5, 0.0, 1.0))
+    Pe = 100.0
+    X_L = Pe * tau_at(lay, 3.0)
+    plain = dist.residence_time(lay, Pe, X_L, points=0)
+    assert plain.error < 1e-6
+    real = dist._LabSeries.__call__
+
+    def short(self, t):
+        F, E = real(self, t)
+        return np.where(np.asarray(t) > plain.p95 + plain.sd, F - 3e-6, F), E
+
+    monkeypatch.setattr(dist._LabSeries, "__call__", short)
+    found = dist.residence_time(lay, Pe, X_L, points=0)
+    assert found.error >= 3e-6 - plain.error
+
+
 def station_cdf_from_the_positions(lay, Pe, X_L, t, q):
     """F at the station at time t by another route: the positions' CDF at t (the fixed-time
     transform, with its own basis check and choice of basis), at the station's place in the
@@ -656,10 +677,16 @@ def test_a_late_piece_keeps_no_modes_set_by_the_windows_start(monkeypatch, span)
     t = np.geomspace(bounds[i], bounds[i + 1], 7)
     assert np.max(np.abs(1.0 - own(t)[0])) < 1e-10
     off = float(np.max(np.abs(shared(t)[0] - own(t)[0])))
+    # a later piece, where those wrong coefficients take F above 1: what residence_time states
+    j = int(np.searchsorted(bounds, 8.0)) - 1
+    later = dist._LabSeries(lay, Pe, X_L, bounds[j], bounds[j + 1], dist.RTD_TOL, flux=False,
+                            shared=modes(float(bounds[j])))
     if math.isfinite(span):
         assert off <= shared.error + own.error
+        assert later.outside <= later.error
     else:
         assert off > 10.0 * (shared.error + own.error)
+        assert later.outside > 100.0 * later.error
 
 
 def test_window_modes_share_within_a_span_and_eliminate_from_its_start():

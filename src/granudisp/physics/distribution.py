@@ -1874,6 +1874,11 @@ class _LabSeries:
             # fit's chi and interval to 4 digits, benchmarks/bench_fit.py); else the local one
             if bound < tol or (bound < LOCAL_GATE and self.error < tol and (self.flux_error < flux_tol or not flux)):
                 break
+        # F is a fraction: a series leaving [0, 1] by more than its estimate has coefficients wrong in
+        # a way the estimate cannot see (late pieces sharing modes from the window's start, before
+        # _WindowModes, reached F = 1 + 2e-5 with estimates of 1e-8); residence_time states it
+        F_probes = self(probe)[0]
+        self.outside = float(max(np.max(F_probes) - 1.0, -np.min(F_probes), 0.0))
 
     def _use_terms(self, J: int):
         self.transform.extend(J)
@@ -2246,8 +2251,15 @@ def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: flo
         probes = (p05, p50, p95)
     series_at = partial(_series_holding, bounds, series)
     basis = _station_basis_error(layer, Pe, series_at, probes)
+    # what the pieces' estimates cannot see, stated with them: F outside [0, 1] (each piece's
+    # _LabSeries.outside), and F short of 0 before the window or of 1 after it by more than the
+    # end pieces' estimates (they stop where the rest is below those); the moments' integrals take
+    # such an error over the whole window
+    ends = max(abs(F_and_E(start)[0][0]) - max(NEGLIGIBLE_MASS, series[0].error),
+               abs(1.0 - F_and_E(end)[0][0]) - max(NEGLIGIBLE_MASS, series[-1].error),
+               *(piece.outside - piece.error for piece in series), 0.0)
     result = ResidenceTime(tau=t, E=E, F=F, mean=mean, sd=sd, p05=float(p05), p50=float(p50), p95=float(p95),
-                           tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series) + basis,
+                           tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series) + basis + ends,
                            flux_error=max(s.flux_error for s in series) + basis if points > 0 else math.nan,
                            terms=max(s.terms for s in series), basis_error=basis)
     return _OnBasis(result, basis, result.error,
