@@ -623,11 +623,14 @@ def section_rtd_particles(lines):
                  "now), and with one set eliminated at the window's start (`inf`, the code before), side by side; "
                  "against 20,000 tracked particles (`particles.track`, 95 % intervals from 20 batches; F sampled "
                  "at 1500 log-spaced times, so the particles' moments carry a quadrature error of order 1e-3 "
-                 "too). Times in units of h^2/D0.\n")
+                 "too). Times in units of h^2/D0. Both rows take the arrival window from where the front reaches "
+                 "the station (before 2026-12-21 the search for it stopped at t_adv: the Pe = 1e4 bed release's "
+                 "first piece lay before the front, F = -1 there, and its mean came out 2.3515e-3, 3.4 % late).\n")
     lines.append("| scene | basis | SHARE_SPAN | CPU s | stated F error | mean | sd | t05 | t50 | t95 |")
     lines.append("|---|---|---|---|---|---|---|---|---|---|")
     cases = [("Couette, s0 = 0.6, Pe 100, t_adv mu1 1e-4", (1.0, 1.0, 0.0), 0.6, 100.0, 1e-4, "graded"),
              ("Bagnold, bed, Pe 100, t_adv mu1 1e-3", (1.5, 0.0, 1.0), 1.0, 100.0, 1e-3, "graded"),
+             ("Bagnold, bed, Pe 1e4, t_adv mu1 1e-3", (1.5, 0.0, 1.0), 1.0, 1e4, 1e-3, "graded"),
              ("Bagnold, uniform, Pe 1e3, t_adv mu1 0.1", (1.5, 0.0, 1.0), None, 1e3, 0.1, "Jacobi"),
              ("Hwang–Hogg (0.8, 0.2, 0.8), bed, Pe 100, t_adv mu1 0.1", (0.8, 0.2, 0.8), 1.0, 100.0, 0.1, "graded")]
     span = dist.SHARE_SPAN

@@ -520,6 +520,23 @@ def test_residence_time_local_error_bounds_the_percentiles():
         assert abs(getattr(curve, name) - getattr(found, name)) * E <= found.error + curve.error
 
 
+def test_the_arrival_window_starts_where_the_front_reaches_the_station_even_after_t_adv():
+    # Bagnold released at the bed, Pe = 1e4, the station at 1e-3 t_mix: the front (the flow bound
+    # cut by 16 moment spreads) reaches the station only at 2.6 t_adv. The search had stopped at
+    # t_adv, so the first piece lay before the front, with the station outside its Fourier window:
+    # F there was -1, and the mean arrival time came out 2.3515e-3 h^2/D0, 3.4 % late (40,000
+    # tracked particles: 2.2684e-3 +- 0.0086e-3; now 2.2741e-3), with an error stated at 2e-6.
+    lay = layer((1.5, 0.0, 1.0), 1.0).graded()
+    Pe = 1e4
+    X_L = Pe * tau_at(lay, 1e-3)
+    start, end = dist.arrival_window(lay, Pe, X_L)
+    upper = lambda t: dist._lab_windows(lay, Pe, np.array([t]))[1][0]  # noqa: E731
+    assert start > 2.0 * X_L / Pe and upper(start) >= X_L > upper(0.999 * start)
+    bounds = dist._piece_bounds(start, end, dist.PIECE_RATIO)
+    first = dist._LabSeries(lay, Pe, X_L, bounds[0], bounds[1], dist.RTD_TOL, flux=False)
+    assert np.max(np.abs(first(np.geomspace(bounds[0], bounds[1], 9))[0])) < 1e-5  # nothing has passed yet
+
+
 def test_an_F_that_misses_its_ends_is_in_the_stated_error(monkeypatch):
     # Coefficients that converge to wrong values are invisible to the pieces' own estimates; F at
     # the window's end short of 1 (by more than the last piece's error) is what shows them (1 - F

@@ -1982,8 +1982,14 @@ def arrival_window(layer: Layer, Pe: float, X_L: float) -> tuple[float, float]:
     tau_adv = X_L / Pe
     upper = lambda t: _lab_windows(layer, Pe, t)[1]  # noqa: E731
     lower = lambda t: _lab_windows(layer, Pe, t)[0]  # noqa: E731
-    start = _crossing(upper, X_L, tau_adv * 1e-12, tau_adv)
     late = 2.0 ** np.arange(1, 41) * tau_adv  # up to 1e12 t_adv
+    # the front may reach the station only after t_adv (a release at the bed, large Pe): searched
+    # on up to there; the search had stopped at t_adv, which put the first pieces before the front,
+    # with the station outside their Fourier window and F there off by one (the mean 3 % too late:
+    # Bagnold released at the bed, Pe = 1e4, the station at 1e-3 t_mix)
+    front = np.flatnonzero(upper(late) >= X_L)
+    start = _crossing(upper, X_L, tau_adv * 1e-12, tau_adv if upper(np.array([tau_adv]))[0] >= X_L
+                      else float(late[front[0]]) if front.size else float(late[-1]))
     passed = np.flatnonzero(lower(late) >= X_L)
     if passed.size == 0:
         raise ValueError("the tracer never passes the station (no mixing time?)")
