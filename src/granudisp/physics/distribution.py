@@ -875,7 +875,8 @@ class _SharedModes:
 #: 1 - F at 1e-5 where it is 1e-12 (measured: Couette released at s0 = 0.6, Pe = 100, the station
 #: at tau mu_1 = 1e-4; the arrival time's sd came out 1.16e-2, against 4.85e-4 +- 0.21e-4 from
 #: 120,000 tracked particles and 5.13e-4 now). Measured on the scenarios' residence times, side by
-#: side: the same CPU time within the machine's noise, their rtd_* moved by at most 7e-9 relative.
+#: side: 8 % more eigendecompositions (chute.toml 3009 -> 3266, dem_profile.toml 2497 -> 2690), CPU
+#: time within the machine's noise, their rtd_* moved by at most 7e-9 relative.
 SHARE_SPAN = 10.0
 
 
