@@ -619,8 +619,8 @@ def section_rtd_particles(lines):
     lines.append("## 12. Residence time against tracked particles; the span of shared modes\n")
     lines.append("`residence_time(points=0)` on the basis named (the graded mesh of a release at one height, as "
                  "`residence_time` takes it where the Jacobi basis's check fails), with the pieces sharing their "
-                 "modes within spans of 10 in start time, each eliminated from its own start (`SHARE_SPAN = 10`, "
-                 "now), and with one set eliminated at the window's start (`inf`, the code before), side by side; "
+                 f"modes within spans of {dist.SHARE_SPAN:g} in start time, each eliminated from its own start "
+                 f"(`SHARE_SPAN = {dist.SHARE_SPAN:g}`, now), and with one set eliminated at the window's start (`inf`, the code before), side by side; "
                  "against 20,000 tracked particles (`particles.track`, 95 % intervals from 20 batches; F sampled "
                  "at 1500 log-spaced times, so the particles' moments carry a quadrature error of order 1e-3 "
                  "too). Times in units of h^2/D0. Both rows take the arrival window from where the front reaches "

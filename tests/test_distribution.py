@@ -708,11 +708,12 @@ def test_a_late_piece_keeps_no_modes_set_by_the_windows_start(monkeypatch, span)
 
 def test_window_modes_share_within_a_span_and_eliminate_from_its_start():
     lay = layer((1.5, 0.0, 1.0), check=False)
+    span = dist.SHARE_SPAN
     modes = dist._WindowModes(lay.model, 100.0, 1e-6)
     first = modes(1e-6)
-    assert modes(9.9e-6) is first and first.tau_min == 1e-6
-    assert modes(1e-5) is not first and modes(1e-5).tau_min == pytest.approx(1e-6 * dist.SHARE_SPAN)
-    assert modes(3e-3).tau_min == pytest.approx(1e-6 * dist.SHARE_SPAN**3)
+    assert modes(0.99 * span * 1e-6) is first and first.tau_min == 1e-6
+    assert modes(span * 1e-6) is not first and modes(span * 1e-6).tau_min == pytest.approx(1e-6 * span)
+    assert modes(3.0 * span**3 * 1e-6).tau_min == pytest.approx(1e-6 * span**3)
 
 
 @pytest.mark.parametrize("shape, release, Pe, tadv_mu", [((1.5, 0.0, 1.0), None, 1e4, 0.1),

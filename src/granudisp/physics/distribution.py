@@ -874,10 +874,12 @@ class _SharedModes:
 #: eigenvalue is good only to eps times the matrix: late in the window tau times that error put
 #: 1 - F at 1e-5 where it is 1e-12 (measured: Couette released at s0 = 0.6, Pe = 100, the station
 #: at tau mu_1 = 1e-4; the arrival time's sd came out 1.16e-2, against 4.85e-4 +- 0.21e-4 from
-#: 120,000 tracked particles and 5.13e-4 now). Measured on the scenarios' residence times, side by
-#: side: 8 % more eigendecompositions (chute.toml 3009 -> 3266, dem_profile.toml 2497 -> 2690), CPU
-#: time within the machine's noise, their rtd_* moved by at most 7e-9 relative.
-SHARE_SPAN = 10.0
+#: 120,000 tracked particles and 5.13e-4 now). Within a span of 100, rounding times the fastest
+#: mode kept and the time is at most 100 * 1.5 * 1e3 * eps = 3e-11 of a rate. 10 moved that scene
+#: by 1e-7 of its sd from 100, but cost 8 % more eigendecompositions on the scenarios' windows
+#: (chute.toml 3009 -> 3266, dem_profile.toml 2497 -> 2690), which span less than 100 and now
+#: cost what they did, their rtd_* unchanged to 7e-9.
+SHARE_SPAN = 100.0
 
 
 class _WindowModes:
