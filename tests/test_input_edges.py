@@ -179,6 +179,7 @@ def _table_scenario(tmp_path) -> tuple[Path, Path]:
     ["verify", "{scenario}", "--particles", "200"],
     ["design", "{scenario}", "--vary", "flow.length", "--target", "regime=taylor", "--no-distribution"],
     ["batch", "{scenario}", "{rows}"],
+    ["fit", "{scenario}", str(LAB_RTD), "--parameter", "material.chi"],
 ])
 def test_no_command_writes_over_the_scenarios_profile_table(tmp_path, command):
     # -o onto the table a scenario reads had replaced it (and the scenario then failed to load)
@@ -200,13 +201,37 @@ def test_files_read_names_the_profile_table_and_nothing_for_what_it_cannot_read(
     scenario, table = _table_scenario(tmp_path)
     assert [p.resolve() for p in files_read(scenario)] == [table.resolve()]
     assert files_read(LANDSLIDE) == []  # no table
-    assert files_read("-") == []  # standard input is read once, by the load
     broken = tmp_path / "broken.toml"
     broken.write_text("[flow\n")
     assert files_read(broken) == [] and files_read(tmp_path / "missing.toml") == []
     fifo = tmp_path / "fifo.toml"
     os.mkfifo(fifo)
     assert files_read(fifo) == []  # refused, not waited on
+
+
+def test_a_scenario_on_standard_input_does_not_lose_its_table_either(tmp_path, monkeypatch):
+    # `-` reads the table relative to the current folder; standard input is read once, for both
+    # the check and the load (the scenario is still estimated)
+    scenario, table = _table_scenario(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    before = table.read_bytes()
+    runner = CliRunner()
+    refused = runner.invoke(main, ["estimate", "-", "--no-distribution", "-o", "profiles/dem_bagnold.csv"],
+                            input=scenario.read_text(encoding="utf-8"), catch_exceptions=False)
+    assert refused.exit_code == 2 and "would overwrite its own input" in one_error_line(refused)
+    assert table.read_bytes() == before
+    done = runner.invoke(main, ["estimate", "-", "--no-distribution", "--format", "csv", "-o", "out.csv"],
+                         input=scenario.read_text(encoding="utf-8"), catch_exceptions=False)
+    assert done.exit_code == 0 and (tmp_path / "out.csv").read_text().count("\n") == 2
+
+
+def test_a_nul_in_a_table_name_is_the_loads_error_not_the_checks(tmp_path):
+    scenario = tmp_path / "s.toml"
+    text = (SCENARIOS / "dem_profile.toml").read_text(encoding="utf-8")
+    scenario.write_text(text.replace('file = "profiles/dem_bagnold.csv"', 'file = "a\\u0000b.csv"'), encoding="utf-8")
+    (tmp_path / "out.csv").write_text("old")
+    result = invoke("estimate", scenario, "--no-distribution", "-o", tmp_path / "out.csv")
+    assert result.exit_code == 2 and "flow.profile.file" in one_error_line(result)
 
 
 def test_a_fifo_output_is_still_written_through_whatever_the_inputs(tmp_path):
@@ -276,6 +301,14 @@ def test_a_toml_value_that_is_no_quantity_says_what_it_is(tmp_path, value, said)
     assert result.exit_code == 2
     line = one_error_line(result)
     assert line == f'error: {scenario}: flow.h: {said} (expected a length, e.g. "1 m")', line
+
+
+def test_fit_data_with_lone_cr_line_ends_is_read_and_a_quoted_cell_is_named_by_its_first_line():
+    # lone CR line ends (an old Mac export) had raised csv.Error, uncaught
+    data = F.read_data("t [s],c\r1,0.1\r2,0.5\r3,0.2\r", source="d.csv")
+    assert data.x.tolist() == [1.0, 2.0, 3.0]
+    with pytest.raises(F.FitError, match=re.escape("line 3, column 'c': '0.5\\nx'")):
+        F.read_data('t [s],c\n1,0.1\n2,"0.5\nx"\n3,0.2\n', source="d.csv")
 
 
 @pytest.mark.parametrize("text, said", [

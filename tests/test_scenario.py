@@ -240,6 +240,8 @@ def test_malformed_profile_tables(tmp_path, text, message):
     ("z [mm],v [m/s]\n# measured 2026-12-01\n\n0,0\n1,0.5\n2,abc\n", r"line 6: column v: cannot read 'abc'"),
     ("z [mm],v [m/s]\n0,0\n# z steps back below\n2,0.5\n1,0.6\n", r"z must be strictly increasing \(line 5 "),
     ("z [mm],v [m/s],D [m^2/s]\n0,0,1e-6\n\n1,0.5\n", r"line 4 has 2 values \(expected 3\)"),
+    # a quoted cell over two lines: the row is named by the line it starts on
+    ('z [mm],v [m/s]\n0,0\n1,"0.5\nx"\n2,0.6\n', r"line 3: column v: .0\.5"),
 ])
 def test_profile_table_errors_name_the_files_line(tmp_path, text, message):
     with pytest.raises(ScenarioError, match=r"flow\.profile\.file: p\.csv: " + message):

@@ -129,10 +129,14 @@ def read_data(path_or_text, source: str | None = None) -> Data:
             raise FitError(f"{source}: cannot read ({error.strerror or error})") from None
     else:
         text = path_or_text
-    reader = csv.reader(io.StringIO(text))
-    # each kept row with the file line it ends on (blank lines are skipped: counting kept rows
-    # named the row before the bad one after a blank line)
-    kept = [(reader.line_num, row) for row in reader if row and any(cell.strip() for cell in row)]
+    reader = csv.reader(io.StringIO(text, newline=""))  # (newline="": lone CR line ends too)
+    # each kept row with the file line it starts on (blank lines are skipped: counting kept rows
+    # named the row before the bad one after a blank line; a quoted cell may span lines)
+    kept, last = [], 0
+    for row in reader:
+        if row and any(cell.strip() for cell in row):
+            kept.append((last + 1, row))
+        last = reader.line_num
     lines, rows = [line for line, _ in kept[1:]], [row for _, row in kept]
     if len(rows) < 2:
         raise FitError(f"{source}: no data rows (expected a header such as 't [s],E [1/s]' and rows)")

@@ -272,7 +272,7 @@ def check_target(target, inputs=()) -> None:
             continue
         try:
             same = os.path.samefile(given, shown)
-        except OSError:
+        except (OSError, ValueError):  # (a NUL in a name read from a scenario: no such file)
             continue
         if same:
             raise OutputError(shown, f"would overwrite its own input {os.fsdecode(os.fspath(given))} (expected "

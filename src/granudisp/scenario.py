@@ -245,6 +245,12 @@ def _raise_all(problems: list[ScenarioError]) -> None:
         raise ScenarioProblems(problems)
 
 
+#: Standard input as read, with the stream it came from: read once per stream, so that
+#: :func:`files_read` can find the profile table of a scenario given as ``-`` before the load
+#: reads the same bytes.
+_STDIN_READ: dict = {}
+
+
 def read_limited(path: str | Path) -> bytes:
     """The bytes of a regular file (or of standard input for ``-``), at most :data:`MAX_FILE_BYTES`.
 
@@ -256,7 +262,9 @@ def read_limited(path: str | Path) -> bytes:
         stream = sys.stdin.buffer if sys.stdin is not None and hasattr(sys.stdin, "buffer") else None
         if stream is None:
             raise ValueError("standard input is closed (expected a scenario on standard input for -)")
-        data = stream.read(MAX_FILE_BYTES + 1)
+        if _STDIN_READ.get("stream") is not stream:  # read once: files_read and the load both want it
+            _STDIN_READ.update(stream=stream, data=stream.read(MAX_FILE_BYTES + 1))
+        data = _STDIN_READ["data"]
     else:
         try:
             fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
@@ -327,18 +335,18 @@ def files_read(path: str | Path) -> list[Path]:
     """The files a scenario file reads besides itself (its profile table, ``flow.profile.file``,
     resolved against the scenario's folder as :func:`load_uncertain_scenario` resolves it): what a
     command's output must not replace (``-o`` onto the table had overwritten it, and the
-    scenario was then unreadable). [] for standard input (read once, by the load itself) and for
-    a file that cannot be read or parsed (its load says why)."""
-    if str(path) == STDIN:
-        return []
+    scenario was then unreadable); for standard input (``-``, read once for both) relative to the
+    current folder, as the load takes it. [] for a file that cannot be read or parsed (its load
+    says why)."""
+    stdin = str(path) == STDIN
     try:
-        data = tomllib.loads(_decode(read_limited(Path(path))))
+        data = tomllib.loads(_decode(read_limited(STDIN if stdin else Path(path))))
     except (ValueError, RecursionError):  # TOMLDecodeError is a ValueError
         return []
     flow = data.get("flow")
     profile = flow.get("profile") if isinstance(flow, dict) else None
     table = profile.get("file") if isinstance(profile, dict) else None
-    return [Path(path).parent / table] if isinstance(table, str) and table else []
+    return [(Path(".") if stdin else Path(path).parent) / table] if isinstance(table, str) and table else []
 
 
 # ----------------------------------------------------------------------------- loading
@@ -553,10 +561,14 @@ def read_profile_table(path: Path, source: str) -> TableProfile:
     try:
         text = _decode(read_limited(path))
         reader = csv.reader(io.StringIO(text, newline=""))
-        # each kept row with the file line it ends on (what an editor shows; comment and blank
-        # lines are skipped, so counting kept rows pointed past the bad one)
-        kept = [(reader.line_num, row) for row in reader if row and any(cell.strip() for cell in row)
-                and not row[0].lstrip().startswith("#")]
+        # each kept row with the file line it starts on (what an editor shows; comment and blank
+        # lines are skipped, so counting kept rows pointed past the bad one; a quoted cell may
+        # span lines)
+        kept, last = [], 0
+        for row in reader:
+            if row and any(cell.strip() for cell in row) and not row[0].lstrip().startswith("#"):
+                kept.append((last + 1, row))
+            last = reader.line_num
     except ValueError as exc:
         hint = " (paths are relative to the scenario file)" if str(exc) == "file not found" else ""
         raise error(f"{exc}{hint}") from None

@@ -821,9 +821,10 @@ class _SharedModes:
     ``P_ref 2^rung``, so the wavenumbers ``2 pi j / (P_ref 2^rung)`` of one rung are every other
     one of the next: a wavenumber is decomposed once for every piece that needs it, keyed by
     ``(j, rung)`` with the factors of two of j taken into the rung. ``tau_min`` the earliest time
-    of the window (the adiabatic elimination is then right for every piece); ``P_ref`` the first
-    piece asked for (in :func:`_arrival_pieces` the one holding t_adv; the rungs are relative to
-    it, so earlier pieces sit on rungs <= 0)."""
+    of the pieces sharing it (the adiabatic elimination is then right for each; the window's
+    pieces share within spans, :class:`_WindowModes`); ``P_ref`` the first piece asked for (in
+    :func:`_arrival_pieces` the one holding t_adv, or the first where the window starts after
+    it; the rungs are relative to it, so earlier pieces sit on rungs <= 0)."""
 
     def __init__(self, model: MomentModel, Pe: float, tau_min: float):
         self.model, self.Pe, self.tau_min = model, Pe, tau_min
@@ -885,8 +886,8 @@ SHARE_SPAN = 100.0
 class _WindowModes:
     """The :class:`_SharedModes` of the pieces of one arrival window: one per span of
     :data:`SHARE_SPAN` in the pieces' start times from ``tau_min`` (the window's start), its
-    adiabatic elimination set by the span's earliest time, so no piece keeps modes faster than
-    1e3 / (its start / SHARE_SPAN)."""
+    adiabatic elimination set by the span's lower edge ``tau_min SHARE_SPAN^k`` (at or before each
+    piece's start), so no piece keeps modes faster than 1e3 / (its start / SHARE_SPAN)."""
 
     def __init__(self, model: MomentModel, Pe: float, tau_min: float):
         self.model, self.Pe, self.tau_min = model, Pe, tau_min
@@ -1880,7 +1881,7 @@ class _LabSeries:
         # F is a fraction: a series leaving [0, 1] by more than its estimate has coefficients wrong in
         # a way the estimate cannot see (late pieces sharing modes from the window's start, before
         # _WindowModes, reached F = 1 + 2e-5 with estimates of 1e-8); residence_time states it
-        F_probes = self(probe)[0]
+        F_probes = 1.0 - (self.u + 0.5 * self.P) / self.P - F  # (the loop's F is the series part of 1 - F's)
         self.outside = float(max(np.max(F_probes) - 1.0, -np.min(F_probes), 0.0))
 
     def _use_terms(self, J: int):
@@ -2047,7 +2048,7 @@ def _station_flux_on(layer: Layer, Pe: float, X_L: float, tau, tol: float, piece
 
 
 #: Pieces of the arrival window are computed outwards from the one holding the advection time
-#: and stop where the mass still to pass (or already passed) at the piece's outer edge is below
+#: (the first, where the front reaches the station only after it) and stop where the mass still to pass (or already passed) at the piece's outer edge is below
 #: this, or below the piece's own error estimate (more pieces could not tell it from none): the
 #: window from the flow bounds and 16 moment spreads is far wider than the arrivals (measured
 #: on scenarios/chute.toml: 11 of 18 pieces had less than 1e-10 still to pass).
@@ -2065,7 +2066,7 @@ PIECE_BUDGET = True
 
 def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float, tol: float, flux: bool):
     """The series of the pieces ``[bounds[i], bounds[i+1]]`` that the arrivals need: from the
-    piece holding tau_adv outwards, earlier ones until F at a piece's start is below
+    piece holding tau_adv (the first, where the window starts after it) outwards, earlier ones until F at a piece's start is below
     :data:`NEGLIGIBLE_MASS`, later ones until 1 - F at its end is (``flux``: judge E too, see
     :class:`_LabSeries`). Returns the bounds kept and their series."""
     series = {}
