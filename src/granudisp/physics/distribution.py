@@ -869,7 +869,7 @@ class _SharedModes:
 
 
 #: The pieces of an arrival window share their modes (:class:`_SharedModes`) within spans of
-#: this factor in start time, each span's adiabatic elimination set by its own earliest time
+#: this factor in start time, each span's adiabatic elimination set by its lower edge
 #: (:class:`_WindowModes`). One set for the whole window, eliminated at its start, kept modes with
 #: rates up to 1e3 / start (1e11 on a graded mesh whose window starts at tau = 6e-9), and an
 #: eigenvalue is good only to eps times the matrix: late in the window tau times that error put
@@ -2048,10 +2048,11 @@ def _station_flux_on(layer: Layer, Pe: float, X_L: float, tau, tol: float, piece
 
 
 #: Pieces of the arrival window are computed outwards from the one holding the advection time
-#: (the first, where the front reaches the station only after it) and stop where the mass still to pass (or already passed) at the piece's outer edge is below
-#: this, or below the piece's own error estimate (more pieces could not tell it from none): the
-#: window from the flow bounds and 16 moment spreads is far wider than the arrivals (measured
-#: on scenarios/chute.toml: 11 of 18 pieces had less than 1e-10 still to pass).
+#: (the first, where the front reaches the station only after it) and stop where the mass still
+#: to pass (or already passed) at the piece's outer edge is below this, or below the piece's own
+#: error estimate (more pieces could not tell it from none): the window from the flow bounds and
+#: 16 moment spreads is far wider than the arrivals (measured on scenarios/chute.toml: 11 of 18
+#: pieces had less than 1e-10 still to pass).
 NEGLIGIBLE_MASS = 1e-12
 
 
@@ -2066,9 +2067,9 @@ PIECE_BUDGET = True
 
 def _arrival_pieces(layer: Layer, Pe: float, X_L: float, bounds, tau_adv: float, tol: float, flux: bool):
     """The series of the pieces ``[bounds[i], bounds[i+1]]`` that the arrivals need: from the
-    piece holding tau_adv (the first, where the window starts after it) outwards, earlier ones until F at a piece's start is below
-    :data:`NEGLIGIBLE_MASS`, later ones until 1 - F at its end is (``flux``: judge E too, see
-    :class:`_LabSeries`). Returns the bounds kept and their series."""
+    piece holding tau_adv (the first, where the window starts after it) outwards, earlier ones
+    until F at a piece's start is below :data:`NEGLIGIBLE_MASS`, later ones until 1 - F at its end
+    is (``flux``: judge E too, see :class:`_LabSeries`). Returns the bounds kept and their series."""
     series = {}
     shared = _WindowModes(layer.model, Pe, float(bounds[0]))
 
