@@ -37,9 +37,7 @@ This module is an application (layer 5): no click, no printing; the command is `
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import math
 from dataclasses import dataclass, field
 
@@ -50,6 +48,7 @@ from .display import HEADER
 from .model import FIELD_DIMENSIONS, NUMERIC_FIELDS, SI_UNITS, EstimateError, Scene, SceneColumns
 from .physics.diffusivity import users_of
 from .pipeline import run
+from .scenario import rows_with_lines
 
 #: Parameters that can be fitted: schema path -> Scene attribute.
 FITTABLE = {path: name for name, path in NUMERIC_FIELDS.items()
@@ -129,14 +128,7 @@ def read_data(path_or_text, source: str | None = None) -> Data:
             raise FitError(f"{source}: cannot read ({error.strerror or error})") from None
     else:
         text = path_or_text
-    reader = csv.reader(io.StringIO(text, newline=""))  # (newline="": lone CR line ends too)
-    # each kept row with the file line it starts on (blank lines are skipped: counting kept rows
-    # named the row before the bad one after a blank line; a quoted cell may span lines)
-    kept, last = [], 0
-    for row in reader:
-        if row and any(cell.strip() for cell in row):
-            kept.append((last + 1, row))
-        last = reader.line_num
+    kept = rows_with_lines(text)
     lines, rows = [line for line, _ in kept[1:]], [row for _, row in kept]
     if len(rows) < 2:
         raise FitError(f"{source}: no data rows (expected a header such as 't [s],E [1/s]' and rows)")

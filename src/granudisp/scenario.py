@@ -551,6 +551,21 @@ def release_height(release, h):
 _TABLE_COLUMNS = {"z": units.LENGTH, "v": units.SPEED, "D": units.DIFFUSIVITY}
 
 
+def rows_with_lines(text: str, comments: bool = False) -> list[tuple[int, list[str]]]:
+    """The CSV records of ``text`` that hold a value, each with the file line it starts on (what
+    an editor shows): blank records, and with ``comments`` those whose first cell starts with
+    ``#``, are skipped but counted (counting kept rows had named a row past the bad one), and a
+    quoted cell may span lines; lone CR line ends split lines too. Raises csv.Error. Shared by
+    the profile tables and fit's data."""
+    reader = csv.reader(io.StringIO(text, newline=""))
+    kept, last = [], 0
+    for row in reader:
+        if row and any(cell.strip() for cell in row) and not (comments and row[0].lstrip().startswith("#")):
+            kept.append((last + 1, row))
+        last = reader.line_num
+    return kept
+
+
 def read_profile_table(path: Path, source: str) -> TableProfile:
     """Read a profile table: CSV with columns ``z [unit]``, ``v [unit]`` and optionally ``D [unit]``."""
     field = "flow.profile.file"
@@ -559,16 +574,7 @@ def read_profile_table(path: Path, source: str) -> TableProfile:
         return ScenarioError(source, field, f"{path.name}: {message}")
 
     try:
-        text = _decode(read_limited(path))
-        reader = csv.reader(io.StringIO(text, newline=""))
-        # each kept row with the file line it starts on (what an editor shows; comment and blank
-        # lines are skipped, so counting kept rows pointed past the bad one; a quoted cell may
-        # span lines)
-        kept, last = [], 0
-        for row in reader:
-            if row and any(cell.strip() for cell in row) and not row[0].lstrip().startswith("#"):
-                kept.append((last + 1, row))
-            last = reader.line_num
+        kept = rows_with_lines(_decode(read_limited(path)), comments=True)
     except ValueError as exc:
         hint = " (paths are relative to the scenario file)" if str(exc) == "file not found" else ""
         raise error(f"{exc}{hint}") from None

@@ -62,7 +62,7 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
             raise click.BadParameter("does not apply with --samples (use --position-samples 0)",
                                      param_hint="--no-distribution")
         sys.exit(_estimate_samples(scenarios, fmt, output, method, check, samples, seed, taylor_ratio,
-                                   marginal_ratio, verbose, position_samples))
+                                   marginal_ratio, verbose, position_samples, inputs))
     for name, given in (("--seed", seed), ("--position-samples", position_samples)):
         if given is not None:
             raise click.BadParameter("only applies with --samples", param_hint=name)
@@ -99,8 +99,9 @@ def _write(results, fmt, output, verbose, inputs=()):
 
 
 def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, taylor_ratio, marginal_ratio,
-                      verbose, position_samples=None) -> int:
-    """``estimate --samples``: Monte Carlo over each scenario's ranges. Returns the exit status."""
+                      verbose, position_samples=None, inputs=()) -> int:
+    """``estimate --samples``: Monte Carlo over each scenario's ranges (``inputs``: what the output
+    must not replace, :func:`~granudisp.cli.options.scenario_inputs`). Returns the exit status."""
     from ..scenario import load_uncertain_scenario
     from ..uncertainty import run_uncertainty
 
@@ -130,10 +131,10 @@ def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, tayl
         from .. import uncertainty
 
         if fmt == "table":
-            with console_for(output, scenario_inputs(*scenarios)) as console:
+            with console_for(output, inputs) as console:
                 for result in results:
                     uncertainty.print_table(result, console)
         else:
             write_text(output, uncertainty.csv_text(results[0]) if fmt == "csv" else uncertainty.json_text(results),
-                       scenario_inputs(*scenarios))
+                       inputs)
     return status

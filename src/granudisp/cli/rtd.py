@@ -55,10 +55,9 @@ def rtd(scenario, fmt, output, points, method):
       granudisp rtd scenarios/chute.toml --format csv -o chute_rtd.csv --points 200
     """
     from ..pipeline import estimate
+    from ..safeio import check_target
     from ..scenario import load_scenario
     from ..transverse import residence_curve
-
-    from ..safeio import check_target
 
     inputs = scenario_inputs(scenario)
     check_target(output, inputs)  # before the curve: onto the scenario or its table, an empty path

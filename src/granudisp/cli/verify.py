@@ -44,10 +44,9 @@ def verify(scenario, particles, seed, time_step, threads, fmt, output):
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     from .. import report
+    from ..safeio import check_target
     from ..scenario import load_scenario
     from ..verify import verify as track_particles
-
-    from ..safeio import check_target
 
     inputs = scenario_inputs(scenario)
     check_target(output, inputs)  # before the tracking: onto the scenario or its table, an empty path

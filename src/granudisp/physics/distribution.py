@@ -1991,9 +1991,11 @@ def arrival_window(layer: Layer, Pe: float, X_L: float) -> tuple[float, float]:
     # on up to there; the search had stopped at t_adv, which put the first pieces before the front,
     # with the station outside their Fourier window and F there off by one (the mean 3 % too late:
     # Bagnold released at the bed, Pe = 1e4, the station at 1e-3 t_mix)
-    front = np.flatnonzero(upper(late) >= X_L)
-    start = _crossing(upper, X_L, tau_adv * 1e-12, tau_adv if upper(np.array([tau_adv]))[0] >= X_L
-                      else float(late[front[0]]) if front.size else float(late[-1]))
+    front_by = tau_adv
+    if not upper(np.array([tau_adv]))[0] >= X_L:
+        reached = np.flatnonzero(upper(late) >= X_L)
+        front_by = float(late[reached[0]]) if reached.size else float(late[-1])
+    start = _crossing(upper, X_L, tau_adv * 1e-12, front_by)
     passed = np.flatnonzero(lower(late) >= X_L)
     if passed.size == 0:
         raise ValueError("the tracer never passes the station (no mixing time?)")
