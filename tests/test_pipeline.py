@@ -157,6 +157,30 @@ def test_taylors_width_beyond_the_flows_reach_is_a_warning_with_the_true_spread(
                     f"2D̄·t_adv) = {largest / 1000:.4g} km); the spread at the runout is σ(t_adv) = 3.685 km")
 
 
+def test_the_flows_reach_on_a_table_is_its_fastest_minus_its_slowest_speed(tmp_path):
+    """A measured profile need not be monotone: here the fastest layer is at 0.7 h and the surface
+    is at 60 % of it. The tracer can be (v_max - v_min) t_adv apart, not (v_surface - v_bed) t_adv
+    (what the reach was before, 0.6 of it, which called Taylor's width impossible too early)."""
+    z = np.linspace(0.0, 0.01, 41)
+    v = 0.3 * np.sin(np.pi / 1.4 * z / 0.01) ** 2
+    v = np.where(z > 0.007, 0.3 - (0.3 - 0.18) * ((z - 0.007) / 0.003) ** 2, v)
+    table = tmp_path / "peaked.csv"
+    table.write_text("z [m],v [m/s],D [m^2/s]\n" + "".join(f"{a!r},{b!r},1e-7\n" for a, b in zip(z.tolist(), v.tolist())))
+    text = (SCENARIOS / "dem_profile.toml").read_text().replace("profiles/dem_bagnold.csv", str(table))
+    text = text.replace('length = "2 m"', 'length = "3 cm"')
+    (tmp_path / "s.toml").write_text(text)
+    columns = SceneColumns.from_scenes([load_scenario(tmp_path / "s.toml")])
+    out = run(columns, moments=True)
+    t = out.t_advection[0]
+    largest = math.hypot(float(v.max() - v.min()) * t / 2.0, math.sqrt(2.0 * out.D_mean[0] * t))
+    assert v.max() - v.min() > 1.5 * (v[-1] - v[0])  # the surface is not the fastest layer
+    (note,) = [n for n in out.notes[0] if n.startswith("Taylor's σ")]
+    assert "(√(((v_max − v_min)·t_adv/2)² + 2D̄·t_adv) = " in note
+    reach_text = note.split(" = ")[1].split(")")[0]
+    assert reach_text == f"{largest * 100:.4g} cm"
+    assert out.sigma_moments[0] <= largest  # a bound: the surface's value (1.48 cm) was below sigma (1.70 cm)
+
+
 def test_taylors_width_from_axial_diffusion_alone_is_not_called_impossible():
     """At Pe << 1 the spread is axial diffusion, sqrt(2 D_mean t), which no shear bound limits:
     Taylor's width is right there (it equals the moments'), so no 'impossible' warning."""

@@ -177,18 +177,27 @@ def _runout(out, columns, good, h, taylor_ratio, marginal_ratio, moments, distri
 
 
 def flow_reach(out, columns, rows):
-    """``(v_surface - v_bed) t_adv`` [m] for the rows (mask; nan elsewhere): how far apart the
+    """``(v_max - v_min) t_adv`` [m] for the rows (mask; nan elsewhere): how far apart the
     fastest and the slowest tracer can be at the runout without axial diffusion. Power family:
-    ``v_surface = v̄ (1 + α)/α``, ``v_bed = 0`` (paper Eq. 16); a table: its values at the surface
-    and at the bed."""
+    ``v_max = v_surface = v̄ (1 + α)/α``, ``v_min = v_bed = 0`` (paper Eq. 16); a table: its
+    fastest and slowest speeds, wherever they are (a measured profile need not be monotone: its
+    surface value, taken before, understated the reach where the fastest layer is below it)."""
     reach = np.full(len(columns), np.nan)
     on_table = rows & columns.on_table
     power = rows & ~on_table
     reach[power] = out.v_mean[power] * (1.0 + out.alpha[power]) / out.alpha[power] * out.t_advection[power]
     if on_table.any():
-        table = columns.table
-        reach[on_table] = abs(float(table.v[-1] - table.v[0])) * out.t_advection[on_table]
+        reach[on_table] = float(np.ptp(columns.table.v)) * out.t_advection[on_table]
     return reach
+
+
+def _reach_formula(columns, rows) -> list[str]:
+    """How :func:`flow_reach` is written in the rows' warnings: ``v_surface − v_bed`` where those
+    are the fastest and slowest speeds (the power family, a monotone table), else ``v_max − v_min``."""
+    table = columns.table
+    monotone = table is None or float(np.ptp(table.v)) == abs(float(table.v[-1] - table.v[0]))
+    on_table = np.asarray(columns.on_table)[rows]
+    return ["v_max − v_min" if there and not monotone else "v_surface − v_bed" for there in on_table.tolist()]
 
 
 def largest_spread(out, columns, rows):
@@ -213,10 +222,11 @@ def _flow_reach_warning(out, columns, rows, moments):
                "the spread at the runout is σ(t_adv), computed by the moment method (not run here)")
     spreads = [f"the spread at the runout is σ(t_adv) = {text}" if finite else missing
                for text, finite in zip(readable_many(sigma, "m"), np.isfinite(sigma).tolist())]
-    texts = [f"Taylor's σ ({taylor}) exceeds what the flow can reach (√(((v_surface − v_bed)·t_adv/2)² + "
+    texts = [f"Taylor's σ ({taylor}) exceeds what the flow can reach (√((({formula})·t_adv/2)² + "
              f"2D̄·t_adv) = {reach}); {spread}"
-             for taylor, reach, spread in zip(readable_many(out.sigma_runout[where], "m"),
-                                              readable_many(largest[where], "m"), spreads)]
+             for taylor, formula, reach, spread in zip(readable_many(out.sigma_runout[where], "m"),
+                                                       _reach_formula(columns, where),
+                                                       readable_many(largest[where], "m"), spreads)]
     out.add_note(where, texts)
 
 
