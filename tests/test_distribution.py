@@ -556,6 +556,9 @@ def test_an_F_that_misses_its_ends_is_in_the_stated_error(monkeypatch):
     monkeypatch.setattr(dist._LabSeries, "__call__", short)
     found = dist.residence_time(lay, Pe, X_L, points=0)
     assert found.error >= 3e-6 - plain.error
+    # and so does E's (the curve's): the F error builds up within a piece, log 1.5 in log tau
+    curve = dist.residence_time(lay, Pe, X_L, points=50)
+    assert curve.flux_error >= (3e-6 - plain.error) / math.log(dist.PIECE_RATIO)
 
 
 def station_cdf_from_the_positions(lay, Pe, X_L, t, q):

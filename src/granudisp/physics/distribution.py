@@ -2267,13 +2267,15 @@ def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: flo
     # what the pieces' estimates cannot see, stated with them: F outside [0, 1] (each piece's
     # _LabSeries.outside), and F short of 0 before the window or of 1 after it by more than the
     # end pieces' estimates (they stop where the rest is below those); the moments' integrals take
-    # such an error over the whole window
+    # such an error over the whole window; E tau = dF/dlog tau takes it over a piece at most
+    # (log PIECE_RATIO = 0.41 in log tau: an F error growing to `ends` within a piece)
     ends = max(abs(F_and_E(start)[0][0]) - max(NEGLIGIBLE_MASS, series[0].error),
                abs(1.0 - F_and_E(end)[0][0]) - max(NEGLIGIBLE_MASS, series[-1].error),
                *(piece.outside - piece.error for piece in series), 0.0)
     result = ResidenceTime(tau=t, E=E, F=F, mean=mean, sd=sd, p05=float(p05), p50=float(p50), p95=float(p95),
                            tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series) + basis + ends,
-                           flux_error=max(s.flux_error for s in series) + basis if points > 0 else math.nan,
+                           flux_error=(max(s.flux_error for s in series) + basis + ends / math.log(PIECE_RATIO)
+                                       if points > 0 else math.nan),
                            terms=max(s.terms for s in series), basis_error=basis)
     return _OnBasis(result, basis, result.error,
                     lambda other: _station_basis_error(other, Pe, series_at, probes, own=False))
