@@ -35,6 +35,9 @@ Measured:
 12. The residence time's arrival moments and times against tracked particles, with the pieces'
     modes shared within spans of ``SHARE_SPAN`` in start time (now) and over the whole window
     (before), side by side.
+13. The positions' check basis grown on the other core while the working series grows
+    (``_CheckAhead``) against the check computed after it, and the fixed blocks of wavenumbers
+    against the blocks before, side by side over the scenes of section 1.
 
 The machine is shared: wall times are medians of repeats, with the load average printed.
 """
@@ -660,9 +663,78 @@ def section_rtd_particles(lines):
     lines.append("")
 
 
+def _extend_before(self, J: int):
+    """:meth:`dist._FixedTimeTransform.extend` as it was before the fixed blocks (section 13): blocks
+    of EIG_BLOCK from the first coefficient not yet computed, the elimination set by each call's
+    largest wavenumber."""
+    start = self.values.size
+    for first in range(start, J + 1, dist.EIG_BLOCK):
+        j = np.arange(first, min(first + dist.EIG_BLOCK, J + 1))
+        block = dist._fixed_time_terms(self.model, self.Pe, 2.0 * np.pi * j / self.period, self.tau, self.threads)
+        self.values = np.concatenate([self.values, block])
+
+
+def section_check_ahead(lines):
+    lines.append("## 13. Positions: the check basis grown on the other core while the working series grows
+")
+    lines.append("The 128 scenes of section 1, positions mode, three ways interleaved scene by scene (each 4 times, "
+                 "medians): *before* (the code before this change: the check basis computed after the working "
+                 "series, each on both threads, in blocks starting where the last call stopped); *fixed blocks* (the "
+                 "coefficients computed in fixed blocks of wavenumbers, `_block_end`, so that they are the same bits "
+                 "whichever calls computed them); *ahead* (fixed blocks, and `_CheckAhead`: the check basis's "
+                 "coefficients that it will mend grown on one thread while the working series grows on the "
+                 "other). CPU is process time (both threads), wall what a caller waits.
+")
+    real_extend, real_start = dist._FixedTimeTransform.extend, dist._CheckAhead.start
+    off = classmethod(lambda cls, *args: None)
+    variants = {"before": (_extend_before, off), "fixed blocks": (real_extend, off),
+                "ahead": (real_extend, real_start)}
+    cpu = {name: [] for name in variants}
+    wall = {name: [] for name in variants}
+    moved, moved_blocks = 0.0, 0.0
+    try:
+        for shape in SHAPES:
+            for release in RELEASES:
+                lay = dist.power_family_layer(*shape, release_s=release)
+                for tau_mu in TAU_MU:
+                    for Pe in PECLET:
+                        tau = tau_mu / lay.mu1
+                        sd = float(lay.model.variance(np.array([tau]), Pe)[0]) ** 0.5
+                        samples = {name: ([], []) for name in variants}
+                        found = {}
+                        for repeat in range(4):
+                            order = list(variants) if repeat % 2 == 0 else list(variants)[::-1]
+                            for name in order:
+                                dist._FixedTimeTransform.extend, dist._CheckAhead.start = variants[name]
+                                t, w = time.process_time(), time.perf_counter()
+                                D = dist.concentration(lay, Pe, tau, at=Q)
+                                samples[name][0].append(time.process_time() - t)
+                                samples[name][1].append(time.perf_counter() - w)
+                                found[name] = D.quantile(Q)
+                        for name in variants:
+                            cpu[name].append(statistics.median(samples[name][0]))
+                            wall[name].append(statistics.median(samples[name][1]))
+                        moved = max(moved, float(np.max(np.abs(found["ahead"] - found["fixed blocks"]))) / sd)
+                        moved_blocks = max(moved_blocks, float(np.max(np.abs(found["fixed blocks"] - found["before"]))) / sd)
+    finally:
+        dist._FixedTimeTransform.extend, dist._CheckAhead.start = real_extend, real_start
+    lines.append("| variant | CPU median ms | CPU 90th pct ms | CPU total s | wall median ms | wall 90th pct ms | "
+                 "wall total s | scenes above 50 ms wall |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for name in variants:
+        c, w = np.array(cpu[name]) * 1e3, np.array(wall[name]) * 1e3
+        lines.append(f"| {name} | {np.median(c):.0f} | {np.percentile(c, 90):.0f} | {c.sum() / 1e3:.1f} | "
+                     f"{np.median(w):.0f} | {np.percentile(w, 90):.0f} | {w.sum() / 1e3:.1f} | {int(np.sum(w > 50))} |")
+    load = os.getloadavg()[0]
+    lines.append(f"
+Positions, ahead against fixed blocks: largest difference {moved:.1e} sd (expected 0: the same "
+                 f"coefficients); fixed blocks against before: {moved_blocks:.1e} sd (the adiabatic elimination of a "
+                 f"block is set by its fixed last wavenumber now). Load average at the end {load:.1f}.\n")
+
+
 SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods,
             section_fixed_time, section_point_bases, section_rtd_basis, section_kernel, section_local_mesh,
-            section_piece_budget, section_rtd_particles)
+            section_piece_budget, section_rtd_particles, section_check_ahead)
 
 if __name__ == "__main__":
     import sys

@@ -3,6 +3,7 @@ the pure-shear limit in closed form, Taylor's Gaussian, the Aris moments, partic
 release shift from the Poisson problem, and the residence time of plug flow with axial diffusion."""
 
 import math
+import threading
 
 import numpy as np
 import pytest
@@ -1422,3 +1423,105 @@ def test_the_rough_rule_refines_from_the_pipelines_warning_level():
     from granudisp import model
 
     assert dist.ROUGH_REFINE_ABOVE == model.DISTRIBUTION_WARN_ERROR
+
+
+# ------------------------------------------------- the positions' check basis on the other core
+AHEAD_SCENES = [((1.5, 0.0, 1.0), None, 0.3, 100.0), ((1.5, 0.0, 1.0), None, 1e-3, 1e4),
+                ((1.0, 1.0, 0.0), 1.0, 1.0, 1e4), ((0.8, 0.2, 0.8), None, 0.03, 100.0)]
+
+
+@pytest.mark.parametrize("shape, release, tau_mu, Pe", AHEAD_SCENES)
+def test_the_check_basis_grown_ahead_gives_the_positions_of_the_check_grown_after(monkeypatch, shape, release,
+                                                                                 tau_mu, Pe):
+    # Grown on the other core in blocks of 16 while the working series grows, the check basis's
+    # coefficients are the same matrices' exponentials in other stacks: the positions agree to
+    # rounding (measured up to 7e-12 sd over bench_distribution's 128 scenes; the adiabatic
+    # elimination is set per block by its largest wavenumber), and the mended coefficients are as
+    # many (J_mass + 1): nothing beyond what the check mends is computed ahead.
+    lay = layer(shape, release)
+    tau = tau_at(lay, tau_mu)
+    sd = float(lay.model.variance(np.array([tau]), Pe)[0]) ** 0.5
+    sizes = []
+    real = dist._checked_positions
+
+    def counting(*args):
+        fine = args[-1]
+        sizes.append((None if fine is None else fine.values.size, args[5]))  # (computed ahead, J_mass)
+        return real(*args)
+
+    monkeypatch.setattr(dist, "_checked_positions", counting)
+    ahead = dist.concentration(lay, Pe, tau, at=Q)
+    monkeypatch.setattr(dist._CheckAhead, "start", classmethod(lambda cls, *args: None))
+    after = dist.concentration(lay, Pe, tau, at=Q)
+    assert np.max(np.abs(ahead.quantile(Q) - after.quantile(Q))) <= 1e-10 * sd
+    assert ahead.quantile_error == pytest.approx(after.quantile_error, rel=1e-3, abs=1e-10)
+    with_ahead = [size for size in sizes if size[0] is not None]
+    assert with_ahead and all(computed <= J_mass + 1 for computed, J_mass in with_ahead)
+
+
+def test_an_error_in_the_check_grown_ahead_is_raised_not_lost(monkeypatch):
+    lay = layer((1.5, 0.0, 1.0))
+    real = dist._fixed_time_terms
+
+    def failing(model, *args):
+        if model is lay.check and threading.current_thread() is not threading.main_thread():
+            raise np.linalg.LinAlgError("the check basis failed")
+        return real(model, *args)
+
+    monkeypatch.setattr(dist, "_fixed_time_terms", failing)
+    with pytest.raises(np.linalg.LinAlgError, match="the check basis failed"):
+        dist._modal(lay, 100.0, tau_at(lay, 0.3), 2, dist.QUANTILE_TOL, False, np.array(Q))
+
+
+@pytest.mark.parametrize("steps", [(100,), (5, 40, 100), (32, 48, 64, 96, 100), (0, 15, 16, 17, 100)])
+def test_a_fixed_time_coefficient_is_the_same_bits_whichever_calls_computed_it(steps):
+    # the check basis grows ahead in steps that depend on the threads' timing (_CheckAhead); its
+    # coefficients must not depend on them (the adiabatic elimination is set per aligned block)
+    lay = layer((1.5, 0.0, 1.0))
+    Pe, tau = 1e4, tau_at(lay, 0.03)
+    a, b = dist._window(lay, Pe, tau)
+    whole = dist._FixedTimeTransform(lay.check, Pe, b - a, tau)
+    whole.extend(100)
+    stepped = dist._FixedTimeTransform(lay.check, Pe, b - a, tau, threads=1)
+    for J in steps:
+        stepped.extend(J)
+    assert np.array_equal(whole.values, stepped.values)
+
+
+def test_positions_from_several_threads_at_once_are_those_of_one_at_a_time():
+    # the check tasks share the module's pool with the working series' stacks; none waits in a
+    # worker, so callers on their own threads (a user's pool) neither deadlock nor mix results
+    from concurrent.futures import ThreadPoolExecutor
+
+    scenes = [(layer(shape, release), Pe, tau_mu) for shape, release, tau_mu, Pe in AHEAD_SCENES]
+    alone = [dist.concentration(lay, Pe, tau_at(lay, tau_mu), at=Q).quantile(Q) for lay, Pe, tau_mu in scenes]
+    with ThreadPoolExecutor(max_workers=4) as users:
+        futures = [users.submit(lambda s=s: dist.concentration(s[0], s[1], tau_at(s[0], s[2]), at=Q).quantile(Q))
+                   for s in scenes]
+        together = [future.result(timeout=120) for future in futures]
+    for one, other in zip(alone, together):
+        assert np.array_equal(one, other)
+
+
+def test_a_failing_working_series_stops_the_check_grown_ahead(monkeypatch):
+    lay = layer((1.5, 0.0, 1.0))
+    started = []
+    real_init, real = dist._CheckAhead.__init__, dist._fixed_time_terms
+
+    def recording(self, fine):
+        real_init(self, fine)
+        started.append(self)
+
+    def failing(model, Pe, k, *args):
+        if model is lay.model and started and started[0].target >= 64:  # at the stage of 64 terms
+            raise np.linalg.LinAlgError("the working series failed")
+        return real(model, Pe, k, *args)
+
+    monkeypatch.setattr(dist._CheckAhead, "__init__", recording)
+    monkeypatch.setattr(dist, "_fixed_time_terms", failing)
+    with pytest.raises(np.linalg.LinAlgError, match="the working series failed"):
+        dist._modal(lay, 100.0, tau_at(lay, 0.3), 2, dist.QUANTILE_TOL, False, np.array(Q))
+    (ahead,) = started
+    assert ahead.stopped
+    ahead.task.result(timeout=60)  # it ends (at most its current block) ...
+    assert ahead.fine.values.size <= ahead.target + 1  # ... having grown no further than asked

@@ -92,7 +92,8 @@ Measured in benchmarks/results/distribution.md (percentile errors in units of th
   error exceeds 1e-6 and ``tau mu_1 < 0.1`` the kernel replaces the series if its own estimate
   (50 tau mu_1) is smaller. So at large Pe and ``1e-3 < tau mu_1 < 0.1`` the answer is good to
   about 1e-3 .. 1e-1 of the patch, not 1e-6, and ``error`` says so; in the positions mode the
-  depth basis is checked at every time (:func:`_checked_positions` before ``tau mu_1 = 40``,
+  depth basis is checked at every time (:func:`_checked_positions` before ``tau mu_1 = 40``, on
+  the other core while the working series grows, :class:`_CheckAhead`;
   :func:`_moment_gap` after: up to 2e-3 sd off measured for Savage–Dai alpha = 0.5 at
   ``tau mu_1 = 0.3``, 1e-7 still at 10, where this rule checks nothing);
 * a release at one height: the series only, on the Jacobi bases, and for positions on the graded
@@ -572,15 +573,16 @@ def _modal_terms(model: MomentModel, Pe: float, k, tau_min: float):
     return _eig_amplitudes(*_reduced_matrices(model, Pe, k, tau_min))
 
 
-def _reduced_matrices(model: MomentModel, Pe: float, k, tau_min: float):
+def _reduced_matrices(model: MomentModel, Pe: float, k, tau_min: float, k_max: float | None = None):
     """``A(k) = diag(rates) + k^2 Dm + i k Pe W`` (K, n, n) and the release ``g`` (K, n) on the
     modes that are not slaved.
 
     The modes with rates above ``R = SLAVED_ABOVE * max(k Pe max|W|, k^2 max Dm, 1/tau_min, mu_1)``
-    are eliminated: ``A_eff = A_ss - A_sf diag(1/mu_f) A_fs`` and ``g_eff = g_s - A_sf g_f/mu_f``.
+    are eliminated: ``A_eff = A_ss - A_sf diag(1/mu_f) A_fs`` and ``g_eff = g_s - A_sf g_f/mu_f``;
+    k there is ``k_max`` (default: the largest of ``k``).
     """
     rates = model.rates
-    k_max = float(np.max(k))
+    k_max = float(np.max(k)) if k_max is None else k_max
     scale = max(k_max * Pe * float(np.max(np.abs(model.W))), k_max**2 * float(np.max(np.abs(np.diag(model.Dm)))),
                 1.0 / tau_min, float(rates[1]))
     slow = rates <= SLAVED_ABOVE * scale
@@ -656,18 +658,19 @@ def _one_blas_thread():
                 put(_blas_users["before"])
 
 
-def _eig_amplitudes(A, g):
-    """``lam, V[0] * (V^-1 g)`` for a stack of matrices, the stack split over :data:`THREADS`
-    threads (numpy's LAPACK calls release the GIL)."""
+def _eig_amplitudes(A, g, threads: int | None = None):
+    """``lam, V[0] * (V^-1 g)`` for a stack of matrices, the stack split over ``threads`` threads
+    (default :data:`THREADS`; numpy's LAPACK calls release the GIL)."""
+    threads = THREADS if threads is None else threads
 
     def one(part):
         lam, V = np.linalg.eig(A[part])
         return lam, V[:, 0, :] * np.linalg.solve(V, g[part][..., None])[..., 0]
 
     with _one_blas_thread():
-        if THREADS < 2 or A.shape[0] < PARALLEL_FROM:
+        if threads < 2 or A.shape[0] < PARALLEL_FROM:
             return one(slice(None))
-        parts = np.array_split(np.arange(A.shape[0]), THREADS)
+        parts = np.array_split(np.arange(A.shape[0]), threads)
         results = list(_pool().map(one, parts))
     return np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results])
 
@@ -772,14 +775,18 @@ def _decay_factors(lam, tau):
     return np.exp(np.clip(-rate * tau, -700.0, 0.0) - 1j * (lam.imag * tau))
 
 
-def _fixed_time_terms(model: MomentModel, Pe: float, k, tau: float):
+def _fixed_time_terms(model: MomentModel, Pe: float, k, tau: float, threads: int | None = None,
+                      k_max: float | None = None):
     """``e0^T exp(-tau A(k)) g`` (K,) at the one time ``tau`` (the matrices of
     :func:`_reduced_matrices`), by :func:`_exp_first_row`: measured on this machine side by side,
     64 wavenumbers of 25, 32 and 39 modes (Bagnold, tau mu_1 = 1, Pe = 100), one thread: 19, 25
     and 45 ms against 52, 76 and 125 ms for :func:`_modal_terms`; unaffected by the
     ill-conditioned eigenvectors near exceptional points. The stack is shared evenly over
-    :data:`THREADS` threads, like :func:`_eig_amplitudes`'s."""
-    A, g = _reduced_matrices(model, Pe, k, tau)
+    ``threads`` threads (default :data:`THREADS`), like :func:`_eig_amplitudes`'s; 1 computes it
+    in the calling thread (while another computation has the other core, :func:`_modal`).
+    ``k_max`` sets the adiabatic elimination (:func:`_reduced_matrices`)."""
+    threads = THREADS if threads is None else threads
+    A, g = _reduced_matrices(model, Pe, k, tau, k_max)
     X = -tau * A
     # each matrix its own scaling, so that its value does not depend on the others in the stack
     # or on the threads; those of one scaling together, in stacks of EXPM_ELEMENTS elements
@@ -790,20 +797,20 @@ def _fixed_time_terms(model: MomentModel, Pe: float, k, tau: float):
     out = np.empty(k.size, complex)
     stiff = squarings > EXPM_MOST_SQUARINGS
     if np.any(stiff):  # by their modes, as the curve's coefficients
-        lam, amp = _eig_amplitudes(A[stiff], g[stiff])
+        lam, amp = _eig_amplitudes(A[stiff], g[stiff], threads)
         out[stiff] = np.sum(amp * _decay_factors(lam, tau), axis=1)
     stack = max(1, EXPM_ELEMENTS // (X.shape[1] * X.shape[1]))
     jobs = []
     for count in np.unique(squarings[~stiff]):
         rows = np.flatnonzero(squarings == count)
-        parts = -(-math.ceil(rows.size / stack) // THREADS) * THREADS  # a multiple of the threads: even shares
+        parts = -(-math.ceil(rows.size / stack) // threads) * threads  # a multiple of the threads: even shares
         jobs += [part for part in np.array_split(rows, parts) if part.size]
 
     def one(rows):
         out[rows] = _exp_first_row(X[rows], g[rows], int(squarings[rows[0]]))
 
     with _one_blas_thread():
-        if THREADS < 2 or k.size < PARALLEL_FROM:
+        if threads < 2 or k.size < PARALLEL_FROM:
             for job in jobs:
                 one(job)
         else:
@@ -1098,15 +1105,23 @@ class _FixedTimeTransform:
     period: float
     tau: float
     values: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+    #: threads its matrix exponentials are shared over (None: :data:`THREADS`)
+    threads: int | None = None
 
     def extend(self, J: int):
-        """Compute the coefficients up to j = J (those not yet computed), in blocks of
-        :data:`EIG_BLOCK` wavenumbers (the matrices' memory, as in :meth:`_Transform.extend`)."""
-        start = self.values.size
-        for first in range(start, J + 1, EIG_BLOCK):
-            j = np.arange(first, min(first + EIG_BLOCK, J + 1))
-            block = _fixed_time_terms(self.model, self.Pe, 2.0 * np.pi * j / self.period, self.tau)
+        """Compute the coefficients up to j = J (those not yet computed), in the fixed blocks of
+        :func:`_block_end`, each block's adiabatic elimination set by its last wavenumber whether
+        or not the block is computed whole: a coefficient is then the same bits whichever calls
+        computed it (the check basis grows in steps that depend on the threads' timing,
+        :class:`_CheckAhead`)."""
+        first = self.values.size
+        while first <= J:
+            end = _block_end(first)
+            j = np.arange(first, min(end, J) + 1)
+            block = _fixed_time_terms(self.model, self.Pe, 2.0 * np.pi * j / self.period, self.tau, self.threads,
+                                      2.0 * np.pi * end / self.period)
             self.values = np.concatenate([self.values, block])
+            first = int(j[-1]) + 1
 
     def at(self, tau, J: int, first: int = 0):
         """Coefficients (J+1 - first, 1) at ``tau``, which must be the transform's time."""
@@ -1336,30 +1351,41 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
     # agreement with the exact moments, which the squarings' rounding can spoil on a fine basis
     # (measured, an 80-function basis, 18 squarings: 3.5e-9, against 1.8e-11 by the modes)
     transform = _transform(layer.model, Pe, P, tau) if at is None else _transform_at(layer.model, Pe, P, tau)
+    ahead = _CheckAhead.start(layer, Pe, P, tau) if at is not None else None
     changes, stages, previous, settled, J_mass, tail_mass = [], [], None, math.nan, None, math.nan
-    for J in (TERMS if at is None else POSITION_TERMS):
-        transform.extend(J)
-        phi = transform.at(tau, J)[:, 0]
-        tail = float(_tail(phi[:, None])[0])
-        if at is None:
-            if tail < tol:
+    try:
+        for J in (TERMS if at is None else POSITION_TERMS):
+            if ahead is not None:
+                if J_mass is None:  # the check will mend at least up to here (J_mass >= J, or J is the last)
+                    ahead.follow(J)
+                if isinstance(transform, _FixedTimeTransform):  # a core each while the check grows, else both
+                    transform.threads = 1 if ahead.busy() else None
+            transform.extend(J)
+            phi = transform.at(tau, J)[:, 0]
+            tail = float(_tail(phi[:, None])[0])
+            if at is None:
+                if tail < tol:
+                    break
+                continue
+            stages.append(J)
+            if J_mass is None and tail < CHECK_GATE and J >= TERMS[0]:
+                J_mass, tail_mass = J, tail
+            # the positions asked for, in standard deviations: they converge much faster than the
+            # CDF bound over every position, which the sharp fronts set (see _LabSeries); that bound
+            # moves a position by at most tail/density (where the density is not near 0), which
+            # lets a series converged everywhere stop at once
+            located, density = positions(phi)
+            found = located / sd
+            if previous is not None:
+                changes.append(np.abs(found - previous))
+            floor = float(np.min(density)) * sd
+            previous, settled = found, _settled(changes, stages, tail / floor if floor > 1e-3 else math.inf)
+            if tail < LOCAL_GATE and settled < tol:
                 break
-            continue
-        stages.append(J)
-        if J_mass is None and tail < CHECK_GATE and J >= TERMS[0]:
-            J_mass, tail_mass = J, tail
-        # the positions asked for, in standard deviations: they converge much faster than the
-        # CDF bound over every position, which the sharp fronts set (see _LabSeries); that bound
-        # moves a position by at most tail/density (where the density is not near 0), which
-        # lets a series converged everywhere stop at once
-        located, density = positions(phi)
-        found = located / sd
-        if previous is not None:
-            changes.append(np.abs(found - previous))
-        floor = float(np.min(density)) * sd
-        previous, settled = found, _settled(changes, stages, tail / floor if floor > 1e-3 else math.inf)
-        if tail < LOCAL_GATE and settled < tol:
-            break
+    except BaseException:
+        if ahead is not None:  # not wanted any more: it stops after its current block
+            ahead.stopped = True
+        raise
     error = tail
     moments = layer.model
     if at is not None and layer.check is not None and tau * layer.mu1 >= BRANCH_FROM:
@@ -1370,7 +1396,7 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
         # the positions mode: the basis check goes into quantile_error, and the coefficients that
         # carry the mass are the check basis's (``error`` stays the truncation bound)
         phi, basis = _checked_positions(layer, Pe, P, tau, phi, J_mass or J, tail_mass, positions,
-                                        located, density)
+                                        located, density, None if ahead is None else ahead.finish())
         settled += basis / sd
         moments = layer.check
     elif check and layer.check is not None:
@@ -1395,8 +1421,75 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
 CHECK_GATE = 1e-4
 
 
+class _CheckAhead:
+    """The positions' check basis (:func:`_checked_positions`) grown on the other core while the
+    working series grows on the calling thread, one thread each: it mends the coefficients up to
+    ``J_mass``, which is at least every stage the working series has reached while it was not yet
+    known (:meth:`follow`), so nothing computed ahead is wasted. The task goes back to the pool
+    whenever it has caught up (it never waits in a worker, so the working series can take both
+    threads meanwhile, :meth:`busy`), and :meth:`finish` stops it between blocks of
+    :data:`AHEAD_BLOCK` wavenumbers and hands the rest to both threads. Only this task touches
+    the transform until :meth:`finish` returns it. Measured side by side over
+    bench_distribution's 128 scenes: benchmarks/results/distribution.md section 13."""
+
+    def __init__(self, fine: _FixedTimeTransform):
+        self.fine, self.target, self.stopped = fine, POSITION_TERMS[0], False
+        fine.threads = 1
+        self.task = _pool().submit(self._grow)
+
+    @classmethod
+    def start(cls, layer: Layer, Pe: float, P: float, tau: float):
+        """The check started, or None where the positions have none before mixing or there is no
+        second thread."""
+        if layer.check is None or tau * layer.mu1 >= BRANCH_FROM or THREADS < 2:
+            return None
+        fine = _transform_at(layer.check, Pe, P, tau)
+        return cls(fine) if isinstance(fine, _FixedTimeTransform) else None
+
+    def _grow(self):
+        while not self.stopped and self.fine.values.size <= self.target:
+            self.fine.extend(min(self.target, self.fine.values.size - 1 + AHEAD_BLOCK))
+
+    def follow(self, J: int):
+        """The working series is at stage J: grow the check up to it (a task that read the old
+        target as it ended leaves the rest to :meth:`finish`)."""
+        self.target = max(self.target, J)
+        if self.task.done():
+            self.task.result()  # its error, if it failed, here
+            self.task = _pool().submit(self._grow)
+
+    def busy(self) -> bool:
+        return not self.task.done()
+
+    def finish(self) -> _FixedTimeTransform:
+        self.stopped = True
+        self.task.result()
+        self.fine.threads = None
+        return self.fine
+
+
+#: Wavenumbers the check basis grows by at a time ahead of the working series (the stages add
+#: 16 at first): :meth:`_CheckAhead.finish` waits for at most one such block.
+AHEAD_BLOCK = 16
+
+
+def _block_end(j: int) -> int:
+    """The last wavenumber of the fixed block holding j (:meth:`_FixedTimeTransform.extend`): 0..32,
+    then octaves up to 256 (33..64, 65..128, 129..256), then :data:`EIG_BLOCK` at a time (the
+    matrices' memory), so that the positions' stages (32, 48, 64, 96, 128, 192, 256, 384, ...)
+    each take one call, as they did before the blocks were fixed, and no partial block's
+    elimination is set by a wavenumber more than twice its own. (Blocks of 16 instead made the
+    positions 1.2 times slower: a thread hand-over every 8 matrices.)"""
+    j = int(j)
+    if j <= POSITION_TERMS[0]:
+        return POSITION_TERMS[0]
+    if j <= 256:
+        return 1 << (j - 1).bit_length()
+    return -(-j // EIG_BLOCK) * EIG_BLOCK
+
+
 def _checked_positions(layer: Layer, Pe: float, P: float, tau: float, phi, J_mass: int, tail_mass: float,
-                       positions, before, density):
+                       positions, before, density, fine=None):
     """The positions mode's basis check before mixing (the depth basis can be too coarse where
     the series has converged: measured, Hwang–Hogg (0.8, 0.2, 0.8) at Pe = 1e4, tau mu_1 = 0.3,
     the 24-function basis's 5 % position 3e-5 sd off, its series settled to 3e-8). The first
@@ -1405,8 +1498,9 @@ def _checked_positions(layer: Layer, Pe: float, P: float, tau: float, phi, J_mas
     mended and the estimated basis error of the positions (units of h): how far the mending moved
     them, plus what the mended terms' relative change, applied to the rest of the series (whose
     CDF weight is at most ``tail_mass``), could still move them. ``positions`` the function giving
-    the positions and the density there; ``before``, ``density`` its values for ``phi``."""
-    fine = _transform_at(layer.check, Pe, P, tau)
+    the positions and the density there; ``before``, ``density`` its values for ``phi``; ``fine``
+    the check basis's transform where some of it is known already (:func:`_check_ahead`)."""
+    fine = _transform_at(layer.check, Pe, P, tau) if fine is None else fine
     fine.extend(J_mass)
     low = fine.at(tau, J_mass)[:, 0]
     mended = phi.copy()
