@@ -675,16 +675,14 @@ def _extend_before(self, J: int):
 
 
 def section_check_ahead(lines):
-    lines.append("## 13. Positions: the check basis grown on the other core while the working series grows
-")
+    lines.append("## 13. Positions: the check basis grown on the other core while the working series grows\n")
     lines.append("The 128 scenes of section 1, positions mode, three ways interleaved scene by scene (each 4 times, "
                  "medians): *before* (the code before this change: the check basis computed after the working "
                  "series, each on both threads, in blocks starting where the last call stopped); *fixed blocks* (the "
                  "coefficients computed in fixed blocks of wavenumbers, `_block_end`, so that they are the same bits "
                  "whichever calls computed them); *ahead* (fixed blocks, and `_CheckAhead`: the check basis's "
                  "coefficients that it will mend grown on one thread while the working series grows on the "
-                 "other). CPU is process time (both threads), wall what a caller waits.
-")
+                 "other). CPU is process time (both threads), wall what a caller waits.\n")
     real_extend, real_start = dist._FixedTimeTransform.extend, dist._CheckAhead.start
     off = classmethod(lambda cls, *args: None)
     variants = {"before": (_extend_before, off), "fixed blocks": (real_extend, off),
@@ -725,9 +723,14 @@ def section_check_ahead(lines):
         c, w = np.array(cpu[name]) * 1e3, np.array(wall[name]) * 1e3
         lines.append(f"| {name} | {np.median(c):.0f} | {np.percentile(c, 90):.0f} | {c.sum() / 1e3:.1f} | "
                      f"{np.median(w):.0f} | {np.percentile(w, 90):.0f} | {w.sum() / 1e3:.1f} | {int(np.sum(w > 50))} |")
+    paired = np.array(wall["ahead"]) / np.array(wall["fixed blocks"])
+    early = np.array(wall["before"]) / np.array(wall["fixed blocks"])
+    lines.append(f"\nScene by scene, wall time: ahead over fixed blocks median {np.median(paired):.3f} (quartiles "
+                 f"{np.percentile(paired, 25):.3f}, {np.percentile(paired, 75):.3f}; {np.min(paired):.2f} .. "
+                 f"{np.max(paired):.2f}); before over fixed blocks median {np.median(early):.3f} (quartiles "
+                 f"{np.percentile(early, 25):.3f}, {np.percentile(early, 75):.3f}).")
     load = os.getloadavg()[0]
-    lines.append(f"
-Positions, ahead against fixed blocks: largest difference {moved:.1e} sd (expected 0: the same "
+    lines.append(f"\nPositions, ahead against fixed blocks: largest difference {moved:.1e} sd (expected 0: the same "
                  f"coefficients); fixed blocks against before: {moved_blocks:.1e} sd (the adiabatic elimination of a "
                  f"block is set by its fixed last wavenumber now). Load average at the end {load:.1f}.\n")
 

@@ -1477,8 +1477,8 @@ def _block_end(j: int) -> int:
     """The last wavenumber of the fixed block holding j (:meth:`_FixedTimeTransform.extend`): 0..32,
     then octaves up to 256 (33..64, 65..128, 129..256), then :data:`EIG_BLOCK` at a time (the
     matrices' memory), so that the positions' stages (32, 48, 64, 96, 128, 192, 256, 384, ...)
-    each take one call, as they did before the blocks were fixed, and no partial block's
-    elimination is set by a wavenumber more than twice its own. (Blocks of 16 instead made the
+    take the calls they did before the blocks were fixed (one each up to 512), and no partial
+    block's elimination is set by a wavenumber more than twice its own. (Blocks of 16 instead made the
     positions 1.2 times slower: a thread hand-over every 8 matrices.)"""
     j = int(j)
     if j <= POSITION_TERMS[0]:
@@ -1499,7 +1499,7 @@ def _checked_positions(layer: Layer, Pe: float, P: float, tau: float, phi, J_mas
     them, plus what the mended terms' relative change, applied to the rest of the series (whose
     CDF weight is at most ``tail_mass``), could still move them. ``positions`` the function giving
     the positions and the density there; ``before``, ``density`` its values for ``phi``; ``fine``
-    the check basis's transform where some of it is known already (:func:`_check_ahead`)."""
+    the check basis's transform where some of it is known already (:class:`_CheckAhead`)."""
     fine = _transform_at(layer.check, Pe, P, tau) if fine is None else fine
     fine.extend(J_mass)
     low = fine.at(tau, J_mass)[:, 0]
