@@ -713,7 +713,8 @@ def section_check_ahead(lines):
                             cpu[name].append(statistics.median(samples[name][0]))
                             wall[name].append(statistics.median(samples[name][1]))
                         moved = max(moved, float(np.max(np.abs(found["ahead"] - found["fixed blocks"]))) / sd)
-                        moved_blocks = max(moved_blocks, float(np.max(np.abs(found["fixed blocks"] - found["before"]))) / sd)
+                        blocks_moved = float(np.max(np.abs(found["fixed blocks"] - found["before"]))) / sd
+                        moved_blocks = max(moved_blocks, blocks_moved)
     finally:
         dist._FixedTimeTransform.extend, dist._CheckAhead.start = real_extend, real_start
     lines.append("| variant | CPU median ms | CPU 90th pct ms | CPU total s | wall median ms | wall 90th pct ms | "

@@ -165,7 +165,8 @@ def test_the_flows_reach_on_a_table_is_its_fastest_minus_its_slowest_speed(tmp_p
     v = 0.3 * np.sin(np.pi / 1.4 * z / 0.01) ** 2
     v = np.where(z > 0.007, 0.3 - (0.3 - 0.18) * ((z - 0.007) / 0.003) ** 2, v)
     table = tmp_path / "peaked.csv"
-    table.write_text("z [m],v [m/s],D [m^2/s]\n" + "".join(f"{a!r},{b!r},1e-7\n" for a, b in zip(z.tolist(), v.tolist())))
+    rows = "".join(f"{a!r},{b!r},1e-7\n" for a, b in zip(z.tolist(), v.tolist()))
+    table.write_text("z [m],v [m/s],D [m^2/s]\n" + rows)
     text = (SCENARIOS / "dem_profile.toml").read_text().replace("profiles/dem_bagnold.csv", str(table))
     text = text.replace('length = "2 m"', 'length = "3 cm"')
     (tmp_path / "s.toml").write_text(text)
