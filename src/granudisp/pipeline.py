@@ -191,7 +191,7 @@ def flow_reach(out, columns, rows):
     return reach
 
 
-def _reach_formula(columns, rows) -> list[str]:
+def reach_formula(columns, rows) -> list[str]:
     """How :func:`flow_reach` is written in the rows' warnings: ``v_surface − v_bed`` where those
     are the fastest and slowest speeds (the power family, a monotone table), else ``v_max − v_min``."""
     table = columns.table
@@ -225,7 +225,7 @@ def _flow_reach_warning(out, columns, rows, moments):
     texts = [f"Taylor's σ ({taylor}) exceeds what the flow can reach (√((({formula})·t_adv/2)² + "
              f"2D̄·t_adv) = {reach}); {spread}"
              for taylor, formula, reach, spread in zip(readable_many(out.sigma_runout[where], "m"),
-                                                       _reach_formula(columns, where),
+                                                       reach_formula(columns, where),
                                                        readable_many(largest[where], "m"), spreads)]
     out.add_note(where, texts)
 

@@ -259,9 +259,13 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
         warnings.append(f"{meta[name]['label']} ({name}) is not defined for {count} valid samples "
                         f"({_percent(count, samples)}); its band is over the others.")
     if impossible:
+        from .pipeline import reach_formula
+
         with_width = int(np.count_nonzero(valid & np.isfinite(out.sigma_runout)))
+        formulas = reach_formula(columns, np.flatnonzero(valid & np.isfinite(out.sigma_runout)))
+        formula = "v_max − v_min" if "v_max − v_min" in formulas else "v_surface − v_bed"
         warnings.append("Taylor's σ = √(2𝒟t_adv) exceeds what the flow can reach "
-                        f"(√(((v_surface − v_bed)·t_adv/2)² + 2D̄·t_adv)) in {impossible} of {with_width} "
+                        f"(√((({formula})·t_adv/2)² + 2D̄·t_adv)) in {impossible} of {with_width} "
                         f"valid samples ({_percent(impossible, with_width)}): there its band (sigma_runout) is "
                         "impossible; the spread at the runout is σ(t_adv) (sigma_moments).")
     if subsample.size:
