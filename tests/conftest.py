@@ -21,3 +21,17 @@ def landslide(scenarios_dir):
     from granudisp import load_scenario
 
     return load_scenario(scenarios_dir / "landslide.toml")
+
+
+@pytest.fixture
+def peaked_table(tmp_path):
+    """``(path, z, v)``: a profile table (SI, D = 1e-7 m^2/s) whose fastest layer is at 0.7 h and
+    whose surface runs at 60 % of it: the flow's reach is its range, not surface minus bed."""
+    import numpy as np
+
+    z = np.linspace(0.0, 0.01, 41)
+    v = np.where(z > 0.007, 0.3 - 0.12 * ((z - 0.007) / 0.003) ** 2, 0.3 * np.sin(np.pi / 1.4 * z / 0.01) ** 2)
+    path = tmp_path / "peaked.csv"
+    rows = "".join(f"{a!r},{b!r},1e-7\n" for a, b in zip(z.tolist(), v.tolist()))
+    path.write_text("z [m],v [m/s],D [m^2/s]\n" + rows)
+    return path, z, v

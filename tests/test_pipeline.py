@@ -157,16 +157,11 @@ def test_taylors_width_beyond_the_flows_reach_is_a_warning_with_the_true_spread(
                     f"2D̄·t_adv) = {largest / 1000:.4g} km); the spread at the runout is σ(t_adv) = 3.685 km")
 
 
-def test_the_flows_reach_on_a_table_is_its_fastest_minus_its_slowest_speed(tmp_path):
+def test_the_flows_reach_on_a_table_is_its_fastest_minus_its_slowest_speed(tmp_path, peaked_table):
     """A measured profile need not be monotone: here the fastest layer is at 0.7 h and the surface
     is at 60 % of it. The tracer can be (v_max - v_min) t_adv apart, not (v_surface - v_bed) t_adv
     (what the reach was before, 0.6 of it, which called Taylor's width impossible too early)."""
-    z = np.linspace(0.0, 0.01, 41)
-    v = 0.3 * np.sin(np.pi / 1.4 * z / 0.01) ** 2
-    v = np.where(z > 0.007, 0.3 - (0.3 - 0.18) * ((z - 0.007) / 0.003) ** 2, v)
-    table = tmp_path / "peaked.csv"
-    rows = "".join(f"{a!r},{b!r},1e-7\n" for a, b in zip(z.tolist(), v.tolist()))
-    table.write_text("z [m],v [m/s],D [m^2/s]\n" + rows)
+    table, z, v = peaked_table
     text = (SCENARIOS / "dem_profile.toml").read_text().replace("profiles/dem_bagnold.csv", str(table))
     text = text.replace('length = "2 m"', 'length = "3 cm"')
     (tmp_path / "s.toml").write_text(text)

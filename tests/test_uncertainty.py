@@ -514,14 +514,10 @@ def test_positions_can_be_skipped_and_the_rows_stay():
     assert cli.exit_code == 2 and "only applies with --samples" in cli.stderr
 
 
-def test_the_impossible_widths_on_a_peaked_table_write_its_reach_as_v_max_minus_v_min(tmp_path):
+def test_the_impossible_widths_on_a_peaked_table_write_its_reach_as_v_max_minus_v_min(peaked_table):
     # the fastest layer at 0.7 h, the surface at 60 % of it (tests/test_pipeline.py): the reach is
     # the table's range, and the report's formula says so, as the rows' warnings do
-    z = np.linspace(0.0, 0.01, 41)
-    v = np.where(z > 0.007, 0.3 - 0.12 * ((z - 0.007) / 0.003) ** 2, 0.3 * np.sin(np.pi / 1.4 * z / 0.01) ** 2)
-    table = tmp_path / "peaked.csv"
-    rows = "".join(f"{a!r},{b!r},1e-7\n" for a, b in zip(z.tolist(), v.tolist()))
-    table.write_text("z [m],v [m/s],D [m^2/s]\n" + rows)
+    table, _, _ = peaked_table
     data = {"material": {"d": "1 mm"},
             "flow": {"length": {"dist": "uniform", "low": "2 cm", "high": "4 cm"},
                      "profile": {"shape": "table", "file": str(table)}},

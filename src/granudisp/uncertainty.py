@@ -261,8 +261,9 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
     if impossible:
         from .pipeline import reach_formula
 
-        with_width = int(np.count_nonzero(valid & np.isfinite(out.sigma_runout)))
-        formulas = reach_formula(columns, np.flatnonzero(valid & np.isfinite(out.sigma_runout)))
+        widths = np.flatnonzero(valid & np.isfinite(out.sigma_runout))
+        with_width = int(widths.size)
+        formulas = reach_formula(columns, widths)
         formula = "v_max − v_min" if "v_max − v_min" in formulas else "v_surface − v_bed"
         warnings.append("Taylor's σ = √(2𝒟t_adv) exceeds what the flow can reach "
                         f"(√((({formula})·t_adv/2)² + 2D̄·t_adv)) in {impossible} of {with_width} "

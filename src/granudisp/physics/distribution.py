@@ -1355,11 +1355,10 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
     changes, stages, previous, settled, J_mass, tail_mass = [], [], None, math.nan, None, math.nan
     try:
         for J in (TERMS if at is None else POSITION_TERMS):
-            if ahead is not None:
+            if ahead is not None:  # (then the working transform is a fixed-time one too: tau mu_1 < BRANCH_FROM)
                 if J_mass is None:  # the check will mend at least up to here (J_mass >= J, or J is the last)
                     ahead.follow(J)
-                if isinstance(transform, _FixedTimeTransform):  # a core each while the check grows, else both
-                    transform.threads = 1 if ahead.busy() else None
+                transform.threads = 1 if ahead.busy() else None  # a core each while the check grows, else both
             transform.extend(J)
             phi = transform.at(tau, J)[:, 0]
             tail = float(_tail(phi[:, None])[0])
@@ -1478,8 +1477,8 @@ def _block_end(j: int) -> int:
     then octaves up to 256 (33..64, 65..128, 129..256), then :data:`EIG_BLOCK` at a time (the
     matrices' memory), so that the positions' stages (32, 48, 64, 96, 128, 192, 256, 384, ...)
     take the calls they did before the blocks were fixed (one each up to 512), and no partial
-    block's elimination is set by a wavenumber more than twice its own. (Blocks of 16 instead made the
-    positions 1.2 times slower: a thread hand-over every 8 matrices.)"""
+    block's elimination is set by a wavenumber more than twice its own. (Blocks of 16 instead
+    made the positions 1.2 times slower: a thread hand-over every 8 matrices.)"""
     j = int(j)
     if j <= POSITION_TERMS[0]:
         return POSITION_TERMS[0]
