@@ -177,6 +177,23 @@ def test_the_flows_reach_on_a_table_is_its_fastest_minus_its_slowest_speed(tmp_p
     assert out.sigma_moments[0] <= largest  # a bound: the surface's value (1.48 cm) was below sigma (1.70 cm)
 
 
+def test_the_reach_on_a_table_falling_towards_the_surface_is_written_as_a_positive_range(tmp_path):
+    """A table whose speed falls from the bed to the surface (a belt under a slower layer) is
+    monotone, so its range is the ends' difference; the warning writes it v_bed − v_surface, not
+    v_surface − v_bed, which is negative there (the number was right, the formula was not)."""
+    z = np.linspace(0.0, 0.01, 41)
+    v = 0.3 - 0.2 * (z / 0.01) ** 2
+    table = tmp_path / "falling.csv"
+    table.write_text("z [m],v [m/s],D [m^2/s]\n" + "".join(f"{a!r},{b!r},1e-7\n" for a, b in zip(z.tolist(), v.tolist())))
+    text = (SCENARIOS / "dem_profile.toml").read_text().replace("profiles/dem_bagnold.csv", str(table))
+    (tmp_path / "s.toml").write_text(text.replace('length = "2 m"', 'length = "3 cm"'))
+    out = run(SceneColumns.from_scenes([load_scenario(tmp_path / "s.toml")]), moments=True)
+    (note,) = [n for n in out.notes[0] if n.startswith("Taylor's σ")]
+    assert "(√(((v_bed − v_surface)·t_adv/2)² + 2D̄·t_adv) = " in note
+    largest = math.hypot(0.2 * out.t_advection[0] / 2.0, math.sqrt(2.0 * out.D_mean[0] * out.t_advection[0]))
+    assert note.split(" = ")[1].split(")")[0] == f"{largest * 100:.4g} cm"
+
+
 def test_taylors_width_from_axial_diffusion_alone_is_not_called_impossible():
     """At Pe << 1 the spread is axial diffusion, sqrt(2 D_mean t), which no shear bound limits:
     Taylor's width is right there (it equals the moments'), so no 'impossible' warning."""

@@ -193,11 +193,17 @@ def flow_reach(out, columns, rows):
 
 def reach_formula(columns, rows) -> list[str]:
     """How :func:`flow_reach` is written in the rows' warnings: ``v_surface − v_bed`` where those
-    are the fastest and slowest speeds (the power family, a monotone table), else ``v_max − v_min``."""
+    are the fastest and slowest speeds (the power family, a table rising to the surface),
+    ``v_bed − v_surface`` on a table falling towards the surface (the range is never negative),
+    else ``v_max − v_min``."""
     table = columns.table
-    monotone = table is None or float(np.ptp(table.v)) == abs(float(table.v[-1] - table.v[0]))
     on_table = np.asarray(columns.on_table)[rows]
-    return ["v_max − v_min" if there and not monotone else "v_surface − v_bed" for there in on_table.tolist()]
+    if table is None:
+        return ["v_surface − v_bed"] * int(on_table.size)
+    rise = float(table.v[-1] - table.v[0])  # the table runs from the bed to the surface
+    ends_are_range = float(np.ptp(table.v)) == abs(rise)
+    on_it = "v_max − v_min" if not ends_are_range else "v_surface − v_bed" if rise >= 0.0 else "v_bed − v_surface"
+    return [on_it if there else "v_surface − v_bed" for there in on_table.tolist()]
 
 
 def largest_spread(out, columns, rows):

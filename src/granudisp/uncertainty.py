@@ -264,7 +264,7 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
         widths = np.flatnonzero(valid & np.isfinite(out.sigma_runout))
         with_width = int(widths.size)
         formulas = reach_formula(columns, widths)
-        formula = "v_max − v_min" if "v_max − v_min" in formulas else "v_surface − v_bed"
+        formula = formulas[0] if len(set(formulas)) == 1 else "v_max − v_min"
         warnings.append("Taylor's σ = √(2𝒟t_adv) exceeds what the flow can reach "
                         f"(√((({formula})·t_adv/2)² + 2D̄·t_adv)) in {impossible} of {with_width} "
                         f"valid samples ({_percent(impossible, with_width)}): there its band (sigma_runout) is "
