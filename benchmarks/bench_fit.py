@@ -53,6 +53,46 @@ def main() -> None:
                   "sigma", "m")
     fitted, wall, cpu = timed(lambda: F.fit(lab, data, ["material.chi"]))
     print(f"spread fit, 10 stations: {wall:.3f} s wall, {cpu:.3f} s CPU, {fitted.evaluations} evaluations")
+    floor_fit(lab)
+
+
+def floor_fit(lab) -> None:
+    """The floor (diffusivity.floor) fitted to the lab chute's curve: the floored basis with its
+    check basis (before) and without it (now, as the power family's fit basis), side by side: E(t)
+    against degree 12 at floors across the search range, the time of one evaluation, and of the
+    whole fit."""
+    from granudisp.physics import distribution
+
+    real = distribution.floor_layer
+    data = F.read_data(ROOT / "scenarios" / "data" / "lab_chute_rtd.csv")
+    spec = "diffusivity.floor=1e-9 m^2/s:1e-5 m^2/s"
+    parameters = [F.parse_parameter(spec, lab)]
+    with_check = lambda alpha, phi, s0, check=True: real(alpha, phi, s0)  # noqa: E731  (the layer before)
+    print("floor fit, lab chute: E(t) against the floored basis of degree 12, one evaluation's wall time")
+    for floor in (1e-9, 1e-8, 1e-7, 4.4e-7, 9e-7):
+        curves, walls = {}, {}
+        for name, layer_of in (("before", with_check), ("now", real),
+                               ("degree 12", lambda a, p, s0, check=False: real(a, p, s0, degrees=(12, 14), check=False))):
+            distribution.floor_layer = layer_of
+            try:
+                F.rtd_model(lab, parameters, [floor], data.x)  # the layers built and cached
+                curves[name], walls[name], _ = timed(lambda: F.rtd_model(lab, parameters, [floor], data.x))
+            finally:
+                distribution.floor_layer = real
+        peak = curves["degree 12"].max()
+        off = {name: float(np.max(np.abs(curves[name] - curves["degree 12"]))) / peak for name in ("before", "now")}
+        print(f"  floor {floor:.0e} m^2/s: before {walls['before']:.2f} s, {off['before']:.1e} of the peak; "
+              f"now {walls['now']:.2f} s, {off['now']:.1e}; now against before "
+              f"{float(np.max(np.abs(curves['now'] - curves['before']))) / peak:.1e}")
+    for name, layer_of in (("before", with_check), ("now", real)):
+        distribution.floor_layer = layer_of
+        try:
+            fitted, wall, cpu = timed(lambda: F.fit(lab, data, [spec]))
+        finally:
+            distribution.floor_layer = real
+        p = fitted.parameters[0]
+        print(f"  whole fit, {name}: {wall:.1f} s wall, {cpu:.1f} s CPU, {fitted.evaluations} evaluations; "
+              f"floor = {p.value:.4g} ({p.ci_low:.3g} .. {p.ci_high:.3g}) m^2/s")
 
 
 if __name__ == "__main__":

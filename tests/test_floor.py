@@ -263,6 +263,41 @@ def test_a_floor_below_a_convex_profiles_diffusivity_is_the_unfloored_scene_exac
     assert floored.D_eff == pytest.approx(plain.D_eff, rel=1e-13)
 
 
+@pytest.mark.parametrize("alpha, release", [(1.5, None), (1.0, None), (2.5, "3 mm")])
+def test_a_floor_above_the_shear_diffusivity_everywhere_is_the_constant_d_scene(alpha, release):
+    """alpha >= 1: D/D0 = s^(alpha-1) <= 1, so a floor of 1.2 D0 binds at every depth and D is the
+    floor, a constant: every finite-time answer is that of diffusivity.model = "constant" with
+    that value (another path through the code: closed forms, the Jacobi basis). The floored
+    basis had one element there (7 functions): the distribution 2.6e-5 sd off, the residence
+    time's F 2.4e-5, and the mixing rate pi^2 instead of 1.2 pi^2. Tolerances: 1e-9, far below
+    those and above the two paths' own errors (1e-12 .. 3e-9 stated)."""
+    data = copy.deepcopy(SCENE)
+    data["flow"]["profile"]["alpha"] = alpha
+    data["flow"]["length"] = "5 m"
+    if release is not None:
+        data["flow"]["release"] = release
+    D0 = estimate(scenario_from_dict(data), distribution=False).D0
+    floor = f"{1.2 * D0!r} m^2/s"
+    data["diffusivity"]["floor"] = floor
+    floored = estimate(scenario_from_dict(data))
+    constant = copy.deepcopy(data)
+    constant["diffusivity"] = {"model": "constant", "value": floor}
+    del constant["material"]["chi"]
+    plain = estimate(scenario_from_dict(constant))
+    assert floored.t_mix == pytest.approx(plain.t_mix, rel=1e-12)
+    assert floored.D_eff == pytest.approx(plain.D_eff, rel=1e-9)
+    for name in ("sigma_moments", "x_p05", "x_p50", "x_p95", "rtd_mean", "rtd_sd", "rtd_p05", "rtd_p50", "rtd_p95"):
+        assert getattr(floored, name) == pytest.approx(getattr(plain, name), rel=1e-9), name
+    assert floored.distribution_error < 1e-6 and floored.rtd_error < 1e-6
+
+
+def test_the_mixing_rate_of_a_constant_d_scales_with_it():
+    # D/D0 = c: -(c psi')' = mu psi with no flux at both ends, mu_1 = c pi^2
+    assert mixing.mixing_rates(np.array([1.5, 2.0]), np.array([1.0, 1.2]), 0.0).tolist() == [math.pi**2,
+                                                                                           1.2 * math.pi**2]
+    assert mixing.power_family_mixing(1.5, 3.0, 0.0).mu == 3.0 * math.pi**2
+
+
 @pytest.mark.parametrize("alpha, phi", [(0.5, 2.0), (1.5, 0.05), (2.0, 0.05)])
 @pytest.mark.parametrize("release", [0.0, 0.5, 1.0])
 def test_a_floored_release_at_one_height_has_the_variance_of_the_graded_mesh(alpha, phi, release):

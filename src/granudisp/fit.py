@@ -310,10 +310,16 @@ def _scales(scene: Scene, parameters, values) -> _Scales:
     h = out.h
     shape = transverse.row_shapes(out, columns, np.array([True]), h)[0]
     s0 = transverse.release_s(scene.release_z, float(h[0]))
-    if isinstance(shape, tuple) and s0 is None:  # the power family, a uniform release
-        from .physics import distribution
+    from .physics import distribution
 
+    if isinstance(shape, tuple) and s0 is None:  # the power family, a uniform release
         layer = distribution.power_family_layer(*shape, None, sizes=FIT_BASIS, check=False)
+    elif isinstance(shape, transverse.FloorShape) and s0 is None:
+        # the floored basis without its check basis, as the power family's above. Measured on the
+        # lab chute (benchmarks/bench_fit.py, floors 1e-9 .. 9e-7 m^2/s): the same E(t) to the last
+        # bit (the check only judged the curve there), 1-9 times faster an evaluation, the whole
+        # fit 105 -> 45 s
+        layer = distribution.floor_layer(shape.alpha, shape.phi, None, check=False)
     else:
         layer = transverse.distribution_layer(shape, s0)
     return _Scales(layer, float(out.Pe[0]), float(h[0]), float(out.D0[0]), float(out.v_mean[0]), float(out.D_eff[0]))

@@ -65,11 +65,17 @@ def _affine(name, columns, rows):
 
 def power_shapes(columns, rows, h, v_mean):
     """``(alpha, c, b)`` arrays for the power-family rows (boolean mask ``rows``), computed
-    exactly as the dispersion step does (:func:`~granudisp.physics.diffusivity.power_family_scale`)."""
+    exactly as the dispersion step does (:func:`~granudisp.physics.diffusivity.power_family_scale`).
+    A diffusivity floor that binds at every depth (:func:`floor_everywhere`) makes D the floor, a
+    constant: ``(alpha, phi, 0)``, the power family's constant-D shape, exact on its bases (on the
+    floored basis that layer is one element, 7 functions: E(t) came out 2e-3 of its peak off)."""
+    from .physics.diffusivity import floor_ratio
+
     col = columns.numeric
     alpha = col["alpha"][rows]
     c = np.empty(alpha.shape)
     b = np.empty(alpha.shape)
+    D0 = np.empty(alpha.shape)
     names = columns.diffusivity[rows]
     if not names.size:  # no rows: no model to ask (the one model of the others may have no power family)
         return alpha, c, b
@@ -81,8 +87,18 @@ def power_shapes(columns, rows, h, v_mean):
         mask = np.zeros(rows.shape, dtype=bool)
         mask[index] = True
         D_c, beta = _affine(name, columns, mask)
-        _, c[sub], b[sub] = power_family_scale(D_c, beta, h[mask], v_mean[mask], col["alpha"][mask])
+        D0[sub], c[sub], b[sub] = power_family_scale(D_c, beta, h[mask], v_mean[mask], col["alpha"][mask])
+    phi = floor_ratio(col["D_floor"][rows], D0)
+    everywhere = floor_everywhere(alpha, phi)
+    c[everywhere], b[everywhere] = phi[everywhere], 0.0
     return alpha, c, b
+
+
+def floor_everywhere(alpha, phi):
+    """Where Savage–Dai's floor, ``D/D0 = max(s^(alpha-1), phi)``, binds at every depth: alpha >=
+    1 and phi >= 1 (s^(alpha-1) <= 1, its largest value at the bed), so D is the floor."""
+    alpha, phi = np.asarray(alpha), np.asarray(phi)
+    return (phi > 0.0) & (alpha >= 1.0) & (phi >= 1.0)
 
 
 @dataclass(frozen=True)
@@ -552,12 +568,16 @@ def distribution_layer(shape, release_s):
 def floor_binds(out, columns, rows):
     """The power-family rows (mask) whose diffusivity floor binds somewhere in the layer. The
     floor is Savage–Dai's, ``D/D0 = max(s^(alpha-1), phi)``: for alpha <= 1 and phi <= 1 it binds
-    nowhere (``s^(alpha-1) >= 1 >= phi``), and those rows are the unfloored shape, exactly."""
+    nowhere (``s^(alpha-1) >= 1 >= phi``), and those rows are the unfloored shape, exactly; where
+    it binds everywhere (:func:`floor_everywhere`) they are the constant-D shape
+    (:func:`power_shapes`). Only the rows between take the floored basis."""
     from .physics.diffusivity import floor_ratio
 
     phi = floor_ratio(columns.numeric["D_floor"], out.D0)
+    alpha = columns.numeric["alpha"]
     with np.errstate(invalid="ignore"):
-        return rows & ~columns.on_table & (phi > 0.0) & ~((columns.numeric["alpha"] <= 1.0) & (phi <= 1.0))
+        nowhere = (alpha <= 1.0) & (phi <= 1.0)
+        return rows & ~columns.on_table & (phi > 0.0) & ~nowhere & ~floor_everywhere(alpha, phi)
 
 
 def row_shapes(out, columns, rows, h) -> dict:

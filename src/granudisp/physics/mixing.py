@@ -398,8 +398,8 @@ def power_family_mixing(alpha: float, c: float, b: float, rtol: float = DEFAULT_
     (``mu = 0``), otherwise the Ritz solver with the basis grown until two sizes agree to rtol.
     """
     alpha, c, b = float(alpha), float(c), float(b)
-    if b == 0.0:
-        return MixingRate(PI2, 0.0, 0, "closed: constant D")
+    if b == 0.0:  # D/D0 = c: the rate scales with it (c = 1 unless a floor binds everywhere)
+        return MixingRate(PI2 * c, 0.0, 0, "closed: constant D")
     if c == 0.0:
         if alpha > 3.0:
             return MixingRate(0.0, 0.0, 0, "none: D vanishes faster than s^2 at the surface")
@@ -589,7 +589,7 @@ def mixing_rates(alpha, c, b, floor=0.0):
     alpha, c, b, floor = (np.asarray(v, dtype=float) for v in np.broadcast_arrays(alpha, c, b, floor))
     out = np.full(alpha.shape, np.nan)
     constant = b == 0.0
-    out[constant] = PI2
+    out[constant] = PI2 * c[constant]  # D/D0 = c
     floored = (c == 0.0) & ~constant & (floor > 0.0)
     if floored.any():
         pairs, inverse = np.unique(np.stack([alpha[floored], floor[floored]], axis=1), axis=0, return_inverse=True)
