@@ -38,6 +38,8 @@ Measured:
 13. The positions' check basis grown on the other core while the working series grows
     (``_CheckAhead``) against the check computed after it, and the fixed blocks of wavenumbers
     against the blocks before, side by side over the scenes of section 1.
+14. Savage–Dai with a floor: the floored basis alone against the same with its finer basis
+    (no element wider than 1/4) taken where the positions' estimate is above REFINE_ABOVE.
 
 The machine is shared: wall times are medians of repeats, with the load average printed.
 """
@@ -736,9 +738,45 @@ def section_check_ahead(lines):
                  f"block is set by its fixed last wavenumber now). Load average at the end {load:.1f}.\n")
 
 
+def section_floor_finer(lines):
+    lines.append("## 14. Savage–Dai with a floor: the finer floored basis (no element wider than 1/4) where the "
+                 "positions' estimate is above REFINE_ABOVE\n")
+    lines.append("Uniform release, positions mode. *before*: the floored basis alone (`Layer.finer` None, as before "
+                 "this change); *now*: with its finer basis (`mixing.FLOOR_FINER_WIDEST`). Actual errors against "
+                 "elements no wider than 1/8 (degree 8, tolerance 1e-9), in standard deviations. Wall ms, one run "
+                 "each, interleaved.\n")
+    lines.append("| alpha | phi | tau mu1 | Pe | functions | before: stated | before: actual | before ms | "
+                 "now: stated | now: actual | now ms |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
+    from dataclasses import replace
+    under = 0
+    for alpha in (1.5, 2.5):
+        for phi in (0.3, 0.7, 0.9, 0.99):
+            layer = dist.floor_layer(alpha, phi)
+            before_layer = replace(layer, finer=None)
+            reference_layer = dist.floor_layer(alpha, phi, degrees=(8, 10), check=False, widest=0.125)
+            for tau_mu in (0.1, 1.0, 10.0):
+                for Pe in (100.0, 4000.0):
+                    tau = tau_mu / layer.mu1
+                    reference = dist.concentration(reference_layer, Pe, tau, at=Q, tol=1e-9).quantile(Q)
+                    sd = float(reference_layer.model.variance(np.array([tau]), Pe)[0]) ** 0.5
+                    row = []
+                    for which in (before_layer, layer):
+                        w = time.perf_counter()
+                        D = dist.concentration(which, Pe, tau, at=Q)
+                        wall = time.perf_counter() - w
+                        actual = float(np.max(np.abs(D.quantile(Q) - reference))) / sd
+                        under += which is layer and actual > D.quantile_error
+                        row += [f"{D.quantile_error:.1e}", f"{actual:.1e}", f"{wall * 1e3:.0f}"]
+                    lines.append(f"| {alpha} | {phi} | {tau_mu:g} | {Pe:g} | {layer.model.rates.size} | "
+                                 + " | ".join(row) + " |")
+    lines.append(f"\nRows where *now* states less than its actual error: {under}. Load average at the end "
+                 f"{os.getloadavg()[0]:.1f}.\n")
+
+
 SECTIONS = (section_cost, section_resolution, section_alternatives, section_rtd, section_shared_periods,
             section_fixed_time, section_point_bases, section_rtd_basis, section_kernel, section_local_mesh,
-            section_piece_budget, section_rtd_particles, section_check_ahead)
+            section_piece_budget, section_rtd_particles, section_check_ahead, section_floor_finer)
 
 if __name__ == "__main__":
     import sys

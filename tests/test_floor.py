@@ -338,3 +338,22 @@ def test_a_floored_release_a_rounding_away_from_an_element_edge(release):
         tau = np.array([tau_mu / near.mu1])
         for Pe in (10.0, 1e3):
             assert abs(lay.model.variance(tau, Pe)[0] / near.model.variance(tau, Pe)[0] - 1.0) < 1e-6
+
+
+def test_a_floor_near_d0_before_mixing_takes_the_finer_floored_basis():
+    """phi = 0.9 at alpha = 1.5 puts the kink at s* = 0.81: the floored basis has one element of
+    8 functions over 81 % of the depth, too few for the modes before mixing. At Pe = 4000, tau
+    mu_1 = 0.1 its positions were 9e-3 sd off (stated 4e-2, so warned). The layer's finer basis
+    (no element wider than 1/4, 40 functions) is taken: against elements of 1/8 (72 functions,
+    tolerance 1e-9), within its own stated error and below the pipeline's warning level (1e-6)."""
+    from granudisp.physics import distribution
+
+    q = np.array([0.05, 0.5, 0.95])
+    layer = distribution.floor_layer(1.5, 0.9)
+    tau, Pe = 0.1 / layer.mu1, 4000.0
+    found = distribution.concentration(layer, Pe, tau, at=q)
+    reference_layer = distribution.floor_layer(1.5, 0.9, degrees=(8, 10), check=False, widest=0.125)
+    reference = distribution.concentration(reference_layer, Pe, tau, at=q, tol=1e-9)
+    sd = float(reference_layer.model.variance(np.array([tau]), Pe)[0]) ** 0.5
+    actual = float(np.max(np.abs(found.quantile(q) - reference.quantile(q)))) / sd
+    assert actual <= found.quantile_error < 1e-6

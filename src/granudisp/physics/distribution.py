@@ -150,7 +150,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .mixing import Spectrum, moment_map_exponent, power_family_spectrum
+from .mixing import FLOOR_FINER_WIDEST, Spectrum, moment_map_exponent, power_family_spectrum
 from .moments import MomentModel, floor_moment_model, speed_deviation
 from .quadrature import gauss_legendre_01
 from .table_modes import table_spectrum as graded_table_spectrum
@@ -519,18 +519,30 @@ FLOOR_DEGREES = {"uniform": (8, 10), "point": (8, 10)}
 
 
 @lru_cache(maxsize=128)
-def floor_layer(alpha: float, phi: float, release_s=None, degrees=None, check: bool = True) -> Layer:
+def floor_layer(alpha: float, phi: float, release_s=None, degrees=None, check: bool = True,
+                widest: float = 1.0) -> Layer:
     """The :class:`Layer` of Savage–Dai with a floor on the power family: ``v/v_mean = (1 +
     alpha)/alpha (1 - s^alpha)`` (paper Eq. 16), ``D/D0 = max(s^(alpha - 1), phi)`` (Fan et al.
     2015), on the piecewise-polynomial basis with an element edge at the kink
-    (:func:`~granudisp.physics.moments.floor_moment_model`). No short-time kernel. Cached."""
+    (:func:`~granudisp.physics.moments.floor_moment_model`), no element wider than ``widest``.
+    No short-time kernel. Cached.
+
+    Its finer bases (:attr:`Layer.finer`, where the positions' or the arrivals' estimate is above
+    :data:`REFINE_ABOVE`) split the elements wider than
+    :data:`~granudisp.physics.mixing.FLOOR_FINER_WIDEST`: a floor near D0 leaves one element of
+    8 functions over most of the depth, too few for the modes before mixing (measured, alpha = 1.5
+    and 2.5, phi = 0.3 .. 0.99, tau mu_1 = 0.1, Pe = 4000: positions up to 1.4e-2 sd off on 16
+    functions, 3e-9 .. 8e-8 on 40)."""
     alpha, phi = float(alpha), float(phi)
     kind = "uniform" if release_s is None else "point"
-    degrees = FLOOR_DEGREES[kind] if degrees is None else degrees
-    model = floor_moment_model(alpha, phi, release_s, degrees[0])
-    fine = floor_moment_model(alpha, phi, release_s, degrees[1]) if check else None
+    degrees = FLOOR_DEGREES[kind] if degrees is None else tuple(degrees)
+    model = floor_moment_model(alpha, phi, release_s, degrees[0], widest)
+    fine = floor_moment_model(alpha, phi, release_s, degrees[1], widest) if check else None
     Dt_tail = max(phi, 1.0, 1e-3 ** (alpha - 1.0))  # D/D0's largest value on [1e-3, 1]
-    return Layer(model, fine, w_min=-1.0, w_max=1.0 / alpha, Dt_tail=Dt_tail, release_s=release_s)
+    finer = None
+    if check and widest > FLOOR_FINER_WIDEST:  # a partial of this module-level function: picklable
+        finer = partial(floor_layer, alpha, phi, release_s, degrees, check, FLOOR_FINER_WIDEST)
+    return Layer(model, fine, w_min=-1.0, w_max=1.0 / alpha, Dt_tail=Dt_tail, release_s=release_s, finer=finer)
 
 
 def table_layer(s_nodes, w_nodes, Dt_left, Dt_right, release_s=None, degrees=None, check: bool = True) -> Layer:

@@ -643,12 +643,31 @@ def surface_graded_edges(top: float) -> np.ndarray:
 SMALLEST_EDGE = 0.25**FLOOR_SURFACE_LAYERS
 
 
-def floor_element_edges(alpha: float, floor: float) -> np.ndarray:
+def floor_element_edges(alpha: float, floor: float, widest: float = 1.0) -> np.ndarray:
     """Element edges in s for ``D/D0 = max(s**(alpha-1), phi)``: an edge at the kink s*
     (:func:`~granudisp.physics.dispersion.floor_depth`), one element where D is the floor
     (constant: the eigenfunctions are trigonometric there), and on the power-law side elements
     growing geometrically away from s* by :data:`FLOOR_RATIO` (alpha > 1), or shrinking
-    geometrically towards s = 0 (alpha < 1, where D -> infinity)."""
+    geometrically towards s = 0 (alpha < 1, where D -> infinity); every element wider than
+    ``widest`` split into equal parts (the finer basis of the distribution, whose modes before
+    mixing oscillate across the whole depth: :data:`FLOOR_FINER_WIDEST`)."""
+    return _split_wide(_floor_edges(alpha, floor), widest)
+
+
+#: The widest element of the distribution's finer floored basis (:func:`floor_element_edges`,
+#: ``distribution.floor_layer``).
+FLOOR_FINER_WIDEST = 0.25
+
+
+def _split_wide(edges, widest: float):
+    """``edges`` with every element wider than ``widest`` split into equal parts."""
+    parts = [np.linspace(a, b, max(1, math.ceil((b - a) / widest - 1e-9)) + 1)[:-1]
+             for a, b in zip(edges[:-1], edges[1:])]
+    return np.concatenate(parts + [edges[-1:]])
+
+
+def _floor_edges(alpha: float, floor: float) -> np.ndarray:
+    """:func:`floor_element_edges` before any split."""
     from .dispersion import floor_depth
 
     # no edge above the surface closer than SMALLEST_EDGE: a kink nearer the surface lies inside
@@ -719,7 +738,7 @@ def release_graded_edges(edges, release_s) -> np.ndarray:
 
 
 @lru_cache(maxsize=64)  # the mixing time and the moments of one row build the same degrees
-def floor_spectrum(alpha: float, floor: float, p: int, release_s=None) -> Spectrum:
+def floor_spectrum(alpha: float, floor: float, p: int, release_s=None, widest: float = 1.0) -> Spectrum:
     """Ritz spectrum of the flux form for ``D/D0 = max(s**(alpha-1), phi)`` (Savage–Dai with a
     floor; Fan, Umbanhowar, Ottino & Lueptow, PRL 115, 088001, 2015).
 
@@ -730,9 +749,10 @@ def floor_spectrum(alpha: float, floor: float, p: int, release_s=None) -> Spectr
     each). The Ritz values converge exponentially in p; ``phi_k = -Q_k'`` with the eigenvectors
     orthonormal in the stiffness ``int Q' Q' ds`` (:class:`Spectrum`). Parameters: ``alpha > 0``,
     ``floor`` = phi = D_floor/D0 > 0, ``p >= 2``; ``release_s`` None, or a release at one height,
-    whose start the elements are graded to (:func:`release_graded_edges`).
+    whose start the elements are graded to (:func:`release_graded_edges`); ``widest`` the widest
+    element (:func:`floor_element_edges`).
     """
-    edges = release_graded_edges(floor_element_edges(alpha, floor), release_s)
+    edges = release_graded_edges(floor_element_edges(alpha, floor, widest), release_s)
     return flux_form_spectrum(float(alpha), 0.0, 1.0, float(floor), p, tuple(edges.tolist()))
 
 

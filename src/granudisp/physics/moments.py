@@ -302,12 +302,12 @@ def power_moment_model(alpha: float, c: float, b: float, release_s, size: int) -
 
 
 @lru_cache(maxsize=256)
-def floor_moment_model(alpha: float, phi: float, release_s, degree: int) -> MomentModel:
+def floor_moment_model(alpha: float, phi: float, release_s, degree: int, widest: float = 1.0) -> MomentModel:
     """The moment hierarchy of Savage–Dai with a floor, ``D/D0 = max(s^(alpha-1), phi)`` (Fan et
     al. 2015), on the power-family profile: the floored spectrum
-    (:func:`~granudisp.physics.mixing.floor_spectrum`, ``degree`` per element, graded to where a
-    release at one height starts; cached)."""
-    spectrum = mixing.floor_spectrum(alpha, phi, degree, None if release_s is None else float(release_s))
+    (:func:`~granudisp.physics.mixing.floor_spectrum`, ``degree`` per element, no element wider
+    than ``widest``, graded to where a release at one height starts; cached)."""
+    spectrum = mixing.floor_spectrum(alpha, phi, degree, None if release_s is None else float(release_s), widest)
     return MomentModel.from_spectrum(spectrum, speed_deviation(alpha, spectrum.s), release_s)
 
 
