@@ -207,6 +207,19 @@ def test_a_base_release_height_above_a_rows_depth_fails_that_row_only(tmp_path):
     assert rows[1]["error"].startswith("flow.release: z0 = 0.8 m is outside the layer")
 
 
+def test_a_row_whose_scales_overflow_leaves_the_other_rows_moments(tmp_path):
+    """d = 1e300 mm makes D0 infinite: that row's moments cannot be computed, and say so. They
+    were computed with the others in one vectorised call, which refused them all: every row of
+    the sweep came out with empty sigma_moments and skewness (and the same note)."""
+    result, rows = run(tmp_path, LANDSLIDE, "scenario,material.d [mm]\nfine,100\nhuge,1e300\nfine2,50\n")
+    _, alone = run(tmp_path, LANDSLIDE, "scenario,material.d [mm]\nfine,100\nfine2,50\n")
+    assert rows[0]["sigma_moments [m]"] != "" and rows[2]["skewness"] != ""
+    for name in ("sigma_moments [m]", "skewness"):
+        assert (rows[0][name], rows[2][name]) == (alone[0][name], alone[1][name])
+    assert rows[1]["sigma_moments [m]"] == "" and "the moments at the runout could not be computed" in rows[1]["warnings"]
+    assert "could not be computed" not in rows[0]["warnings"] + rows[2]["warnings"]
+
+
 def test_a_release_column_sets_each_rows_release(tmp_path):
     """flow.release per row: a word or a height (in the cell, or bare in the header's unit), an
     empty cell the base's; each row is estimate's scenario with that release (the distribution

@@ -235,6 +235,12 @@ def runout_moments(out, columns, rows, h, release_z):
         tau_all[rows] = out.t_advection[rows] * out.D0[rows] / h[rows] ** 2
         Pe_all[rows] = out.v_mean[rows] * h[rows] / out.D0[rows]
     s0_all = _release_s_column(release_z, h)
+    with np.errstate(invalid="ignore"):
+        extreme = rows & ~((tau_all > 0.0) & (Pe_all > 0.0) & np.isfinite(tau_all) & np.isfinite(Pe_all))
+    if extreme.any():  # (a row's overflow must not take the others' moments with it: they are computed together)
+        out.add_note(np.flatnonzero(extreme), "the moments at the runout could not be computed (t_adv D0/h^2 or "
+                                              "v_mean h/D0 is not a finite positive number: the inputs are too extreme)")
+        rows = rows & ~extreme
     model_rows = rows & (columns.on_table | floor_binds(out, columns, rows))  # their moment models
     power_rows = rows & ~model_rows
     if power_rows.any():
@@ -253,13 +259,7 @@ def _power_family_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
     uniform = np.isnan(s0_all[index])
     if uniform.any():
         i = index[uniform]
-        try:
-            variance, third, error = moment_method.uniform_release_moments(
-                alpha[uniform], c[uniform], b[uniform], tau_all[i], Pe_all[i])
-        except _REFUSED as problem:
-            out.add_note(i, f"the moments at the runout could not be computed ({problem})")
-        else:
-            _store_moments(out, i, h[i], variance, third, error, None)
+        _uniform_moments(out, i, h, alpha[uniform], c[uniform], b[uniform], tau_all[i], Pe_all[i])
     groups: dict = {}
     for j in np.flatnonzero(~uniform):
         key = (float(alpha[j]), float(c[j]), float(b[j]), float(s0_all[index[j]]))
@@ -279,6 +279,22 @@ def _power_family_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
             continue
         _store_moments(out, i, h[i], r.variance, r.third, np.maximum(r.sigma_error, r.skewness_error),
                        h[i] * r.mean)
+
+
+def _uniform_moments(out, i, h, alpha, c, b, tau, Pe):
+    """The uniform-release rows ``i`` (all at once, vectorised); where that is refused, row by
+    row, so that only the rows the solver refuses lose their moments (one extreme row in a
+    sweep emptied every row's)."""
+    try:
+        variance, third, error = moment_method.uniform_release_moments(alpha, c, b, tau, Pe)
+    except _REFUSED as problem:
+        if i.size == 1:
+            out.add_note(i, f"the moments at the runout could not be computed ({problem})")
+            return
+        for j in range(i.size):
+            _uniform_moments(out, i[j:j + 1], h, alpha[j:j + 1], c[j:j + 1], b[j:j + 1], tau[j:j + 1], Pe[j:j + 1])
+        return
+    _store_moments(out, i, h[i], variance, third, error, None)
 
 
 def _model_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
