@@ -194,6 +194,30 @@ def test_the_reach_on_a_table_falling_towards_the_surface_is_written_as_a_positi
     assert note.split(" = ")[1].split(")")[0] == f"{largest * 100:.4g} cm"
 
 
+def test_a_profile_table_of_two_rows_is_the_couette_flow_it_describes(tmp_path):
+    """Two rows (v linear from 0 to 0.33 m/s over 2 cm, D = 1e-6 m^2/s) are Couette flow with
+    constant D: the same finite-time answers as shape = "couette", model = "constant". The table's
+    bases took its one interval as one element: sigma(t_adv) came out 7.8e-5 off with a stated
+    error of 0 (degrees 4 and 5 of a shape symmetric about mid-depth have the same odd modes),
+    the positions 0.3 sd off. Now sigma to 1e-9 (the two paths' own accuracy) within its stated
+    error, the positions within theirs."""
+    table = tmp_path / "two.csv"
+    table.write_text("z [mm],v [m/s],D [m^2/s]\n0,0,1e-6\n20,0.33,1e-6\n")
+    text = (SCENARIOS / "dem_profile.toml").read_text().replace("profiles/dem_bagnold.csv", str(table))
+    (tmp_path / "s.toml").write_text(text)
+    two_rows = estimate(load_scenario(tmp_path / "s.toml"))
+    couette = estimate(scenario_from_dict({
+        "material": {"d": "1 mm"},
+        "flow": {"h": "2 cm", "mean_speed": "0.165 m/s", "length": "2 m", "profile": {"shape": "couette"}},
+        "diffusivity": {"model": "constant", "value": "1e-6 m^2/s"}}))
+    actual = abs(two_rows.sigma_moments / couette.sigma_moments - 1.0)
+    assert actual < 1e-9 and actual <= max(two_rows.moment_error, 1e-12)
+    for name in ("x_p05", "x_p50", "x_p95"):
+        off = abs(getattr(two_rows, name) - getattr(couette, name)) / couette.sigma_moments
+        assert off <= two_rows.distribution_error + couette.distribution_error, name
+    assert two_rows.distribution_error < 1e-3
+
+
 def test_taylors_width_from_axial_diffusion_alone_is_not_called_impossible():
     """At Pe << 1 the spread is axial diffusion, sqrt(2 D_mean t), which no shear bound limits:
     Taylor's width is right there (it equals the moments'), so no 'impossible' warning."""

@@ -131,8 +131,40 @@ def table_shape(table, name, D0, D_c=None, beta=None) -> TableShape:
     else:
         D_e = (D_c + beta * table.shear_rate)[::-1] / D0  # constant on each interval
         left = right = D_e
+    s_nodes, w_nodes, left, right = _split_wide_intervals(s_nodes, w_nodes, left, right)
     as_tuple = lambda x: tuple(float(v) for v in np.asarray(x, dtype=float))  # noqa: E731 (hashable)
     return TableShape(as_tuple(s_nodes), as_tuple(w_nodes), as_tuple(left), as_tuple(right))
+
+
+#: No interval of a table's shape wider than this (in s): the bases of the moments, the mixing
+#: time and the distribution take the table's intervals as their elements (a few polynomial
+#: degrees each), so a table of two rows had one element: sigma(t_adv) 7.8e-5 off with an
+#: estimate of 0 (degrees 4 and 5 of a symmetric shape give the same odd modes), its positions
+#: 0.3 sd off. Splitting changes nothing in the data: v and D are linear on each interval.
+TABLE_WIDEST = 0.125
+
+
+def _split_wide_intervals(s_nodes, w_nodes, left, right):
+    """The table's nodes with every interval wider than :data:`TABLE_WIDEST` split evenly, v/v_mean
+    - 1 and D/D0 interpolated linearly on it (D's two ends per interval kept apart: a jump at a
+    table node stays one)."""
+    s_nodes, w_nodes = np.asarray(s_nodes, dtype=float), np.asarray(w_nodes, dtype=float)
+    left, right = np.asarray(left, dtype=float), np.asarray(right, dtype=float)
+    parts = np.maximum(1, np.ceil(np.diff(s_nodes) / TABLE_WIDEST - 1e-9).astype(int))
+    if np.all(parts == 1):
+        return s_nodes, w_nodes, left, right
+    interval = np.repeat(np.arange(parts.size), parts)  # the table interval of each new one
+    step = np.concatenate([np.arange(n) for n in parts]) / np.repeat(parts, parts)  # its start, 0 .. 1
+    span = 1.0 / np.repeat(parts, parts)
+    ds, dw, dD = np.diff(s_nodes)[interval], np.diff(w_nodes)[interval], (right - left)[interval]
+    new_s = np.append(s_nodes[interval] + step * ds, s_nodes[-1])
+    new_w = np.append(w_nodes[interval] + step * dw, w_nodes[-1])
+    new_left = left[interval] + step * dD
+    new_right = left[interval] + (step + span) * dD
+    new_right[np.cumsum(parts) - 1] = right  # each table interval's own right end, exactly
+    new_s[np.cumsum(parts)[:-1]] = s_nodes[1:-1]  # and its nodes
+    new_w[np.cumsum(parts)[:-1]] = w_nodes[1:-1]
+    return new_s, new_w, new_left, new_right
 
 
 def table_shapes(columns, rows, D0):
