@@ -354,7 +354,9 @@ def test_cli_csv_layout():
 
 def test_cli_json_and_table():
     result = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "1000", "--seed", "3", "--format", "json")
-    data = json.loads(result.stdout)
+    listed = json.loads(result.stdout)
+    assert isinstance(listed, list) and len(listed) == 1  # always a list, as without samples
+    (data,) = listed
     assert data["samples"] == 1000 and data["seed"] == 3
     assert list(data["quantities"]) == ["D_eff", "sigma_runout", "time_ratio", "sigma_moments", "x_p05", "x_p95"]
     assert data["quantities"]["x_p05"]["subsample"] == 6  # the fixture's subsample
@@ -380,9 +382,9 @@ def test_cli_plain_estimate_of_ranges_uses_medians_and_notes_it():
 
 def test_cli_seed_is_reported_when_not_given():
     result = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "100", "--format", "json")
-    seed = json.loads(result.stdout)["seed"]
+    seed = json.loads(result.stdout)[0]["seed"]
     again = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "100", "--format", "json", "--seed", str(seed))
-    assert json.loads(again.stdout)["quantities"] == json.loads(result.stdout)["quantities"]
+    assert json.loads(again.stdout)[0]["quantities"] == json.loads(result.stdout)[0]["quantities"]
 
 
 @pytest.mark.parametrize("args, words", [

@@ -578,8 +578,9 @@ def _band_dict(band: Band, json_value) -> dict:
 
 
 def json_text(results: list[UncertaintyResult]) -> str:
-    data = [as_dict(r) for r in results]
-    return json.dumps(data[0] if len(data) == 1 else data, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+    """Strict JSON, always a list (one object per scenario file, whatever their number, as
+    ``estimate`` without samples writes it: one file gave a bare object)."""
+    return json.dumps([as_dict(r) for r in results], indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
 def print_table(result: UncertaintyResult, console) -> None:
