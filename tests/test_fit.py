@@ -172,6 +172,21 @@ def test_cli_formats(lab, tmp_path, scenarios_dir):
     assert wrong.exit_code == 2 and wrong.output.startswith("error: ") and len(wrong.output.splitlines()) == 1
 
 
+@pytest.mark.parametrize("targets", [["--curve", "same.csv", "-o", "same.csv"], ["--curve", "-"],
+                                     ["--curve", "c.csv", "--plot", "./c.csv"]])
+def test_two_outputs_to_one_file_are_refused_before_the_fit(tmp_path, scenarios_dir, monkeypatch, targets):
+    """--curve x.csv -o x.csv wrote the table over the curve (exit 0, the curve lost); two to
+    standard output would interleave. One line, exit 2, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "spreads.csv"
+    path.write_text("x [m],sigma [mm]\n1,2\n2,3\n")
+    result = CliRunner().invoke(main, ["fit", str(scenarios_dir / "lab_chute.toml"), str(path), "--parameter",
+                                       "material.chi", *targets])
+    assert result.exit_code == 2 and len(result.output.splitlines()) == 1
+    assert "both write to" in result.output and "expected a different file for each" in result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["spreads.csv"]
+
+
 def test_a_floor_has_every_forward_model(lab):
     """Savage–Dai with a floor (issue 9): the moments and the curves take it on the power family.
     sigma(x) at stations is the pipeline's sigma_moments there (same engine, 1e-12)."""

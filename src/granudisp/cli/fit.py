@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import click
 
-from .options import (CommandError, collector_paused, console_for, library_errors, output_option, scenario_inputs,
-                      write_text)
+from .options import (CommandError, collector_paused, console_for, distinct_outputs, library_errors, output_option,
+                      scenario_inputs, write_text)
 
 
 @click.command()
@@ -50,6 +50,8 @@ def fit(scenario, data, parameters, time, fmt, output, curve_path, plot_path):
     inputs = (*scenario_inputs(scenario), data)
     for target in (output, curve_path, plot_path):  # before the fit: an empty path, 'name/', an input
         check_target(target, inputs)
+    distinct_outputs({"-o": output, **({"--curve": curve_path} if curve_path is not None else {}),
+                      **({"--plot": plot_path} if plot_path is not None else {})})
 
     seconds = None
     if time is not None:

@@ -249,6 +249,21 @@ def scenario_inputs(*scenarios) -> list:
     return [*scenarios, *(table for path in scenarios for table in files_read(path))]
 
 
+def distinct_outputs(targets: dict) -> None:
+    """Refuse two of a command's outputs (``{option: path or None}``) that are the same file, or
+    both standard output (None or ``-``): the second would replace the first (``fit --curve
+    x.csv -o x.csv`` kept only the table). Raises :class:`CommandError`."""
+    import os
+
+    seen = {}
+    for option, target in targets.items():
+        key = "standard output" if target is None or target == "-" else os.path.realpath(os.fspath(target))
+        if key in seen:
+            where = key if key == "standard output" else f"the same file, {os.fspath(target)!r}"
+            raise CommandError(f"{seen[key]} and {option} both write to {where} (expected a different file for each)")
+        seen[key] = option
+
+
 def write_text(output: str | None, text: str, inputs=()) -> None:
     """``text`` to the file ``output`` (UTF-8, through :func:`~granudisp.safeio.open_output`), or
     to standard output (None or ``-``); never onto one of the command's ``inputs``. Raises
