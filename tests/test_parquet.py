@@ -78,6 +78,31 @@ def test_cli_by_extension_and_a_file_that_is_not_parquet(sweep_files, scenarios_
     assert result.exit_code == 2 and "not a Parquet file" in result.output
 
 
+@pytest.mark.parametrize("cells, kind", [([[1.0], [2.0]], "list<element: double>"), ([{"a": 1}], "struct<a: int64>"),
+                                         ([b"1"], "binary")])
+def test_a_column_of_lists_structs_or_bytes_is_one_line_naming_it(scenarios_dir, tmp_path, cells, kind):
+    """Cells that are neither numbers nor text: the cast to text failed inside a chunk, an
+    internal error (exit 3). Now the file and the column, exit 2, before any row; the same
+    from the Python API."""
+    import granudisp
+
+    rows = tmp_path / "rows.parquet"
+    pq.write_table(pa.table({"flow.h [m]": cells}), rows)
+    base = str(scenarios_dir / "landslide.toml")
+    result = CliRunner().invoke(main, ["batch", base, str(rows), "-o", str(tmp_path / "out.csv")])
+    assert result.exit_code == 2 and result.output == (f"error: {rows}: flow.h [m]: holds {kind} cells "
+                                                       "(expected numbers or text)\n")
+    assert not (tmp_path / "out.csv").exists()
+    with pytest.raises(BatchError, match="expected numbers or text"):
+        granudisp.sweep(base, pa.table({"flow.h [m]": cells}))
+
+
+def test_a_missing_parquet_file_is_not_found(scenarios_dir, tmp_path):
+    result = CliRunner().invoke(main, ["batch", str(scenarios_dir / "landslide.toml"), str(tmp_path / "no.parquet"),
+                                       "-o", str(tmp_path / "out.csv")])
+    assert result.exit_code == 2 and result.output == f"error: {tmp_path / 'no.parquet'}: file not found\n"
+
+
 def test_chunks_on_threads_come_back_in_order_and_equal_one_thread(sweep_files, scenarios_dir, tmp_path,
                                                                    monkeypatch):
     """Many chunks on several compute threads (each chunk's result table made on its thread):

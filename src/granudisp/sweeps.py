@@ -56,6 +56,21 @@ def is_parquet(path) -> bool:
 
 
 # ------------------------------------------------------------------------------ one chunk
+def check_cell_types(schema: pa.Schema, source: str) -> None:
+    """Refuse a column whose cells are neither numbers nor text (a list, a struct, a map, bytes):
+    one :class:`~granudisp.batch.BatchError` line naming it, before any row (the cast to text
+    failed inside a chunk, an internal error)."""
+    for field in schema:
+        kind = field.type
+        if isinstance(kind, pa.DictionaryType):
+            kind = kind.value_type
+        flat = (pa.types.is_integer(kind) or pa.types.is_floating(kind) or pa.types.is_decimal(kind)
+                or pa.types.is_string(kind) or pa.types.is_large_string(kind) or pa.types.is_boolean(kind)
+                or pa.types.is_null(kind) or pa.types.is_temporal(kind))
+        if not flat:
+            raise batch.BatchError(source, field.name, f"holds {field.type} cells (expected numbers or text)")
+
+
 def input_cells(table: pa.Table, header: list[batch.Column]) -> list[pa.Array]:
     """The columns of ``table`` as the batch steps read them. A number column of float64 stays
     numbers: :func:`~granudisp.units.to_si_many` reads them as it would their shortest
@@ -171,6 +186,7 @@ def run_table(scene: Scene, table: pa.Table, source: str = "<table>", method: st
     the result table (:func:`result_table`), chunk by chunk. Raises
     :class:`~granudisp.batch.BatchError` for a header that cannot be run."""
     header = batch.parse_header(list(table.column_names), source)
+    check_cell_types(table.schema, source)
     pieces = []
     for start in range(0, max(table.num_rows, 1), CHUNK_ROWS):
         part = table.slice(start, CHUNK_ROWS)
@@ -224,8 +240,12 @@ def _parquet_chunks(path: Path, source: str):
         handle = pq.ParquetFile(path)
     except csvio.CsvError as error:
         raise batch.BatchError(source, None, error.message) from None
+    except FileNotFoundError:  # as the CSV reader says it
+        raise batch.BatchError(source, None, "file not found") from None
     except (OSError, pa.ArrowException) as error:
         raise batch.BatchError(source, None, f"is not a Parquet file ({' '.join(str(error).split())[:200]})") from None
+
+    check_cell_types(handle.schema_arrow, source)
 
     def chunks(header):
         with handle:
