@@ -336,3 +336,26 @@ def test_fit_data_is_read_as_strictly_as_batch_rows(text, said):
     # (batch rows and profile tables refuse both).
     with pytest.raises(F.FitError, match=re.escape(said)):
         F.read_data(text, source="d.csv")
+
+
+def test_a_file_with_several_values_out_of_range_lists_each_on_its_own_line(tmp_path):
+    """The README: a file with several mistakes lists them all in one run, one line each. The
+    value ranges kept only the first (d, chi and mean_speed appeared one per run as each earlier
+    one was fixed). A batch row lists them in its error cell, joined by '; '."""
+    path = tmp_path / "bad.toml"
+    path.write_text('[material]\nd = "-5 cm"\nchi = 0\n[flow]\nh = "0 m"\nmean_speed = "-10 m/s"\nlength = "20 m"\n'
+                    '[flow.profile]\nshape = "bagnold"\n[diffusivity]\nmodel = "savage-dai"\n')
+    result = CliRunner().invoke(main, ["estimate", str(path)])
+    assert result.exit_code == 2
+    lines = result.output.splitlines()
+    assert [line.split(": ")[2] for line in lines] == ["flow.h", "flow.mean_speed", "material.d", "material.chi"]
+    assert all(line.startswith(f"error: {path}: ") and "(expected a positive" in line for line in lines)
+    rows = tmp_path / "rows.csv"
+    rows.write_text("scenario,flow.h [m],material.d [mm]\nbad,0,-1\ngood,1,1\n")
+    out = tmp_path / "out.csv"
+    landslide = Path(__file__).resolve().parents[1] / "scenarios" / "landslide.toml"
+    assert CliRunner().invoke(main, ["batch", str(landslide), str(rows), "-o", str(out)]).exit_code == 1
+    bad, good = out.read_text().splitlines()[1:]
+    assert ("flow.h: 0.0 m is not positive (expected a positive depth); material.d: -0.001 m is not positive "
+            "(expected a positive grain diameter)") in bad
+    assert "not positive" not in good

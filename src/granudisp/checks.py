@@ -13,7 +13,7 @@ from .model import (MAX_ASPECT_RATIO, MIN_GRAINS_DEEP, NUMERIC_FIELDS, PROFILE_S
 from .physics import rheology
 from .physics.diffusivity import MODELS
 
-__all__ = ["row_errors", "doubtful"]
+__all__ = ["row_errors", "problems_of", "doubtful"]
 
 
 def _shown(name: str, value: float) -> str:
@@ -46,12 +46,32 @@ class _Rows:
         for i in new:
             self.errors[i] = message(i) if callable(message) else message
 
+    def fail_too(self, mask, message, before) -> None:
+        """:meth:`fail`, and for the rows that failed since the mask ``before`` was taken (the
+        same independent rule, e.g. each field's own range), the message added after
+        :data:`PROBLEM_SEPARATOR`: a file with several values out of range lists them all."""
+        more = np.flatnonzero(mask & self.failed & ~before)
+        for i in more:
+            self.errors[i] += PROBLEM_SEPARATOR + (message(i) if callable(message) else message)
+        self.fail(mask, message)
+
+
+#: Between the problems of one row that the value ranges found together (:meth:`_Rows.fail_too`);
+#: :func:`problems_of` splits them again.
+PROBLEM_SEPARATOR = "; "
+
+
+def problems_of(error: str) -> list[str]:
+    """The problems of one row's error (:func:`row_errors`), each ``"field: what is wrong (expected ...)"``."""
+    return error.split(PROBLEM_SEPARATOR) if error else []
+
 
 def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
     """What is wrong with each row, as ``"field: what is wrong (expected ...)"``, or ``""``.
 
     These checks are the one place where values are judged: scenario files (one row) and
-    batch rows alike. Rows are judged by the first failing rule, in this order: the choices,
+    batch rows alike. Rows are judged by the first failing rule (the value ranges list every
+    field out of range, joined by :data:`PROBLEM_SEPARATOR`), in this order: the choices,
     the values, what each row needs, the rheology's inputs, the diffusivity model's, the
     angles, the release height, and (with ``method = "closed"``) whether a closed form exists.
     """
@@ -75,8 +95,14 @@ def _choices(r: "_Rows") -> None:
 
 
 def _values(r: "_Rows") -> None:
-    """Each given number is in its range (positive, a fraction, ...)."""
-    col, profile, fail = r.col, r.profile, r.fail
+    """Each given number is in its range (positive, a fraction, ...); every field out of range is
+    listed (they are independent)."""
+    col, profile = r.col, r.profile
+    before = r.failed.copy()
+
+    def fail(mask, message):
+        r.fail_too(mask, message, before)
+
     def positive(name, what):
         x = col[name]
         fail(_given(x) & ~((x > 0) & np.isfinite(x)),

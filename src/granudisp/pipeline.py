@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from . import transverse
-from .checks import _given, doubtful, row_errors
+from .checks import _given, doubtful, problems_of, row_errors
 from .display import readable_many
 from .model import (DISTRIBUTION_ARRAYS, DISTRIBUTION_WARN_ERROR, FINITE_TIME_ARRAYS, FIELD_DIMENSIONS,  # noqa: F401
                     MAX_ASPECT_RATIO, METHODS, MIN_GRAINS_DEEP, MOMENT_WARN_ERROR, NUMERIC_FIELDS, PROFILE_SHAPES,
@@ -285,8 +285,8 @@ def estimate(scene: Scene, method: Method = "auto", check: bool = False,
     distribution and residence-time fields (``x_*``, ``rtd_*``; the slow part, ~0.1-1 s)."""
     columns = SceneColumns.from_scenes([scene])
     errors = row_errors(columns, method)
-    if errors[0]:
-        raise EstimateError(errors[0])
+    if errors[0]:  # one line per problem (several values out of range are listed together)
+        raise EstimateError("\n".join(problems_of(errors[0])))
     out = run(columns, method, taylor_ratio, marginal_ratio, errors, moments=True, distribution=distribution)
     value = {f.name: out.value(f.name, 0) for f in dataclasses.fields(out)}
 

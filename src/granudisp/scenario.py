@@ -35,7 +35,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter, ValidationError
 
 from . import units
-from .checks import row_errors
+from .checks import problems_of, row_errors
 from .display import HEADER
 from .model import NUMERIC_FIELDS, RELEASES, RELEASES_SAID, Scene, SceneColumns, ScenarioError
 from .physics.diffusivity import MODEL_ONLY_PARAMETERS, MODELS, unused_parameter
@@ -404,12 +404,13 @@ def uncertain_scenario_from_dict(data: dict, source: str = "<dict>", base_dir: s
                     raise ScenarioError(source, NUMERIC_FIELDS[attribute], "a range is not allowed with a profile "
                                         "table, which fixes it (expected a single value, or leave it out)")
         scene = dataclasses.replace(scene, **{attribute: dist.median for attribute, dist in ranges.items()})
-    problem = row_errors(SceneColumns.from_scenes([scene]))[0]
-    if problem:
+    found = []
+    for problem in problems_of(row_errors(SceneColumns.from_scenes([scene]))[0]):
         field, _, message = problem.partition(": ")
         if any(dist.field == field for dist in ranges.values()):
             message += " (at the median of its range; expected a range centred on a valid value)"
-        raise ScenarioError(source, field, message)
+        found.append(ScenarioError(source, field, message))
+    _raise_all(found)
     if scene.table is not None:
         scene = dataclasses.replace(scene, h=scene.table.h, mean_speed=scene.table.v_mean)
     return UncertainScene(scene, ranges)

@@ -64,8 +64,8 @@ def library_message(error: Exception, where: str | None = None) -> str | None:
         return str(error)
     if isinstance(error, UnitError):
         return f"{where}: {error}" if where else str(error)
-    if isinstance(error, (EstimateError, TracerUnsupported)):
-        return f"{where}: {error}" if where else str(error)
+    if isinstance(error, (EstimateError, TracerUnsupported)):  # a line each, each naming the file
+        return "\n".join(f"{where}: {line}" for line in str(error).splitlines()) if where else str(error)
     return None
 
 
