@@ -635,3 +635,19 @@ def test_progress_moves_within_a_chunk_of_distribution_rows(tmp_path, monkeypatc
     pieces = -(-600 // batch._DISTRIBUTION_PIECE_ROWS)
     assert [r for _, r in calls] == [min(600, (i + 1) * batch._DISTRIBUTION_PIECE_ROWS) for i in range(pieces)]
     assert all(a[0] < b[0] for a, b in zip(calls, calls[1:]))  # the bytes move forward each time
+
+
+def test_the_readmes_sweep_example_runs_without_an_error(tmp_path):
+    """The README's example rows file (the indented block that starts with its header) runs
+    over the landslide with no failed row: its last row set a constant D with chi given and no
+    value (material.chi given but not used; diffusivity.value missing), exit 1."""
+    lines = (ROOT / "README.md").read_text(encoding="utf-8").splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("    scenario,material.d [mm]"))
+    block = []
+    for line in lines[start:]:
+        if not line.startswith("    "):
+            break
+        block.append(line.strip())
+    result, rows = run(tmp_path, LANDSLIDE, "\n".join(block) + "\n")
+    assert result.exit_code == 0, result.output
+    assert len(rows) == len(block) - 1 and all(row["error"] == "" for row in rows)
