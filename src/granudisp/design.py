@@ -64,13 +64,15 @@ class DesignError(ValueError):
 @dataclass(frozen=True)
 class Target:
     """``text`` as given; ``field`` the ColumnResults array compared; ``op`` ">=" or "<=";
-    ``threshold`` in SI; ``words`` how the answer's sentence names it."""
+    ``threshold`` in SI; ``words`` how the answer's sentence names it; ``unit`` the field's SI
+    unit ("" for a ratio)."""
 
     text: str
     field: str
     op: str
     threshold: float
     words: str
+    unit: str = ""
 
     def margin(self, out) -> np.ndarray:
         """How far each row of ``out`` (ColumnResults) meets the target (>= 0 met; -inf where
@@ -120,7 +122,7 @@ def parse_target(text: str, taylor_ratio: float = spreading.TAYLOR_RATIO,
     except units.UnitError as error:
         raise DesignError(f"--target {text!r}: {error}") from None
     words = f"{name} {'≥' if op == '>=' else '≤'} {threshold:g}{' ' + unit if unit else ''}"
-    return Target(text, field_name, op, threshold, words)
+    return Target(text, field_name, op, threshold, words, unit)
 
 
 @dataclass(frozen=True)
@@ -204,7 +206,7 @@ def design(scene: Scene, variable: str, target: Target, low: float | None = None
         best = int(np.argmax(np.where(valid, margin, -np.inf)))
         closest = "" if not np.isfinite(margin[best]) else (
             f"; closest at {variable} = {grid[best]:.4g}{' ' + unit if unit else ''}, "
-            f"{_field_words(target)} = {_value_at(out, target, best):.4g}")
+            f"{_field_words(target)} = {_value_at(out, target, best):.4g}{' ' + target.unit if target.unit else ''}")
         raise DesignError(f"no {variable} in {_span(lo, hi, unit)} meets {target.words} (valid scenes from "
                           f"{_span(*valid_span, unit)}{closest})")
     notes = []

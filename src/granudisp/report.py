@@ -36,6 +36,12 @@ _WITH_LENGTH = ("t_diffusion", "t_advection", "time_ratio", "sigma_runout")
 _POSITIVE = ("v_mean", "D0", "D_mean", "D_eff", "t_diffusion", "t_advection", "sigma_runout")
 
 
+
+def _grains(count: float) -> str:
+    """``"3.33 grains"``, ``"1 grain"``: the depth in grains as a warning writes it."""
+    shown = f"{count:.3g}"
+    return f"{shown} grain" if shown == "1" else f"{shown} grains"
+
 def json_value(value):
     """A number for strict JSON: None for absent, nan or an infinity (JSON has none of them;
     the reason is in the warnings), else the value."""
@@ -69,7 +75,7 @@ def warning_column(values: dict, good) -> np.ndarray:
     moment_error = col("moment_error")
     with np.errstate(all="ignore"):
         rules = [
-            (flags["shallow"], lambda i: f"only {h[i] / d[i]:.3g} grains deep (a continuum needs at least about "
+            (flags["shallow"], lambda i: f"only {_grains(h[i] / d[i])} deep (a continuum needs at least about "
                                          f"{MIN_GRAINS_DEEP:g}; numbers are an order of magnitude)"),
             (flags["thick"], lambda i: f"h/length = {h[i] / length[i]:.3g}: the layer is not thin compared with the "
                                        "runout (Taylor's theory needs h << length)"),

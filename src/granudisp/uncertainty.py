@@ -662,13 +662,15 @@ def _print_drivers(result: UncertaintyResult, console) -> None:
 
     drivers = Table(title="What drives the spread (Spearman rank correlation, −1 to 1)", title_justify="left",
                     header_style="bold")
-    drivers.add_column("uncertain input")
     meta = {b.name: b for b in result.bands}
     names = [q for q in QUANTITIES if q in result.sensitivity]
+    paths = list(dict.fromkeys([f for f, _ in result.drivers(names[0])] + [d.field for d in result.ranges]))
+    # the paths whole (material.d and material.chi were both "material…" at 80 columns); the
+    # numbers' columns give way instead
+    drivers.add_column("uncertain input", no_wrap=True, min_width=max(map(len, paths), default=0))
     for name in names:
         drivers.add_column(meta[name].symbol, justify="right")
-    order = [f for f, _ in result.drivers(names[0])] + [d.field for d in result.ranges]
-    for path in dict.fromkeys(order):
+    for path in paths:
         cells = []
         for name in names:
             rho = result.sensitivity[name].get(path)
@@ -682,8 +684,8 @@ def _print_sobol(result: UncertaintyResult, console) -> None:
 
     sobol = Table(title="Share of the variance of ln(quantity) (Sobol: first-order S1, total ST, ± 95 %)",
                   title_justify="left", header_style="bold")
-    sobol.add_column("uncertain input")
     names = [q for q in QUANTITIES if q in result.sobol]
+    sobol.add_column("uncertain input", no_wrap=True, min_width=max(map(len, result.sobol[names[0]]), default=0))
     meta = {b.name: b for b in result.bands}
     for name in names:
         sobol.add_column(f"{meta[name].symbol} S1", justify="right")
