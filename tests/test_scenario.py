@@ -214,8 +214,10 @@ TABLES = [
     # (line 4 of the file, as an editor numbers it)
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.005,1,1e-6\n", r"z must be strictly increasing \(line 4 "),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,1,1e-6\n0.01,1,1e-6\n", r"z must be strictly increasing"),
-    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,0\n0.01,1,1e-6\n", r"D must be positive inside the layer"),
-    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,-1e-6\n0.01,1,1e-6\n", r"D must not be negative"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,0\n0.01,1,1e-6\n",
+     r"D must be positive inside the layer \(line 3 has D = 0;"),
+    ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.005,1,-1e-6\n0.01,1,1e-6\n",
+     r"D must not be negative \(line 3 has D = -1e-06 m\^2/s\)"),
     ("z [m],v [m/s],D [m^2/s]\n0,0,1e-6\n0.01,abc,1e-6\n", r"line 3: column v: cannot read 'abc' \(expected a speed"),
     ("z [m],v [m/s]\n0,0\n0.01,1_000\n", r"line 3: column v: cannot read '1_000'"),
     ("z [m],v [m/s]\n0,0\n0.01,inf\n", r"line 3: column v: 'inf' is not a finite number"),

@@ -161,9 +161,15 @@ class TableProfile:
         if self.v_mean <= 0.0:
             return "the depth-averaged speed must be positive"
         if self.D is not None:
-            if np.any(self.D < 0.0):
-                return "D must not be negative"
+            D = self.D
+            if np.any(D < 0.0):
+                bad = int(np.argmax(D < 0.0))
+                return f"D must not be negative ({self.row_name(bad)} has D = {D[bad]!r} m^2/s)"
             # D may vanish at the bed or the surface, never on an interval.
-            if np.any((self.D[1:] == 0.0) & (self.D[:-1] == 0.0)) or np.any(self.D[1:-1] == 0.0):
-                return "D must be positive inside the layer (it may vanish only at the bed or the surface)"
+            inside = np.zeros(D.size, dtype=bool)
+            inside[1:-1] = D[1:-1] == 0.0
+            if np.any(inside) or (D.size == 2 and np.all(D == 0.0)):
+                bad = int(np.argmax(inside)) if np.any(inside) else 0
+                return (f"D must be positive inside the layer ({self.row_name(bad)} has D = 0; it may vanish only at "
+                        "the bed or the surface)")
         return None
