@@ -359,3 +359,16 @@ def test_a_file_with_several_values_out_of_range_lists_each_on_its_own_line(tmp_
     assert ("flow.h: 0.0 m is not positive (expected a positive depth); material.d: -0.001 m is not positive "
             "(expected a positive grain diameter)") in bad
     assert "not positive" not in good
+
+
+def test_a_message_holding_a_semicolon_stays_one_line(tmp_path):
+    """The incline's message has '; ' in it ('below, the layer stops; above, it accelerates'):
+    it must not be taken for two problems (a second line 'above, it accelerates): ' came out
+    while the problems of a row were joined by '; ')."""
+    chute = Path(__file__).resolve().parents[1] / "scenarios" / "chute.toml"
+    path = tmp_path / "steep.toml"
+    path.write_text(re.sub(r'(?m)^incline = "24 deg".*$', 'incline = "40 deg"', chute.read_text(encoding="utf-8")))
+    result = CliRunner().invoke(main, ["estimate", str(path)])
+    assert result.exit_code == 2
+    (line,) = result.output.splitlines()
+    assert line.startswith(f"error: {path}: flow.incline: 40 deg is outside") and line.endswith("it accelerates)")

@@ -45,7 +45,7 @@ from .physics.diffusivity import MODEL_ONLY_PARAMETERS, MODELS, unused_parameter
 from .physics.profiles import NAMED_SHAPES
 from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, RELEASES, RELEASES_SAID, ColumnResults, Result,
                     ScenarioError, Scene, SceneColumns, is_one_of)
-from .pipeline import row_errors, run
+from .pipeline import one_line_errors, row_errors, run
 from .report import warning_column
 from .safeio import open_output
 from .scenario import files_read, load_scenario, release_height
@@ -412,7 +412,7 @@ def compose(cells: list[pa.Array], header: list[Column], rows: Rows, out: Column
     formatted = iter(list(mapper(format_floats, numbers)))
     parts = [quote_text(array) for array in echoed]
     parts += [next(formatted) if kind == "number" else quote_text(values) for kind, values in plan]
-    parts.append(quote_text(rows.errors))
+    parts.append(quote_text(one_line_errors(rows.errors)))
     values = {name: getattr(out, name) for name in _WARNING_INPUTS}
     values["d"] = rows.columns.numeric["d"]
     values["notes"] = out.notes

@@ -13,7 +13,7 @@ from .model import (MAX_ASPECT_RATIO, MIN_GRAINS_DEEP, NUMERIC_FIELDS, PROFILE_S
 from .physics import rheology
 from .physics.diffusivity import MODELS
 
-__all__ = ["row_errors", "problems_of", "doubtful"]
+__all__ = ["row_errors", "problems_of", "one_line_errors", "doubtful"]
 
 
 def _shown(name: str, value: float) -> str:
@@ -56,14 +56,27 @@ class _Rows:
         self.fail(mask, message)
 
 
-#: Between the problems of one row that the value ranges found together (:meth:`_Rows.fail_too`);
-#: :func:`problems_of` splits them again.
-PROBLEM_SEPARATOR = "; "
+#: Between the problems of one row that the value ranges found together (:meth:`_Rows.fail_too`):
+#: a line break, which no message holds (a message quotes a user's text with repr), so that
+#: :func:`problems_of` splits them again ("; " did not do: the incline's message has one);
+#: a batch cell writes them joined by "; " (:func:`one_line_errors`).
+PROBLEM_SEPARATOR = "\n"
 
 
 def problems_of(error: str) -> list[str]:
     """The problems of one row's error (:func:`row_errors`), each ``"field: what is wrong (expected ...)"``."""
     return error.split(PROBLEM_SEPARATOR) if error else []
+
+
+def one_line_errors(errors) -> np.ndarray:
+    """The rows' errors as a batch's error cells write them: a row's problems joined by "; "
+    (only the failed rows are touched: most rows have none)."""
+    errors = np.asarray(errors, dtype=object)
+    failed = np.flatnonzero(errors != "")
+    if failed.size:
+        errors = errors.copy()
+        errors[failed] = ["; ".join(problems_of(error)) for error in errors[failed]]
+    return errors
 
 
 def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:

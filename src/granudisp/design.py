@@ -32,7 +32,7 @@ import numpy as np
 from . import units
 from .model import DISTRIBUTION_ARRAYS, SI_UNITS, Result, Scene, SceneColumns
 from .physics import spreading
-from .pipeline import estimate, run
+from .pipeline import estimate, problems_of, run
 
 #: The fields that can be varied: schema path -> (Scene attribute, search range in SI, log grid).
 #: Ranges: wide enough for any laboratory or geophysical flow; the engine's own rules (grains
@@ -198,7 +198,7 @@ def design(scene: Scene, variable: str, target: Target, low: float | None = None
     evaluations = count
     if not valid.any():
         raise DesignError(f"--vary {variable}: no value in {_span(lo, hi, unit)} gives a valid scene (for example: "
-                          f"{out.error[count // 2]})")
+                          f"{'; '.join(problems_of(out.error[count // 2]))})")
     margin = np.where(valid, target.margin(out), -np.inf)
     met = margin >= 0
     searched, valid_span = (lo, hi), (float(grid[valid].min()), float(grid[valid].max()))

@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from . import transverse
-from .checks import _given, doubtful, problems_of, row_errors
+from .checks import _given, doubtful, one_line_errors, problems_of, row_errors  # noqa: F401  (re-exported)
 from .display import readable_many
 from .model import (DISTRIBUTION_ARRAYS, DISTRIBUTION_WARN_ERROR, FINITE_TIME_ARRAYS, FIELD_DIMENSIONS,  # noqa: F401
                     MAX_ASPECT_RATIO, METHODS, MIN_GRAINS_DEEP, MOMENT_WARN_ERROR, NUMERIC_FIELDS, PROFILE_SHAPES,

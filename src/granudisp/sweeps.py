@@ -33,7 +33,7 @@ import pyarrow.compute as pc
 from . import batch, csvio
 from .model import ColumnResults, Result, Scene, the_one_text
 from .physics import spreading
-from .pipeline import row_errors, run
+from .pipeline import one_line_errors, row_errors, run
 from .report import warning_column
 from .safeio import open_output
 from .scenario import load_scenario
@@ -65,7 +65,8 @@ def check_cell_types(schema: pa.Schema, source: str) -> None:
         if isinstance(kind, pa.DictionaryType):
             kind = kind.value_type
         flat = (pa.types.is_integer(kind) or pa.types.is_floating(kind) or pa.types.is_decimal(kind)
-                or pa.types.is_string(kind) or pa.types.is_large_string(kind) or pa.types.is_boolean(kind)
+                or pa.types.is_string(kind) or pa.types.is_large_string(kind) or pa.types.is_string_view(kind)
+                or pa.types.is_boolean(kind)
                 or pa.types.is_null(kind) or pa.types.is_temporal(kind))
         if not flat:
             raise batch.BatchError(source, field.name, f"holds {field.type} cells (expected numbers or text)")
@@ -140,7 +141,7 @@ def result_table(echo: list[pa.Array], header: list[batch.Column], rows: batch.R
             values = np.where(good, np.asarray(getattr(out, f.name), dtype=float), np.nan)
             arrays.append(pa.array(values, type=pa.float64(), mask=np.isnan(values)))
     names.append("error")
-    arrays.append(_mostly_empty_text(rows.errors))
+    arrays.append(_mostly_empty_text(one_line_errors(rows.errors)))
     values = {name: getattr(out, name) for name in batch._WARNING_INPUTS}
     values["d"] = rows.columns.numeric["d"]
     values["notes"] = getattr(out, "notes", None)  # the engine's own warnings, where it has them

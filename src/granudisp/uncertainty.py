@@ -288,6 +288,8 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
 
 def _invalid_reasons(bad: np.ndarray) -> tuple[dict[str, int], dict[str, str]]:
     """Invalid samples counted by the field that judged them (most first), with one message each."""
+    from .checks import problems_of
+
     reasons: dict[str, int] = {}
     examples: dict[str, str] = {}
     if bad.size:
@@ -295,7 +297,7 @@ def _invalid_reasons(bad: np.ndarray) -> tuple[dict[str, int], dict[str, str]]:
         names, first, counts = np.unique(fields_of, return_index=True, return_counts=True)
         for name, index, count in sorted(zip(names, first, counts), key=lambda item: -item[2]):
             reasons[str(name)] = int(count)
-            examples[str(name)] = str(bad[index])
+            examples[str(name)] = problems_of(str(bad[index]))[0]  # (that field's own message, one line)
     return reasons, examples
 
 
