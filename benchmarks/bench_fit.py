@@ -57,34 +57,45 @@ def main() -> None:
 
 
 def floor_fit(lab) -> None:
-    """The floor (diffusivity.floor) fitted to the lab chute's curve: the floored basis with its
-    check basis (before) and without it (now, as the power family's fit basis), side by side: E(t)
-    against degree 12 at floors across the search range, the time of one evaluation, and of the
-    whole fit."""
+    """The floor (diffusivity.floor) fitted to the lab chute's curve, the fit's layer two ways
+    side by side: *coarse* (the floored basis with its check basis, as at 2f7281f) and *now* (no
+    check basis, elements no wider than 1/4, mixing.FLOOR_FINER_WIDEST). E(t) against elements
+    of 1/8 at floors across the search range up to 0.96 D0 (D0 = 2.5e-6 m^2/s), one evaluation's
+    wall time, and the whole fit."""
+    from dataclasses import replace
+
     from granudisp.physics import distribution
+    from granudisp.physics.mixing import FLOOR_FINER_WIDEST
 
     real = distribution.floor_layer
     data = F.read_data(ROOT / "scenarios" / "data" / "lab_chute_rtd.csv")
     spec = "diffusivity.floor=1e-9 m^2/s:1e-5 m^2/s"
     parameters = [F.parse_parameter(spec, lab)]
-    with_check = lambda alpha, phi, s0, check=True: real(alpha, phi, s0)  # noqa: E731  (the layer before)
-    print("floor fit, lab chute: E(t) against the floored basis of degree 12, one evaluation's wall time")
-    for floor in (1e-9, 1e-8, 1e-7, 4.4e-7, 9e-7):
+
+    def coarse(alpha, phi, s0, check=True, widest=1.0):  # the fit's layer at 2f7281f
+        return replace(real(alpha, phi, s0), finer=None)
+
+    def reference(alpha, phi, s0, check=False, widest=1.0):
+        return real(alpha, phi, s0, degrees=(8, 10), check=False, widest=0.125)
+
+    def now(alpha, phi, s0, check=False, widest=FLOOR_FINER_WIDEST):
+        return real(alpha, phi, s0, check=check, widest=widest)
+
+    print("floor fit, lab chute: E(t) against elements of 1/8, one evaluation's wall time")
+    for floor in (1e-9, 1e-8, 1e-7, 4.4e-7, 9e-7, 1.5e-6, 2.4e-6):
         curves, walls = {}, {}
-        for name, layer_of in (("before", with_check), ("now", real),
-                               ("degree 12", lambda a, p, s0, check=False: real(a, p, s0, degrees=(12, 14), check=False))):
+        for name, layer_of in (("coarse", coarse), ("now", now), ("reference", reference)):
             distribution.floor_layer = layer_of
             try:
                 F.rtd_model(lab, parameters, [floor], data.x)  # the layers built and cached
                 curves[name], walls[name], _ = timed(lambda: F.rtd_model(lab, parameters, [floor], data.x))
             finally:
                 distribution.floor_layer = real
-        peak = curves["degree 12"].max()
-        off = {name: float(np.max(np.abs(curves[name] - curves["degree 12"]))) / peak for name in ("before", "now")}
-        print(f"  floor {floor:.0e} m^2/s: before {walls['before']:.2f} s, {off['before']:.1e} of the peak; "
-              f"now {walls['now']:.2f} s, {off['now']:.1e}; now against before "
-              f"{float(np.max(np.abs(curves['now'] - curves['before']))) / peak:.1e}")
-    for name, layer_of in (("before", with_check), ("now", real)):
+        peak = curves["reference"].max()
+        off = {name: float(np.max(np.abs(curves[name] - curves["reference"]))) / peak for name in ("coarse", "now")}
+        print(f"  floor {floor:.1e} m^2/s: coarse {walls['coarse']:.2f} s, {off['coarse']:.1e} of the peak; "
+              f"now {walls['now']:.2f} s, {off['now']:.1e}")
+    for name, layer_of in (("coarse", coarse), ("now", now)):
         distribution.floor_layer = layer_of
         try:
             fitted, wall, cpu = timed(lambda: F.fit(lab, data, [spec]))

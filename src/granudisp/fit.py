@@ -315,11 +315,16 @@ def _scales(scene: Scene, parameters, values) -> _Scales:
     if isinstance(shape, tuple) and s0 is None:  # the power family, a uniform release
         layer = distribution.power_family_layer(*shape, None, sizes=FIT_BASIS, check=False)
     elif isinstance(shape, transverse.FloorShape) and s0 is None:
-        # the floored basis without its check basis, as the power family's above. Measured on the
-        # lab chute (benchmarks/bench_fit.py, floors 1e-9 .. 9e-7 m^2/s): the same E(t) to the last
-        # bit (the check only judged the curve there), 1-9 times faster an evaluation, the whole
-        # fit 105 -> 45 s
-        layer = distribution.floor_layer(shape.alpha, shape.phi, None, check=False)
+        # the floored basis without its check basis, as the power family's above, on the finer
+        # elements (none wider than 1/4) that the estimate refines to: the fit has no refinement,
+        # and a floor near D0 leaves one element over most of the depth on the coarse ones (E(t)
+        # off by a third of its peak before mixing at alpha 1.5, phi 0.9). Measured on the lab
+        # chute (benchmarks/bench_fit.py, floor section, floors 1e-9 .. 0.96 D0): E(t) within 8e-8
+        # of its peak of elements of 1/8 (the coarse basis with its check: up to 3.4e-3), the whole
+        # fit 58 s against 54 s
+        from .physics.mixing import FLOOR_FINER_WIDEST
+
+        layer = distribution.floor_layer(shape.alpha, shape.phi, None, check=False, widest=FLOOR_FINER_WIDEST)
     else:
         layer = transverse.distribution_layer(shape, s0)
     return _Scales(layer, float(out.Pe[0]), float(h[0]), float(out.D0[0]), float(out.v_mean[0]), float(out.D_eff[0]))
