@@ -2,6 +2,7 @@
 and results identical (to the last printed digit) to `granudisp estimate --format csv`."""
 
 import csv
+import dataclasses
 import io
 import os
 import typing
@@ -216,8 +217,35 @@ def test_a_row_whose_scales_overflow_leaves_the_other_rows_moments(tmp_path):
     assert rows[0]["sigma_moments [m]"] != "" and rows[2]["skewness"] != ""
     for name in ("sigma_moments [m]", "skewness"):
         assert (rows[0][name], rows[2][name]) == (alone[0][name], alone[1][name])
-    assert rows[1]["sigma_moments [m]"] == "" and "the moments at the runout could not be computed" in rows[1]["warnings"]
+    assert rows[1]["sigma_moments [m]"] == ""
+    assert "the moments at the runout could not be computed" in rows[1]["warnings"]
     assert "could not be computed" not in rows[0]["warnings"] + rows[2]["warnings"]
+
+
+def test_a_row_the_moments_refuse_leaves_the_other_rows_moments(tmp_path, monkeypatch):
+    """The uniform-release moments of a chunk are one vectorised call: where it is refused (here
+    made to refuse any call holding the row with d = 77 mm), the rows are redone in halves, so
+    only that row loses its moments, with the solver's reason."""
+    from granudisp.physics import moments
+
+    _, alone = run(tmp_path, LANDSLIDE, "scenario,material.d [mm]\n" + "".join(f"r{k},{50 + k}\n" for k in range(9)))
+    real = moments.uniform_release_moments
+    marked = {}
+
+    def refusing(alpha, c, b, tau, Pe):
+        if np.any(tau == marked["tau"]):
+            raise ArithmeticError("made to refuse")
+        return real(alpha, c, b, tau, Pe)
+
+    scene = load_scenario(LANDSLIDE)
+    one = estimate(dataclasses.replace(scene, d=0.077), distribution=False)
+    marked["tau"] = one.t_advection * one.D0 / one.h**2
+    monkeypatch.setattr(moments, "uniform_release_moments", refusing)
+    text = "scenario,material.d [mm]\n" + "".join(f"r{k},{50 + k}\n" for k in range(9)) + "bad,77\n"
+    _, rows = run(tmp_path, LANDSLIDE, text)
+    for k in range(9):
+        assert rows[k]["sigma_moments [m]"] == alone[k]["sigma_moments [m]"] != ""
+    assert rows[9]["sigma_moments [m]"] == "" and "(made to refuse)" in rows[9]["warnings"]
 
 
 def test_a_release_column_sets_each_rows_release(tmp_path):

@@ -97,6 +97,17 @@ def test_a_column_of_lists_structs_or_bytes_is_one_line_naming_it(scenarios_dir,
         granudisp.sweep(base, pa.table({"flow.h [m]": cells}))
 
 
+def test_a_string_view_column_is_text(scenarios_dir):
+    # (newer Arrow producers, e.g. polars, hand text over as string_view)
+    import granudisp
+
+    base = str(scenarios_dir / "landslide.toml")
+    out = granudisp.sweep(base, pa.table({"flow.h [m]": pa.array(["1", "2"], type=pa.string_view())}))
+    plain = granudisp.sweep(base, pa.table({"flow.h [m]": ["1", "2"]}))
+    assert out.column("error").to_pylist() == ["", ""]
+    assert out.column("D_eff [m^2/s]").to_pylist() == plain.column("D_eff [m^2/s]").to_pylist()
+
+
 def test_a_missing_parquet_file_is_not_found(scenarios_dir, tmp_path):
     result = CliRunner().invoke(main, ["batch", str(scenarios_dir / "landslide.toml"), str(tmp_path / "no.parquet"),
                                        "-o", str(tmp_path / "out.csv")])

@@ -184,7 +184,8 @@ def test_the_reach_on_a_table_falling_towards_the_surface_is_written_as_a_positi
     z = np.linspace(0.0, 0.01, 41)
     v = 0.3 - 0.2 * (z / 0.01) ** 2
     table = tmp_path / "falling.csv"
-    table.write_text("z [m],v [m/s],D [m^2/s]\n" + "".join(f"{a!r},{b!r},1e-7\n" for a, b in zip(z.tolist(), v.tolist())))
+    rows = "".join(f"{a!r},{b!r},1e-7\n" for a, b in zip(z.tolist(), v.tolist()))
+    table.write_text("z [m],v [m/s],D [m^2/s]\n" + rows)
     text = (SCENARIOS / "dem_profile.toml").read_text().replace("profiles/dem_bagnold.csv", str(table))
     (tmp_path / "s.toml").write_text(text.replace('length = "2 m"', 'length = "3 cm"'))
     out = run(SceneColumns.from_scenes([load_scenario(tmp_path / "s.toml")]), moments=True)
@@ -192,6 +193,33 @@ def test_the_reach_on_a_table_falling_towards_the_surface_is_written_as_a_positi
     assert "(√(((v_bed − v_surface)·t_adv/2)² + 2D̄·t_adv) = " in note
     largest = math.hypot(0.2 * out.t_advection[0] / 2.0, math.sqrt(2.0 * out.D_mean[0] * out.t_advection[0]))
     assert note.split(" = ")[1].split(")")[0] == f"{largest * 100:.4g} cm"
+
+
+def test_splitting_a_tables_wide_intervals_keeps_its_functions():
+    """transverse._split_wide_intervals on 500 random tables: the nodes kept exactly, no interval
+    wider than 1/8, and v and D (linear on each table interval, D's ends apart) the same functions
+    to rounding (1e-13) at 200 random depths each; D continuous at a split node to the bit."""
+    from granudisp.transverse import TABLE_WIDEST, _split_wide_intervals
+
+    rng = np.random.default_rng(1)
+    for _ in range(500):
+        n = int(rng.integers(2, 8))
+        s = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0.0, 1.0, n - 2)]))
+        w, left, right = rng.normal(size=n), rng.uniform(0.1, 2.0, n - 1), rng.uniform(0.1, 2.0, n - 1)
+        S, W, L, R = _split_wide_intervals(s, w, left, right)
+        assert set(s.tolist()) <= set(S.tolist()) and np.all(np.diff(S) > 0.0)
+        assert np.all(np.diff(S) <= TABLE_WIDEST * (1.0 + 1e-12))
+        x = rng.uniform(0.0, 1.0, 200)
+        assert np.allclose(np.interp(x, S, W), np.interp(x, s, w), atol=1e-13, rtol=0.0)
+
+        def D(nodes, lo, hi):
+            k = np.clip(np.searchsorted(nodes, x, side="right") - 1, 0, nodes.size - 2)
+            t = (x - nodes[k]) / (nodes[k + 1] - nodes[k])
+            return lo[k] + t * (hi[k] - lo[k])
+
+        assert np.allclose(D(S, L, R), D(s, left, right), atol=1e-13, rtol=0.0)
+        split = ~np.isin(S[1:-1], s)  # the new nodes: D has no jump there
+        assert np.array_equal(R[:-1][split], L[1:][split])
 
 
 def test_a_profile_table_of_two_rows_is_the_couette_flow_it_describes(tmp_path):

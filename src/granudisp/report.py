@@ -36,11 +36,11 @@ _WITH_LENGTH = ("t_diffusion", "t_advection", "time_ratio", "sigma_runout")
 _POSITIVE = ("v_mean", "D0", "D_mean", "D_eff", "t_diffusion", "t_advection", "sigma_runout")
 
 
-
 def _grains(count: float) -> str:
     """``"3.33 grains"``, ``"1 grain"``: the depth in grains as a warning writes it."""
     shown = f"{count:.3g}"
     return f"{shown} grain" if shown == "1" else f"{shown} grains"
+
 
 def json_value(value):
     """A number for strict JSON: None for absent, nan or an infinity (JSON has none of them;

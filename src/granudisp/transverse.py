@@ -155,15 +155,13 @@ def _split_wide_intervals(s_nodes, w_nodes, left, right):
         return s_nodes, w_nodes, left, right
     interval = np.repeat(np.arange(parts.size), parts)  # the table interval of each new one
     step = np.concatenate([np.arange(n) for n in parts]) / np.repeat(parts, parts)  # its start, 0 .. 1
-    span = 1.0 / np.repeat(parts, parts)
     ds, dw, dD = np.diff(s_nodes)[interval], np.diff(w_nodes)[interval], (right - left)[interval]
-    new_s = np.append(s_nodes[interval] + step * ds, s_nodes[-1])
+    new_s = np.append(s_nodes[interval] + step * ds, s_nodes[-1])  # (step 0 at a table node: exactly it)
     new_w = np.append(w_nodes[interval] + step * dw, w_nodes[-1])
     new_left = left[interval] + step * dD
-    new_right = left[interval] + (step + span) * dD
-    new_right[np.cumsum(parts) - 1] = right  # each table interval's own right end, exactly
-    new_s[np.cumsum(parts)[:-1]] = s_nodes[1:-1]  # and its nodes
-    new_w[np.cumsum(parts)[:-1]] = w_nodes[1:-1]
+    last = np.cumsum(parts) - 1  # the last new interval of each table interval
+    new_right = np.append(new_left[1:], 0.0)  # D continuous at a split node, to the bit
+    new_right[last] = right  # and each table interval's own right end (a jump at a table node stays)
     return new_s, new_w, new_left, new_right
 
 
@@ -271,7 +269,8 @@ def runout_moments(out, columns, rows, h, release_z):
         extreme = rows & ~((tau_all > 0.0) & (Pe_all > 0.0) & np.isfinite(tau_all) & np.isfinite(Pe_all))
     if extreme.any():  # (a row's overflow must not take the others' moments with it: they are computed together)
         out.add_note(np.flatnonzero(extreme), "the moments at the runout could not be computed (t_adv D0/h^2 or "
-                                              "v_mean h/D0 is not a finite positive number: the inputs are too extreme)")
+                                              "v_mean h/D0 is not a finite positive number: the inputs are too "
+                                              "extreme)")
         rows = rows & ~extreme
     model_rows = rows & (columns.on_table | floor_binds(out, columns, rows))  # their moment models
     power_rows = rows & ~model_rows
@@ -314,17 +313,18 @@ def _power_family_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
 
 
 def _uniform_moments(out, i, h, alpha, c, b, tau, Pe):
-    """The uniform-release rows ``i`` (all at once, vectorised); where that is refused, row by
-    row, so that only the rows the solver refuses lose their moments (one extreme row in a
-    sweep emptied every row's)."""
+    """The uniform-release rows ``i`` (all at once, vectorised); where that is refused, each half
+    again, down to single rows, so that only the rows the solver refuses lose their moments (one
+    extreme row in a sweep emptied every row's), at a few calls per refused row."""
     try:
         variance, third, error = moment_method.uniform_release_moments(alpha, c, b, tau, Pe)
     except _REFUSED as problem:
         if i.size == 1:
             out.add_note(i, f"the moments at the runout could not be computed ({problem})")
             return
-        for j in range(i.size):
-            _uniform_moments(out, i[j:j + 1], h, alpha[j:j + 1], c[j:j + 1], b[j:j + 1], tau[j:j + 1], Pe[j:j + 1])
+        half = i.size // 2
+        for part in (slice(0, half), slice(half, None)):
+            _uniform_moments(out, i[part], h, alpha[part], c[part], b[part], tau[part], Pe[part])
         return
     _store_moments(out, i, h[i], variance, third, error, None)
 

@@ -168,8 +168,9 @@ class TableProfile:
             # D may vanish at the bed or the surface, never on an interval.
             inside = np.zeros(D.size, dtype=bool)
             inside[1:-1] = D[1:-1] == 0.0
-            if np.any(inside) or (D.size == 2 and np.all(D == 0.0)):
-                bad = int(np.argmax(inside)) if np.any(inside) else 0
-                return (f"D must be positive inside the layer ({self.row_name(bad)} has D = 0; it may vanish only at "
-                        "the bed or the surface)")
+            if np.any(inside):
+                return (f"D must be positive inside the layer ({self.row_name(int(np.argmax(inside)))} has D = 0; it "
+                        "may vanish only at the bed or the surface)")
+            if D.size == 2 and np.all(D == 0.0):
+                return "D must be positive inside the layer (it is 0 at both rows; it may vanish only at one end)"
         return None
