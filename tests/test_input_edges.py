@@ -372,3 +372,15 @@ def test_a_message_holding_a_semicolon_stays_one_line(tmp_path):
     assert result.exit_code == 2
     (line,) = result.output.splitlines()
     assert line.startswith(f"error: {path}: flow.incline: 40 deg is outside") and line.endswith("it accelerates)")
+
+
+def test_a_value_out_of_range_does_not_hide_a_missing_input(tmp_path):
+    """The inputs each scene needs are listed with the values out of range: a negative width
+    hid the missing solids fraction that mass_flow_rate needs, until it was fixed."""
+    path = tmp_path / "throughput.toml"
+    path.write_text('[material]\nd = "1 mm"\nchi = 0.04\ndensity = "2500 kg/m^3"\n[flow]\nh = "1 cm"\n'
+                    'mass_flow_rate = "1 kg/s"\nwidth = "-10 m"\nlength = "2 m"\n[flow.profile]\nshape = "bagnold"\n'
+                    '[diffusivity]\nmodel = "savage-dai"\n')
+    result = CliRunner().invoke(main, ["estimate", str(path)])
+    assert result.exit_code == 2
+    assert [line.split(": ")[2] for line in result.output.splitlines()] == ["flow.width", "material.phi"]

@@ -27,7 +27,9 @@ def _given(x):
 
 
 class _Rows:
-    """The rows being judged and their verdicts so far: a row keeps its first failure."""
+    """The rows being judged and their verdicts so far: a row keeps its first failure, except
+    that while ``listing`` is set (a mask of the rows that had failed before), each row lists
+    every problem found since, one per field (:meth:`fail`)."""
 
     def __init__(self, columns: SceneColumns):
         n = len(columns)
@@ -38,25 +40,25 @@ class _Rows:
         self.errors = np.full(n, "", dtype=object)
         self.failed = np.zeros(n, dtype=bool)  # errors != "", kept as a mask: cheap for a million rows
         self.from_rheology = self.power & ~_given(self.col["mean_speed"]) & _given(self.col["incline"])
+        self.listing = None
 
     def fail(self, mask, message) -> None:
-        """Record ``message`` (a str, or a function of the row index) for new failures."""
+        """Record ``message`` (a str, or a function of the row index) for new failures; while
+        :attr:`listing`, also for the rows that failed since, after :data:`PROBLEM_SEPARATOR`,
+        unless that field has its problem already (a depth out of range is not also one that
+        disagrees with the table)."""
+        if self.listing is not None:
+            for i in np.flatnonzero(mask & self.failed & ~self.listing):
+                text = message(i) if callable(message) else message
+                if text.partition(": ")[0] not in [p.partition(": ")[0] for p in problems_of(self.errors[i])]:
+                    self.errors[i] += PROBLEM_SEPARATOR + text
         new = np.flatnonzero(mask & ~self.failed)
         self.failed[new] = True
         for i in new:
             self.errors[i] = message(i) if callable(message) else message
 
-    def fail_too(self, mask, message, before) -> None:
-        """:meth:`fail`, and for the rows that failed since the mask ``before`` was taken (the
-        same independent rule, e.g. each field's own range), the message added after
-        :data:`PROBLEM_SEPARATOR`: a file with several values out of range lists them all."""
-        more = np.flatnonzero(mask & self.failed & ~before)
-        for i in more:
-            self.errors[i] += PROBLEM_SEPARATOR + (message(i) if callable(message) else message)
-        self.fail(mask, message)
 
-
-#: Between the problems of one row that the value ranges found together (:meth:`_Rows.fail_too`):
+#: Between the problems of one row found together (:meth:`_Rows.fail`, :func:`row_errors`):
 #: a line break, which no message holds (a message quotes a user's text with repr), so that
 #: :func:`problems_of` splits them again ("; " did not do: the incline's message has one);
 #: a batch cell writes them joined by "; " (:func:`one_line_errors`).
@@ -83,13 +85,23 @@ def row_errors(columns: SceneColumns, method: Method = "auto") -> np.ndarray:
     """What is wrong with each row, as ``"field: what is wrong (expected ...)"``, or ``""``.
 
     These checks are the one place where values are judged: scenario files (one row) and
-    batch rows alike. Rows are judged by the first failing rule (the value ranges list every
-    field out of range, joined by :data:`PROBLEM_SEPARATOR`), in this order: the choices,
-    the values, what each row needs, the rheology's inputs, the diffusivity model's, the
-    angles, the release height, and (with ``method = "closed"``) whether a closed form exists.
+    batch rows alike, in this order: the choices, the values, what each row needs, the
+    rheology's inputs, the diffusivity model's, the angles, the release height, and (with
+    ``method = "closed"``) whether a closed form exists. A row is judged by the first rule it
+    fails, except that the values' ranges, the inputs each row needs and the diffusivity
+    model's (independent of one another) are all listed, one per field, joined by
+    :data:`PROBLEM_SEPARATOR`.
     """
     r = _Rows(columns)
-    for rule in (_choices, _values, _needed, _rheology_inputs, _model_inputs, _angles, _release):
+    _choices(r)
+    listing = r.failed.copy()
+    for rule in (_values, _needed, _rheology_inputs, _model_inputs):
+        # (the rheology's inputs are wanted only where the speed comes from it: not listed beside
+        # a speed source that is itself in question, e.g. incline and mass_flow_rate both given)
+        r.listing = None if rule is _rheology_inputs else listing
+        rule(r)
+    r.listing = None
+    for rule in (_angles, _release):
         rule(r)
     if method == "closed":
         _closed_form(r)
@@ -108,14 +120,8 @@ def _choices(r: "_Rows") -> None:
 
 
 def _values(r: "_Rows") -> None:
-    """Each given number is in its range (positive, a fraction, ...); every field out of range is
-    listed (they are independent)."""
-    col, profile = r.col, r.profile
-    before = r.failed.copy()
-
-    def fail(mask, message):
-        r.fail_too(mask, message, before)
-
+    """Each given number is in its range (positive, a fraction, ...)."""
+    col, profile, fail = r.col, r.profile, r.fail
     def positive(name, what):
         x = col[name]
         fail(_given(x) & ~((x > 0) & np.isfinite(x)),
