@@ -137,6 +137,9 @@ REFUSED = [  # text, dimension, kind, message (exact)
     ("1,5 m", LENGTH, "syntax", "'1,5 m' is not a number with a unit (expected a decimal point, e.g. \"1.5 m\")"),
     ("-1,25", None, "syntax", "'-1,25' is not a number with a unit (expected a decimal point, e.g. \"-1.25\")"),
     ("2^2 m", LENGTH, "arithmetic", "'2^2 m' has arithmetic in its number (expected one decimal number, e.g. \"4 m\")"),
+    # a date (a Parquet date column as text): not "2019 -01", computed from its first two parts
+    ("2020-01-01", LENGTH, "arithmetic",
+     "'2020-01-01' has arithmetic in its number (expected one decimal number, e.g. \"1 m\")"),
     ("4^0.5 m", LENGTH, "arithmetic",
      "'4^0.5 m' has arithmetic in its number (expected one decimal number, e.g. \"2 m\")"),
     ("10**2 cm", LENGTH, "arithmetic",

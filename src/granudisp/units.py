@@ -410,7 +410,9 @@ def _arithmetic(text: str, number: str, match: re.Match, dimension: Dimension | 
     except (OverflowError, ZeroDivisionError, ValueError):
         ok = False
     rest = match["rest"]
-    if ok:
+    # the computed number is an example only where the rest is a unit ('2^2 m' -> "4 m"), not
+    # more of the number ('2020-01-01', a date, read as 2020 - 01 and "-01")
+    if ok and (not rest or not re.match(r"\s*[-+*/^\d.]", rest)):
         example = f'"{value:.15g}{" " + rest if rest else ""}"'
     else:
         example = dimension.example if dimension else "0.5"
