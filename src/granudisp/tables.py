@@ -91,7 +91,8 @@ def parse_alpha_spec(spec: str) -> np.ndarray:
         # Count the grid points with a relative slack, so 0.5:3.5:0.1 includes 3.5.
         count = math.floor((stop - start) / step * (1 + 1e-12) + 1e-9) + 1
         if count > MAX_ROWS:
-            raise AlphaSpecError(f"{spec!r} gives {count} values (expected at most {MAX_ROWS}; is the step right?)")
+            shown = f"about {count:.2g}" if count > 1e6 else str(count)  # (the count's slack shows in 18 digits)
+            raise AlphaSpecError(f"{spec!r} gives {shown} values (expected at most {MAX_ROWS}; is the step right?)")
         values = [_tidy(start + k * step) for k in range(count)]
     else:
         values = [_number(p, spec) for p in text.split(",")]
