@@ -1795,7 +1795,9 @@ class ResidenceTime:
     ``p95`` the times when 5/50/95 % has passed; ``tanks = mean^2/sd^2`` (tanks in series);
     ``bodenstein = Pe X_L/(D_eff/D0)`` when D_eff was given (nan otherwise); ``error`` the
     estimated error of F at the station: the series truncation plus ``basis_error``;
-    ``flux_error`` that of E tau (nan without a curve; ``basis_error`` included); ``terms``
+    ``flux_error`` that of E tau (nan without a curve; ``basis_error`` included, which is F's:
+    E's own basis error can be larger at a steep front, measured 70 times on the floored basis,
+    alpha 1.5, phi 0.9, tau mu_1 0.1, Pe 4000: 1.2e-4 against 1.7e-6; printed nowhere); ``terms``
     Fourier terms used (the most of any piece); ``basis_error`` the depth basis's estimated
     error of F (:func:`_station_basis_error`; 0 where the layer has no check basis). ``tau``,
     ``E``, ``F`` are empty when no curve was asked for (``points = 0``).
