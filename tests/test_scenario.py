@@ -191,6 +191,22 @@ def test_incline_without_rheology_or_with_a_bare_number():
         scenario_from_dict(_rheology("25"))
 
 
+def test_an_incomplete_rheology_beside_a_mean_speed_says_it_may_be_left_out():
+    """A [rheology] table is not used when the mean speed is given, but its keys are still
+    required (the schema's contract): the message says it can simply go."""
+    data = copy.deepcopy(LANDSLIDE)
+    data["rheology"] = {"I0": 0.279}
+    with pytest.raises(ScenarioError) as caught:
+        scenario_from_dict(data)
+    lines = str(caught.value).splitlines()
+    assert len(lines) == 2 and all("rheology.theta" in line for line in lines)
+    assert all(line.endswith("or leave out the [rheology] table: the mean speed is given, so it is not used")
+               for line in lines)
+    with pytest.raises(ScenarioError) as caught:  # where the speed comes from the rheology: no such hint
+        scenario_from_dict({**_rheology("25 deg"), "rheology": {"I0": 0.279}})
+    assert "leave out" not in str(caught.value)
+
+
 def test_inertial_number_is_reported():
     result = estimate(scenario_from_dict(_rheology("24 deg")))
     expected = 0.279 * (math.tan(math.radians(24)) - math.tan(math.radians(20.9))) / (

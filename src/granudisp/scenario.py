@@ -394,7 +394,13 @@ def uncertain_scenario_from_dict(data: dict, source: str = "<dict>", base_dir: s
     try:
         parsed = ScenarioFile.model_validate(data)
     except ValidationError as error:
-        problems += [ScenarioError(source, *_describe(detail)) for detail in error.errors(include_url=False)]
+        flow = data.get("flow") if isinstance(data.get("flow"), dict) else {}
+        unused_rheology = "mean_speed" in flow and "incline" not in flow
+        for detail in error.errors(include_url=False):
+            field, message = _describe(detail)
+            if unused_rheology and detail["type"] == "missing" and field.startswith("rheology."):
+                message += ", or leave out the [rheology] table: the mean speed is given, so it is not used"
+            problems.append(ScenarioError(source, field, message))
     _raise_all(problems)
     scene = _to_scene(parsed, source, Path(base_dir), default_name)
     if ranges:
