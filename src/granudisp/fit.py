@@ -322,9 +322,8 @@ def _scales(scene: Scene, parameters, values) -> _Scales:
         # chute (benchmarks/bench_fit.py, floor section, floors 1e-9 .. 0.96 D0): E(t) within 8e-8
         # of its peak of elements of 1/8 (the coarse basis with its check: up to 3.4e-3), the whole
         # fit 58 s against 54 s
-        from .physics.mixing import FLOOR_FINER_WIDEST
-
-        layer = distribution.floor_layer(shape.alpha, shape.phi, None, check=False, widest=FLOOR_FINER_WIDEST)
+        layer = distribution.floor_layer(shape.alpha, shape.phi, None, check=False,
+                                         widest=distribution.FLOOR_FINER_WIDEST)
     else:
         layer = transverse.distribution_layer(shape, s0)
     return _Scales(layer, float(out.Pe[0]), float(h[0]), float(out.D0[0]), float(out.v_mean[0]), float(out.D_eff[0]))

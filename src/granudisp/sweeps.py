@@ -66,8 +66,7 @@ def check_cell_types(schema: pa.Schema, source: str) -> None:
             kind = kind.value_type
         flat = (pa.types.is_integer(kind) or pa.types.is_floating(kind) or pa.types.is_decimal(kind)
                 or pa.types.is_string(kind) or pa.types.is_large_string(kind) or pa.types.is_string_view(kind)
-                or pa.types.is_boolean(kind)
-                or pa.types.is_null(kind) or pa.types.is_temporal(kind))
+                or pa.types.is_boolean(kind) or pa.types.is_null(kind) or pa.types.is_temporal(kind))
         if not flat:
             raise batch.BatchError(source, field.name, f"holds {field.type} cells (expected numbers or text)")
 

@@ -98,7 +98,7 @@ def floor_everywhere(alpha, phi):
     """Where Savage–Dai's floor, ``D/D0 = max(s^(alpha-1), phi)``, binds at every depth: alpha >=
     1 and phi >= 1 (s^(alpha-1) <= 1, its largest value at the bed), so D is the floor."""
     alpha, phi = np.asarray(alpha), np.asarray(phi)
-    return (phi > 0.0) & (alpha >= 1.0) & (phi >= 1.0)
+    return (alpha >= 1.0) & (phi >= 1.0)
 
 
 @dataclass(frozen=True)
@@ -150,19 +150,16 @@ def _split_wide_intervals(s_nodes, w_nodes, left, right):
     table node stays one)."""
     s_nodes, w_nodes = np.asarray(s_nodes, dtype=float), np.asarray(w_nodes, dtype=float)
     left, right = np.asarray(left, dtype=float), np.asarray(right, dtype=float)
-    parts = np.maximum(1, np.ceil(np.diff(s_nodes) / TABLE_WIDEST - 1e-9).astype(int))
-    if np.all(parts == 1):
+    new_s = mixing.split_wide(s_nodes, TABLE_WIDEST)  # the floored elements' rule; the nodes kept exactly
+    if new_s.size == s_nodes.size:
         return s_nodes, w_nodes, left, right
-    interval = np.repeat(np.arange(parts.size), parts)  # the table interval of each new one
-    step = np.concatenate([np.arange(n) for n in parts]) / np.repeat(parts, parts)  # its start, 0 .. 1
-    ds, dw, dD = np.diff(s_nodes)[interval], np.diff(w_nodes)[interval], (right - left)[interval]
-    new_s = np.append(s_nodes[interval] + step * ds, s_nodes[-1])  # (step 0 at a table node: exactly it)
-    new_w = np.append(w_nodes[interval] + step * dw, w_nodes[-1])
-    new_left = left[interval] + step * dD
-    last = np.cumsum(parts) - 1  # the last new interval of each table interval
+    interval = np.searchsorted(s_nodes, new_s[:-1], side="right") - 1  # the table interval of each new one
+    step = (new_s[:-1] - s_nodes[interval]) / np.diff(s_nodes)[interval]  # where it starts in it, 0 .. 1
+    new_left = left[interval] + step * (right - left)[interval]
+    last = np.append(np.flatnonzero(np.diff(interval)), interval.size - 1)  # each table interval's last one
     new_right = np.append(new_left[1:], 0.0)  # D continuous at a split node, to the bit
     new_right[last] = right  # and each table interval's own right end (a jump at a table node stays)
-    return new_s, new_w, new_left, new_right
+    return new_s, np.interp(new_s, s_nodes, w_nodes), new_left, new_right
 
 
 def table_shapes(columns, rows, D0):
@@ -265,12 +262,9 @@ def runout_moments(out, columns, rows, h, release_z):
         tau_all[rows] = out.t_advection[rows] * out.D0[rows] / h[rows] ** 2
         Pe_all[rows] = out.v_mean[rows] * h[rows] / out.D0[rows]
     s0_all = _release_s_column(release_z, h)
-    with np.errstate(invalid="ignore"):
-        extreme = rows & ~((tau_all > 0.0) & (Pe_all > 0.0) & np.isfinite(tau_all) & np.isfinite(Pe_all))
+    extreme = rows & ~_usable_scales(tau_all, Pe_all)
     if extreme.any():  # (a row's overflow must not take the others' moments with it: they are computed together)
-        out.add_note(np.flatnonzero(extreme), "the moments at the runout could not be computed (t_adv D0/h^2 or "
-                                              "v_mean h/D0 is not a finite positive number: the inputs are too "
-                                              "extreme)")
+        out.add_note(np.flatnonzero(extreme), f"the moments at the runout could not be computed ({TOO_EXTREME})")
         rows = rows & ~extreme
     model_rows = rows & (columns.on_table | floor_binds(out, columns, rows))  # their moment models
     power_rows = rows & ~model_rows
@@ -441,9 +435,8 @@ def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
         hi, D0 = float(h[i]), float(out.D0[i])
         tau, Pe = _dimensionless(out.t_advection[i], D0, hi, out.v_mean[i])
         if tau is None:
-            out.add_note([i], "the distribution at the runout could not be computed (t_adv D0/h^2 or v_mean h/D0 "
-                              "is not a finite positive number: the inputs are too extreme): x_mean, x_p05..x_p95 and "
-                              "rtd_* are empty")
+            out.add_note([i], f"the distribution at the runout could not be computed ({TOO_EXTREME}): x_mean, "
+                              "x_p05..x_p95 and rtd_* are empty")
             continue
         _fill_positions(out, i, layer, Pe, tau, hi, warn_error)
         _fill_residence_time(out, i, layer, Pe, hi, D0, warn_error)
@@ -457,9 +450,19 @@ def _dimensionless(t_advection, D0, h, v_mean):
     with np.errstate(all="ignore"):
         tau = t_advection * D0 / h**2
         Pe = v_mean * h / D0
-    if not (np.isfinite(tau) and np.isfinite(Pe) and tau > 0.0 and Pe > 0.0):
+    if not _usable_scales(tau, Pe):
         return None, None
     return float(tau), float(Pe)
+
+
+#: Why a row with usable inputs has no finite-time answers (:func:`_usable_scales`).
+TOO_EXTREME = "t_adv D0/h^2 or v_mean h/D0 is not a finite positive number: the inputs are too extreme"
+
+
+def _usable_scales(tau, Pe):
+    """Where ``tau`` and ``Pe`` (scalars or arrays) are finite positive numbers."""
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(tau) & np.isfinite(Pe) & (tau > 0.0) & (Pe > 0.0)
 
 
 def _fill_positions(out, i, layer, Pe, tau, hi, warn_error):

@@ -50,8 +50,8 @@ def fit(scenario, data, parameters, time, fmt, output, curve_path, plot_path):
     inputs = (*scenario_inputs(scenario), data)
     for target in (output, curve_path, plot_path):  # before the fit: an empty path, 'name/', an input
         check_target(target, inputs)
-    distinct_outputs({"-o": output, **({"--curve": curve_path} if curve_path is not None else {}),
-                      **({"--plot": plot_path} if plot_path is not None else {})})
+    extra = {option: path for option, path in (("--curve", curve_path), ("--plot", plot_path)) if path is not None}
+    distinct_outputs({"-o": output, **extra})  # (-o absent is standard output)
 
     seconds = None
     if time is not None:

@@ -651,7 +651,7 @@ def floor_element_edges(alpha: float, floor: float, widest: float = 1.0) -> np.n
     geometrically towards s = 0 (alpha < 1, where D -> infinity); every element wider than
     ``widest`` split into equal parts (the finer basis of the distribution, whose modes before
     mixing oscillate across the whole depth: :data:`FLOOR_FINER_WIDEST`)."""
-    return _split_wide(_floor_edges(alpha, floor), widest)
+    return split_wide(_floor_edges(alpha, floor), widest)
 
 
 #: The widest element of the distribution's finer floored basis (:func:`floor_element_edges`,
@@ -659,8 +659,9 @@ def floor_element_edges(alpha: float, floor: float, widest: float = 1.0) -> np.n
 FLOOR_FINER_WIDEST = 0.25
 
 
-def _split_wide(edges, widest: float):
-    """``edges`` with every element wider than ``widest`` split into equal parts."""
+def split_wide(edges, widest: float):
+    """``edges`` (increasing) with every element wider than ``widest`` split into equal parts; the
+    edges given are kept exactly (also a profile table's intervals, ``transverse.table_shape``)."""
     parts = [np.linspace(a, b, max(1, math.ceil((b - a) / widest - 1e-9)) + 1)[:-1]
              for a, b in zip(edges[:-1], edges[1:])]
     return np.concatenate(parts + [edges[-1:]])
