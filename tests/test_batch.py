@@ -449,6 +449,21 @@ def test_cells_in_plain_number_columns_and_bare_numbers_in_unit_columns(tmp_path
     assert rows[3]["error"] == "flow.h: cannot read ' 1 m + 20 cm ': unexpected '+' (expected a length, e.g. \"1 m\")"
 
 
+def test_every_unreadable_cell_of_a_row_is_listed(tmp_path):
+    # one problem per cell, in the header's order, joined by "; " in the error cell (the scenario
+    # file lists them one per line); a row with one bad cell says only that one
+    text = "scenario,flow.h [m],flow.mean_speed,flow.release\nthree,3e,2 kg,9 s\none,1,2 furlongs,\n"
+    result, rows = run(tmp_path, LANDSLIDE, text)
+    assert result.exit_code == 1
+    assert rows[0]["error"] == "; ".join([
+        "flow.h: '3e' ends in an exponent without its digits (expected a length, e.g. \"1 m\"; an exponent is "
+        "written 3e2 for 300)",
+        "flow.mean_speed: '2 kg' has dimension [mass] (expected a speed, e.g. \"10 m/s\")",
+        "flow.release: '9 s' has dimension [time] (expected a length, e.g. \"1 m\"); or one of \"uniform\", "
+        "\"surface\", \"bed\""])
+    assert rows[1]["error"] == "flow.mean_speed: '2 furlongs' has dimension [length] (expected a speed, e.g. \"10 m/s\")"
+
+
 def test_incline_outside_the_steady_range_and_unknown_model(tmp_path):
     text = "scenario,flow.incline [deg],diffusivity.model\nsteep,40,\nok,24,\nbad model,24,savage-day\n"
     result, rows = run(tmp_path, CHUTE, text)

@@ -175,6 +175,17 @@ REFUSED = [  # text, dimension, kind, message (exact)
     ("1 blorp", LENGTH, "unknown-unit", "cannot read '1 blorp': unknown unit 'blorp' (expected a length, e.g. \"1 m\")"),
     ("1 kg", LENGTH, "dimension", "'1 kg' has dimension [mass] (expected a length, e.g. \"1 m\")"),
     ("1 m^(1/2)", LENGTH, "dimension", "'1 m^(1/2)' has dimension [length] ** 0.5 (expected a length, e.g. \"1 m\")"),
+    # a composite dimension is named: pint's e is the elementary charge, "[current] * [time]" alone
+    ("3 e", LENGTH, "dimension",
+     "'3 e' has dimension [current] * [time], that of a charge (expected a length, e.g. \"1 m\")"),
+    ("3 m/s", LENGTH, "dimension",
+     "'3 m/s' has dimension [length] / [time], that of a speed (expected a length, e.g. \"1 m\")"),
+    # an exponent left without its digits is said so, not read as 3 elementary charges
+    ("3e", LENGTH, "syntax",
+     "'3e' ends in an exponent without its digits (expected a length, e.g. \"1 m\"; an exponent is written 3e2 for 300)"),
+    ("-2.5E m", LENGTH, "syntax",
+     "'-2.5E m' ends in an exponent without its digits (expected a length, e.g. \"1 m\"; an exponent is written 3e2 "
+     "for 300)"),
     ("28 percent", ANGLE, "dimension", "'28 percent' is not an angle (expected an angle, e.g. \"28 deg\")"),
     ("28 dimensionless", ANGLE, "dimension",
      "'28 dimensionless' is not an angle (expected an angle, e.g. \"28 deg\")"),

@@ -45,6 +45,7 @@ from .physics.diffusivity import MODEL_ONLY_PARAMETERS, MODELS, unused_parameter
 from .physics.profiles import NAMED_SHAPES
 from .model import (FIELD_DIMENSIONS, NUMERIC_FIELDS, PROFILE_SHAPES, RELEASES, RELEASES_SAID, ColumnResults, Result,
                     ScenarioError, Scene, SceneColumns, is_one_of)
+from .checks import PROBLEM_SEPARATOR
 from .pipeline import one_line_errors, row_errors, run
 from .report import warning_column
 from .safeio import open_output
@@ -249,14 +250,25 @@ class _Given(dict):
 
 
 class _RowVerdicts:
-    """The rows' errors: a row keeps the first message that judged it ("" for a good row)."""
+    """The rows' errors: a row keeps the first message that judged it ("" for a good row), or
+    the problems of all its unreadable cells (:meth:`fail_cell`)."""
 
     def __init__(self, errors: np.ndarray):
         self.errors, self.bad = errors, errors != ""
+        self.by_cells = np.zeros(self.bad.shape, dtype=bool)
 
     def fail_one(self, i: int, message: str) -> None:
         if not self.bad[i]:
             self.errors[i], self.bad[i] = message, True
+
+    def fail_cell(self, i: int, message: str) -> None:
+        """A cell's problem, listed after those of the row's other cells (one line each, as
+        :func:`~granudisp.pipeline.row_errors` lists the values), unless the row failed before its
+        cells were read (a ragged row, whose cells may not be where the header says)."""
+        if not self.bad[i]:
+            self.errors[i], self.bad[i], self.by_cells[i] = message, True, True
+        elif self.by_cells[i]:
+            self.errors[i] += PROBLEM_SEPARATOR + message
 
     def fail(self, mask, message) -> None:
         """``message`` (a str, or a callable of the row index) for the rows in ``mask`` not yet bad."""
@@ -275,7 +287,7 @@ def _read_cells(cells, header, parsers, numeric, targets, verdict: _RowVerdicts)
             values, mask, cell_errors = parsers[column.path].parse(array)
             numeric[column.attribute][mask] = values[mask]
             for i, message in cell_errors.items():
-                verdict.fail_one(i, message)
+                verdict.fail_cell(i, message)
         elif column.path == RELEASE_COLUMN:
             mask = _read_releases(array, column, numeric["release_z"], verdict)
         else:
@@ -307,11 +319,11 @@ def _read_releases(array, column: Column, release_z: np.ndarray, verdict: _RowVe
     release_z[taken] = values[taken]
     for i, error in errors.items():
         if error.kind == "no-unit":
-            verdict.fail_one(i, f"{RELEASE_COLUMN}: bare number {error.text.strip()!r} has no unit (expected a "
+            verdict.fail_cell(i, f"{RELEASE_COLUMN}: bare number {error.text.strip()!r} has no unit (expected a "
                                 f'height with its unit, e.g. "0.3 m", a unit in the header, {RELEASE_COLUMN} [m], '
                                 f"or one of {RELEASES_SAID})")
         else:  # as the scenario file's flow.release says it
-            verdict.fail_one(i, f"{RELEASE_COLUMN}: {error}; or one of {RELEASES_SAID}")
+            verdict.fail_cell(i, f"{RELEASE_COLUMN}: {error}; or one of {RELEASES_SAID}")
     return mask
 
 

@@ -265,6 +265,24 @@ def _unit_factor(unit: str, dimension: Dimension) -> float | tuple[str, str]:
     return _pint_factor(unit, dimension)
 
 
+#: Names of the composite dimensions a user is likely to meet, for the message that a unit has
+#: the wrong one ("[current] * [time]" alone does not say it is a charge, pint's "e").
+_COMPOSITE_DIMENSIONS = {
+    frozenset({("[length]", 1), ("[time]", -1)}): "a speed",
+    frozenset({("[length]", 1), ("[time]", -2)}): "an acceleration",
+    frozenset({("[length]", 2), ("[time]", -1)}): "a diffusivity",
+    frozenset({("[length]", 3), ("[time]", -1)}): "a volume flow rate",
+    frozenset({("[mass]", 1), ("[time]", -1)}): "a mass flow rate",
+    frozenset({("[mass]", 1), ("[length]", -3)}): "a density",
+    frozenset({("[time]", -1)}): "a rate",
+    frozenset({("[length]", 2)}): "an area",
+    frozenset({("[length]", 3)}): "a volume",
+    frozenset({("[current]", 1), ("[time]", 1)}): "a charge",
+    frozenset({("[mass]", 1), ("[length]", 1), ("[time]", -2)}): "a force",
+    frozenset({("[mass]", 1), ("[length]", -1), ("[time]", -2)}): "a pressure",
+}
+
+
 def _pint_factor(unit: str, dimension: Dimension) -> float | tuple[str, str]:
     """:func:`_unit_factor` of a unit whose syntax has been checked, from pint's registry."""
     import pint
@@ -280,7 +298,8 @@ def _pint_factor(unit: str, dimension: Dimension) -> float | tuple[str, str]:
                 if dict(root._units) != {"radian": 1}:
                     return "dimension", "is not an angle"
             elif parsed.dimensionality != ureg.get_dimensionality(dimension.pint_dimensionality):
-                return "dimension", f"has dimension {parsed.dimensionality}"
+                named = _COMPOSITE_DIMENSIONS.get(frozenset(dict(parsed.dimensionality).items()))
+                return "dimension", f"has dimension {parsed.dimensionality}" + (f", that of {named}" if named else "")
             factor = float(ureg.Quantity(1.0, parsed).to(dimension.si_unit).magnitude)
     except pint.errors.UndefinedUnitError as error:
         names = getattr(error, "unit_names", None) or ()
@@ -345,6 +364,10 @@ def parse_quantity(text: str, dimension: Dimension | None, *, default_unit: str 
     arithmetic = _ARITHMETIC.fullmatch(unit)
     if arithmetic:
         raise _arithmetic(text, number, arithmetic, dimension)
+    if unit[:1] in ("e", "E") and unit[1:2] in ("", " ", "\t") and stripped[len(number):len(number) + 1] == unit[:1]:
+        # "3e": pint reads e as the elementary charge; the user most likely left an exponent out
+        raise UnitError("syntax", f"{_shown(text)} ends in an exponent without its digits (expected "
+                        f"{_example(dimension)}; an exponent is written 3e2 for 300)", text)
     value = float(number)
     if math.isnan(value):
         raise UnitError("non-finite", f"{_shown(text)} is not a finite number", text)
