@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -99,6 +100,16 @@ def test_result_to_dict_and_html(landslide):
     assert isinstance(data["warnings"], list)
     page = result._repr_html_()
     assert page.startswith("<table>") and "effective dispersivity" in page and repr(result.D_eff) in page
+
+
+def test_estimate_given_a_path_or_a_dict_says_what_it_takes(scenarios_dir):
+    # (it was an AttributeError from deep inside: 'str' object has no attribute 'table')
+    path = scenarios_dir / "landslide.toml"
+    for given, hint in ((str(path), "granudisp.load_scenario(path)"), (path, "granudisp.load_scenario(path)"),
+                        ({"flow": {}}, "granudisp.scenario_from_dict(...)")):
+        with pytest.raises(TypeError, match=rf"^estimate takes a Scene, not \w+ \(.*{re.escape(hint)}\)$"):
+            granudisp.estimate(given)
+    assert granudisp.estimate(granudisp.load_scenario(path)).regime == "taylor"
 
 
 def test_public_names():

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 
 import numpy as np
 
@@ -282,7 +283,12 @@ def estimate(scene: Scene, method: Method = "auto", check: bool = False,
              marginal_ratio: float = spreading.MARGINAL_RATIO, distribution: bool = True) -> Result:
     """Estimate one scene. Raises :class:`EstimateError` if the scene cannot be estimated
     with ``method`` (e.g. ``closed`` for Hwang–Hogg). ``distribution=False`` skips the
-    distribution and residence-time fields (``x_*``, ``rtd_*``; the slow part, ~0.1-1 s)."""
+    distribution and residence-time fields (``x_*``, ``rtd_*``; the slow part: ~0.1-1 s for most
+    scenes, up to tens of seconds for a measured profile or a release at the bed before mixing)."""
+    if not isinstance(scene, Scene):  # a path, say: one clear line, not an AttributeError deep inside
+        hint = (" (read a file with granudisp.load_scenario(path))" if isinstance(scene, (str, os.PathLike)) else
+                " (make one with granudisp.scenario_from_dict(...))" if isinstance(scene, dict) else "")
+        raise TypeError(f"estimate takes a Scene, not {type(scene).__name__}{hint}")
     columns = SceneColumns.from_scenes([scene])
     errors = row_errors(columns, method)
     if errors[0]:  # one line per problem (several values out of range are listed together)
