@@ -182,3 +182,37 @@ def test_text_from_the_scenario_and_the_warnings_is_printed_as_written(tmp_path)
     assert uncertain.exit_code == 0 and "Chute [run 3]" in uncertain.stdout
     curve = invoke("rtd", str(scene))
     assert curve.exit_code == 0 and "Chute [run 3]" in curve.stdout
+
+
+@pytest.mark.parametrize("command", [["estimate"], ["rtd"]])
+def test_a_spinner_on_a_terminal_and_nothing_on_a_pipe(command):
+    # standard error a terminal (a pseudo-terminal here): the spinner says what runs, and goes
+    # away before the answer; standard error a pipe: not a byte (logs stay clean). Standard
+    # output is a pipe in both, and gets the answer only.
+    pty = pytest.importorskip("pty")
+    import os
+
+    args = [sys.executable, "-m", "granudisp", *command, str(SCENARIOS / "lab_chute.toml"), "--format", "csv"]
+    leader, follower = pty.openpty()
+    try:
+        run = subprocess.run(args, stdout=subprocess.PIPE, stderr=follower, timeout=300)
+        os.close(follower)
+        follower = None
+        seen = b""
+        while True:
+            try:
+                chunk = os.read(leader, 65536)
+            except OSError:  # the terminal's other end is closed: all read
+                break
+            if not chunk:
+                break
+            seen += chunk
+    finally:
+        if follower is not None:
+            os.close(follower)
+        os.close(leader)
+    assert run.returncode == 0
+    assert b"lab_chute.toml" in seen and b"\x1b[2K" in seen  # the spinner's line, cleared
+    assert b"\x1b" not in run.stdout and b"lab_chute" not in run.stdout.split(b"\n")[0]
+    piped = subprocess.run(args, capture_output=True, timeout=300)
+    assert piped.returncode == 0 and piped.stderr == b"" and piped.stdout == run.stdout

@@ -8,7 +8,7 @@ import click
 
 from .. import defaults
 from .options import (EXIT_BAD_INPUT, collector_paused, console_for, each_scenario, echo_error, method_option,
-                      output_option, ratio_options, scenario_inputs, write_text)
+                      output_option, ratio_options, scenario_inputs, working_on, write_text)
 
 
 @click.command()
@@ -72,8 +72,9 @@ def estimate(scenarios, fmt, output, method, check, taylor_ratio, marginal_ratio
         if uncertain.ranges and fmt == "csv":
             click.echo(f"note: {path}: {', '.join(d.field for d in uncertain.ranges.values())} given as "
                        "ranges; estimated at their medians (add --samples 10000 for bands)", err=True)
-        return run_estimate(uncertain.at_median(), method=method, check=check, taylor_ratio=taylor_ratio,
-                            marginal_ratio=marginal_ratio, distribution=distribution)
+        with working_on(f"estimating {path}"):
+            return run_estimate(uncertain.at_median(), method=method, check=check, taylor_ratio=taylor_ratio,
+                                marginal_ratio=marginal_ratio, distribution=distribution)
 
     results, status = each_scenario(scenarios, estimate_one)
     if results:
@@ -116,8 +117,9 @@ def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, tayl
         uncertain = load_uncertain_scenario(path)
         if not uncertain.ranges:
             click.echo(f"note: {path}: no field is given as a range, so every sample is the same scene", err=True)
-        return run_uncertainty(uncertain, samples, seed, method, taylor_ratio, marginal_ratio,
-                               position_samples=position_samples)
+        with working_on(f"sampling {path} {samples} times"):
+            return run_uncertainty(uncertain, samples, seed, method, taylor_ratio, marginal_ratio,
+                                   position_samples=position_samples)
 
     results, status = each_scenario(scenarios, sample_one)
     for result in results:

@@ -289,6 +289,22 @@ def console_for(output: str | None, inputs=(), **options):
         yield Console(file=out, **({"width": 110} if to_file else {}), **{"emoji": False, **options})
 
 
+def working_on(what: str):
+    """A spinner with ``what`` on standard error while a scenario runs, where standard error is a
+    terminal (the distribution and the residence-time curve can take tens of seconds before
+    mixing, silently otherwise); nothing where it is a file or a pipe, so logs stay clean."""
+    import sys
+
+    stream = sys.stderr
+    if not (hasattr(stream, "isatty") and stream.isatty()):
+        return contextlib.nullcontext()
+    from rich.console import Console
+    from rich.markup import escape
+
+    # transient: the line goes away when the work is done, before the command writes its answer
+    return Console(file=stream, emoji=False, highlight=False).status(escape(what))
+
+
 # ---------------------------------------------------------------------- the one handler
 def run_guarded(invoke, debug: bool = False):
     """Run ``invoke()`` (the whole command) and map what escapes it to an exit status.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from .. import defaults
-from .options import CommandError, library_errors, method_option
+from .options import CommandError, library_errors, method_option, working_on
 
 
 @click.command()
@@ -52,7 +52,7 @@ def plot(target, output, dpi, method, particles, seed, rtd, points):
         if rtd and particles:
             raise click.BadParameter("cannot be combined with --rtd", param_hint="--particles")
         notes = []
-        with library_errors(target):
+        with library_errors(target), working_on(f"plotting {target}"):
             plot_scenario(target, output, dpi=dpi, method=method, particles=particles, seed=seed, notes=notes,
                          rtd=rtd, points=points)
         for note in notes:

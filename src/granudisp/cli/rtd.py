@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from .options import CommandError, collector_paused, console_for, library_errors, method_option, output_option, \
-    scenario_inputs, write_text
+    scenario_inputs, working_on, write_text
 
 #: What the curve is, in words (the summary, the JSON and ``--help`` say it).
 CURVE_WORDS = ("E(t) is the net tracer flux through the section x = length (the runout station) over the released "
@@ -66,11 +66,12 @@ def rtd(scenario, fmt, output, points, method):
         if scene.length is None:
             raise CommandError(f"{scenario}: flow.length: not given (expected the runout length: the station of "
                                "the residence-time curve is at x = length)")
-        result = estimate(scene, method=method, distribution=False)
-        try:
-            t, E, F, curve = residence_curve(scene, result, points=points)
-        except ValueError as error:
-            raise CommandError(f"{scenario}: the residence-time curve cannot be computed: {error}") from None
+        with working_on(f"the residence-time curve of {scenario}"):
+            result = estimate(scene, method=method, distribution=False)
+            try:
+                t, E, F, curve = residence_curve(scene, result, points=points)
+            except ValueError as error:
+                raise CommandError(f"{scenario}: the residence-time curve cannot be computed: {error}") from None
     scale = result.h**2 / result.D0
     summary = {"mean": curve.mean * scale, "sd": curve.sd * scale, "p05": curve.p05 * scale,
                "p50": curve.p50 * scale, "p95": curve.p95 * scale, "t_advection": result.t_advection,
