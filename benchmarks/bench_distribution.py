@@ -97,7 +97,7 @@ def section_cost(lines):
     lines.append("| shape (alpha, c, b) | release s0 | tau mu1 | Pe | method | J | CPU ms positions | CPU ms CDF | "
                  "est. position error / sd | actual / sd | actual / patch | moments (max rel.) |")
     lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    times, walls, times_cdf, under = [], [], [], []
+    times, walls, times_cdf, under, target = [], [], [], [], []
     for shape in SHAPES:
         for release in RELEASES:
             lay = dist.power_family_layer(*shape, release_s=release)  # as a caller gets it (with check basis)
@@ -124,15 +124,18 @@ def section_cost(lines):
                             dist.LOCAL_REACH = reach
                         actual = float(np.max(np.abs(D.quantile(Q) - R.quantile(Q))))
                         q_error = f"{actual / sd:.1e} | {actual / patch:.1e}"
+                        of_patch = actual / patch if R.error < 1e-9 else math.nan  # judged on a converged reference
                         if R.error < 1e-9 and actual / sd > D.quantile_error:  # a converged reference disagrees
                             under.append((shape, release, tau_mu, Pe, float(f"{actual / sd:.2e}"),
                                           float(f"{D.quantile_error:.2e}")))
                     else:  # tested against the series at tau mu1 = 1e-4 and pure shear at 1e-5
                         q_error = "(kernel) | (kernel)"
+                        of_patch = math.nan
                     moment_error = max(abs(D.mean - M1[0]) / var[0] ** 0.5, abs(D.variance / var[0] - 1.0),
                                        abs(D.skewness - third[0] / var[0] ** 1.5))
                     times.append(seconds)
                     walls.append(wall)
+                    target.append((_scene_class(shape, release, tau_mu, Pe), wall, of_patch))
                     times_cdf.append(seconds_cdf)
                     lines.append(f"| {shape} | {release} | {tau_mu:g} | {Pe:g} | {D.method} | {D.terms} | "
                                  f"{seconds * 1e3:.0f} | {seconds_cdf * 1e3:.0f} | {D.quantile_error:.1e} | {q_error} | "
@@ -153,6 +156,30 @@ def section_cost(lines):
                  f"max {max(times_cdf) * 1e3:.0f} ms (same run). Rows where a converged reference (CDF error < 1e-9) "
                  f"is farther than the estimate: {len(under)} {under if under else ''}. "
                  "Moments of the kernel rows are those of its Gaussian mixture, not exact.\n")
+    lines.append("Against the issue's target (at most 50 ms a scene for percentiles to 1e-6 of the patch length), "
+                 "by kind of scene (wall time as above; 'accurate' is the actual error against a converged "
+                 "reference, CDF error < 1e-9: a row whose reference has not converged, or that the short-time "
+                 "kernel answered, is not counted as accurate):\n")
+    lines.append("| scenes | count | median wall ms | max wall ms | within 50 ms | accurate to 1e-6 of the patch | both |")
+    lines.append("|---|---|---|---|---|---|---|")
+    for name in dict.fromkeys(c for c, _, _ in target):
+        wall = np.array([w for c, w, _ in target if c == name])
+        accurate = np.array([a <= 1e-6 for c, _, a in target if c == name])  # the kernel (nan, not measured): no
+        fast = wall <= 0.05
+        lines.append(f"| {name} | {wall.size} | {np.median(wall) * 1e3:.0f} | {wall.max() * 1e3:.0f} | "
+                     f"{int(fast.sum())} | {int(accurate.sum())} | {int((fast & accurate).sum())} |")
+    lines.append("")
+
+
+def _scene_class(shape, release, tau_mu, Pe) -> str:
+    """The kinds of scene whose cost differs (section 1's summary against the target)."""
+    if tau_mu >= 10.0:
+        return "mixed (tau mu1 >= 10)"
+    if release is None:
+        return ("Savage–Dai alpha = 2.5, uniform, before mixing (the sharp surface front)" if shape[0] > 2.0 else
+                f"uniform release before mixing, Pe = {Pe:g}")
+    return ("Hwang–Hogg at the bed before mixing (the flux-form basis)" if shape[0] < 1.0 else
+            "other releases at the bed before mixing")
 
 
 def section_resolution(lines):

@@ -9,6 +9,7 @@ import pytest
 
 from granudisp import estimate, load_scenario, scenario_from_dict
 from granudisp.physics.dispersion import enhancement_savage_dai
+from granudisp.model import DISTRIBUTION_WARN_ERROR
 from granudisp.pipeline import SceneColumns, row_errors, run
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -228,7 +229,9 @@ def test_a_profile_table_of_two_rows_is_the_couette_flow_it_describes(tmp_path):
     bases took its one interval as one element: sigma(t_adv) came out 7.8e-5 off with a stated
     error of 0 (degrees 4 and 5 of a shape symmetric about mid-depth have the same odd modes),
     the positions 0.3 sd off. Now sigma to 1e-9 (the two paths' own accuracy) within its stated
-    error, the positions within theirs."""
+    error, the positions within theirs; and the positions and the arrivals, on the table's finer
+    degrees (TABLE_REFINED_DEGREES), below the warning level (they were stated to 9.5e-5 and 1.4e-4,
+    warned, before tables had finer bases)."""
     table = tmp_path / "two.csv"
     table.write_text("z [mm],v [m/s],D [m^2/s]\n0,0,1e-6\n20,0.33,1e-6\n")
     text = (SCENARIOS / "dem_profile.toml").read_text().replace("profiles/dem_bagnold.csv", str(table))
@@ -243,7 +246,13 @@ def test_a_profile_table_of_two_rows_is_the_couette_flow_it_describes(tmp_path):
     for name in ("x_p05", "x_p50", "x_p95"):
         off = abs(getattr(two_rows, name) - getattr(couette, name)) / couette.sigma_moments
         assert off <= two_rows.distribution_error + couette.distribution_error, name
-    assert two_rows.distribution_error < 1e-3
+    assert two_rows.distribution_error < DISTRIBUTION_WARN_ERROR and two_rows.rtd_error < DISTRIBUTION_WARN_ERROR
+    assert not any("good only to" in note for note in two_rows.warnings)
+    # the two F errors (2.4e-7 and 6.2e-7 measured) move a time by their sum over E there, and E t
+    # is about 0.3 at these times (Bo = 0.9, a broad curve): ~3e-6 relative, inside 1e-5
+    for name in ("rtd_mean", "rtd_p05", "rtd_p50", "rtd_p95"):
+        off = abs(getattr(two_rows, name) / getattr(couette, name) - 1.0)
+        assert off < 1e-5, name
 
 
 def test_taylors_width_from_axial_diffusion_alone_is_not_called_impossible():

@@ -115,9 +115,10 @@ Measured in benchmarks/results/distribution.md (percentile errors in units of th
 * positions (``at``) on the power family whose estimate is above 1e-4 sd with these bases are
   found again on bases twice as fine (:data:`REFINED_SIZES`), which is what most of the cases
   above need (the numbers above are those of the default bases; the refined ones are in
-  benchmarks/results/distribution.md, section 1). Tables and the floored basis are not refined
-  (measured on scenarios/dem_profile.toml: degrees 5/6 instead of 3/4 bring the positions from
-  7e-7 to 1e-9 sd for 2.8 times the time, 13 s instead of 4.6).
+  benchmarks/results/distribution.md, section 1). A table refines to degrees 5/6 from 3/4
+  (:data:`TABLE_REFINED_DEGREES`), from the warning level on (:data:`TABLE_REFINE_ABOVE`:
+  measured on scenarios/dem_profile.toml, 5/6 bring the positions from 7e-7 to 1e-9 sd for 2.8
+  times the time), and the floored basis to elements of at most 1/4.
 The moments of the series agree with the Aris moments to 1e-8 wherever it is converged (the
 consistency of the two, cheap, is also folded into ``error``).
 
@@ -229,6 +230,19 @@ REFINE_ABOVE = 1e-4
 #: pipeline's warning level, model.DISTRIBUTION_WARN_ERROR) takes the graded flux-form basis.
 ROUGH_REFINE_ABOVE = 1e-6
 TABLE_DEGREES = {"uniform": (3, 4), "point": (7, 8)}
+#: The finer degrees of a table's basis (:attr:`Layer.finer`), taken by the positions where their
+#: estimate is above :data:`TABLE_REFINE_ABOVE` and by the arrivals where their basis check is
+#: above :data:`RTD_REFINE_ABOVE`. Measured on a two-row table (Couette flow with constant D, the
+#: test_pipeline scene, against its closed-form twin): positions 9.5e-5 sd stated (1.3e-6 off) ->
+#: 1.2e-7 stated (1e-7 off) for 0.2 s more; the arrivals' basis check 1.4e-4 -> 1.5e-7, F's stated
+#: error 2.4e-7, for 2.9 s more. On scenarios/dem_profile.toml (positions 7e-7, basis check
+#: 4.4e-7) nothing is refined.
+TABLE_REFINED_DEGREES = {"uniform": (5, 6), "point": (9, 10)}
+#: A table's positions refine from the pipeline's warning level on (model.DISTRIBUTION_WARN_ERROR),
+#: not from :data:`REFINE_ABOVE`: a table's basis has 12 macro elements whatever its rows, so the
+#: positions are a small part of its scene (scenarios/dem_profile.toml: 2 of 17 s, the rest the
+#: residence time), and the power family's cost argument does not hold.
+TABLE_REFINE_ABOVE = 1e-6
 #: Macro elements of a table's basis for the distribution (table_modes.element_edges): at most
 #: 1/12 wide, growing twice as fast from the ends as the moments' (grading 1, not 0.5). Measured on
 #: the bench_tables Bagnold table (800 and 60 rows, Pe = 6e3): 75 modes instead of 177 (5.6x
@@ -266,7 +280,8 @@ class Layer:
     uniform release or s0 in [0, 1]; ``finer`` None or a function giving the same layer on finer
     bases (the positions mode refines where its estimate is above :data:`REFINE_ABOVE`);
     ``basis_safety`` a factor on :data:`BASIS_SAFETY` for bases closer in size than those it was
-    measured on (:func:`_safety_scale`).
+    measured on (:func:`_safety_scale`); ``refine_above`` the positions' estimate above which
+    ``finer`` is taken (:data:`REFINE_ABOVE`; a table's :data:`TABLE_REFINE_ABOVE`).
     """
 
     model: MomentModel
@@ -278,6 +293,7 @@ class Layer:
     profile: object = None
     finer: object = field(default=None, compare=False, repr=False)
     basis_safety: float = 1.0
+    refine_above: float = REFINE_ABOVE
     #: None, or a function giving the same layer on the graded flux-form basis
     #: (:func:`_singular_point_layer`), taken where this one's variance is not positive
     #: (:func:`resolving_layer`)
@@ -560,8 +576,12 @@ def table_layer(s_nodes, w_nodes, Dt_left, Dt_right, release_s=None, degrees=Non
         return MomentModel.from_spectrum(spectrum, np.interp(spectrum.s, s_nodes, w_nodes), release_s)
 
     Dt_tail = float(max(np.max(Dt_left), np.max(Dt_right)))
+    # the default degrees can be refined (once, to TABLE_REFINED_DEGREES), as the power family's sizes
+    finer = (partial(table_layer, s_nodes, w_nodes, Dt_left, Dt_right, release_s, TABLE_REFINED_DEGREES[kind])
+             if check and degrees == TABLE_DEGREES[kind] else None)
     return Layer(model(degrees[0]), model(degrees[1]) if check else None, w_min=float(w_nodes.min()),
-                 w_max=float(w_nodes.max()), Dt_tail=Dt_tail, release_s=release_s)
+                 w_max=float(w_nodes.max()), Dt_tail=Dt_tail, release_s=release_s, finer=finer,
+                 basis_safety=_safety_scale(degrees, TABLE_DEGREES[kind]), refine_above=TABLE_REFINE_ABOVE)
 
 
 # ---------------------------------------------------------------------- modal transform
@@ -1739,7 +1759,7 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
         graded = on(layer.graded)
         if graded is not None and math.isfinite(graded.quantile_error):
             return graded
-    if automatic and at is not None and judged > REFINE_ABOVE and layer.finer is not None:
+    if automatic and at is not None and judged > layer.refine_above and layer.finer is not None:
         # the positions may be off where it shows (REFINE_ABOVE): mostly the depth basis (large Pe
         # before mixing, a release at one height), so the same on finer bases. Their series is taken
         # (a finer basis is the better one even where its estimate is not smaller: measured, a
