@@ -299,10 +299,14 @@ def working_on(what: str):
     if not (hasattr(stream, "isatty") and stream.isatty()):
         return contextlib.nullcontext()
     from rich.console import Console
-    from rich.markup import escape
+    from rich.live import Live
+    from rich.spinner import Spinner
+    from rich.text import Text
 
-    # transient: the line goes away when the work is done, before the command writes its answer
-    return Console(file=stream, emoji=False, highlight=False).status(escape(what))
+    # transient: the line goes away when the work is done, before the command writes its answer;
+    # no redirection of the streams (rich's status would send standard output's writes to the terminal)
+    return Live(Spinner("dots", Text(what)), console=Console(file=stream), transient=True, redirect_stdout=False,
+                redirect_stderr=False, refresh_per_second=12.5)
 
 
 # ---------------------------------------------------------------------- the one handler
