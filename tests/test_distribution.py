@@ -1525,3 +1525,20 @@ def test_a_failing_working_series_stops_the_check_grown_ahead(monkeypatch):
     assert ahead.stopped
     ahead.task.result(timeout=60)  # it ends (at most its current block) ...
     assert ahead.fine.values.size <= ahead.target + 1  # ... having grown no further than asked
+
+
+def test_the_kernel_is_not_taken_where_its_spread_is_off_the_exact_one():
+    # Savage–Dai alpha = 4.05 without a floor: the spectrum has no gap, and the basis's mu_1
+    # (1e-7) is a discretisation's artefact, so tau mu_1 = 1e-5 said "before mixing" where the
+    # bulk had mixed; the kernel's sd came out 18 times the exact one, stated good to 5e-4 (the
+    # positions 6 sd off). Its error now includes that gap, and the series is taken.
+    lay = dist.power_family_layer(4.05, 0.0, 1.0)
+    Pe, tau = 454.5, 44.0
+    kernel = dist.concentration(lay, Pe, tau, method="shear-kernel")
+    exact = float(lay.model.variance(np.array([tau]), Pe)[0])
+    assert kernel.error >= abs(math.sqrt(kernel.variance / exact) - 1.0) > 1.0
+    chosen = dist.concentration(lay, Pe, tau)
+    # (the series is far from converged here, its sharp surface front, and says so honestly)
+    assert chosen.method == "modal" and abs(chosen.variance / exact - 1.0) <= chosen.error < 0.1 < kernel.error
+    positions = dist.concentration(lay, Pe, tau, at=(0.05, 0.5, 0.95))
+    assert positions.method == "modal" and positions.quantile_error < 0.25

@@ -387,3 +387,20 @@ def test_a_variance_the_solver_cannot_resolve_leaves_the_moments_empty_and_says_
     assert found.sigma_moments is None and found.skewness is None
     assert any("the moments at the runout could not be computed (the solver's variance is not positive" in w
                for w in found.warnings)
+
+
+def test_a_scene_the_distribution_basis_does_not_carry_gets_no_positions_but_says_why():
+    """Savage–Dai alpha = 4.5 without a floor: the distribution's basis has lost its modes (its
+    spread at t_adv 14 m against the moments' 1.75 km). Its x_p05 was -9.5 km (warned at 6 sd) and
+    its arrivals 400 times too narrow (silent); now x_p05..x_p95 and rtd_* are empty with a note,
+    and x_mean is the moments' (exact)."""
+    scene = scenario_from_dict({"material": {"d": "10 cm", "chi": 0.04},
+                                "flow": {"h": "1 m", "mean_speed": "10 m/s", "length": "20 km",
+                                         "profile": {"shape": "power", "alpha": 4.5}},
+                                "diffusivity": {"model": "savage-dai"}})
+    result = estimate(scene)
+    assert result.sigma_moments == pytest.approx(1748.3, rel=1e-3)
+    assert result.x_mean == 20000.0
+    for name in ("x_p05", "x_p50", "x_p95", "rtd_mean", "rtd_sd", "rtd_p05", "rtd_p50", "rtd_p95"):
+        assert getattr(result, name) is None, name
+    assert any("the depth basis does not carry this scene" in w for w in result.warnings)

@@ -488,3 +488,21 @@ def test_a_tracer_that_stays_at_the_surface_is_plotted_and_its_rtd_refused_plain
     assert (tmp_path / "trap.png").stat().st_size > 0
     rtd = CliRunner().invoke(main, ["rtd", str(scene)], catch_exceptions=False)
     assert rtd.exit_code == 2 and "every arrival is at ℓ/v_surface = 1.556 s" in rtd.output
+
+
+def test_an_output_that_cannot_be_written_is_refused_before_the_figure(tmp_path, monkeypatch, scenarios_dir):
+    # a missing folder or a folder as the target was said only after the figure was computed
+    import granudisp.plotting as plotting
+
+    monkeypatch.setattr(plotting, "plot_scenario", lambda *a, **k: pytest.fail("computed before the check"))
+    (tmp_path / "folder").mkdir()
+    for target, words in ((tmp_path / "missing" / "l.png", "does not exist"), (tmp_path / "folder", "is a folder")):
+        result = invoke(scenarios_dir / "landslide.toml", "-o", target)
+        assert result.exit_code == 2 and words in result.output
+
+
+def test_points_without_rtd_is_refused(tmp_path, scenarios_dir):
+    # (it was silently ignored, while --rtd and --particles with `enhancement` are refused)
+    result = invoke(scenarios_dir / "landslide.toml", "-o", tmp_path / "l.png", "--points", "50")
+    assert result.exit_code == 2 and "--points" in result.output and "only applies with --rtd" in result.output
+    assert not (tmp_path / "l.png").exists()

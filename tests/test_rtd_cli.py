@@ -61,3 +61,43 @@ def test_without_a_runout_length_it_says_what_is_missing(tmp_path, scenarios_dir
     result = invoke(tmp_path / "s.toml")
     assert result.exit_code == 2
     assert "flow.length: not given" in result.stderr
+
+
+def _savage_dai_power(tmp_path, alpha):
+    path = tmp_path / f"alpha{alpha}.toml"
+    path.write_text(f'''name = "alpha {alpha}"
+[material]
+d = "10 cm"
+chi = 0.04
+[flow]
+h = "1 m"
+mean_speed = "10 m/s"
+length = "20 km"
+[flow.profile]
+shape = "power"
+alpha = {alpha}
+[diffusivity]
+model = "savage-dai"
+''')
+    return path
+
+
+def test_an_infinite_dispersivity_has_no_bodenstein_number_and_no_crash(tmp_path):
+    # alpha = 4.05 without a floor: 𝒟 is infinite, the curve exists (its basis carries the scene:
+    # its spread at t_adv is the moments' to 1e-7). It was an internal error (float(None), exit 3).
+    path = _savage_dai_power(tmp_path, 4.05)
+    table = invoke(path)
+    assert table.exit_code == 0, table.output
+    assert "not defined" in next(line for line in table.stdout.splitlines() if "Bodenstein" in line)
+    data = json.loads(invoke(path, "--format", "json").stdout)
+    assert data["summary"]["bodenstein"]["value"] is None
+    # broad, as sigma_x / v_mean says (~170 s): not the 0.44 s of a basis that lost its modes
+    assert 100.0 < data["summary"]["sd"]["value"] < 250.0
+
+
+def test_a_basis_that_does_not_carry_the_scene_is_refused_in_one_line(tmp_path):
+    # alpha = 4.5: the Jacobi basis keeps 2 of its 25 functions (the flux form needs the integral
+    # of V^2/D, infinite for alpha >= 4); its curve was 400 times too narrow, stated good to 5e-4
+    result = invoke(_savage_dai_power(tmp_path, 4.5))
+    assert result.exit_code == 2
+    assert result.stderr.count("\n") == 1 and "the depth basis does not carry this scene" in result.stderr

@@ -218,6 +218,25 @@ def test_file_used_as_a_folder(tmp_path):
             pass
 
 
+def test_the_early_check_says_what_the_write_would_say(tmp_path, monkeypatch):
+    # check_target, which commands call before their work (a plot computes for seconds), refuses a
+    # missing folder, a file used as a folder and a folder as the target in open_output's words
+    from granudisp.safeio import check_target
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "plain").write_text("")
+    (tmp_path / "folder").mkdir()
+    for target in ("x/out.csv", "plain/out.csv", "folder"):
+        with pytest.raises(OutputError) as early:
+            check_target(target)
+        with pytest.raises(OutputError) as late:
+            with open_output(target):
+                pass
+        assert str(early.value) == str(late.value), target
+    check_target("new.csv")  # a new name in an existing folder passes
+    assert not (tmp_path / "new.csv").exists()
+
+
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
 def test_read_only_folder(tmp_path):
     folder = tmp_path / "ro"

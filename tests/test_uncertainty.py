@@ -350,6 +350,11 @@ def test_cli_csv_layout():
     assert sum(shares) == pytest.approx(1.0, abs=1e-12) and all(r[3] == r[4] == "" for r in rows[7:])
     again = invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "2000", "--seed", "1", "--format", "csv")
     assert again.stdout == result.stdout
+    # the CSV has no place for the warnings: they go to standard error, one line each, as the JSON's
+    data = json.loads(invoke("estimate", str(UNCERTAIN_LANDSLIDE), "--samples", "2000", "--seed", "1",
+                             "--format", "json").stdout)[0]
+    assert data["warnings"] and result.stderr.splitlines() == [
+        f"warning: {UNCERTAIN_LANDSLIDE}: {w}" for w in data["warnings"]]
 
 
 def test_cli_json_and_table():
@@ -527,3 +532,18 @@ def test_the_impossible_widths_on_a_peaked_table_write_its_reach_as_v_max_minus_
     result = run_uncertainty(uncertain_scenario_from_dict(data), 40, seed=1, position_samples=0)
     (warning,) = [w for w in result.warnings if "exceeds what the flow can reach" in w]
     assert "(√(((v_max − v_min)·t_adv/2)² + 2D̄·t_adv))" in warning
+
+
+def test_positions_a_sample_cannot_carry_stay_out_of_the_bands():
+    # alpha from 2.5 to 4.5 without a floor: for alpha >~ 4.2 the distribution's basis does not
+    # carry the scene, and x_p05 came out near -10 km for a 20 km runout (the bed travels 0) with
+    # stated errors of 5e-18 .. 2e-3. Now such samples count as not computed and say so.
+    scene = uncertain_scenario_from_dict({
+        "material": {"d": "10 cm", "chi": 0.04},
+        "flow": {"h": "1 m", "mean_speed": "10 m/s", "length": "20 km",
+                 "profile": {"shape": "power", "alpha": {"dist": "uniform", "low": 2.5, "high": 4.5}}},
+        "diffusivity": {"model": "savage-dai"}})
+    result = run_uncertainty(scene, 200, 5, position_samples=20)
+    band = {b.name: b for b in result.bands}
+    assert 15000.0 < band["x_p05"].p05 < band["x_p05"].median < 20000.0
+    assert any("could not be computed to 0.25 or better" in w for w in result.warnings)

@@ -249,8 +249,8 @@ class _GuardedFile:
 # ------------------------------------------------------------------------------ writing
 def check_target(target, inputs=()) -> None:
     """Refuse, before anything is written, an output path that cannot be what was meant: empty
-    (``-o ''``), ending in ``/`` without being a folder (``-o new.csv/``), or the same file as one
-    of ``inputs`` (the command's input paths; ``-`` and non-paths are skipped). ``target``
+    (``-o ''``), ending in ``/`` without being a folder (``-o new.csv/``), a folder, in a folder
+    that does not exist or is no folder, or the same file as one of ``inputs`` (the command's input paths; ``-`` and non-paths are skipped). ``target``
     ``"-"`` or None (standard output) passes. Raises :class:`OutputError`."""
     if target is None or (isinstance(target, str) and target == "-"):
         return
@@ -264,7 +264,15 @@ def check_target(target, inputs=()) -> None:
     try:
         info = os.stat(shown)
     except OSError:
-        return  # a new name is no input; open_output says what else is wrong
+        # a new name is no input; a folder that is missing or no folder is said now, before the
+        # command's work (a plot computed for seconds first), as open_output says it after
+        folder = os.path.dirname(shown)
+        if folder and not os.path.isdir(folder):
+            what = "No such file or directory" if not os.path.lexists(folder) else "Not a directory"
+            raise OutputError(shown, f"cannot write: {what}{_folder_problem(folder)}") from None
+        return  # open_output says what else is wrong
+    if stat.S_ISDIR(info.st_mode):
+        raise OutputError(shown, "cannot write: is a folder (expected a file name)")
     if not stat.S_ISREG(info.st_mode):
         return  # a device or FIFO is written through, nothing replaced
     for given in inputs:

@@ -438,8 +438,41 @@ def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
             out.add_note([i], f"the distribution at the runout could not be computed ({TOO_EXTREME}): x_mean, "
                               "x_p05..x_p95 and rtd_* are empty")
             continue
+        off = layer_disagreement(layer, Pe, tau, hi, out.sigma_moments[i])
+        if off > LAYER_AGREEMENT:  # (the moments ran: x_mean is theirs, exact)
+            shift = out.mean_shift_moments[i]
+            out.x_mean[i] = float(out.length[i]) + (float(shift) if np.isfinite(shift) else 0.0)
+            out.add_note([i], f"the distribution at the runout and the residence-time curve could not be computed "
+                              f"({_DOES_NOT_CARRY.format(off=off)}): x_p05..x_p95 and rtd_* are empty")
+            continue
         _fill_positions(out, i, layer, Pe, tau, hi, warn_error)
         _fill_residence_time(out, i, layer, Pe, hi, D0, warn_error)
+
+
+#: The distribution's depth basis must reproduce the moments' spread at t_adv: where its exact
+#: variance is farther than this (relative, in sigma) from sigma_moments, which the moments'
+#: own solvers give, it cannot carry the scene, and the positions and the residence time are not
+#: computed. Found: Savage–Dai alpha = 4.5 without a floor, whose Jacobi basis keeps 2 of its 25
+#: functions (its flux form needs the integral of V^2/D, infinite for alpha >= 4): sigma 14 m
+#: against the moments' 1.75 km, and a residence time 400 times too narrow, stated good to 5e-4.
+#: Elsewhere the two agree to 1e-5 or better (a release at one height on its graded basis), to
+#: 1e-7 for alpha = 4.0 .. 4.1; at 4.2 they are 7e-2 apart.
+LAYER_AGREEMENT = 1e-2
+_DOES_NOT_CARRY = ("the depth basis does not carry this scene: its spread at t_adv is {off:.1g} (relative) "
+                   "off the moments' σ(t_adv)")
+
+
+def layer_disagreement(layer, Pe: float, tau: float, h: float, sigma: float) -> float:
+    """How far (relative) the distribution layer's exact spread at ``tau`` is from the moments'
+    ``sigma`` [m] (0 where the moments did not run, or where the layer's variance is not positive:
+    the distribution then says so itself)."""
+    if not (np.isfinite(sigma) and sigma > 0.0):
+        return 0.0
+    with np.errstate(invalid="ignore", over="ignore"):
+        variance = float(layer.model.variance(np.array([tau]), Pe)[0])
+    if not variance > 0.0:
+        return 0.0
+    return abs(h * math.sqrt(variance) / sigma - 1.0)
 
 
 def _dimensionless(t_advection, D0, h, v_mean):
@@ -663,7 +696,8 @@ def scene_layer(scene, result):
     """The distribution layer of one estimated scene and its dimensionless runout:
     ``(layer, Pe, tau_adv, X_L)`` with ``tau_adv = t_adv D0/h^2`` and ``X_L = length/h``.
     Raises ValueError without a runout length, and where the tracer stays at the surface
-    (:func:`stays_at_surface`: a point, no curve to draw)."""
+    (:func:`stays_at_surface`: a point, no curve to draw), or where the layer does not carry the
+    scene (:data:`LAYER_AGREEMENT`)."""
     if result.length is None or result.t_advection is None:
         raise ValueError("no runout length (flow.length)")
     shape, s0 = scene_shape(scene, result), release_s(scene.release_z, result.h)
@@ -679,6 +713,10 @@ def scene_layer(scene, result):
         raise ValueError("the inputs are too extreme for the distribution at the runout (t_adv D0/h^2, v_mean h/D0 "
                          "or length/h is not a finite positive number)")
     layer = distribution_layer(shape, s0)
+    sigma = np.nan if result.sigma_moments is None else float(result.sigma_moments)
+    off = layer_disagreement(layer, Pe, tau, result.h, sigma)
+    if off > LAYER_AGREEMENT:
+        raise ValueError(_DOES_NOT_CARRY.format(off=off))
     return layer, Pe, tau, float(X_L)
 
 

@@ -65,6 +65,15 @@ POSITION_SAMPLES = defaults.POSITION_SAMPLES
 #: 1e-3 of the patch length, far inside the sampling error of the band edges from 200 samples
 #: (several per cent). Measured: at Pe = 9e5 before mixing 1.8 s a sample at 1e-3, 5.6 s at 1e-4.
 POSITION_TOL = 1e-3
+#: A subsampled sample's positions enter the bands only where its distribution is good to this
+#: (its CDF error, or its spread against the moments' sigma where larger, relative); others count
+#: as not computed, and the bands are over the rest. Found: surface releases before mixing whose
+#: series had not converged (stated good to 3e6 of the mass) put positions 0.7 m apart into the
+#: bands of samples whose whole spread was 4e-8 m; Savage–Dai alpha >= 4 put x_p05 at -10 km for
+#: a 20 km runout. A quarter, not less: alpha = 3.5 .. 4.1 is good to 0.01 .. 0.11 (warned), near
+#: half of a range alpha = 2.5 .. 4.5, and leaving those out would bias the bands more than their
+#: error moves them.
+POSITION_USABLE = 0.25
 #: z of a two-sided 95 % interval (the sampling error of the subsampled band edges).
 Z95 = 1.959963984540054
 #: Regime shares, in CSV order; ``invalid`` counts samples outside the valid range.
@@ -253,8 +262,9 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
     warnings = list(_warnings(uncertain, columns, out, valid, samples, reasons))
     for name, count in undefined.items():
         if name in SUBSAMPLED:
-            warnings.append(f"{meta[name]['label']} ({name}) could not be computed for {count} of the "
-                            f"{subsample.size} subsampled samples; its band is over the others.")
+            warnings.append(f"{meta[name]['label']} ({name}) could not be computed to {POSITION_USABLE:g} or "
+                            f"better for {count} of the {subsample.size} subsampled samples; its band is over the "
+                            "others.")
             continue
         warnings.append(f"{meta[name]['label']} ({name}) is not defined for {count} valid samples "
                         f"({_percent(count, samples)}); its band is over the others.")
@@ -275,8 +285,8 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
                         f"{subsample.size} of the {n_valid} valid samples (the distribution costs up to ~1 s a "
                         "sample); the table gives the approximate 95 % interval of each band edge.")
         if worst > 1e-3:
-            warnings.append(f"The distribution of some subsampled samples is good only to about {worst:.1g} of the "
-                            "mass; read x_p05 and x_p95 to that accuracy.")
+            warnings.append(f"The distribution of some subsampled samples is good only to about {worst:.1g} (of the "
+                            "mass, or its spread against σ(t_adv)); read x_p05 and x_p95 to that accuracy.")
     sobol = _sobol(uncertain, samples, seed, method, taylor_ratio, marginal_ratio, warnings)
     draws = {"inputs": inputs, "outputs": out, "valid": valid, "positions": positions, "subsample": subsample}
     return UncertaintyResult(
@@ -441,11 +451,19 @@ def runout_positions(out, columns, chosen):
             continue
         try:
             layer = transverse.distribution_layer(shapes[int(i)], s0)
-            found = concentration(layer, float(out.Pe[i]), float(out.t_advection[i]) * D0 / hi**2, tol=POSITION_TOL)
+            tau, sigma = float(out.t_advection[i]) * D0 / hi**2, float(out.sigma_moments[i])
+            if transverse.layer_disagreement(layer, float(out.Pe[i]), tau, hi, sigma) > transverse.LAYER_AGREEMENT:
+                continue  # the basis does not carry this sample (as the engine says of a scene): undefined
+            found = concentration(layer, float(out.Pe[i]), tau, tol=POSITION_TOL)
             x05, x95 = found.quantile([LOW_Q, HIGH_Q])
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             continue  # counted as undefined in the subsample
-        worst = max(worst, found.error)
+        # the series' (or the kernel's) spread against the moments', as the engine checks a scene's
+        # (transverse._fill_positions): a cheap, independent check of the whole distribution
+        spread = abs(hi * math.sqrt(max(found.variance, 0.0)) / sigma - 1.0) if np.isfinite(sigma) and sigma > 0 else 0.0
+        if not max(found.error, spread) <= POSITION_USABLE:
+            continue  # not good enough to enter a band: counted as not computed
+        worst = max(worst, found.error, spread)
         positions["x_p05"][i] = float(out.length[i]) + hi * x05
         positions["x_p95"][i] = float(out.length[i]) + hi * x95
     return positions, worst

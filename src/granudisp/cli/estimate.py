@@ -136,7 +136,11 @@ def _estimate_samples(scenarios, fmt, output, method, check, samples, seed, tayl
             with console_for(output, inputs) as console:
                 for result in results:
                     uncertainty.print_table(result, console)
+        elif fmt == "csv":
+            write_text(output, uncertainty.csv_text(results[0]), inputs)
+            # the CSV has one row per quantity and no place for them (JSON and the table carry them)
+            for warning in results[0].warnings:
+                click.echo(f"warning: {results[0].source}: {warning}", err=True)
         else:
-            write_text(output, uncertainty.csv_text(results[0]) if fmt == "csv" else uncertainty.json_text(results),
-                       inputs)
+            write_text(output, uncertainty.json_text(results), inputs)
     return status

@@ -7,6 +7,9 @@ import click
 from .. import defaults
 from .options import CommandError, library_errors, method_option, working_on
 
+#: Times drawn for --rtd by default.
+RTD_POINTS = 400
+
 
 @click.command()
 @click.argument("target", type=str)
@@ -23,8 +26,8 @@ from .options import CommandError, library_errors, method_option, working_on
               help="Draw the residence-time curve at the runout station instead: E(t), the net tracer flux "
                    "through x = length over time (unit area), and F(t) on a second axis, with the mean and the "
                    "5/50/95 % times marked (seconds).")
-@click.option("--points", type=click.IntRange(min=10, max=100_000), default=400, show_default=True,
-              help="Times drawn for --rtd.")
+@click.option("--points", type=click.IntRange(min=10, max=100_000), default=None,
+              help=f"Times drawn for --rtd (default {RTD_POINTS}).")
 def plot(target, output, dpi, method, particles, seed, rtd, points):
     """Draw TARGET: `enhancement` (the paper's Fig. 2) or a SCENARIO file (profiles and runout).
 
@@ -41,7 +44,12 @@ def plot(target, output, dpi, method, particles, seed, rtd, points):
     Needs matplotlib: pip install 'granudisp[plot]'.
     """
     from ..plotting import PlotError, plot_enhancement, plot_scenario
+    from ..safeio import check_target
 
+    check_target(output, [target])  # before the figure is computed (seconds): a missing folder, a folder
+    if points is not None and not rtd:
+        raise click.BadParameter("only applies with --rtd", param_hint="--points")
+    points = RTD_POINTS if points is None else points
     try:
         if target == "enhancement":
             for flag, given in (("--particles", particles), ("--rtd", rtd)):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import click
 
 from .options import CommandError, collector_paused, console_for, library_errors, method_option, output_option, \
@@ -75,7 +77,8 @@ def rtd(scenario, fmt, output, points, method):
     scale = result.h**2 / result.D0
     summary = {"mean": curve.mean * scale, "sd": curve.sd * scale, "p05": curve.p05 * scale,
                "p50": curve.p50 * scale, "p95": curve.p95 * scale, "t_advection": result.t_advection,
-               "bodenstein": result.bodenstein, "tanks": curve.tanks, "error": curve.error}
+               "bodenstein": math.inf if result.bodenstein is None else result.bodenstein,  # (None: 𝒟 infinite)
+               "tanks": curve.tanks, "error": curve.error}
     warnings = _warnings(result, curve)
     if fmt == "csv":
         write_text(output, _curve_csv(t, E, F), inputs)
@@ -134,6 +137,9 @@ def _print(result, summary, warnings, output, inputs=()) -> None:
     table.add_column("value", justify="right")
     for name, (label, unit) in SUMMARY.items():
         value = float(summary[name])
+        if not math.isfinite(value):  # the Bodenstein number where 𝒟 is infinite (the warnings say why)
+            table.add_row(label, "not defined")
+            continue
         table.add_row(label, readable(value, unit) if unit else (f"{value:.1g}" if name == "error" else f"{value:.4g}"))
     with console_for(output, inputs, highlight=False) as console:
         console.print(table)

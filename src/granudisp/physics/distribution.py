@@ -1687,10 +1687,26 @@ def _kernel(layer: Layer, Pe: float, tau: float, points: int):
     d = mean_s - mean
     variance = np.sum(wts * (d * d + sd_s**2))
     third = np.sum(wts * (d**3 + 3.0 * sd_s**2 * d))
-    error = KERNEL_ERROR_FACTOR * tau * layer.mu1
+    error = max(KERNEL_ERROR_FACTOR * tau * layer.mu1, _kernel_spread_gap(layer, Pe, tau, variance))
     return Distribution(tau=float(tau), Pe=float(Pe), X=X, density=density, cdf=F, method="shear-kernel", terms=0,
                         error=float(error), mean=float(mean), variance=float(variance), third=float(third),
                         _cdf=evaluate)
+
+
+def _kernel_spread_gap(layer: Layer, Pe: float, tau: float, variance: float) -> float:
+    """How far (relative) the kernel's standard deviation is from the layer's exact one: the
+    kernel's error is at least this. Its stated ``50 tau mu_1`` assumes that mu_1 sets how far
+    the tracer has moved across the depth, which a gapless spectrum breaks (Savage–Dai alpha > 3
+    without a floor, where the basis's mu_1 is a discretisation's artefact, 1e-7 at alpha = 4):
+    there the bulk had mixed and the kernel's positions were 6 standard deviations off, stated
+    good to 5e-4. Where the kernel holds this is well below its stated error (0.001 .. 6 tau mu_1
+    measured over alpha = 1 .. 2.5, tau mu_1 = 1e-5 .. 1e-2, Pe = 1e2 .. 1e4), but above it for
+    alpha = 0.5 at tau mu_1 = 1e-5 (7e-3, where D diverges at the surface)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        exact = float(layer.model.variance(np.array([tau]), Pe)[0])
+    if not (exact > 0.0 and variance > 0.0):
+        return math.inf
+    return abs(math.sqrt(variance / exact) - 1.0)
 
 
 def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: float | None = None,
@@ -1728,7 +1744,12 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     if method == "shear-kernel":
         if not kernel_possible:
             raise ValueError("the short-time kernel needs a power-family layer and a uniform release")
-        return _with_kernel_error(_kernel(layer, Pe, tau, points), at, layer)
+        kernel = _with_kernel_error(_kernel(layer, Pe, tau, points), at, layer)
+        if not (automatic and kernel.error > KERNEL_ERROR_FACTOR * tau * layer.mu1):
+            return kernel
+        # the kernel's spread is off the exact one (_kernel_spread_gap): the series, where better
+        series = _modal(layer, Pe, tau, points, tol, True, None)
+        return series if series.error < kernel.error else kernel
     # at small times the basis itself may be too coarse for the oscillations across the depth,
     # which the truncation estimate cannot see: compare with the check basis there
     check = check or tau * layer.mu1 < CHECK_BELOW
