@@ -266,6 +266,10 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
                             f"better for {count} of the {subsample.size} subsampled samples; its band is over the "
                             "others.")
             continue
+        if name == "sigma_moments" and moments_subsampled:  # (computed on the subsample only)
+            warnings.append(f"{meta[name]['label']} ({name}) is not defined for {count} of the {subsample.size} "
+                            "subsampled samples; its band is over the others.")
+            continue
         warnings.append(f"{meta[name]['label']} ({name}) is not defined for {count} valid samples "
                         f"({_percent(count, samples)}); its band is over the others.")
     if impossible:
