@@ -404,3 +404,18 @@ def test_a_scene_the_distribution_basis_does_not_carry_gets_no_positions_but_say
     for name in ("x_p05", "x_p50", "x_p95", "rtd_mean", "rtd_sd", "rtd_p05", "rtd_p50", "rtd_p95"):
         assert getattr(result, name) is None, name
     assert any("the depth basis does not carry this scene" in w for w in result.warnings)
+
+
+def test_the_basis_is_judged_only_by_moments_that_are_good():
+    # a surface release before mixing whose moments say they are good only to 3e7 (sigma 4e-8 m)
+    # blanked its positions as "not carried" by the basis; moments not good to 1e-3 judge nothing
+    from granudisp import transverse
+    from granudisp.physics import distribution
+
+    layer = distribution.power_family_layer(1.5, 0.0, 1.0)
+    tau, Pe, h = 0.1 / layer.mu1, 100.0, 0.01
+    sigma = h * math.sqrt(float(layer.model.variance(np.array([tau]), Pe)[0]))
+    assert transverse.layer_disagreement(layer, Pe, tau, h, sigma, 1e-9) < 1e-12
+    assert transverse.layer_disagreement(layer, Pe, tau, h, 1e-3 * sigma, 1e-9) > 100.0
+    assert transverse.layer_disagreement(layer, Pe, tau, h, 1e-3 * sigma, 3e7) == 0.0
+    assert transverse.layer_disagreement(layer, Pe, tau, h, math.nan, 0.0) == 0.0

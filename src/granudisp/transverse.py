@@ -438,7 +438,7 @@ def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
             out.add_note([i], f"the distribution at the runout could not be computed ({TOO_EXTREME}): x_mean, "
                               "x_p05..x_p95 and rtd_* are empty")
             continue
-        off = layer_disagreement(layer, Pe, tau, hi, out.sigma_moments[i])
+        off = layer_disagreement(layer, Pe, tau, hi, out.sigma_moments[i], out.moment_error[i])
         if off > LAYER_AGREEMENT:  # (the moments ran: x_mean is theirs, exact)
             shift = out.mean_shift_moments[i]
             out.x_mean[i] = float(out.length[i]) + (float(shift) if np.isfinite(shift) else 0.0)
@@ -462,11 +462,13 @@ _DOES_NOT_CARRY = ("the depth basis does not carry this scene: its spread at t_a
                    "off the moments' σ(t_adv)")
 
 
-def layer_disagreement(layer, Pe: float, tau: float, h: float, sigma: float) -> float:
+def layer_disagreement(layer, Pe: float, tau: float, h: float, sigma: float, sigma_error: float) -> float:
     """How far (relative) the distribution layer's exact spread at ``tau`` is from the moments'
-    ``sigma`` [m] (0 where the moments did not run, or where the layer's variance is not positive:
-    the distribution then says so itself)."""
-    if not (np.isfinite(sigma) and sigma > 0.0):
+    ``sigma`` [m] stated good to ``sigma_error`` (relative); 0 where the moments did not run or are
+    not good to a tenth of :data:`LAYER_AGREEMENT` (a surface release before mixing whose moments
+    say 3e7: the check would judge the layer by them), or where the layer's variance is not
+    positive (the distribution then says so itself)."""
+    if not (np.isfinite(sigma) and sigma > 0.0 and sigma_error <= 0.1 * LAYER_AGREEMENT):
         return 0.0
     with np.errstate(invalid="ignore", over="ignore"):
         variance = float(layer.model.variance(np.array([tau]), Pe)[0])
@@ -714,7 +716,8 @@ def scene_layer(scene, result):
                          "or length/h is not a finite positive number)")
     layer = distribution_layer(shape, s0)
     sigma = np.nan if result.sigma_moments is None else float(result.sigma_moments)
-    off = layer_disagreement(layer, Pe, tau, result.h, sigma)
+    sigma_error = np.nan if result.moment_error is None else float(result.moment_error)
+    off = layer_disagreement(layer, Pe, tau, result.h, sigma, sigma_error)
     if off > LAYER_AGREEMENT:
         raise ValueError(_DOES_NOT_CARRY.format(off=off))
     return layer, Pe, tau, float(X_L)

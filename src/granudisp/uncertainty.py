@@ -456,7 +456,8 @@ def runout_positions(out, columns, chosen):
         try:
             layer = transverse.distribution_layer(shapes[int(i)], s0)
             tau, sigma = float(out.t_advection[i]) * D0 / hi**2, float(out.sigma_moments[i])
-            if transverse.layer_disagreement(layer, float(out.Pe[i]), tau, hi, sigma) > transverse.LAYER_AGREEMENT:
+            if transverse.layer_disagreement(layer, float(out.Pe[i]), tau, hi, sigma,
+                                             float(out.moment_error[i])) > transverse.LAYER_AGREEMENT:
                 continue  # the basis does not carry this sample (as the engine says of a scene): undefined
             found = concentration(layer, float(out.Pe[i]), tau, tol=POSITION_TOL)
             x05, x95 = found.quantile([LOW_Q, HIGH_Q])
