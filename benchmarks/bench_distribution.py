@@ -160,7 +160,8 @@ def section_cost(lines):
                  "by kind of scene (wall time as above; 'accurate' is the actual error against a converged "
                  "reference, CDF error < 1e-9: a row whose reference has not converged, or that the short-time "
                  "kernel answered, is not counted as accurate):\n")
-    lines.append("| scenes | count | median wall ms | max wall ms | within 50 ms | accurate to 1e-6 of the patch | both |")
+    lines.append("| scenes | count | median wall ms | max wall ms | within 50 ms | accurate to 1e-6 of the patch "
+                 "| both |")
     lines.append("|---|---|---|---|---|---|---|")
     for name in dict.fromkeys(c for c, _, _ in target):
         wall = np.array([w for c, w, _ in target if c == name])

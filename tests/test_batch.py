@@ -456,12 +456,13 @@ def test_every_unreadable_cell_of_a_row_is_listed(tmp_path):
     result, rows = run(tmp_path, LANDSLIDE, text)
     assert result.exit_code == 1
     assert rows[0]["error"] == "; ".join([
-        "flow.h: '3e' ends in an exponent without its digits (expected a length, e.g. \"1 m\"; an exponent is "
+        "flow.h: '3e' has an exponent without its digits (expected a length, e.g. \"1 m\"; an exponent is "
         "written 3e2 for 300)",
         "flow.mean_speed: '2 kg' has dimension [mass] (expected a speed, e.g. \"10 m/s\")",
         "flow.release: '9 s' has dimension [time] (expected a length, e.g. \"1 m\"); or one of \"uniform\", "
         "\"surface\", \"bed\""])
-    assert rows[1]["error"] == "flow.mean_speed: '2 furlongs' has dimension [length] (expected a speed, e.g. \"10 m/s\")"
+    assert rows[1]["error"] == ("flow.mean_speed: '2 furlongs' has dimension [length] (expected a speed, "
+                                "e.g. \"10 m/s\")")
 
 
 def test_incline_outside_the_steady_range_and_unknown_model(tmp_path):

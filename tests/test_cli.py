@@ -193,24 +193,30 @@ def test_a_spinner_on_a_terminal_and_nothing_on_a_pipe(command):
     import os
 
     args = [sys.executable, "-m", "granudisp", *command, str(SCENARIOS / "lab_chute.toml"), "--format", "csv"]
+    import threading
+
     leader, follower = pty.openpty()
-    try:
-        run = subprocess.run(args, stdout=subprocess.PIPE, stderr=follower, timeout=300)
-        os.close(follower)
-        follower = None
-        seen = b""
+    chunks = []
+
+    def drain():  # read as the child writes, so that a full terminal buffer never blocks it
         while True:
             try:
                 chunk = os.read(leader, 65536)
             except OSError:  # the terminal's other end is closed: all read
-                break
+                return
             if not chunk:
-                break
-            seen += chunk
+                return
+            chunks.append(chunk)
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+    try:
+        run = subprocess.run(args, stdout=subprocess.PIPE, stderr=follower, timeout=300)
     finally:
-        if follower is not None:
-            os.close(follower)
+        os.close(follower)
+        reader.join(timeout=30)
         os.close(leader)
+    seen = b"".join(chunks)
     assert run.returncode == 0
     assert b"lab_chute.toml" in seen and b"\x1b[2K" in seen  # the spinner's line, cleared
     assert b"\x1b" not in run.stdout and b"lab_chute" not in run.stdout.split(b"\n")[0]

@@ -1,7 +1,8 @@
-import math
 """The pipeline: the same arithmetic for one scene and for columns of many, and its warnings."""
 
 import copy
+import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -406,16 +407,28 @@ def test_a_scene_the_distribution_basis_does_not_carry_gets_no_positions_but_say
     assert any("the depth basis does not carry this scene" in w for w in result.warnings)
 
 
+def test_the_basis_judged_is_the_one_the_answer_stands_on():
+    """A release at one height leaves its default (Jacobi) basis for the graded one early; judging
+    the default basis against the moments blanked the lab chute released at the surface over
+    0.1 m (22 % "off", where the graded basis it runs on is 3e-6 from the moments): its positions
+    and arrivals are there, and the bases they stand on agree with the moments."""
+    text = (SCENARIOS / "lab_chute.toml").read_text()
+    text = text.replace('length = "10 m"', 'length = "0.1 m"\nrelease = "surface"')
+    result = estimate(scenario_from_dict(tomllib.loads(text)))
+    assert result.x_p05 is not None and result.x_p95 is not None and result.rtd_p50 is not None
+    assert not any("does not carry" in w for w in result.warnings)
+
+
 def test_the_basis_is_judged_only_by_moments_that_are_good():
     # a surface release before mixing whose moments say they are good only to 3e7 (sigma 4e-8 m)
-    # blanked its positions as "not carried" by the basis; moments not good to 1e-3 judge nothing
+    # would judge its basis by them; moments not good to 1e-3 judge nothing
     from granudisp import transverse
-    from granudisp.physics import distribution
 
-    layer = distribution.power_family_layer(1.5, 0.0, 1.0)
-    tau, Pe, h = 0.1 / layer.mu1, 100.0, 0.01
-    sigma = h * math.sqrt(float(layer.model.variance(np.array([tau]), Pe)[0]))
-    assert transverse.layer_disagreement(layer, Pe, tau, h, sigma, 1e-9) < 1e-12
-    assert transverse.layer_disagreement(layer, Pe, tau, h, 1e-3 * sigma, 1e-9) > 100.0
-    assert transverse.layer_disagreement(layer, Pe, tau, h, 1e-3 * sigma, 3e7) == 0.0
-    assert transverse.layer_disagreement(layer, Pe, tau, h, math.nan, 0.0) == 0.0
+    h, variance = 0.01, 4.0
+    sigma = h * math.sqrt(variance)
+    assert transverse.basis_disagreement(h, variance, sigma, 1e-9) == 0.0
+    assert transverse.basis_disagreement(h, variance, 1e-3 * sigma, 1e-9) == pytest.approx(999.0)
+    assert transverse.basis_disagreement(h, variance, 1e-3 * sigma, 3e7) == 0.0
+    assert transverse.basis_disagreement(h, math.nan, sigma, 0.0) == 0.0  # not known: not judged
+    assert transverse.basis_disagreement(h, -1.0, sigma, 0.0) == 1.0  # not positive: carries nothing
+    assert transverse.spread_gap(h, variance, math.nan) == 0.0

@@ -546,4 +546,4 @@ def test_positions_a_sample_cannot_carry_stay_out_of_the_bands():
     result = run_uncertainty(scene, 200, 5, position_samples=20)
     band = {b.name: b for b in result.bands}
     assert 15000.0 < band["x_p05"].p05 < band["x_p05"].median < 20000.0
-    assert any("could not be computed to 0.25 or better" in w for w in result.warnings)
+    assert any("or not to 0.25 or better" in w for w in result.warnings)

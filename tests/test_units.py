@@ -182,9 +182,9 @@ REFUSED = [  # text, dimension, kind, message (exact)
      "'3 m/s' has dimension [length] / [time], that of a speed (expected a length, e.g. \"1 m\")"),
     # an exponent left without its digits is said so, not read as 3 elementary charges
     ("3e", LENGTH, "syntax",
-     "'3e' ends in an exponent without its digits (expected a length, e.g. \"1 m\"; an exponent is written 3e2 for 300)"),
+     "'3e' has an exponent without its digits (expected a length, e.g. \"1 m\"; an exponent is written 3e2 for 300)"),
     ("-2.5E m", LENGTH, "syntax",
-     "'-2.5E m' ends in an exponent without its digits (expected a length, e.g. \"1 m\"; an exponent is written 3e2 "
+     "'-2.5E m' has an exponent without its digits (expected a length, e.g. \"1 m\"; an exponent is written 3e2 "
      "for 300)"),
     ("28 percent", ANGLE, "dimension", "'28 percent' is not an angle (expected an angle, e.g. \"28 deg\")"),
     ("28 dimensionless", ANGLE, "dimension",

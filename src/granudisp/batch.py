@@ -250,16 +250,13 @@ class _Given(dict):
 
 
 class _RowVerdicts:
-    """The rows' errors: a row keeps the first message that judged it ("" for a good row), or
-    the problems of all its unreadable cells (:meth:`fail_cell`)."""
+    """The rows' errors ("" for a good row): the problems of all a row's unreadable cells
+    (:meth:`fail_cell`), else the first message that judged it (:meth:`fail`). The value rules
+    list a row's several problems likewise (:class:`~granudisp.checks._Rows`)."""
 
     def __init__(self, errors: np.ndarray):
         self.errors, self.bad = errors, errors != ""
         self.by_cells = np.zeros(self.bad.shape, dtype=bool)
-
-    def fail_one(self, i: int, message: str) -> None:
-        if not self.bad[i]:
-            self.errors[i], self.bad[i] = message, True
 
     def fail_cell(self, i: int, message: str) -> None:
         """A cell's problem, listed after those of the row's other cells (one line each, as
@@ -280,7 +277,8 @@ class _RowVerdicts:
 
 def _read_cells(cells, header, parsers, numeric, targets, verdict: _RowVerdicts) -> _Given:
     """Non-empty cells into the numeric columns (through their unit parsers) and the text
-    columns ``targets``; a cell's unit error is its row's error. Returns where each was given."""
+    columns ``targets``; each unreadable cell's problem is listed in its row's error. Returns
+    where each was given."""
     given = _Given(len(cells[0]) if cells else 0)
     for column, array in zip(header, cells):
         if column.is_number:

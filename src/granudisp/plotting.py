@@ -234,10 +234,11 @@ def runout_distribution(scene, result, points: int = 1024, tol: float = PLOT_TOL
     :func:`~granudisp.physics.distribution.concentration` (``x = ℓ + h X``, ``c = density/h``).
     Raises ValueError (no runout length, or the physics cannot compute it) or LinAlgError."""
     from .physics.distribution import concentration
-    from .transverse import scene_layer
+    from .transverse import check_carried, scene_layer
 
     layer, Pe, tau, X_L = scene_layer(scene, result)
     found = concentration(layer, Pe, tau, points=points, tol=tol)
+    check_carried(result, found)
     h, length = result.h, result.length
     x05, x50, x95, lo, hi = length + h * found.quantile([0.05, 0.5, 0.95, PLOT_MASS, 1.0 - PLOT_MASS])
     margin = PLOT_MARGIN * (hi - lo)

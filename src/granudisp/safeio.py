@@ -250,8 +250,9 @@ class _GuardedFile:
 def check_target(target, inputs=()) -> None:
     """Refuse, before anything is written, an output path that cannot be what was meant: empty
     (``-o ''``), ending in ``/`` without being a folder (``-o new.csv/``), a folder, in a folder
-    that does not exist or is no folder, or the same file as one of ``inputs`` (the command's input paths; ``-`` and non-paths are skipped). ``target``
-    ``"-"`` or None (standard output) passes. Raises :class:`OutputError`."""
+    that does not exist or is no folder, or the same file as one of ``inputs`` (the command's
+    input paths; ``-`` and non-paths are skipped). ``target`` ``"-"`` or None (standard output)
+    passes. Raises :class:`OutputError`."""
     if target is None or (isinstance(target, str) and target == "-"):
         return
     shown = os.fspath(target)

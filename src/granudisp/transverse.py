@@ -438,43 +438,39 @@ def runout_distribution(out, columns, rows, h, release_z, warn_error: float):
             out.add_note([i], f"the distribution at the runout could not be computed ({TOO_EXTREME}): x_mean, "
                               "x_p05..x_p95 and rtd_* are empty")
             continue
-        off = layer_disagreement(layer, Pe, tau, hi, out.sigma_moments[i], out.moment_error[i])
-        if off > LAYER_AGREEMENT:  # (the moments ran: x_mean is theirs, exact)
-            shift = out.mean_shift_moments[i]
-            out.x_mean[i] = float(out.length[i]) + (float(shift) if np.isfinite(shift) else 0.0)
-            out.add_note([i], f"the distribution at the runout and the residence-time curve could not be computed "
-                              f"({_DOES_NOT_CARRY.format(off=off)}): x_p05..x_p95 and rtd_* are empty")
-            continue
         _fill_positions(out, i, layer, Pe, tau, hi, warn_error)
         _fill_residence_time(out, i, layer, Pe, hi, D0, warn_error)
 
 
-#: The distribution's depth basis must reproduce the moments' spread at t_adv: where its exact
-#: variance is farther than this (relative, in sigma) from sigma_moments, which the moments'
-#: own solvers give, it cannot carry the scene, and the positions and the residence time are not
-#: computed. Found: Savage–Dai alpha = 4.5 without a floor, whose Jacobi basis keeps 2 of its 25
-#: functions (its flux form needs the integral of V^2/D, infinite for alpha >= 4): sigma 14 m
-#: against the moments' 1.75 km, and a residence time 400 times too narrow, stated good to 5e-4.
-#: Elsewhere the two agree to 1e-5 or better (a release at one height on its graded basis), to
-#: 1e-7 for alpha = 4.0 .. 4.1; at 4.2 they are 7e-2 apart.
+#: The depth basis an answer stands on must reproduce the moments' spread at t_adv: where its
+#: exact variance (``exact_variance`` of the distribution or the residence time, the basis that
+#: was used: graded, local or finer ones included) is farther than this (relative, in sigma) from
+#: sigma_moments, which the moments' own solvers give, it cannot carry the scene, and those
+#: answers are not given. Found: Savage–Dai alpha = 4.5 without a floor, whose Jacobi basis keeps
+#: 2 of its 25 functions (its flux form needs the integral of V^2/D, infinite for alpha >= 4):
+#: sigma 14 m against the moments' 1.75 km, and a residence time 400 times too narrow, stated
+#: good to 5e-4. Elsewhere the two agree to 1e-5 or better, and to 1e-7 for alpha = 4.0 .. 4.1;
+#: at 4.2 they are 7e-2 apart. (A first version judged the layer's default basis, which a release
+#: at one height leaves for its graded one early: it blanked such scenes 0.02 to 2.5 "off".)
 LAYER_AGREEMENT = 1e-2
 _DOES_NOT_CARRY = ("the depth basis does not carry this scene: its spread at t_adv is {off:.1g} (relative) "
                    "off the moments' σ(t_adv)")
 
 
-def layer_disagreement(layer, Pe: float, tau: float, h: float, sigma: float, sigma_error: float) -> float:
-    """How far (relative) the distribution layer's exact spread at ``tau`` is from the moments'
-    ``sigma`` [m] stated good to ``sigma_error`` (relative); 0 where the moments did not run or are
-    not good to a tenth of :data:`LAYER_AGREEMENT` (a surface release before mixing whose moments
-    say 3e7: the check would judge the layer by them), or where the layer's variance is not
-    positive (the distribution then says so itself)."""
-    if not (np.isfinite(sigma) and sigma > 0.0 and sigma_error <= 0.1 * LAYER_AGREEMENT):
+def spread_gap(h: float, variance: float, sigma: float) -> float:
+    """How far (relative) a spread ``sqrt(variance)`` (units of h^2) is from the moments' ``sigma``
+    [m]: ``|h sqrt(variance)/sigma - 1|``, 1 for a variance not positive (a series far from
+    converged), 0 where ``sigma`` is not a positive number or the variance not known (nan)."""
+    if not (np.isfinite(sigma) and sigma > 0.0) or np.isnan(variance):
         return 0.0
-    with np.errstate(invalid="ignore", over="ignore"):
-        variance = float(layer.model.variance(np.array([tau]), Pe)[0])
-    if not variance > 0.0:
-        return 0.0
-    return abs(h * math.sqrt(variance) / sigma - 1.0)
+    return abs(h * math.sqrt(max(float(variance), 0.0)) / sigma - 1.0)
+
+
+def basis_disagreement(h: float, exact_variance: float, sigma: float, sigma_error: float) -> float:
+    """:func:`spread_gap` of the basis an answer stands on, judged only by moments good to a tenth
+    of :data:`LAYER_AGREEMENT` (0 otherwise: a surface release before mixing whose moments say
+    3e7 would judge the basis by them)."""
+    return spread_gap(h, exact_variance, sigma) if sigma_error <= 0.1 * LAYER_AGREEMENT else 0.0
 
 
 def _dimensionless(t_advection, D0, h, v_mean):
@@ -512,15 +508,19 @@ def _fill_positions(out, i, layer, Pe, tau, hi, warn_error):
         out.add_note([i], f"the distribution at the runout could not be computed ({problem}): x_mean and "
                           "x_p05..x_p95 are empty")
         return
-    error = found.quantile_error
     sigma = out.sigma_moments[i]
-    if np.isfinite(sigma) and sigma > 0.0:
-        error = max(error, abs(hi * math.sqrt(max(found.variance, 0.0)) / sigma - 1.0))
     # the mean from the moments where they ran (exact; a uniform release stays centred on
     # v_mean t), else the distribution's own
     shift = out.mean_shift_moments[i]
     moments_ran = np.isfinite(sigma)
     out.x_mean[i] = ell + (float(shift) if np.isfinite(shift) else 0.0 if moments_ran else hi * found.mean)
+    off = basis_disagreement(hi, found.exact_variance, sigma, out.moment_error[i])
+    if off > LAYER_AGREEMENT:
+        out.add_note([i], f"the distribution at the runout could not be computed ({_DOES_NOT_CARRY.format(off=off)}):"
+                          " x_p05..x_p95 are empty")
+        return
+    # the series' own spread against the moments': a cheap, independent check of the whole series
+    error = max(found.quantile_error, spread_gap(hi, found.variance, sigma))
     out.x_p05[i], out.x_p50[i], out.x_p95[i] = ell + hi * x05, ell + hi * x50, ell + hi * x95
     out.distribution_error[i] = error
     if not error <= warn_error:
@@ -539,6 +539,11 @@ def _fill_residence_time(out, i, layer, Pe, hi, D0, warn_error):
     except _REFUSED as problem:
         out.add_note([i], f"the residence-time curve at the runout could not be computed ({problem}): rtd_* are "
                           "empty")
+        return
+    off = basis_disagreement(hi, rtd.exact_variance, out.sigma_moments[i], out.moment_error[i])
+    if off > LAYER_AGREEMENT:
+        out.add_note([i], f"the residence-time curve at the runout could not be computed "
+                          f"({_DOES_NOT_CARRY.format(off=off)}): rtd_* are empty")
         return
     scale = hi**2 / D0
     out.rtd_mean[i], out.rtd_sd[i] = rtd.mean * scale, rtd.sd * scale
@@ -561,6 +566,7 @@ def residence_curve(scene, result, points: int = 400):
     # no Bodenstein number without a finite 𝒟 (None where it overflowed)
     D_eff_ratio = result.D_eff / result.D0 if result.D_eff is not None and np.isfinite(result.D_eff) else None
     rtd = distribution.residence_time(layer, Pe, X_L, points=points, D_eff_ratio=D_eff_ratio)
+    check_carried(result, rtd)
     scale = result.h**2 / result.D0
     return rtd.tau * scale, rtd.E / scale, rtd.F, rtd
 
@@ -698,8 +704,7 @@ def scene_layer(scene, result):
     """The distribution layer of one estimated scene and its dimensionless runout:
     ``(layer, Pe, tau_adv, X_L)`` with ``tau_adv = t_adv D0/h^2`` and ``X_L = length/h``.
     Raises ValueError without a runout length, and where the tracer stays at the surface
-    (:func:`stays_at_surface`: a point, no curve to draw), or where the layer does not carry the
-    scene (:data:`LAYER_AGREEMENT`)."""
+    (:func:`stays_at_surface`: a point, no curve to draw)."""
     if result.length is None or result.t_advection is None:
         raise ValueError("no runout length (flow.length)")
     shape, s0 = scene_shape(scene, result), release_s(scene.release_z, result.h)
@@ -714,13 +719,17 @@ def scene_layer(scene, result):
     if tau is None or not (np.isfinite(X_L) and X_L > 0.0):
         raise ValueError("the inputs are too extreme for the distribution at the runout (t_adv D0/h^2, v_mean h/D0 "
                          "or length/h is not a finite positive number)")
-    layer = distribution_layer(shape, s0)
+    return distribution_layer(shape, s0), Pe, tau, float(X_L)
+
+
+def check_carried(result, found) -> None:
+    """Raise ValueError where the basis of ``found`` (a distribution or a residence time of the
+    scene of ``result``) does not carry the scene (:data:`LAYER_AGREEMENT`)."""
     sigma = np.nan if result.sigma_moments is None else float(result.sigma_moments)
     sigma_error = np.nan if result.moment_error is None else float(result.moment_error)
-    off = layer_disagreement(layer, Pe, tau, result.h, sigma, sigma_error)
+    off = basis_disagreement(result.h, found.exact_variance, sigma, sigma_error)
     if off > LAYER_AGREEMENT:
         raise ValueError(_DOES_NOT_CARRY.format(off=off))
-    return layer, Pe, tau, float(X_L)
 
 
 @dataclass

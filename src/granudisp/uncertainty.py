@@ -262,9 +262,9 @@ def run_uncertainty(uncertain: UncertainScene, samples: int, seed: int | None = 
     warnings = list(_warnings(uncertain, columns, out, valid, samples, reasons))
     for name, count in undefined.items():
         if name in SUBSAMPLED:
-            warnings.append(f"{meta[name]['label']} ({name}) could not be computed to {POSITION_USABLE:g} or "
-                            f"better for {count} of the {subsample.size} subsampled samples; its band is over the "
-                            "others.")
+            warnings.append(f"{meta[name]['label']} ({name}) could not be computed, or not to {POSITION_USABLE:g} "
+                            f"or better, for {count} of the {subsample.size} subsampled samples; its band is over "
+                            "the others.")
             continue
         if name == "sigma_moments" and moments_subsampled:  # (computed on the subsample only)
             warnings.append(f"{meta[name]['label']} ({name}) is not defined for {count} of the {subsample.size} "
@@ -456,16 +456,16 @@ def runout_positions(out, columns, chosen):
         try:
             layer = transverse.distribution_layer(shapes[int(i)], s0)
             tau, sigma = float(out.t_advection[i]) * D0 / hi**2, float(out.sigma_moments[i])
-            if transverse.layer_disagreement(layer, float(out.Pe[i]), tau, hi, sigma,
-                                             float(out.moment_error[i])) > transverse.LAYER_AGREEMENT:
-                continue  # the basis does not carry this sample (as the engine says of a scene): undefined
             found = concentration(layer, float(out.Pe[i]), tau, tol=POSITION_TOL)
             x05, x95 = found.quantile([LOW_Q, HIGH_Q])
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             continue  # counted as undefined in the subsample
+        if transverse.basis_disagreement(hi, found.exact_variance, sigma,
+                                         float(out.moment_error[i])) > transverse.LAYER_AGREEMENT:
+            continue  # its basis does not carry this sample (as the engine says of a scene): undefined
         # the series' (or the kernel's) spread against the moments', as the engine checks a scene's
         # (transverse._fill_positions): a cheap, independent check of the whole distribution
-        spread = abs(hi * math.sqrt(max(found.variance, 0.0)) / sigma - 1.0) if np.isfinite(sigma) and sigma > 0 else 0.0
+        spread = transverse.spread_gap(hi, found.variance, sigma)
         if not max(found.error, spread) <= POSITION_USABLE:
             continue  # not good enough to enter a band: counted as not computed
         worst = max(worst, found.error, spread)

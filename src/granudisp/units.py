@@ -366,7 +366,7 @@ def parse_quantity(text: str, dimension: Dimension | None, *, default_unit: str 
         raise _arithmetic(text, number, arithmetic, dimension)
     if unit[:1] in ("e", "E") and unit[1:2] in ("", " ", "\t") and stripped[len(number):len(number) + 1] == unit[:1]:
         # "3e": pint reads e as the elementary charge; the user most likely left an exponent out
-        raise UnitError("syntax", f"{_shown(text)} ends in an exponent without its digits (expected "
+        raise UnitError("syntax", f"{_shown(text)} has an exponent without its digits (expected "
                         f"{_example(dimension)}; an exponent is written 3e2 for 300)", text)
     value = float(number)
     if math.isnan(value):

@@ -576,12 +576,22 @@ def table_layer(s_nodes, w_nodes, Dt_left, Dt_right, release_s=None, degrees=Non
         return MomentModel.from_spectrum(spectrum, np.interp(spectrum.s, s_nodes, w_nodes), release_s)
 
     Dt_tail = float(max(np.max(Dt_left), np.max(Dt_right)))
-    # the default degrees can be refined (once, to TABLE_REFINED_DEGREES), as the power family's sizes
-    finer = (partial(table_layer, s_nodes, w_nodes, Dt_left, Dt_right, release_s, TABLE_REFINED_DEGREES[kind])
+    # the default degrees can be refined (once, to TABLE_REFINED_DEGREES), as the power family's
+    # sizes; built once per table and release (degrees 5/6 of a 21-row table take 0.8 s, 9/10 1.6 s)
+    key = tuple(tuple(np.asarray(a, dtype=float).tolist()) for a in (s_nodes, w_nodes, Dt_left, Dt_right))
+    finer = (partial(_refined_table_layer, *key, release_s)
              if check and degrees == TABLE_DEGREES[kind] else None)
     return Layer(model(degrees[0]), model(degrees[1]) if check else None, w_min=float(w_nodes.min()),
                  w_max=float(w_nodes.max()), Dt_tail=Dt_tail, release_s=release_s, finer=finer,
                  basis_safety=_safety_scale(degrees, TABLE_DEGREES[kind]), refine_above=TABLE_REFINE_ABOVE)
+
+
+@lru_cache(maxsize=32)
+def _refined_table_layer(s_nodes: tuple, w_nodes: tuple, Dt_left: tuple, Dt_right: tuple, release_s) -> Layer:
+    """:func:`table_layer` on :data:`TABLE_REFINED_DEGREES` (a table's :attr:`Layer.finer`), cached."""
+    kind = "uniform" if release_s is None else "point"
+    return table_layer(np.array(s_nodes), np.array(w_nodes), np.array(Dt_left), np.array(Dt_right), release_s,
+                       TABLE_REFINED_DEGREES[kind])
 
 
 # ---------------------------------------------------------------------- modal transform
@@ -1214,6 +1224,10 @@ class Distribution:
     third: float
     _cdf: object = field(repr=False)
     quantile_error: float = math.nan
+    #: the exact (Aris) variance at ``tau`` of the depth basis the answer stands on (the one that
+    #: gave the series' mass-carrying coefficients; the kernel's: the layer's), units of h^2: what
+    #: the caller compares with an independent sigma to see whether the basis carries the scene
+    exact_variance: float = math.nan
 
     @property
     def skewness(self) -> float:
@@ -1444,7 +1458,8 @@ def _modal(layer: Layer, Pe: float, tau: float, points: int, tol: float, check: 
         mean_aris, variance = Pe * m1[0], Pe**2 * (S2[0] - m1[0] ** 2) + Sd[0]
     mismatch = abs(out.mean - mean_aris) / sd + abs(out.variance / variance - 1.0)
     return replace(out, error=max(error, float(mismatch)),
-                   quantile_error=max(settled, float(mismatch)) if at is not None else math.nan)
+                   quantile_error=max(settled, float(mismatch)) if at is not None else math.nan,
+                   exact_variance=float(variance))
 
 
 #: The basis check of the positions mode replaces the coefficients up to the first stage whose
@@ -1687,14 +1702,21 @@ def _kernel(layer: Layer, Pe: float, tau: float, points: int):
     d = mean_s - mean
     variance = np.sum(wts * (d * d + sd_s**2))
     third = np.sum(wts * (d**3 + 3.0 * sd_s**2 * d))
-    error = max(KERNEL_ERROR_FACTOR * tau * layer.mu1, _kernel_spread_gap(layer, Pe, tau, variance))
+    exact = _exact_variance(layer, Pe, tau)
+    error = max(KERNEL_ERROR_FACTOR * tau * layer.mu1, _kernel_spread_gap(exact, variance))
     return Distribution(tau=float(tau), Pe=float(Pe), X=X, density=density, cdf=F, method="shear-kernel", terms=0,
                         error=float(error), mean=float(mean), variance=float(variance), third=float(third),
-                        _cdf=evaluate)
+                        _cdf=evaluate, exact_variance=exact)
 
 
-def _kernel_spread_gap(layer: Layer, Pe: float, tau: float, variance: float) -> float:
-    """How far (relative) the kernel's standard deviation is from the layer's exact one: the
+def _exact_variance(layer: Layer, Pe: float, tau: float) -> float:
+    """The layer's exact (Aris) variance at tau (units of h^2; nan where it overflows)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return float(layer.model.variance(np.array([tau]), Pe)[0])
+
+
+def _kernel_spread_gap(exact: float, variance: float) -> float:
+    """How far (relative) the kernel's standard deviation is from the layer's ``exact`` one: the
     kernel's error is at least this. Its stated ``50 tau mu_1`` assumes that mu_1 sets how far
     the tracer has moved across the depth, which a gapless spectrum breaks (Savage–Dai alpha > 3
     without a floor, where the basis's mu_1 is a discretisation's artefact, 1e-7 at alpha = 4):
@@ -1702,8 +1724,6 @@ def _kernel_spread_gap(layer: Layer, Pe: float, tau: float, variance: float) -> 
     good to 5e-4. Where the kernel holds this is well below its stated error (0.001 .. 6 tau mu_1
     measured over alpha = 1 .. 2.5, tau mu_1 = 1e-5 .. 1e-2, Pe = 1e2 .. 1e4), but above it for
     alpha = 0.5 at tau mu_1 = 1e-5 (7e-3, where D diverges at the surface)."""
-    with np.errstate(invalid="ignore", over="ignore"):
-        exact = float(layer.model.variance(np.array([tau]), Pe)[0])
     if not (exact > 0.0 and variance > 0.0):
         return math.inf
     return abs(math.sqrt(variance / exact) - 1.0)
@@ -1718,12 +1738,14 @@ def concentration(layer: Layer, Pe: float, tau: float, points: int = 1024, tol: 
     ``tol`` the CDF truncation tolerance of the series (default :data:`DEFAULT_TOL`); ``check``
     add the coarse-versus-fine basis difference to ``error``; ``method`` force "modal" or
     "shear-kernel" (default: the kernel for a uniform release below :data:`KERNEL_BELOW`
-    ``/mu_1``, the modal series otherwise); ``at``
+    ``/mu_1``, and the series there too where the kernel's spread is off the exact one,
+    :func:`_kernel_spread_gap`, the smaller error kept; the modal series otherwise); ``at``
     probabilities whose positions are wanted: the series then grows until those positions have
     settled to ``tol`` standard deviations (default :data:`QUANTILE_TOL`; not until the CDF has
     everywhere), it is tried first at every time (the kernel only where it does better), and
     ``quantile_error`` says how well they have (for the kernel: its CDF error over the density at
-    the positions times the standard deviation). Where that is above :data:`REFINE_ABOVE` and
+    the positions times the standard deviation). Where that is above the layer's
+    :attr:`Layer.refine_above` (:data:`REFINE_ABOVE`; a table's :data:`TABLE_REFINE_ABOVE`) and
     the layer has finer bases (:attr:`Layer.finer`), the positions are found again on them, and
     that series is returned (against the short-time kernel: if its estimate is the smaller).
     """
@@ -1858,6 +1880,9 @@ class ResidenceTime:
     terms: int
     flux_error: float = math.nan
     basis_error: float = 0.0
+    #: the exact (Aris) variance at t_adv (``X_L/Pe``) of the depth basis the arrivals were
+    #: computed on, units of h^2 (as :attr:`Distribution.exact_variance`)
+    exact_variance: float = math.nan
 
 
 def bodenstein(Pe, X_L, D_eff_ratio):
@@ -2424,7 +2449,8 @@ def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: flo
                            tanks=mean**2 / sd**2, bodenstein=Bo, error=max(s.error for s in series) + basis + ends,
                            flux_error=(max(s.flux_error for s in series) + basis + ends / math.log(PIECE_RATIO)
                                        if points > 0 else math.nan),
-                           terms=max(s.terms for s in series), basis_error=basis)
+                           terms=max(s.terms for s in series), basis_error=basis,
+                           exact_variance=_exact_variance(layer, Pe, tau_adv))
     return _OnBasis(result, basis, result.error,
                     lambda other: _station_basis_error(other, Pe, series_at, probes, own=False))
 
