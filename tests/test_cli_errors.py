@@ -165,3 +165,25 @@ def test_a_bug_in_one_of_several_scenarios_loses_none_of_the_others(tmp_path, mo
     assert alone.exit_code == 3 and planted not in alone.stderr and "RuntimeError: planted" in alone.stderr
     debug = invoke("--debug", "estimate", LANDSLIDE, planted, "--no-distribution", catch=True)
     assert isinstance(debug.exception, RuntimeError)
+
+
+@pytest.mark.parametrize("args, words", [
+    (["rtd", "scenarios/landslide.toml", "--points", "abc"],
+     "error: Invalid value for '--points': 'abc' is not a valid integer range (see 'granudisp rtd --help')"),
+    (["estimate"], "error: Missing argument 'SCENARIOS...' (see 'granudisp estimate --help')"),
+    (["estimate", "scenarios/landslide.toml", "--format", "xml"],
+     "error: Invalid value for '--format': 'xml' is not one of 'table', 'csv', 'json' (see 'granudisp estimate "
+     "--help')"),
+    (["--bogus"], "error: No such option '--bogus' (see 'granudisp --help')"),
+    (["bogus"], "error: No such command 'bogus' (see 'granudisp --help')"),
+])
+def test_a_usage_error_is_one_line_naming_the_help(args, words):
+    # click printed its usage, a hint and "Error: ..." on four lines; the exit status stays 2
+    result = CliRunner().invoke(main, args, prog_name="granudisp", catch_exceptions=False)
+    assert result.exit_code == 2
+    assert result.stderr == words + "\n"
+
+
+def test_no_arguments_still_shows_the_help():
+    result = CliRunner().invoke(main, [], prog_name="granudisp", catch_exceptions=False)
+    assert "Usage: granudisp" in result.output and "error:" not in result.output

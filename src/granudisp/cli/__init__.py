@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import click
 
-from .options import EXIT_BAD_INPUT, run_guarded  # noqa: F401
+from .options import EXIT_BAD_INPUT, one_line_usage_error, run_guarded  # noqa: F401
 
 __all__ = ["main"]
 
@@ -22,6 +22,14 @@ class _Guarded(click.Group):
 
     def invoke(self, ctx):
         return run_guarded(lambda: super(_Guarded, self).invoke(ctx), debug=bool(ctx.params.get("debug")))
+
+    def parse_args(self, ctx, args):
+        try:
+            return super().parse_args(ctx, args)
+        except click.exceptions.UsageError as error:  # the group's own options (granudisp --bogus)
+            if isinstance(error, getattr(click.exceptions, "NoArgsIsHelpError", ())):
+                raise  # plain `granudisp`: the help, as click shows it
+            raise one_line_usage_error(error) from None
 
 
 @click.group(cls=_Guarded, context_settings={"help_option_names": ["-h", "--help"]})

@@ -309,6 +309,13 @@ def working_on(what: str):
                 redirect_stderr=False, refresh_per_second=12.5)
 
 
+def one_line_usage_error(error: click.exceptions.UsageError) -> CommandError:
+    """A usage error as one ``error: ...`` line naming the command's help (click prints its usage,
+    a hint and the error on four lines)."""
+    where = f" (see '{error.ctx.command_path} --help')" if error.ctx is not None else ""
+    return CommandError(f"{error.format_message().rstrip('.')}{where}")
+
+
 # ---------------------------------------------------------------------- the one handler
 def run_guarded(invoke, debug: bool = False):
     """Run ``invoke()`` (the whole command) and map what escapes it to an exit status.
@@ -316,8 +323,11 @@ def run_guarded(invoke, debug: bool = False):
     A library error (:func:`library_message`) and an unwritable output: ``error: ...`` and exit
     status 2; standard output's reader gone: quietly, 141; Ctrl-C: 130; anything else is a bug:
     one line with a hint to report it, exit status 3 (with ``debug``: the traceback instead).
-    click's own exceptions (usage errors, ``sys.exit``) pass through. Python RuntimeWarnings
-    (numpy's floating-point warnings) are not shown unless ``debug``.
+    A usage error of a command (a bad option value, an option that does not apply) becomes one
+    ``error: ...`` line naming the command's help, exit status 2, where click printed its usage,
+    a hint and the error on four lines; click's other exceptions (``sys.exit``, ``--help``) pass
+    through. Python RuntimeWarnings (numpy's floating-point warnings) are not shown unless
+    ``debug``.
     """
     import sys
     import warnings
@@ -328,6 +338,10 @@ def run_guarded(invoke, debug: bool = False):
                 # underflowed or is not finite says so in its warnings column (report.warning_column)
                 warnings.simplefilter("ignore", RuntimeWarning)
             return invoke()
+    except click.exceptions.UsageError as error:
+        if isinstance(error, getattr(click.exceptions, "NoArgsIsHelpError", ())):
+            raise  # a command with no arguments that shows its help
+        raise one_line_usage_error(error) from None
     except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
         raise
     except KeyboardInterrupt:
