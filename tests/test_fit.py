@@ -19,7 +19,7 @@ from click.testing import CliRunner
 
 from granudisp import estimate, fit as F
 from granudisp.cli import main
-from granudisp.scenario import load_scenario
+from granudisp.scenario import load_scenario, scenario_from_dict
 
 CHI = 0.04
 
@@ -243,3 +243,22 @@ def test_the_rtd_commands_own_csv_is_fit_data(tmp_path, scenarios_dir):
     scene = load_scenario(scenario)
     fitted = F.fit(dataclasses.replace(scene, chi=0.06), data, ["material.chi"])
     assert fitted.parameters[0].value == pytest.approx(scene.chi, rel=1e-3)
+
+
+def test_the_curve_is_refused_where_its_basis_does_not_carry_the_scene():
+    # Savage–Dai alpha = 4.5 without a floor: the fit's one basis keeps 2 of its functions and its
+    # arrivals were 400 times too narrow; as the engine, the fit now has no curve there (a
+    # ValueError, which the objective takes as no value), and alpha = 4.05 still has one
+    import granudisp.fit as fit_module
+
+    def scene(alpha):
+        return scenario_from_dict({"material": {"d": "10 cm", "chi": 0.04},
+                                   "flow": {"h": "1 m", "mean_speed": "10 m/s", "length": "20 km",
+                                            "profile": {"shape": "power", "alpha": alpha}},
+                                   "diffusivity": {"model": "savage-dai"}})
+
+    times = np.linspace(1500.0, 2600.0, 5)
+    with pytest.raises(ValueError, match="does not carry this scene"):
+        fit_module.rtd_model(scene(4.5), [fit_module.parse_parameter("material.chi", scene(4.5))], [0.04], times)
+    E = fit_module.rtd_model(scene(4.05), [fit_module.parse_parameter("material.chi", scene(4.05))], [0.04], times)
+    assert np.all(np.isfinite(E)) and E.max() > 1e-3

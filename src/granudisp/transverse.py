@@ -727,7 +727,13 @@ def check_carried(result, found) -> None:
     scene of ``result``) does not carry the scene (:data:`LAYER_AGREEMENT`)."""
     sigma = np.nan if result.sigma_moments is None else float(result.sigma_moments)
     sigma_error = np.nan if result.moment_error is None else float(result.moment_error)
-    off = basis_disagreement(result.h, found.exact_variance, sigma, sigma_error)
+    check_basis(result.h, found.exact_variance, sigma, sigma_error)
+
+
+def check_basis(h: float, exact_variance: float, sigma: float, sigma_error: float) -> None:
+    """Raise ValueError where a basis of exact variance ``exact_variance`` (units of h^2) does not
+    carry a scene whose moments give ``sigma`` [m], good to ``sigma_error`` (:func:`basis_disagreement`)."""
+    off = basis_disagreement(h, exact_variance, sigma, sigma_error)
     if off > LAYER_AGREEMENT:
         raise ValueError(_DOES_NOT_CARRY.format(off=off))
 
