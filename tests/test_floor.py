@@ -357,3 +357,19 @@ def test_a_floor_near_d0_before_mixing_takes_the_finer_floored_basis():
     sd = float(reference_layer.model.variance(np.array([tau]), Pe)[0]) ** 0.5
     actual = float(np.max(np.abs(found.quantile(q) - reference.quantile(q)))) / sd
     assert actual <= found.quantile_error < 1e-6
+
+
+def test_a_floor_binding_everywhere_says_its_diffusion_time():
+    # Bagnold with a floor of 1 m^2/s (D0 = chi d^2 v/h = 0.01 m^2/s): D is the floor everywhere,
+    # but D0, Pe, f and t_diffusion (100 s) are on the Savage–Dai scale; the note gives h^2/D = 1 s
+    def scene(floor):
+        return scenario_from_dict({"material": {"d": "10 cm", "chi": 0.04},
+                                   "flow": {"h": "1 m", "mean_speed": "25 m/s", "length": "1 km",
+                                            "profile": {"shape": "bagnold"}},
+                                   "diffusivity": {"model": "savage-dai", "floor": floor}})
+
+    everywhere = estimate(scene("1 m^2/s"), distribution=False)
+    assert everywhere.D_mean == pytest.approx(1.0, rel=1e-12)
+    assert any("binds at every depth" in w and "h²/D = 1 s" in w for w in everywhere.warnings)
+    partly = estimate(scene("1e-9 m^2/s"), distribution=False)
+    assert not any("binds at every depth" in w for w in partly.warnings)
