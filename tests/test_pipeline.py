@@ -405,6 +405,8 @@ def test_a_scene_the_distribution_basis_does_not_carry_gets_no_positions_but_say
     for name in ("x_p05", "x_p50", "x_p95", "rtd_mean", "rtd_sd", "rtd_p05", "rtd_p50", "rtd_p95"):
         assert getattr(result, name) is None, name
     assert any("the depth basis does not carry this scene" in w for w in result.warnings)
+    # (its Taylor's width is infinite: said in words, where it read "Taylor's σ (∞ (diverges))")
+    assert any(w.startswith("Taylor's σ (infinite: 𝒟 diverges) exceeds") for w in result.warnings)
 
 
 def test_the_basis_judged_is_the_one_the_answer_stands_on():

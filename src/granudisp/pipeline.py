@@ -229,10 +229,12 @@ def _flow_reach_warning(out, columns, rows, moments):
                "the spread at the runout is σ(t_adv), computed by the moment method (not run here)")
     spreads = [f"the spread at the runout is σ(t_adv) = {text}" if finite else missing
                for text, finite in zip(readable_many(sigma, "m"), np.isfinite(sigma).tolist())]
-    texts = [f"Taylor's σ ({taylor}) exceeds what the flow can reach (√((({formula})·t_adv/2)² + "
-             f"2D̄·t_adv) = {reach}); {spread}"
-             for taylor, formula, reach, spread in zip(readable_many(out.sigma_runout[where], "m"),
-                                                       reach_formula(columns, where),
+    # an infinite 𝒟 (alpha >= 4) gives an infinite Taylor's σ: said in words, not "(∞ (diverges))"
+    taylors = [f"Taylor's σ ({text})" if finite else "Taylor's σ (infinite: 𝒟 diverges)"
+               for text, finite in zip(readable_many(out.sigma_runout[where], "m"),
+                                       np.isfinite(out.sigma_runout[where]).tolist())]
+    texts = [f"{taylor} exceeds what the flow can reach (√((({formula})·t_adv/2)² + 2D̄·t_adv) = {reach}); {spread}"
+             for taylor, formula, reach, spread in zip(taylors, reach_formula(columns, where),
                                                        readable_many(largest[where], "m"), spreads)]
     out.add_note(where, texts)
 
