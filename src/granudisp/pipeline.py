@@ -29,7 +29,7 @@ import numpy as np
 
 from . import transverse
 from .checks import _given, doubtful, one_line_errors, problems_of, row_errors  # noqa: F401  (re-exported)
-from .display import readable, readable_many
+from .display import readable_many
 from .model import (DISTRIBUTION_ARRAYS, DISTRIBUTION_WARN_ERROR, FINITE_TIME_ARRAYS, FIELD_DIMENSIONS,  # noqa: F401
                     MAX_ASPECT_RATIO, METHODS, MIN_GRAINS_DEEP, MOMENT_WARN_ERROR, NUMERIC_FIELDS, PROFILE_SHAPES,
                     RESULT_ARRAYS, SI_UNITS, STANDARD_GRAVITY, TABLE_AGREEMENT, ColumnResults, EstimateError, Method,
@@ -261,10 +261,10 @@ def _dispersion_on_power_family(out, rows, name, model, columns, h, v_mean, use_
         everywhere = floored & transverse.floor_everywhere(alpha, phi)
         if everywhere.any():  # D is the floor: the scale's numbers are not the layer's diffusivity
             floor, depth = col["D_floor"][rows][everywhere], hr[everywhere]
-            out.add_note(np.flatnonzero(rows)[everywhere], [
-                f"The diffusivity floor binds at every depth: D = {readable(f, 'm^2/s')} everywhere (constant D), "
-                f"and h²/D = {readable(d**2 / f, 's')} is the diffusion time across the layer; D₀ = χd²v̄/h, Pe, "
-                "f and t_diffusion are on the Savage–Dai scale, not this D" for f, d in zip(floor, depth)])
+            out.add_note(np.flatnonzero(rows)[everywhere], [  # formatted for all the rows at once (a sweep)
+                f"The diffusivity floor binds at every depth: D = {f} everywhere (constant D), and h²/D = {t} is "
+                "the diffusion time across the layer; D₀ = χd²v̄/h, Pe, f and t_diffusion are on the Savage–Dai "
+                "scale, not this D" for f, t in zip(readable_many(floor, "m^2/s"), readable_many(depth**2 / floor, "s"))])
     Pe = vr * hr / D0
     D_mean = D0 * mean_ratio
     out.D0[rows], out.D_mean[rows], out.Pe[rows] = D0, D_mean, Pe
