@@ -176,6 +176,10 @@ def test_a_bug_in_one_of_several_scenarios_loses_none_of_the_others(tmp_path, mo
      "--help')"),
     (["--bogus"], "error: No such option '--bogus' (see 'granudisp --help')"),
     (["bogus"], "error: No such command 'bogus' (see 'granudisp --help')"),
+    # click lists a missing option's choices one per line: one line still
+    (["design", "scenarios/lab_chute.toml", "--target", "regime=taylor"],
+     "error: Missing option '--vary'. Choose from: flow.length, flow.h, flow.mean_speed, flow.incline, material.d "
+     "(see 'granudisp design --help')"),
 ])
 def test_a_usage_error_is_one_line_naming_the_help(args, words):
     # click printed its usage, a hint and "Error: ..." on four lines; the exit status stays 2

@@ -113,6 +113,19 @@ def test_verify_refuses_a_layer_without_mixing_time():
         verify(scenario_from_dict(copy.deepcopy(data)), n_particles=256)
 
 
+def test_verify_at_alpha_three_is_a_refusal_not_a_bug():
+    # alpha = 3 exactly has a mixing time (the engine's t_mix is finite) but no exact Bessel
+    # stepping: it was an internal error (a ValueError from the tracker, exit 3)
+    data = {"material": {"d": "10 cm", "chi": 0.04},
+            "flow": {"h": "1 m", "mean_speed": "10 m/s", "length": "2 km",
+                     "profile": {"shape": "power", "alpha": 3.0}},
+            "diffusivity": {"model": "savage-dai"}}
+    scene = scenario_from_dict(data)
+    assert estimate(scene, distribution=False).t_mix is not None
+    with pytest.raises(EstimateError, match="cannot track this scene: .*needs alpha < 3"):
+        verify(scene, n_particles=256)
+
+
 def test_the_verify_command(tmp_path):
     """`granudisp verify`: the table and the agreement line, exit 0 (fixed seed, small N); a
     bad --time-step is a usage error (2); a layer without mixing time is one error line (2)."""

@@ -136,7 +136,10 @@ def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_
     result = estimate(scene, distribution=False)  # the check compares D_eff, sigma and skewness
     if result.t_mix is None:
         raise EstimateError("no finite mixing time: the tracers never mix over the depth, there is no 𝒟 to measure")
-    model, _ = tracer_model(scene, result)
+    try:
+        model, _ = tracer_model(scene, result)
+    except ValueError as error:  # Savage–Dai at alpha = 3 exactly has a mixing time, but no exact stepping
+        raise EstimateError(f"the particle check cannot track this scene: {error}") from None
     plan = tracking_plan(result, model.exact_depth, n_particles, time_step)
     if on_start is not None:
         on_start(plan.n_particles * plan.n_steps)

@@ -313,7 +313,8 @@ def one_line_usage_error(error: click.exceptions.UsageError) -> CommandError:
     """A usage error as one ``error: ...`` line naming the command's help (click prints its usage,
     a hint and the error on four lines)."""
     where = f" (see '{error.ctx.command_path} --help')" if error.ctx is not None else ""
-    return CommandError(f"{error.format_message().rstrip('.')}{where}")
+    # (click lists the choices of a missing option one per line: one line, as every other error)
+    return CommandError(f"{' '.join(error.format_message().split()).rstrip('.')}{where}")
 
 
 # ---------------------------------------------------------------------- the one handler

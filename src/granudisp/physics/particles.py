@@ -112,7 +112,9 @@ class TracerModel:
 
         if c == 0.0:
             if not alpha < 3.0:
-                raise ValueError("no finite mixing time for Savage–Dai with alpha >= 3: nothing to track to")
+                # (beyond 3 there is no mixing time; at 3 exactly there is one, but not the stepping)
+                raise ValueError(f"Savage–Dai's exact depth stepping needs alpha < 3 (here {alpha:g}: D vanishes "
+                                 "at the free surface as s^2 or faster)")
 
             def Dt(s):
                 with np.errstate(divide="ignore"):
