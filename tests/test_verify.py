@@ -126,6 +126,28 @@ def test_verify_at_alpha_three_is_a_refusal_not_a_bug():
         verify(scene, n_particles=256)
 
 
+def test_a_time_step_too_large_to_measure_is_refused(monkeypatch):
+    # the lab chute released at the bed (t_mix 6.2 s): 100 s steps are coarser than the window's
+    # records, refused before tracking; steps whose tracked displacements are not finite (4 s
+    # here, measured with 512 particles: the large depth steps leave some not finite) are refused
+    # after it. Both were reported as a disagreement "expected once in 20 by chance" (exit 1).
+    import granudisp.verify as verify_module
+
+    path = Path(__file__).resolve().parents[1] / "scenarios" / "lab_chute.toml"
+    scene = dataclasses.replace(load_scenario(path), release_z=0.0)
+    with pytest.raises(EstimateError, match="--time-step 100 s is too large to measure 𝒟: the window's records"):
+        verify(scene, n_particles=256, time_step=100.0)
+    real = verify_module._measured
+
+    def not_finite(*args):
+        D, sigma, skew = real(*args)
+        return dataclasses.replace(D, value=math.nan), sigma, skew
+
+    monkeypatch.setattr(verify_module, "_measured", not_finite)
+    with pytest.raises(EstimateError, match="--time-step 3 s is too large to measure 𝒟 .*not finite"):
+        verify(scene, n_particles=256, time_step=3.0)
+
+
 def test_the_verify_command(tmp_path):
     """`granudisp verify`: the table and the agreement line, exit 0 (fixed seed, small N); a
     bad --time-step is a usage error (2); a layer without mixing time is one error line (2)."""

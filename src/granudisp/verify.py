@@ -106,6 +106,10 @@ def tracking_plan(result, exact_depth: bool, n_particles: int | None = None,
     records = np.unique(np.concatenate([grid, [tau_adv] if tau_adv else []]))
     early = dtau if tau_adv is None else min(dtau, tau_adv / 50.0)  # at least 50 steps to an early runout
     n_steps = particles.step_count(records, dtau, tau_adv or 0.0, early)
+    if time_step and dtau > spacing:  # the window's records would fall between steps: no 𝒟 to measure
+        raise EstimateError(f"--time-step {time_step:.4g} s is too large to measure 𝒟: the window's records are "
+                            f"{spacing * T:.2g} s apart (expected a time step of at most that; the default is "
+                            f"{t_mix * T / VERIFY_STEPS_PER_MIX[kind]:.2g} s)")
     if time_step and not n_steps <= VERIFY_MAX_STEPS:
         raise EstimateError(f"--time-step {time_step:.4g} s is too small for the run: it would take {n_steps:.3g} "
                             f"steps (expected at most {VERIFY_MAX_STEPS:.0e} steps: a time step of at least about "
@@ -149,6 +153,10 @@ def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_
                                fine_until=plan.tau_adv or 0.0, fine_step=plan.early)
     seconds = time.perf_counter() - began
     D_measured, sigma_measured, skew_measured = _measured(plan, X, times, result.h, result.D0)
+    if time_step and not np.isfinite(D_measured.value):  # measured: bed release, t_mix 6.2 s, 4 s steps
+        raise EstimateError(f"--time-step {time_step:.4g} s is too large to measure 𝒟 (the tracked displacements "
+                            f"are not finite): expected a time step well below t_mix = {result.t_mix:.3g} s (the "
+                            f"default is {result.t_mix / VERIFY_STEPS_PER_MIX[plan.kind]:.2g} s)")
     return VerifyReport(
         scenario=scene.name, particles=plan.n_particles, seed=seed, time_step=plan.dtau * plan.T, steps=plan.n_steps,
         scheme={"bessel": "exact squared-Bessel depth steps", "lamperti": "Lamperti depth steps, " + (
