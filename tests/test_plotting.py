@@ -288,7 +288,7 @@ def test_particle_overlay_gaps_are_stated():
                                          "profile": {"shape": "power", "alpha": 3.5}},
                                 "diffusivity": {"model": "savage-dai"}})
     overlay, reason = particle_overlay(steep, quick_estimate(steep), 500)
-    assert overlay is None and "alpha >= 3" in reason
+    assert overlay is None and "needs alpha < 3" in reason  # (the tracker's own reason)
     no_length = scenario_from_dict({"material": {"d": "1 cm", "chi": 0.04},
                                     "flow": {"h": "1 m", "mean_speed": "1 m/s", "profile": {"shape": "bagnold"}},
                                     "diffusivity": {"model": "savage-dai"}})
