@@ -320,9 +320,8 @@ def _scales(scene: Scene, parameters, values) -> _Scales:
         # (its moments: table look-ups up to alpha = 3, the graded solver beyond)
         transverse.runout_moments(out, columns, np.array([True]), h, np.full(1, np.nan))
         tau = float(out.t_advection[0]) * float(out.D0[0]) / float(h[0]) ** 2
-        with np.errstate(invalid="ignore", over="ignore"):
-            variance = float(layer.model.variance(np.array([tau]), float(out.Pe[0]))[0])
-        transverse.check_basis(float(h[0]), variance, float(out.sigma_moments[0]), float(out.moment_error[0]))
+        transverse.check_basis(float(h[0]), distribution.exact_variance(layer, float(out.Pe[0]), tau),
+                               float(out.sigma_moments[0]), float(out.moment_error[0]))
     elif isinstance(shape, transverse.FloorShape) and s0 is None:
         # the floored basis without its check basis, as the power family's above, on the finer
         # elements (none wider than 1/4) that the estimate refines to: the fit has no refinement,

@@ -514,10 +514,10 @@ def _fill_positions(out, i, layer, Pe, tau, hi, warn_error):
     shift = out.mean_shift_moments[i]
     moments_ran = np.isfinite(sigma)
     out.x_mean[i] = ell + (float(shift) if np.isfinite(shift) else 0.0 if moments_ran else hi * found.mean)
-    off = basis_disagreement(hi, found.exact_variance, sigma, out.moment_error[i])
-    if off > LAYER_AGREEMENT:
-        out.add_note([i], f"the distribution at the runout could not be computed ({_DOES_NOT_CARRY.format(off=off)}):"
-                          " x_p05..x_p95 are empty")
+    try:
+        check_basis(hi, found.exact_variance, sigma, out.moment_error[i])
+    except ValueError as problem:
+        out.add_note([i], f"the distribution at the runout could not be computed ({problem}): x_p05..x_p95 are empty")
         return
     # the series' own spread against the moments': a cheap, independent check of the whole series
     error = max(found.quantile_error, spread_gap(hi, found.variance, sigma))
@@ -540,10 +540,10 @@ def _fill_residence_time(out, i, layer, Pe, hi, D0, warn_error):
         out.add_note([i], f"the residence-time curve at the runout could not be computed ({problem}): rtd_* are "
                           "empty")
         return
-    off = basis_disagreement(hi, rtd.exact_variance, out.sigma_moments[i], out.moment_error[i])
-    if off > LAYER_AGREEMENT:
-        out.add_note([i], f"the residence-time curve at the runout could not be computed "
-                          f"({_DOES_NOT_CARRY.format(off=off)}): rtd_* are empty")
+    try:
+        check_basis(hi, rtd.exact_variance, out.sigma_moments[i], out.moment_error[i])
+    except ValueError as problem:
+        out.add_note([i], f"the residence-time curve at the runout could not be computed ({problem}): rtd_* are empty")
         return
     scale = hi**2 / D0
     out.rtd_mean[i], out.rtd_sd[i] = rtd.mean * scale, rtd.sd * scale

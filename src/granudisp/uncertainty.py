@@ -460,8 +460,9 @@ def runout_positions(out, columns, chosen):
             x05, x95 = found.quantile([LOW_Q, HIGH_Q])
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             continue  # counted as undefined in the subsample
-        if transverse.basis_disagreement(hi, found.exact_variance, sigma,
-                                         float(out.moment_error[i])) > transverse.LAYER_AGREEMENT:
+        try:
+            transverse.check_basis(hi, found.exact_variance, sigma, float(out.moment_error[i]))
+        except ValueError:
             continue  # its basis does not carry this sample (as the engine says of a scene): undefined
         # the series' (or the kernel's) spread against the moments', as the engine checks a scene's
         # (transverse._fill_positions): a cheap, independent check of the whole distribution

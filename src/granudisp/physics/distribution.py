@@ -1702,14 +1702,14 @@ def _kernel(layer: Layer, Pe: float, tau: float, points: int):
     d = mean_s - mean
     variance = np.sum(wts * (d * d + sd_s**2))
     third = np.sum(wts * (d**3 + 3.0 * sd_s**2 * d))
-    exact = _exact_variance(layer, Pe, tau)
+    exact = exact_variance(layer, Pe, tau)
     error = max(KERNEL_ERROR_FACTOR * tau * layer.mu1, _kernel_spread_gap(exact, variance))
     return Distribution(tau=float(tau), Pe=float(Pe), X=X, density=density, cdf=F, method="shear-kernel", terms=0,
                         error=float(error), mean=float(mean), variance=float(variance), third=float(third),
                         _cdf=evaluate, exact_variance=exact)
 
 
-def _exact_variance(layer: Layer, Pe: float, tau: float) -> float:
+def exact_variance(layer: Layer, Pe: float, tau: float) -> float:
     """The layer's exact (Aris) variance at tau (units of h^2; nan where it overflows)."""
     with np.errstate(invalid="ignore", over="ignore"):
         return float(layer.model.variance(np.array([tau]), Pe)[0])
@@ -2450,7 +2450,7 @@ def _residence_time_on(layer: Layer, Pe: float, X_L: float, points: int, Bo: flo
                            flux_error=(max(s.flux_error for s in series) + basis + ends / math.log(PIECE_RATIO)
                                        if points > 0 else math.nan),
                            terms=max(s.terms for s in series), basis_error=basis,
-                           exact_variance=_exact_variance(layer, Pe, tau_adv))
+                           exact_variance=exact_variance(layer, Pe, tau_adv))
     return _OnBasis(result, basis, result.error,
                     lambda other: _station_basis_error(other, Pe, series_at, probes, own=False))
 
