@@ -602,3 +602,57 @@ def test_power_shapes_of_no_rows_ask_no_model():
     columns = SceneColumns.from_scenes([scene, scene])
     alpha, c, b = power_shapes(columns, np.zeros(2, dtype=bool), np.ones(2), np.ones(2))
     assert alpha.size == c.size == b.size == 0
+
+
+def _finite_volume_moments(alpha, Pe, tau, cells=20000, grading=4.0, points=48):
+    """Mean offset, sd and skewness of a surface release on Savage–Dai (``D/D0 = s^(alpha-1)``,
+    power-family speed), independent of the engine's bases: second-order finite volumes on a mesh
+    graded as ``s = u^grading`` towards the surface (a Markov generator: no oscillation, no
+    negative variance), the hierarchy solved at each point of a Talbot contour with the speed
+    taken relative to the surface speed (the patch starts there, so no moment cancels)."""
+    from scipy.linalg import solve_banded
+
+    edges = np.linspace(0.0, 1.0, cells + 1) ** grading
+    width = np.diff(edges)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    # cell means of w - w(0) = -(1 + alpha)/alpha s^alpha and of D/D0 = s^(alpha-1), exactly
+    w = -np.diff(edges ** (alpha + 1.0)) / alpha / width
+    D = np.diff(edges**alpha) / alpha / width
+    conductance = edges[1:-1] ** (alpha - 1.0) / np.diff(centres)
+    band = np.zeros((3, cells))
+    band[0, 1:] = -conductance / width[:-1]
+    band[2, :-1] = -conductance / width[1:]
+    band[1, :-1] += conductance / width[:-1]
+    band[1, 1:] += conductance / width[1:]
+    start = np.zeros(cells)
+    start[0] = 1.0 / width[0]
+    z, dz = moments.talbot_contour(tau, points)
+    M = np.zeros(4)
+    for zi, dzi in zip(z, dz):
+        shifted = band.astype(complex)
+        shifted[1] += zi
+        c = [solve_banded((1, 1), shifted, start.astype(complex))]
+        for p in (1, 2, 3):
+            rhs = p * Pe * w * c[p - 1] + (p * (p - 1) * D * c[p - 2] if p >= 2 else 0.0)
+            c.append(solve_banded((1, 1), shifted, rhs))
+        M += (2.0 / points) * np.array([np.imag(np.exp(zi * tau) * np.sum(cp * width) * dzi) for cp in c])
+    mean = M[1] / M[0]
+    variance = M[2] / M[0] - mean**2
+    third = M[3] / M[0] - 3.0 * mean * M[2] / M[0] + 2.0 * mean**3
+    return mean, math.sqrt(variance), third / variance**1.5
+
+
+@pytest.mark.parametrize("tau", [0.035, 0.105, 0.35])
+def test_a_surface_release_before_mixing_against_an_independent_finite_volume_solve(tau):
+    """Savage–Dai alpha = 2.5 released at the surface (the laboratory chute at 1, 3 and 10 m,
+    Pe = 2857): the patch is 40 h ahead of v_mean t and 5e-4 h wide at tau = 0.035, so its
+    central moments taken from raw ones in the mean-speed frame cancelled (skewness -78.5 where
+    the truth is -0.07) and the stated error did not say so. Each value must be within its own
+    stated error of the finite-volume reference (whose own error, from 20000 against 40000 cells,
+    is below 1e-5 in sigma and 1e-3 in the skewness here), and sigma within 1e-4 regardless."""
+    Pe = 1.0 / 3.5e-4
+    r = moments.power_runout_moments(2.5, 0.0, 1.0, 0.0, [tau], Pe)
+    _, sd, skewness = _finite_volume_moments(2.5, Pe, tau)
+    assert abs(math.sqrt(r.variance[0]) / sd - 1.0) <= max(r.sigma_error[0], 1e-5) + 1e-5
+    assert abs(math.sqrt(r.variance[0]) / sd - 1.0) <= 1e-4
+    assert abs(r.skewness[0] - skewness) <= r.skewness_error[0] + 1e-3

@@ -374,20 +374,31 @@ def test_just_below_the_trap_the_tracer_spreads(release, alpha):
     assert found.sigma_moments > 0.0 and not any("never leaves it" in w for w in found.warnings)
 
 
-def test_a_variance_the_solver_cannot_resolve_leaves_the_moments_empty_and_says_why():
+def test_a_variance_the_bases_cannot_resolve_is_mended_and_one_nobody_can_says_why():
     # Savage–Dai alpha = 4.43 with a floor 1e-4 of D0, released at the surface, t_adv = 0.004
-    # h^2/D0 at Pe = 1.8e5 (a batch fuzz row): the floored basis's variance is negative there.
-    # It was stored as nan and the row said only "σ(t_adv) could not be computed here (see the
-    # other warnings)", with no other warning; now the moments' own note says why.
+    # h^2/D0 at Pe = 1.8e5 (a batch fuzz row): the floored basis's variance is negative there, and
+    # the row's moments were left empty with a note. The finite-volume mender now answers: the
+    # tracer has reached sqrt(phi tau) = 6e-4 h below the surface, where the speed deviates from
+    # the surface's by ~s^4.4 ~ 1e-14, so the spread is the floor's axial diffusion alone,
+    # sqrt(2 D_floor t_adv), and symmetric (to the mender's stated 2e-9 and rounding).
     data = {"material": {"d": "0.7647086447558324 mm", "chi": 0.04},
             "flow": {"h": "0.1531789840909625 m", "mean_speed": "0.06178077555907335 m/s",
                      "length": "111.29605084076154 m", "release": "surface",
                      "profile": {"shape": "power", "alpha": 4.425335}},
             "diffusivity": {"model": "savage-dai", "floor": "5.223327315328317e-12 m^2/s"}}
     found = estimate(scenario_from_dict(data), distribution=False)
-    assert found.sigma_moments is None and found.skewness is None
-    assert any("the moments at the runout could not be computed (the solver's variance is not positive" in w
-               for w in found.warnings)
+    assert found.sigma_moments == pytest.approx(math.sqrt(2.0 * 5.223327315328317e-12 * found.t_advection), rel=1e-8)
+    assert abs(found.skewness) < 1e-9 and found.moment_error < 1e-8
+    assert not any("could not be computed" in w for w in found.warnings)
+    # where no solver resolves it the moments stay empty, with the note saying why
+    from granudisp import transverse
+    from granudisp.model import ColumnResults
+
+    out = ColumnResults.empty(1, np.array([""], dtype=object))
+    transverse._store_moments(out, np.array([0]), np.array([1.0]), np.array([-1e-20]), np.array([0.0]),
+                              np.array([0.0]), None)
+    assert np.isnan(out.sigma_moments[0]) and np.isnan(out.skewness[0])
+    assert any("the solver's variance is not positive" in note for note in out.notes[0])
 
 
 def test_a_scene_the_distribution_basis_does_not_carry_gets_no_positions_but_says_why():

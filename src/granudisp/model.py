@@ -304,7 +304,7 @@ class Result:
     mixing_ratio: float | None = _q("", "t_adv/t_mix", "mixing ratio (sets the regime)")
     sigma_ratio: float | None = _q("", "σ/√(2𝒟t)", "moments over Taylor")
     mean_shift_moments: float | None = _q("m", "Δx̄", "centre ahead of v̄ t_adv (moments)")
-    moment_error: float | None = _q("", "ε_σ", "estimated relative error of σ(t_adv)")
+    moment_error: float | None = _q("", "ε_σ", "estimated error of σ(t_adv) (relative) and the skewness (absolute)")
     rtd_tanks: float | None = _q("", "N", "tanks in series, t̄²/σ_t²")
     distribution_error: float | None = _q("", "ε_x", "estimated error of x_p05..x_p95, in standard deviations")
     rtd_error: float | None = _q("", "ε_t", "estimated error of the residence-time curve F")

@@ -447,8 +447,8 @@ def _finite_time_warnings(result: Result) -> list[str]:
         notes.append("σ(t_adv) and the skewness could not be computed for this scene (see the other warnings).")
     if result.moment_error is not None and result.moment_error > MOMENT_WARN_ERROR:
         notes.append(
-            f"The moment method has converged only to about {result.moment_error:.1g} (relative) for this "
-            f"release ({result.release}); read σ(t_adv) and the skewness to that accuracy."
+            f"The moment method has converged only to about {result.moment_error:.1g} for this release "
+            f"({result.release}): read σ(t_adv) (relative error) and the skewness (absolute) to that accuracy."
         )
     return notes
 

@@ -26,7 +26,7 @@ from functools import lru_cache
 import numpy as np
 
 from .model import SceneColumns, the_one_text
-from .physics import mixing, moments as moment_method
+from .physics import finite_volume, mixing, moments as moment_method
 from .physics.diffusivity import MODELS, power_family_scale
 
 #: Basis sizes of the moment method on the power family, for a uniform release and for a
@@ -302,8 +302,33 @@ def _power_family_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
         except _REFUSED as problem:
             out.add_note(i, f"the moments at the runout could not be computed ({problem})")
             continue
-        _store_moments(out, i, h[i], r.variance, r.third, np.maximum(r.sigma_error, r.skewness_error),
-                       h[i] * r.mean)
+        variance, third, error = r.variance.copy(), r.third.copy(), np.maximum(r.sigma_error, r.skewness_error)
+        mend_by_finite_volumes(finite_volume.power_layer(a, cc, bb), s0, tau_all[i], Pe_all[i], variance, third,
+                               error)
+        _store_moments(out, i, h[i], variance, third, error, h[i] * r.mean)
+
+
+def mend_by_finite_volumes(layer, s0: float, tau, Pe, variance, third, error) -> None:
+    """Where the moments of a release at one height are stated worse than MOMENT_WARN_ERROR,
+    solve them again by finite volumes (:func:`~granudisp.physics.finite_volume.point_release_moments`,
+    a Markov-generator discretisation, robust where the patch is much narrower than its offset)
+    and keep that answer where its own stated error is smaller (in place: ``variance``, ``third``
+    and ``error``, arrays over the rows). Measured on Savage–Dai alpha = 2.5 released at the
+    surface, Pe = 2857, against an independent fine finite-volume solve: at tau = 0.035 the
+    skewness -0.0718 (error 1e-4, stated 3e-4) where the graded elements gave -2.6 (stated 19);
+    at 0.105 -26.72 (0.075, stated 0.22) where they gave -26.29 (0.35, stated 0.82). 40-250 ms a
+    row, only on the rows that need it."""
+    from .model import MOMENT_WARN_ERROR
+
+    for j in np.flatnonzero(~(error <= MOMENT_WARN_ERROR)):
+        try:
+            with np.errstate(all="ignore"):
+                mended = finite_volume.point_release_moments(layer, s0, float(tau[j]), float(Pe[j]))
+        except _REFUSED:
+            continue
+        mended_error = max(mended.sigma_error, mended.skewness_error)
+        if mended.variance > 0.0 and mended_error < error[j]:  # nan errors compare False: kept as they were
+            variance[j], third[j], error[j] = mended.variance, mended.third, mended_error
 
 
 def _uniform_moments(out, i, h, alpha, c, b, tau, Pe):
@@ -338,14 +363,29 @@ def _model_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
             tau, Pe = tau_all[i], Pe_all[i]
             variance = fine.variance(tau, Pe)
             rough = coarse.variance(tau, Pe)
-            mean, third = np.empty(i.size), np.empty(i.size)
+            mean, third, skewness_error = np.empty(i.size), np.empty(i.size), np.zeros(i.size)
             for j in range(i.size):
-                M1, _, third_j = fine.central_moments(tau[j:j + 1], Pe[j])
+                M1, variance_j, third_j = fine.central_moments(tau[j:j + 1], Pe[j])
                 mean[j], third[j] = M1[0], third_j[0]
+                # the skewness's own error: the coarse basis, and for a release at one height the
+                # finer contour (moments steep in time; as power_runout_moments). Without it a floor
+                # released at the surface gave -1.15 stated good to 5e-5, where a finite-volume
+                # solve gives -0.155 (tests/test_floor.py)
+                checks = [coarse.central_moments(tau[j:j + 1], Pe[j])]
+                if s0 is not None:
+                    checks.append(fine.central_moments(tau[j:j + 1], Pe[j], moment_method.TALBOT_CHECK_POINTS))
+                skewness = third_j[0] / variance_j[0] ** 1.5
+                for _, check_variance, check_third in checks:
+                    with np.errstate(invalid="ignore"):
+                        skewness_error[j] = np.fmax(skewness_error[j],
+                                                    abs(check_third[0] / check_variance[0] ** 1.5 - skewness))
         except _REFUSED as problem:
             out.add_note(i, f"the moments at the runout could not be computed ({problem})")
             continue
-        error = np.abs(np.sqrt(rough / variance) - 1.0)
+        error = np.fmax(np.abs(np.sqrt(rough / variance) - 1.0), skewness_error)
+        if s0 is not None and isinstance(shape, FloorShape):
+            mend_by_finite_volumes(finite_volume.floor_layer(shape.alpha, shape.phi), s0, tau, Pe, variance, third,
+                                   error)
         _store_moments(out, i, h[i], variance, third, error, None if s0 is None else h[i] * mean)
 
 

@@ -54,6 +54,12 @@ _FACTORIALS = np.array([math.factorial(j) for j in range(_SERIES_TERMS + 4)], dt
 
 #: Points on the Talbot contour (half of them are used, by symmetry).
 TALBOT_POINTS = 32
+#: The contour a release at one height is checked with: its moments can grow by many orders of
+#: magnitude just after tau (a surface release where D vanishes at the surface, Savage–Dai
+#: alpha > 2, before mixing: the lag grows like tau^6), which the 32-point contour does not
+#: resolve (skewness 0.030 against -0.072 at tau = 0.035 on an independent finite-volume solve, that
+#: solve's own 48 and 64 points agreeing to 1e-9); the difference is part of the error estimate.
+TALBOT_CHECK_POINTS = 48
 #: The optimised Talbot contour of Trefethen, Weideman & Schmelzer (2006, BIT 46:653, Sect. 3,
 #: the "cot" contour with parameters from their Table 3.1 / Eq. 3.3): with N points and time t,
 #: ``z(theta) = (N/t)(SIGMA + MU theta cot(ALPHA theta) + NU i theta)``, error ~ 3.89^-N.
@@ -222,33 +228,47 @@ class MomentModel:
         return Pe**2 * (S2 - m1**2) + Sd
 
     # -------------------------------------------------------------- Laplace and Talbot
-    def laplace(self, z, Pe):
-        """Laplace transforms ``(M1, M2, M3)(z)`` at complex points ``z`` (1-d array)."""
+    def laplace(self, z, Pe, shift: float = 0.0):
+        """Laplace transforms ``(M1, M2, M3)(z)`` at complex points ``z`` (1-d array), in the frame
+        moving at ``v_mean (1 + shift)`` (the speed deviation taken as ``w - shift``)."""
         z = np.asarray(z, dtype=complex)
         R = 1.0 / (z[None, :] + self.rates[:, None])  # (n+1, m): the resolvent, diagonal
         W, Dm = self.W, self.Dm
+        if shift:
+            W = W - shift * np.eye(W.shape[0])
         a0 = R * self.g[:, None]
         a1 = R * (Pe * (W @ a0))
         a2 = R * (2.0 * Pe * (W @ a1) + 2.0 * (Dm @ a0))
         a3 = R * (3.0 * Pe * (W @ a2) + 6.0 * (Dm @ a1))
         return a1[0], a2[0], a3[0]
 
-    def raw_moments(self, tau, Pe, points: int = TALBOT_POINTS):
-        """``(M1, M2, M3)`` at times ``tau`` (array, > 0) by the Talbot contour."""
+    def raw_moments(self, tau, Pe, points: int = TALBOT_POINTS, shift=0.0):
+        """``(M1, M2, M3)`` at times ``tau`` (array, > 0) by the Talbot contour, in the frame moving at
+        ``v_mean (1 + shift)`` (``shift`` one value or one per time)."""
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
+        shift = np.broadcast_to(np.asarray(shift, dtype=float), tau.shape)
         out = np.empty((3, tau.size))
         for i, t in enumerate(tau):
             z, dz = talbot_contour(t, points)
-            for p, F in enumerate(self.laplace(z, Pe)):
+            for p, F in enumerate(self.laplace(z, Pe, float(shift[i]))):
                 out[p, i] = (2.0 / points) * np.sum(np.imag(np.exp(z * t) * F * dz))
         return out
 
-    def central_moments(self, tau, Pe):
-        """Mean, variance and third central moment of X (units of h, h^2, h^3) at ``tau``."""
-        M1, M2, M3 = self.raw_moments(tau, Pe)
+    def central_moments(self, tau, Pe, points: int = TALBOT_POINTS):
+        """Mean, variance and third central moment of X (units of h, h^2, h^3) at ``tau``.
+
+        Each time is inverted in the frame moving with the tracer's mean over it (``shift = M1/(Pe
+        tau)``), where the raw moments are the central ones; in the mean-speed frame the central
+        moments cancel whenever the offset dwarfs the spread (a release at one height before
+        mixing), as in :meth:`~granudisp.physics.resolvent.ResolventModel.central_parts`."""
+        tau = np.atleast_1d(np.asarray(tau, dtype=float))
+        shift = 0.0
+        if not self.uniform:
+            shift = self.raw_moments(tau, Pe, points)[0] / (float(Pe) * tau)
+        M1, M2, M3 = self.raw_moments(tau, Pe, points, shift)
         variance = M2 - M1**2
         third = M3 - 3.0 * M1 * M2 + 2.0 * M1**3
-        return M1, variance, third
+        return M1 + float(Pe) * shift * tau, variance, third
 
     def skewness(self, tau, Pe):
         """Skewness of the depth-averaged concentration along the flow at ``tau``."""
@@ -372,13 +392,18 @@ def power_runout_moments(alpha: float, c: float, b: float, release_s, tau, Pe) -
     tau = np.atleast_1d(np.asarray(tau, dtype=float))
     Pe = np.broadcast_to(np.asarray(Pe, dtype=float), tau.shape)
     mean, variance, third = fine.central_moments(tau, Pe)
-    _, rough_variance, rough_third = coarse.central_moments(tau, Pe)
     skewness = third / variance**1.5
-    rough_skewness = rough_third / rough_variance**1.5
-    return RunoutMoments(mean=mean, variance=variance, third=third, skewness=skewness,
-                         sigma_error=np.abs(np.sqrt(rough_variance / variance) - 1.0),
-                         skewness_error=np.abs(skewness - rough_skewness),
-                         third_error=np.abs(rough_third - third) / np.maximum(np.abs(third), 1e-300))
+    checks = [coarse.central_moments(tau, Pe)]
+    if release_s is not None:  # the contour too: the moments of a release at one height can be steep in time
+        checks.append(fine.central_moments(tau, Pe, TALBOT_CHECK_POINTS))
+    sigma_error, skewness_error, third_error = (np.zeros(tau.shape) for _ in range(3))
+    with np.errstate(invalid="ignore"):
+        for _, rough_variance, rough_third in checks:
+            sigma_error = np.fmax(sigma_error, np.abs(np.sqrt(rough_variance / variance) - 1.0))
+            skewness_error = np.fmax(skewness_error, np.abs(skewness - rough_third / rough_variance**1.5))
+            third_error = np.fmax(third_error, np.abs(rough_third - third) / np.maximum(np.abs(third), 1e-300))
+    return RunoutMoments(mean=mean, variance=variance, third=third, skewness=skewness, sigma_error=sigma_error,
+                         skewness_error=skewness_error, third_error=third_error)
 
 
 def uniform_release_moments(alpha, c, b, tau, Pe):

@@ -147,13 +147,11 @@ class ResolventModel:
                 y[:n + d] += banded[p + d, -d:, None] * x[-d:]
         return y
 
-    def laplace_parts(self, z):
-        """Pe-free Laplace transforms at complex points z (1-d):
-        ``(m1, m2, d2, m3, e3)`` with ``M1 = Pe m1``, ``M2 = Pe^2 m2 + d2``, ``M3 = Pe^3 m3 + Pe e3``."""
-        from scipy.linalg.lapack import zgbtrf, zgbtrs
+    def _factors(self, z):
+        """The LU factors of ``(z M + K)`` for each complex point of ``z`` (LAPACK band storage)."""
+        from scipy.linalg.lapack import zgbtrf
 
         p = self.p
-        z = np.asarray(z, dtype=complex)
         factors = []
         for zi in z:  # LU of each (z M + K) once, in LAPACK's band storage with p extra rows
             band = np.zeros((3 * p + 1, self.n), dtype=complex)
@@ -162,30 +160,50 @@ class ResolventModel:
             if info != 0:
                 raise np.linalg.LinAlgError(f"singular resolvent matrix at z = {zi}")
             factors.append((lu, pivots))
+        return factors
+
+    def _solve(self, factors, z, rhs):
+        """``(z M + K)^-1 rhs`` column by column, each solution's depth average set to the exact
+        ``<1, rhs>/z`` (``1^T K = 0``): the constant mode is the one the solve resolves worst when
+        |z| is small, rounding in the stiff near-surface rows lands there."""
+        from scipy.linalg.lapack import zgbtrs
+
+        p = self.p
+        x = np.empty_like(rhs)
+        for i, (lu, pivots) in enumerate(factors):
+            x[:, i] = zgbtrs(lu, p, p, rhs[:, i], pivots)[0]
+        x[::p] += (np.sum(rhs[::p], axis=0) / z - self.m @ x)[None, :]
+        return x
+
+    def _release(self, factors, z):
+        """The Laplace transform of c_0: ``1/z`` (uniform) or ``(z M + K)^-1`` of the point load."""
+        if self.load is None:
+            return self._constant[:, None] / z[None, :]
+        return self._solve(factors, z, np.repeat(self.load[:, None].astype(complex), z.size, axis=1))
+
+    def laplace_parts(self, z, shift: float = 0.0, factors=None, a0=None):
+        """Pe-free Laplace transforms at complex points z (1-d):
+        ``(m1, m2, d2, m3, e3)`` with ``M1 = Pe m1``, ``M2 = Pe^2 m2 + d2``, ``M3 = Pe^3 m3 + Pe e3``,
+        in the frame moving at ``v_mean (1 + shift)`` (the speed deviation taken as ``w - shift``).
+        ``factors`` and ``a0`` (from :meth:`_factors` and :meth:`_release`) may be passed in to
+        reuse them."""
+        z = np.asarray(z, dtype=complex)
+        factors = self._factors(z) if factors is None else factors
+        a0 = self._release(factors, z) if a0 is None else a0
+        Mw = self.Mw - shift * self.M if shift else self.Mw
 
         def solve(rhs):
-            """``(z M + K)^-1 rhs`` column by column, each solution's depth average set to the
-            exact ``<1, rhs>/z`` (``1^T K = 0``): the constant mode is the one the solve resolves
-            worst when |z| is small, rounding in the stiff near-surface rows lands there."""
-            x = np.empty_like(rhs)
-            for i, (lu, pivots) in enumerate(factors):
-                x[:, i] = zgbtrs(lu, p, p, rhs[:, i], pivots)[0]
-            x[::p] += (np.sum(rhs[::p], axis=0) / z - self.m @ x)[None, :]
-            return x
+            return self._solve(factors, z, rhs)
 
-        if self.load is None:
-            a0 = self._constant[:, None] / z[None, :]
-        else:
-            a0 = solve(np.repeat(self.load[:, None].astype(complex), z.size, axis=1))
         # The depth average of each a_p is <1, rhs_p>/z, taken from the right-hand side.
-        r1 = self._apply(self.Mw, a0)
+        r1 = self._apply(Mw, a0)
         b1 = solve(r1)
-        r2 = 2.0 * self._apply(self.Mw, b1)
+        r2 = 2.0 * self._apply(Mw, b1)
         rd = 2.0 * self._apply(self.MD, a0)
         b2, d2 = solve(r2), solve(rd)
-        r3 = 3.0 * self._apply(self.Mw, b2)
-        re = 3.0 * self._apply(self.Mw, d2) + 6.0 * self._apply(self.MD, b1)
-        return np.array([np.sum(r[::p], axis=0) / z for r in (r1, r2, rd, r3, re)])
+        r3 = 3.0 * self._apply(Mw, b2)
+        re = 3.0 * self._apply(Mw, d2) + 6.0 * self._apply(self.MD, b1)
+        return np.array([np.sum(r[::self.p], axis=0) / z for r in (r1, r2, rd, r3, re)])
 
     @property
     def _constant(self):
@@ -197,20 +215,34 @@ class ResolventModel:
     def central_parts(self, tau, points: int = TALBOT_POINTS):
         """Pe-free parts of the mean, variance and third central moment at times ``tau`` (array > 0):
         ``(m1, S2, Sd, A3, B3)`` with mean ``Pe m1``, variance ``Pe^2 S2 + Sd``, third central
-        moment ``Pe^3 A3 + Pe B3`` (units h, h^2, h^3)."""
+        moment ``Pe^3 A3 + Pe B3`` (units h, h^2, h^3).
+
+        Each time is solved in the frame moving with the tracer's mean over it (the speed deviation
+        less ``m1(tau)/tau``), where the raw moments are the central ones: taking
+        ``m2 - m1^2`` and ``m3 - 3 m1 m2 + 2 m1^3`` in the mean-speed frame cancels whenever the
+        patch's offset dwarfs its spread (a release at one height before mixing) and loses Talbot's
+        ~1e-13 times ``(m1^2/S2)^(3/2)``: a surface release, Savage–Dai alpha = 2.5 at tau = 0.035,
+        Pe = 2857 (offset 40 h, spread 5e-4 h) came out with a skewness of -78 where an independent
+        finite-volume solve and the particles give +0.03 (tests/test_moments.py)."""
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
         raw = np.empty((5, tau.size))
+        shifts = np.zeros(tau.size)
         for i, t in enumerate(tau):
             z, dz = talbot_contour(t, points)
-            F = self.laplace_parts(z)
+            factors = self._factors(z)
+            a0 = self._release(factors, z)
+            if self.load is not None:  # a uniform release has m1 = 0: the mean-speed frame is its own
+                mean = np.sum(self._apply(self.Mw, a0)[::self.p], axis=0) / z
+                shifts[i] = (2.0 / points) * np.sum(np.imag(np.exp(z * t) * mean * dz)) / t
+            F = self.laplace_parts(z, shifts[i], factors, a0)
             raw[:, i] = (2.0 / points) * np.sum(np.imag(np.exp(z * t) * F * dz), axis=1)
-        m1, m2, d2, m3, e3 = raw
-        return m1, m2 - m1**2, d2, m3 - 3.0 * m1 * m2 + 2.0 * m1**3, e3 - 3.0 * m1 * d2
+        m1, m2, d2, m3, e3 = raw  # in the shifted frame, m1 ~ 1e-13 of the offset: the central moments do not cancel
+        return m1 + shifts * tau, m2 - m1**2, d2, m3 - 3.0 * m1 * m2 + 2.0 * m1**3, e3 - 3.0 * m1 * d2
 
-    def central_moments(self, tau, Pe):
+    def central_moments(self, tau, Pe, points: int = TALBOT_POINTS):
         """Mean, variance and third central moment of X (units of h, h^2, h^3) at ``tau``,
         for Péclet number ``Pe`` (same interface as :meth:`MomentModel.central_moments`)."""
-        m1, S2, Sd, A3, B3 = self.central_parts(tau)
+        m1, S2, Sd, A3, B3 = self.central_parts(tau, points)
         Pe = np.asarray(Pe, dtype=float)
         return Pe * m1, Pe**2 * S2 + Sd, Pe**3 * A3 + Pe * B3
 
