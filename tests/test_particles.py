@@ -211,3 +211,24 @@ def test_the_split_estimate_is_exact_in_mean_d_and_narrower_where_d_diverges():
     assert abs(split.value - exact) < SIGMAS * standard_error
     assert split.high - split.low < full.high - full.low
     assert full.caveat and not split.caveat
+
+
+def test_a_skewness_carried_by_a_few_tracers_is_not_judged():
+    """The batch interval of the skewness needs its third moment spread over many tracers: a
+    Gaussian sample (the farthest 0.1 % carry ~3 % of sum |x - mean|^3) is judged; a lognormal
+    one with sigma = 1.5 (skewness 33.5, ~70 % in the farthest 0.1 %; measured coverage of its
+    nominal 95 % interval below 0.6) is not, and says why. The share is a plain sum: checked
+    against a sort."""
+    rng = np.random.default_rng(11)
+    normal = rng.standard_normal(40960)
+    heavy = rng.lognormal(0.0, 1.5, 40960)
+    _, skew = particles.spread(normal)
+    assert skew.judged and skew.caveat == ""
+    _, skew = particles.spread(heavy)
+    assert not skew.judged and "set by a few tracers" in skew.caveat and "of 40960" in skew.caveat
+    for x in (normal, heavy):
+        k, share = particles.tail_share(x)
+        weight = np.sort(np.abs(x - x.mean()) ** 3)
+        assert k == 41 and share == pytest.approx(weight[-k:].sum() / weight.sum(), rel=1e-12)
+    assert particles.tail_share(normal)[1] < 0.1 < particles.TAIL_SHARE < particles.tail_share(heavy)[1]
+    assert particles.spread(heavy)[1].scaled(2.0).judged is False  # kept through a change of units

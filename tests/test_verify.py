@@ -184,3 +184,62 @@ def test_a_floor_that_binds_nowhere_tracks_the_unfloored_model():
     plain_model, plain_shape = transverse.tracer_model(plain_scene, plain)
     assert shape == plain_shape and model.kind == plain_model.kind
     assert (model.mean_Dt, model.mean_square_Dt) == (plain_model.mean_Dt, plain_model.mean_square_Dt)
+
+
+SURFACE_RELEASE = {"name": "surface release", "kind": "chute", "material": {"d": "0.5 mm", "chi": 0.04},
+                   "flow": {"h": "1 cm", "mean_speed": "1 m/s", "length": "3 m", "release": "surface",
+                            "profile": {"shape": "power", "alpha": 2.5}},
+                   "diffusivity": {"model": "savage-dai"}}
+
+
+def test_a_skewness_set_by_a_few_tracers_is_not_judged(tmp_path):
+    """Savage–Dai alpha = 2.5 released at the surface, 3 m of chute (t_adv/t_mix = 0.17): the lag
+    behind the surface grows like t^6 with a stretched-exponential tail, so a few tracers carry
+    the third moment. The particles' skewness (-10.7 [-13.1, -8.4] with 40960 of them) is far
+    from the engine's -26.3, which an independent finite-volume solve confirms (-26.6,
+    tests/test_moments.py); it was reported as a disagreement, exit 1. Now it is not judged, the
+    note says why, and 𝒟 and sigma are still checked (exit 0); the JSON says the same."""
+    import json
+
+    from click.testing import CliRunner
+
+    from granudisp.cli import main
+
+    report = verify(scenario_from_dict(SURFACE_RELEASE), n_particles=8192, seed=3)
+    assert not report.skewness_measured.judged and "set by a few tracers" in report.skewness_measured.caveat
+    assert report.D_measured.judged and report.sigma_measured.judged
+    path = tmp_path / "surface.toml"
+    path.write_text('name = "surface release"\nkind = "chute"\n[material]\nd = "0.5 mm"\nchi = 0.04\n'
+                    '[flow]\nh = "1 cm"\nmean_speed = "1 m/s"\nlength = "3 m"\nrelease = "surface"\n'
+                    '[flow.profile]\nshape = "power"\nalpha = 2.5\n[diffusivity]\nmodel = "savage-dai"\n')
+    runner = CliRunner()
+    done = runner.invoke(main, ["verify", str(path), "-n", "8192", "--seed", "3"])
+    assert done.exit_code == 0, done.output
+    assert "not judged" in done.stdout and "set by a few tracers" in " ".join(done.stdout.split())
+    done = runner.invoke(main, ["verify", str(path), "-n", "8192", "--seed", "3", "--format", "json"])
+    record = json.loads(done.stdout)
+    skew = next(check for check in record["checks"] if check["quantity"] == "skewness")
+    assert done.exit_code == 0 and record["agree"] and not skew["judged"] and not skew["agree"]
+    assert "few tracers" in skew["caveat"]
+
+
+def test_where_d_squared_is_not_integrable_the_dispersivity_is_split_and_the_caveat_shown():
+    """Savage–Dai alpha = 0.3 (D ~ s^-0.7 at the surface, D^2 not integrable): the full
+    displacements' batch intervals are not guaranteed (particles.TracerModel.interval_caveat),
+    so verify measures 𝒟 as mean(D) exactly plus the bounded shear part from the particles
+    (split_dispersivity, honest there) and states the caveat on sigma and the skewness; the
+    table prints it once, naming both. (Its coverage is measured in tests/test_particles.py at
+    Pe = 10, where the axial part matters; here it is the structure that is checked.)"""
+    from granudisp import report as report_module
+    from rich.console import Console
+
+    scene = copy.deepcopy(SURFACE_RELEASE)
+    scene["flow"].update(release="uniform", length="20 m", profile={"shape": "power", "alpha": 0.3})
+    report = verify(scenario_from_dict(scene), n_particles=4096, seed=2)
+    assert report.D_measured.caveat == "" and report.D_measured.judged
+    assert "infinite variance" in report.sigma_measured.caveat and report.sigma_measured.judged
+    console = Console(record=True, width=200)
+    report_module.print_verify(report, console)
+    text = console.export_text()
+    assert text.count("infinite variance") == 1 and "σ(t_adv), skewness" in " ".join(text.split())
+    assert text.count("yes*") + text.count("no*") == 2

@@ -88,7 +88,8 @@ def warning_column(values: dict, good) -> np.ndarray:
              lambda i: "no finite mixing time (no spectral gap): t_mix is empty and the regime pre-asymptotic; the "
                        "moments and the distribution at t_adv are finite-time results (their errors are checked)"),
             (moment_error > MOMENT_WARN_ERROR,
-             lambda i: f"the moment method converged only to about {moment_error[i]:.1g} (relative)"),
+             lambda i: f"the moment method converged only to about {moment_error[i]:.1g} (relative in σ(t_adv), "
+                       "absolute in the skewness)"),
         ]
         has_length = np.isfinite(length)
         for name in (*_ALWAYS, *_WITH_LENGTH):
@@ -268,23 +269,30 @@ def print_verify(report, console) -> bool:
     table.add_column("particles (95 % interval)", justify="right")
     table.add_column("agree", justify="center")
     verdicts = []
+    caveats: dict[str, list[str]] = {}  # a caveat (one model's, shared by its estimates) -> what it concerns
 
-    def compare(label, engine, measured, unit, note=""):
+    def compare(label, engine, measured, unit, note="", short=""):
         if engine is None or measured is None:
             return
         inside = measured.contains(engine)
-        verdicts.append(inside)
+        if measured.judged:
+            verdicts.append(inside)
+        if measured.caveat:
+            caveats.setdefault(measured.caveat, []).append(short)
         shown = (f"{readable(measured.value, unit)} [{readable(measured.low, unit)}, "
                  f"{readable(measured.high, unit)}]") if unit else (
                  f"{measured.value:.4g} [{measured.low:.4g}, {measured.high:.4g}]")
+        verdict = ("yes" if inside else "[red]no[/red]") if measured.judged else "not judged"
         table.add_row(label + note, readable(engine, unit) if unit else f"{engine:.4g}", shown,
-                      "yes" if inside else "[red]no[/red]")
+                      verdict + ("*" if measured.caveat and measured.judged else ""))
 
-    compare("effective dispersivity 𝒟", report.D_eff, report.D_measured, "m^2/s")
-    compare("spread at the runout σ(t_adv)", report.sigma_moments, report.sigma_measured, "m", " (moments)")
+    compare("effective dispersivity 𝒟", report.D_eff, report.D_measured, "m^2/s", short="𝒟")
+    compare("spread at the runout σ(t_adv)", report.sigma_moments, report.sigma_measured, "m", " (moments)",
+            short="σ(t_adv)")
     if report.sigma_taylor is not None and report.sigma_measured is not None:
         table.add_row("  Taylor's √(2𝒟t_adv), for reference", readable(report.sigma_taylor, "m"), "", "")
-    compare("skewness at the runout", report.skewness_moments, report.skewness_measured, "", " (moments)")
+    compare("skewness at the runout", report.skewness_moments, report.skewness_measured, "", " (moments)",
+            short="skewness")
     console.print(table)
     console.print(
         f"{report.particles} particles, seed {report.seed}, time step {readable(report.time_step, 's')} "
@@ -301,6 +309,8 @@ def print_verify(report, console) -> bool:
         f"{BATCHES} independent batches of particles (batch means, Student's t with {BATCHES - 1} degrees of "
         "freedom); it covers the statistical error only, not the bias of the time step."
     )
+    for caveat, concerns in caveats.items():
+        console.print(f"[yellow]note[/yellow] ({', '.join(concerns)}): {escape(caveat)}")
     agree = all(verdicts)
     console.print("[bold]The particles agree with the engine.[/bold]" if agree else
                   "[bold red]An engine value lies outside the particles' 95 % interval.[/bold red] "

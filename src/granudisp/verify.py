@@ -148,11 +148,16 @@ def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_
     if on_start is not None:
         on_start(plan.n_particles * plan.n_steps)
     began = time.perf_counter()
-    X, times = particles.track(model, plan.Pe, plan.n_particles, plan.records, plan.dtau, seed,
-                               release_s(scene.release_z, result.h), threads, progress,
-                               fine_until=plan.tau_adv or 0.0, fine_step=plan.early)
+    # where D^2 is not integrable over the depth the full displacements' batch intervals are not
+    # honest; the advective part alone is bounded, and 𝒟 is measured from it (split_dispersivity)
+    split = bool(model.interval_caveat)
+    tracked = particles.track(model, plan.Pe, plan.n_particles, plan.records, plan.dtau, seed,
+                              release_s(scene.release_z, result.h), threads, progress,
+                              fine_until=plan.tau_adv or 0.0, fine_step=plan.early, shear_part=split)
     seconds = time.perf_counter() - began
-    D_measured, sigma_measured, skew_measured = _measured(plan, X, times, result.h, result.D0)
+    X, times = tracked[0], tracked[1]
+    D_measured, sigma_measured, skew_measured = _measured(plan, X, times, result.h, result.D0, model,
+                                                          tracked[2] if split else None)
     if time_step and not np.isfinite(D_measured.value):  # measured: bed release, t_mix 6.2 s, 4 s steps
         raise EstimateError(f"--time-step {time_step:.4g} s is too large to measure 𝒟 (the tracked displacements "
                             f"are not finite): expected a time step well below t_mix = {result.t_mix:.3g} s (the "
@@ -168,17 +173,22 @@ def verify(scene, n_particles: int | None = None, seed: int = VERIFY_SEED, time_
     )
 
 
-def _measured(plan: TrackingPlan, X, times, h: float, D0: float):
+def _measured(plan: TrackingPlan, X, times, h: float, D0: float, model, X_shear=None):
     """𝒟 [m^2/s] from the measured window, and the width [m] and skewness at the runout (None
-    without one), each a :class:`~granudisp.physics.particles.Estimate` with its interval."""
+    without one), each a :class:`~granudisp.physics.particles.Estimate` with its interval and the
+    model's caveat; with ``X_shear`` (the advective part alone) 𝒟 is its split form
+    (:func:`~granudisp.physics.particles.split_dispersivity`), whose interval is honest there."""
     from .physics import particles
 
     uniform_grid = np.isin(times, plan.grid)
-    D_hat = particles.dispersivity(X[:, uniform_grid], times[uniform_grid], plan.start, plan.lag)
-    D_measured = particles.Estimate(D0 * D_hat.value, D0 * D_hat.low, D0 * D_hat.high, D0 * D_hat.batches)
+    if X_shear is None:
+        D_hat = particles.dispersivity(X[:, uniform_grid], times[uniform_grid], plan.start, plan.lag, model)
+    else:
+        D_hat = particles.split_dispersivity(X_shear[:, uniform_grid], times[uniform_grid], plan.start, plan.lag,
+                                             model)
+    D_measured = D_hat.scaled(D0)
     if plan.tau_adv is None:
         return D_measured, None, None
     column = int(np.flatnonzero(np.isclose(times, plan.tau_adv, rtol=1e-12, atol=0.0))[0])
-    sigma_x, skew_measured = particles.spread(X[:, column])
-    sigma_measured = particles.Estimate(h * sigma_x.value, h * sigma_x.low, h * sigma_x.high, h * sigma_x.batches)
-    return D_measured, sigma_measured, skew_measured
+    sigma_x, skew_measured = particles.spread(X[:, column], model)
+    return D_measured, sigma_x.scaled(h), skew_measured

@@ -31,8 +31,10 @@ def verify(scenario, particles, seed, time_step, threads, fmt, output):
     """Check SCENARIO independently by tracking tracer particles (a stochastic form of paper Eq. 1).
 
     Prints the measured effective dispersivity 𝒟 and the spread at the runout, each with a 95 %
-    confidence interval, beside the engine's 𝒟 and the moment method's σ(t_adv). Exit status 0
-    when every engine value lies inside its interval, 1 when one does not, 2 for bad input.
+    confidence interval, beside the engine's 𝒟 and the moment method's σ(t_adv). An interval too
+    unreliable to judge by (a skewness carried by a few tracers) is shown and not judged. Exit
+    status 0 when every judged engine value lies inside its interval, 1 when one does not, 2 for
+    bad input.
 
     \b
     Examples:
@@ -75,7 +77,8 @@ def verify(scenario, particles, seed, time_step, threads, fmt, output):
 def verify_record(result) -> dict:
     """A :class:`~granudisp.verify.VerifyReport` as JSON: the run, then per quantity the engine's
     value, the particles' value and 95 % interval, and whether the interval holds the engine's
-    (``agree``: all of them do). SI units, named in each entry; null where not computed."""
+    (``agree``: all of them do, of those ``judged``; ``caveat`` says why an interval may not be
+    honest, or why it is not judged). SI units, named in each entry; null where not computed."""
     from ..display import json_value
 
     checks = []
@@ -87,9 +90,10 @@ def verify_record(result) -> dict:
             continue
         checks.append({"quantity": quantity, "unit": unit, "engine": json_value(float(engine)),
                        "particles": json_value(float(measured.value)), "low": json_value(float(measured.low)),
-                       "high": json_value(float(measured.high)), "agree": bool(measured.contains(engine))})
+                       "high": json_value(float(measured.high)), "agree": bool(measured.contains(engine)),
+                       "judged": measured.judged, "caveat": measured.caveat or None})
     return {"scenario": result.scenario, "particles": result.particles, "seed": result.seed,
             "time_step [s]": json_value(result.time_step), "steps": result.steps, "scheme": result.scheme,
             "t_mix [s]": json_value(result.t_mix), "t_advection [s]": json_value(result.t_advection),
             "sigma_taylor [m]": json_value(result.sigma_taylor), "regime": result.regime,
-            "agree": all(check["agree"] for check in checks), "checks": checks}
+            "agree": all(check["agree"] for check in checks if check["judged"]), "checks": checks}

@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -57,6 +57,16 @@ from .quadrature import gauss_legendre_01
 BATCHES = 20
 #: Particles per independently seeded chunk (the unit of work of a thread).
 CHUNK = 4096
+#: The skewness's batch interval needs its third moment spread over many tracers. Where the
+#: farthest TAIL_FRACTION of them carry more than TAIL_SHARE of ``sum |x - mean|^3``, it is not
+#: judged. Measured coverage of the nominal 95 % interval (40960 draws, 20 batches, 200 repeats,
+#: median share in brackets): exponential 0.92 (0.14), gamma(0.5) 0.94 (0.20), gamma(0.1) 0.92
+#: (0.39), lognormal(0.75) 0.81 (0.33), Weibull(0.5) 0.79 (0.49), lognormal(1) 0.57 (0.53),
+#: gamma(0.02) 0.68 (0.67). A surface release on Savage–Dai alpha = 2.5 before mixing (lag ~ t^6
+#: with a stretched-exponential tail): 0.95 of the weight in the farthest 41 of 40960, skewness
+#: -10.7 [-13.1, -8.4] where an independent finite-volume solve of the moments gives -26.6.
+TAIL_FRACTION = 1e-3
+TAIL_SHARE = 0.4
 
 
 # ------------------------------------------------------------------------------ models
@@ -434,6 +444,8 @@ class Estimate:
     #: Why the interval may not be honest ("" when no reason is known; see
     #: :attr:`TracerModel.interval_caveat`).
     caveat: str = ""
+    #: False where the interval is too unreliable to judge an engine value by (the caveat says why).
+    judged: bool = True
 
     def contains(self, x: float) -> bool:
         return self.low <= x <= self.high
@@ -441,7 +453,7 @@ class Estimate:
     def scaled(self, factor: float) -> "Estimate":
         """The same estimate in other units (value, interval and batches times ``factor`` > 0)."""
         return Estimate(factor * self.value, factor * self.low, factor * self.high, factor * self.batches,
-                        self.caveat)
+                        self.caveat, self.judged)
 
 
 def _batch_interval(per_batch, value, caveat: str = ""):
@@ -506,10 +518,21 @@ def split_dispersivity(X_shear, times, start: float, lag: float, model: TracerMo
     return Estimate(base + shear.value, base + shear.low, base + shear.high, base + shear.batches)
 
 
+def tail_share(x) -> tuple[int, float]:
+    """How much of the third moment's weight the farthest tracers carry: ``(k, share)`` with ``k``
+    the farthest :data:`TAIL_FRACTION` of the particles (at least one) and ``share`` their part of
+    ``sum |x - mean|^3``."""
+    weight = np.abs(x - x.mean()) ** 3
+    k = max(1, math.ceil(TAIL_FRACTION * x.size))
+    total = float(np.sum(weight))
+    return k, (float(np.sum(np.partition(weight, weight.size - k)[-k:])) / total if total > 0.0 else 0.0)
+
+
 def spread(X_at_time, model: TracerModel | None = None) -> tuple[Estimate, Estimate]:
     """Standard deviation and skewness of the tracer positions at one time, with 95 % intervals
     from independent batches (the value itself from all particles); ``model`` as in
-    :func:`dispersivity`."""
+    :func:`dispersivity`. Where a few tracers carry the third moment (:func:`tail_share` above
+    :data:`TAIL_SHARE`), the skewness is marked not to be judged by (``judged=False``)."""
     x = np.asarray(X_at_time, dtype=float)
 
     def moments(v):
@@ -520,4 +543,11 @@ def spread(X_at_time, model: TracerModel | None = None) -> tuple[Estimate, Estim
     sigma, skew = moments(x)
     per = np.array([moments(x[rows]) for rows in _batches(x.size)])
     caveat = "" if model is None else model.interval_caveat
-    return _batch_interval(per[:, 0], sigma, caveat), _batch_interval(per[:, 1], skew, caveat)
+    skewness = _batch_interval(per[:, 1], skew, caveat)
+    k, share = tail_share(x)
+    if share > TAIL_SHARE:
+        skewness = replace(skewness, judged=False, caveat=(
+            f"the skewness is set by a few tracers (the farthest {k} of {x.size} carry {share:.0%} of its "
+            "weight, sum |x - mean|^3), so its interval is not reliable and it is not judged: a tail this "
+            "heavy needs far more particles"))
+    return _batch_interval(per[:, 0], sigma, caveat), skewness
