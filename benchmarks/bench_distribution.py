@@ -113,7 +113,7 @@ def section_cost(lines):
                     seconds, wall, D = timed_both(lambda: dist.concentration(lay, Pe, tau, at=Q))
                     seconds_cdf, _ = timed(lambda: dist.concentration(lay, Pe, tau))
                     patch = Pe * tau * (lay.w_max - lay.w_min)
-                    M1, var, third = lay.model.central_moments(np.array([tau]), Pe)
+                    M1, var, third = _exact_moments(lay, shape, release, tau, Pe)
                     sd = var[0] ** 0.5  # the exact sd, the unit of quantile_error (a series far from
                     # converged can have a variance <= 0)
                     if D.method == "modal":
@@ -170,6 +170,20 @@ def section_cost(lines):
         lines.append(f"| {name} | {wall.size} | {np.median(wall) * 1e3:.0f} | {wall.max() * 1e3:.0f} | "
                      f"{int(fast.sum())} | {int(accurate.sum())} | {int((fast & accurate).sum())} |")
     lines.append("")
+
+
+def _exact_moments(lay, shape, release, tau, Pe):
+    """Mean, variance and third central moment the rows are judged by: for a release at one height
+    the graded-mesh moments (physics/moments.power_runout_moments: stated to 1e-7 and better on
+    these rows), not the layer's Jacobi eigenbasis, which does not converge on a point (until
+    2026-12-22 it was the reference here and put 'moments (max rel.)' at up to 0.47 on rows whose
+    distribution agrees with the graded mesh to 2e-6); a uniform release: the layer's own model."""
+    if release is None:
+        return lay.model.central_moments(np.array([tau]), Pe)
+    from granudisp.physics.moments import power_runout_moments
+
+    r = power_runout_moments(*shape, release, [tau], Pe)
+    return r.mean, r.variance, r.third
 
 
 def _scene_class(shape, release, tau_mu, Pe) -> str:

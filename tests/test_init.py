@@ -76,8 +76,12 @@ def test_verify_record_from_a_report():
 
     from granudisp.cli.verify import verify_record
 
-    def interval(value, low, high):
-        return SimpleNamespace(value=value, low=low, high=high, contains=lambda x: low <= x <= high)
+    import numpy as np
+
+    from granudisp.physics.particles import Estimate
+
+    def interval(value, low, high, **kw):
+        return Estimate(value, low, high, np.array([value]), **kw)
 
     report = SimpleNamespace(scenario="s", particles=400, seed=1, time_step=0.5, steps=10, scheme="euler",
                              t_mix=2.0, t_advection=None, sigma_taylor=None, regime="taylor", D_eff=1.0,
@@ -87,6 +91,12 @@ def test_verify_record_from_a_report():
     assert [c["quantity"] for c in record["checks"]] == ["D_eff", "sigma_moments"]
     assert record["checks"][0]["agree"] and not record["checks"][1]["agree"] and record["agree"] is False
     assert record["t_advection [s]"] is None
+    assert record["checks"][0]["judged"] and record["checks"][0]["caveat"] is None
+    # an estimate that is not judged is shown with its reason and does not decide the agreement
+    report.sigma_measured = interval(2.5, 2.2, 2.8, caveat="set by a few tracers", judged=False)
+    record = json.loads(json.dumps(verify_record(report), allow_nan=False))
+    assert record["agree"] is True and record["checks"][1]["judged"] is False
+    assert record["checks"][1]["caveat"] == "set by a few tracers" and record["checks"][1]["agree"] is False
 
 
 def test_documented_completion_command_prints_a_script():
