@@ -102,9 +102,45 @@ FLOORED_SURFACE = {"name": "floored surface release", "kind": "chute", "material
 def test_the_engine_mends_a_floored_surface_release():
     """The floor D = max(chi d^2 |dv/dz|, 3.5e-11 m^2/s) (phi = 1e-5 of D0), released at the
     surface, 1 m of chute (tau = 0.035): the floored eigenbasis gave a skewness of -1.15 stated
-    good to 5e-5. An independent finite-volume solve on another mesh (u^2, 40000 cells, which
-    agrees with 20000 cells to 2e-6) gives -0.15457; the engine must now be within its stated
-    error of that, and warn with that error."""
-    result = estimate(scenario_from_dict(FLOORED_SURFACE))
-    assert abs(result.skewness - (-0.15457)) <= result.moment_error + 1e-5
-    assert result.moment_error < 1e-2
+    good to 5e-5 (its skewness had no estimate). An independent finite-volume solve on another
+    mesh (u^2, 40000 cells, which agrees with 20000 cells to 2e-6) gives -0.15457; the engine must
+    now be within its stated skewness error of that."""
+    result = estimate(scenario_from_dict(FLOORED_SURFACE), distribution=False)
+    assert abs(result.skewness - (-0.15457)) <= result.skewness_error + 1e-5
+    assert result.skewness_error < 1e-2 and result.moment_error < 1e-3
+
+
+SURFACE_RELEASE = {"name": "surface release", "kind": "chute", "material": {"d": "0.5 mm", "chi": 0.04},
+                   "flow": {"h": "1 cm", "mean_speed": "1 m/s", "length": "1 m", "release": "surface",
+                            "profile": {"shape": "power", "alpha": 2.5}},
+                   "diffusivity": {"model": "savage-dai"}}
+
+
+def test_the_engine_mends_the_surface_release_on_a_one_metre_chute():
+    """The power-family path end to end: Savage–Dai alpha = 2.5 released at the surface, 1 m
+    (tau = 0.035): the graded elements state the skewness only to 19 there; the engine reports the
+    finite-volume answer, within its stated error of the u^4 reference (-0.0717269), and states
+    sigma and the skewness apart (1e-3 and better here)."""
+    import copy
+
+    result = estimate(scenario_from_dict(SURFACE_RELEASE), distribution=False)
+    assert abs(result.skewness - (-0.0717269)) <= result.skewness_error + 1e-5
+    assert result.skewness_error < 1e-3 and result.moment_error < 1e-4
+
+
+def test_a_check_that_does_not_converge_is_not_an_error_of_zero():
+    """Savage–Dai alpha = 2.7 at the surface, 0.215 m (a second read's sweep): a check basis's
+    variance came out negative, its nan was dropped by a maximum, and the engine printed a
+    skewness of -7e6 stated good to 0, with no warning. Now the estimate is infinite, the mender
+    runs, and the answer is the finite volumes' (the tracer has barely left the surface: a
+    skewness ~0, stated to 1e-4 or better), or else a warning says the moments did not converge."""
+    import copy
+
+    data = copy.deepcopy(SURFACE_RELEASE)
+    data["flow"].update(length="0.21547399 m", profile={"shape": "power", "alpha": 2.7})
+    result = estimate(scenario_from_dict(data), distribution=False)
+    assert result.moment_error < 1e-3 and result.skewness_error < 1e-3 and abs(result.skewness) < 1e-3
+    coarse, fine = moments.power_third_moment_models(2.7, 0.0, 1.0, 0.0)
+    tau = result.t_advection * result.D0 / result.h**2
+    raw = moments.power_runout_moments(2.7, 0.0, 1.0, 0.0, [tau], result.Pe)
+    assert not raw.skewness_error[0] <= 1e-3  # the elements alone do not claim it (nan or large)

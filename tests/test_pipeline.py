@@ -396,7 +396,7 @@ def test_a_variance_the_bases_cannot_resolve_is_mended_and_one_nobody_can_says_w
 
     out = ColumnResults.empty(1, np.array([""], dtype=object))
     transverse._store_moments(out, np.array([0]), np.array([1.0]), np.array([-1e-20]), np.array([0.0]),
-                              np.array([0.0]), None)
+                              (np.array([0.0]), np.array([0.0])), None)
     assert np.isnan(out.sigma_moments[0]) and np.isnan(out.skewness[0])
     assert any("the solver's variance is not positive" in note for note in out.notes[0])
 

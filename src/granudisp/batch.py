@@ -434,7 +434,8 @@ def compose(cells: list[pa.Array], header: list[Column], rows: Rows, out: Column
 
 #: The :class:`~granudisp.model.ColumnResults` arrays the warnings column reads.
 _WARNING_INPUTS = ("h", "length", "alpha", "inertial_number", "v_mean", "D0", "D_mean", "Pe", "enhancement", "D_eff",
-                   "t_diffusion", "t_advection", "time_ratio", "sigma_runout", "t_mix", "moment_error")
+                   "t_diffusion", "t_advection", "time_ratio", "sigma_runout", "t_mix", "moment_error",
+                   "skewness_error")
 
 
 def _from_run(out: ColumnResults, rows: Rows, name: str):

@@ -11,6 +11,8 @@ unit they come; the thresholds the engine's warnings and checks use live here wi
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field, fields
 from functools import cached_property
 from typing import Literal
@@ -234,7 +236,7 @@ RESULT_ARRAYS = (
 #: ones, then quantities shown in the table and the JSON only. ``t_mix`` is computed
 #: for every good row; the moments only with ``run(..., moments=True)``.
 FINITE_TIME_ARRAYS = ("t_mix", "sigma_moments", "skewness", "mixing_ratio", "sigma_ratio", "mean_shift_moments",
-                      "moment_error")
+                      "moment_error", "skewness_error")
 #: The distribution at the runout and the residence-time curve at the runout station
 #: (:func:`~granudisp.transverse.runout_distribution`): CSV columns after ``skewness``, then the
 #: error estimates (table and JSON only). Computed with ``run(..., distribution=True)``, which
@@ -304,7 +306,8 @@ class Result:
     mixing_ratio: float | None = _q("", "t_adv/t_mix", "mixing ratio (sets the regime)")
     sigma_ratio: float | None = _q("", "σ/√(2𝒟t)", "moments over Taylor")
     mean_shift_moments: float | None = _q("m", "Δx̄", "centre ahead of v̄ t_adv (moments)")
-    moment_error: float | None = _q("", "ε_σ", "estimated error of σ(t_adv) (relative) and the skewness (absolute)")
+    moment_error: float | None = _q("", "ε_σ", "estimated relative error of σ(t_adv)")
+    skewness_error: float | None = _q("", "ε_γ", "estimated error of the skewness (absolute)")
     rtd_tanks: float | None = _q("", "N", "tanks in series, t̄²/σ_t²")
     distribution_error: float | None = _q("", "ε_x", "estimated error of x_p05..x_p95, in standard deviations")
     rtd_error: float | None = _q("", "ε_t", "estimated error of the residence-time curve F")
@@ -409,6 +412,7 @@ class ColumnResults:
     sigma_ratio: np.ndarray
     mean_shift_moments: np.ndarray
     moment_error: np.ndarray
+    skewness_error: np.ndarray
     x_mean: np.ndarray
     x_p05: np.ndarray
     x_p50: np.ndarray
@@ -507,3 +511,16 @@ def _no_notes(n: int) -> np.ndarray:
 
 
 _COLUMN_RESULT_NAMES = frozenset(f.name for f in fields(ColumnResults))
+
+
+def moment_loss(sigma_error, skewness_error) -> str:
+    """What the moments' error estimates say where they pass MOMENT_WARN_ERROR ("" where neither
+    does): "about 2e-04 in σ(t_adv) (relative) and 0.3 in the skewness (absolute)". An estimate
+    that is not finite (a check that came out not positive) says "not converged"."""
+    parts = []
+    for error, what in ((sigma_error, "σ(t_adv) (relative)"), (skewness_error, "the skewness (absolute)")):
+        if error is None or not error > MOMENT_WARN_ERROR:
+            continue
+        parts.append(f"about {error:.1g} in {what}" if math.isfinite(error) else f"nothing in {what} (its check "
+                     "did not converge)")
+    return " and ".join(parts)

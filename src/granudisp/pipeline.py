@@ -33,7 +33,7 @@ from .display import readable_many
 from .model import (DISTRIBUTION_ARRAYS, DISTRIBUTION_WARN_ERROR, FINITE_TIME_ARRAYS, FIELD_DIMENSIONS,  # noqa: F401
                     MAX_ASPECT_RATIO, METHODS, MIN_GRAINS_DEEP, MOMENT_WARN_ERROR, NUMERIC_FIELDS, PROFILE_SHAPES,
                     RESULT_ARRAYS, SI_UNITS, STANDARD_GRAVITY, TABLE_AGREEMENT, ColumnResults, EstimateError, Method,
-                    Result, Scene, SceneColumns)
+                    Result, Scene, SceneColumns, moment_loss)
 from .physics import dispersion, rheology, spreading
 from .physics.diffusivity import MODELS, floor_ratio, power_family_mean_ratio, power_family_scale
 
@@ -445,11 +445,10 @@ def _finite_time_warnings(result: Result) -> list[str]:
         )
     if result.sigma_moments is None and result.length is not None:
         notes.append("σ(t_adv) and the skewness could not be computed for this scene (see the other warnings).")
-    if result.moment_error is not None and result.moment_error > MOMENT_WARN_ERROR:
-        notes.append(
-            f"The moment method has converged only to about {result.moment_error:.1g} for this release "
-            f"({result.release}): read σ(t_adv) (relative error) and the skewness (absolute) to that accuracy."
-        )
+    loss = moment_loss(result.moment_error, result.skewness_error)
+    if loss:
+        notes.append(f"The moment method has converged only to {loss} for this release ({result.release}): read "
+                     "them to that accuracy.")
     return notes
 
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from .checks import doubtful
 from .display import DISPLAY_UNITS, format_number, print_warnings, readable  # noqa: F401
-from .model import MIN_GRAINS_DEEP, MOMENT_WARN_ERROR, Result
+from .model import MIN_GRAINS_DEEP, MOMENT_WARN_ERROR, Result, moment_loss
 from .physics import rheology
 
 #: Separates the warnings of one row in the CSV ``warnings`` column.
@@ -72,7 +72,7 @@ def warning_column(values: dict, good) -> np.ndarray:
     flags = doubtful(h, d, length, inertial, D_eff)
     low, high = rheology.DENSE_INERTIAL_RANGE
     texts: dict[int, list[str]] = {}  # only the rows with a warning (most rows have none)
-    moment_error = col("moment_error")
+    moment_error, skewness_error = col("moment_error"), col("skewness_error")
     with np.errstate(all="ignore"):
         rules = [
             (flags["shallow"], lambda i: f"only {_grains(h[i] / d[i])} deep (a continuum needs at least about "
@@ -87,9 +87,8 @@ def warning_column(values: dict, good) -> np.ndarray:
             (np.isnan(col("t_mix")) & np.isfinite(col("D0")),
              lambda i: "no finite mixing time (no spectral gap): t_mix is empty and the regime pre-asymptotic; the "
                        "moments and the distribution at t_adv are finite-time results (their errors are checked)"),
-            (moment_error > MOMENT_WARN_ERROR,
-             lambda i: f"the moment method converged only to about {moment_error[i]:.1g} (relative in σ(t_adv), "
-                       "absolute in the skewness)"),
+            ((moment_error > MOMENT_WARN_ERROR) | (skewness_error > MOMENT_WARN_ERROR),
+             lambda i: f"the moment method converged only to {moment_loss(moment_error[i], skewness_error[i])}"),
         ]
         has_length = np.isfinite(length)
         for name in (*_ALWAYS, *_WITH_LENGTH):

@@ -294,7 +294,8 @@ def _power_family_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
         if stays_at_surface((a, cc, bb), s0):
             # no spread at all: X = Pe tau w(0), w(0) = 1/alpha (the surface speed's excess)
             zero = np.zeros(i.size)
-            _store_moments(out, i, h[i], zero, zero, zero, h[i] * Pe_all[i] * tau_all[i] / a, exact_zero=True)
+            _store_moments(out, i, h[i], zero, zero, (zero, zero), h[i] * Pe_all[i] * tau_all[i] / a,
+                           exact_zero=True)
             out.add_note(i, _surface_trap_note(a))
             continue
         try:
@@ -302,33 +303,54 @@ def _power_family_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
         except _REFUSED as problem:
             out.add_note(i, f"the moments at the runout could not be computed ({problem})")
             continue
-        variance, third, error = r.variance.copy(), r.third.copy(), np.maximum(r.sigma_error, r.skewness_error)
+        variance, third = r.variance.copy(), r.third.copy()
+        errors = (_unconverged(r.sigma_error), _unconverged(r.skewness_error))
         mend_by_finite_volumes(finite_volume.power_layer(a, cc, bb), s0, tau_all[i], Pe_all[i], variance, third,
-                               error)
-        _store_moments(out, i, h[i], variance, third, error, h[i] * r.mean)
+                               errors)
+        _store_moments(out, i, h[i], variance, third, errors, h[i] * r.mean)
 
 
-def mend_by_finite_volumes(layer, s0: float, tau, Pe, variance, third, error) -> None:
-    """Where the moments of a release at one height are stated worse than MOMENT_WARN_ERROR,
+def _unconverged(error):
+    """An error estimate whose check came out not finite (a check basis's variance not positive)
+    is infinite, not absent: kept as nan, a maximum over checks dropped it (np.fmax) and the row
+    was stated converged (Savage–Dai alpha = 2.7 at the surface, skewness -2e7 "good to 0")."""
+    error = np.array(error, dtype=float)
+    error[np.isnan(error)] = np.inf
+    return error
+
+
+def mend_by_finite_volumes(layer, s0: float, tau, Pe, variance, third, errors) -> None:
+    """Where the moments of a release at one height are stated worse than :data:`MEND_ABOVE`,
     solve them again by finite volumes (:func:`~granudisp.physics.finite_volume.point_release_moments`,
     a Markov-generator discretisation, robust where the patch is much narrower than its offset)
-    and keep that answer where its own stated error is smaller (in place: ``variance``, ``third``
-    and ``error``, arrays over the rows). Measured on Savage–Dai alpha = 2.5 released at the
-    surface, Pe = 2857, against an independent fine finite-volume solve: at tau = 0.035 the
-    skewness -0.0718 (error 1e-4, stated 3e-4) where the graded elements gave -2.6 (stated 19);
-    at 0.105 -26.72 (0.075, stated 0.22) where they gave -26.29 (0.35, stated 0.82). 40-250 ms a
-    row, only on the rows that need it."""
-    from .model import MOMENT_WARN_ERROR
-
-    for j in np.flatnonzero(~(error <= MOMENT_WARN_ERROR)):
+    and keep each of sigma and the skewness from whichever states it better (in place:
+    ``variance``, ``third`` and ``errors = (sigma_error, skewness_error)``, arrays over the rows;
+    a skewness taken alone is kept as a skewness, its third moment rescaled to the variance kept).
+    Measured on Savage–Dai alpha = 2.5 released at the surface, Pe = 2857, against an independent
+    fine finite-volume solve: at tau = 0.035 the skewness -0.0718 (error 1e-4, stated 3e-4) where
+    the graded elements gave -2.6 (stated 19); at 0.105 -26.72 (0.075, stated 0.22) where they
+    gave -26.29 (0.35, stated 0.82). 40-300 ms a row, only on the rows that need it."""
+    sigma_error, skewness_error = errors
+    for j in np.flatnonzero(~((sigma_error <= MEND_ABOVE) & (skewness_error <= MEND_ABOVE))):
         try:
             with np.errstate(all="ignore"):
                 mended = finite_volume.point_release_moments(layer, s0, float(tau[j]), float(Pe[j]))
         except _REFUSED:
             continue
-        mended_error = max(mended.sigma_error, mended.skewness_error)
-        if mended.variance > 0.0 and mended_error < error[j]:  # nan errors compare False: kept as they were
-            variance[j], third[j], error[j] = mended.variance, mended.third, mended_error
+        if not (mended.variance > 0.0 and math.isfinite(mended.third)):
+            continue
+        skewness = third[j] / variance[j] ** 1.5 if variance[j] > 0.0 else math.nan
+        if mended.skewness_error < skewness_error[j] or not math.isfinite(skewness):
+            skewness, skewness_error[j] = mended.skewness, mended.skewness_error
+        if mended.sigma_error < sigma_error[j] or not variance[j] > 0.0:
+            variance[j], sigma_error[j] = mended.variance, mended.sigma_error
+        third[j] = skewness * variance[j] ** 1.5
+
+
+#: The mender runs where either moment is stated worse than this: the finite volumes are good to
+#: 1e-5 .. 3e-4 (second order), so below it they hardly ever state better, and running them there
+#: (40-300 ms a row) doubled a batch of surface releases for nothing (a second read measured it).
+MEND_ABOVE = 1e-4
 
 
 def _uniform_moments(out, i, h, alpha, c, b, tau, Pe):
@@ -337,6 +359,7 @@ def _uniform_moments(out, i, h, alpha, c, b, tau, Pe):
     extreme row in a sweep emptied every row's), at a few calls per refused row."""
     try:
         variance, third, error = moment_method.uniform_release_moments(alpha, c, b, tau, Pe)
+        error = _unconverged(error)
     except _REFUSED as problem:
         if i.size == 1:
             out.add_note(i, f"the moments at the runout could not be computed ({problem})")
@@ -345,7 +368,7 @@ def _uniform_moments(out, i, h, alpha, c, b, tau, Pe):
         for part in (slice(0, half), slice(half, None)):
             _uniform_moments(out, i[part], h, alpha[part], c[part], b[part], tau[part], Pe[part])
         return
-    _store_moments(out, i, h[i], variance, third, error, None)
+    _store_moments(out, i, h[i], variance, third, (error, error), None)  # one estimate for both (tables)
 
 
 def _model_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
@@ -370,23 +393,24 @@ def _model_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
                 # the skewness's own error: the coarse basis, and for a release at one height the
                 # finer contour (moments steep in time; as power_runout_moments). Without it a floor
                 # released at the surface gave -1.15 stated good to 5e-5, where a finite-volume
-                # solve gives -0.155 (tests/test_floor.py)
+                # solve gives -0.155 (tests/test_finite_volume.py)
                 checks = [coarse.central_moments(tau[j:j + 1], Pe[j])]
                 if s0 is not None:
                     checks.append(fine.central_moments(tau[j:j + 1], Pe[j], moment_method.TALBOT_CHECK_POINTS))
                 skewness = third_j[0] / variance_j[0] ** 1.5
                 for _, check_variance, check_third in checks:
                     with np.errstate(invalid="ignore"):
-                        skewness_error[j] = np.fmax(skewness_error[j],
-                                                    abs(check_third[0] / check_variance[0] ** 1.5 - skewness))
+                        skewness_error[j] = np.maximum(skewness_error[j],
+                                                       abs(check_third[0] / check_variance[0] ** 1.5 - skewness))
         except _REFUSED as problem:
             out.add_note(i, f"the moments at the runout could not be computed ({problem})")
             continue
-        error = np.fmax(np.abs(np.sqrt(rough / variance) - 1.0), skewness_error)
+        with np.errstate(invalid="ignore"):
+            errors = (_unconverged(np.abs(np.sqrt(rough / variance) - 1.0)), _unconverged(skewness_error))
         if s0 is not None and isinstance(shape, FloorShape):
             mend_by_finite_volumes(finite_volume.floor_layer(shape.alpha, shape.phi), s0, tau, Pe, variance, third,
-                                   error)
-        _store_moments(out, i, h[i], variance, third, error, None if s0 is None else h[i] * mean)
+                                   errors)
+        _store_moments(out, i, h[i], variance, third, errors, None if s0 is None else h[i] * mean)
 
 
 def stays_at_surface(shape, s0) -> bool:
@@ -416,12 +440,13 @@ def _surface_trap_note(alpha: float) -> str:
             "release any depth below the surface, or a diffusivity floor, spreads")
 
 
-def _store_moments(out, index, h, variance, third, error, mean_shift, exact_zero: bool = False):
+def _store_moments(out, index, h, variance, third, errors, mean_shift, exact_zero: bool = False):
     """Write the moments of the rows ``index`` (variance in h^2, third central moment in h^3).
     A variance that is not positive and finite (a release at one height far below the basis's
     reach, e.g. t_adv = 1e-12 h^2/D0 at Pe = 4e9, where S2 and m1^2 cancel) leaves the row's
     moments empty with a note, as a solver's refusal does; it was stored as nan and the row said
     only "σ(t_adv) could not be computed here (see the other warnings)", with no other warning.
+    ``errors``: (relative error of sigma, absolute error of the skewness), arrays over the rows.
     ``exact_zero``: a variance of exactly 0 is the answer (:func:`stays_at_surface`)."""
     index, variance = np.asarray(index), np.asarray(variance, dtype=float)
     with np.errstate(invalid="ignore"):
@@ -430,12 +455,13 @@ def _store_moments(out, index, h, variance, third, error, mean_shift, exact_zero
         out.add_note(index[~resolved], "the moments at the runout could not be computed (the solver's variance is "
                                        "not positive: t_adv is below what it resolves for this release)")
         index, h, variance = index[resolved], np.asarray(h)[resolved], variance[resolved]
-        third, error = np.asarray(third)[resolved], np.asarray(error)[resolved]
+        third = np.asarray(third)[resolved]
+        errors = tuple(np.asarray(e)[resolved] for e in errors)
         mean_shift = None if mean_shift is None else np.asarray(mean_shift)[resolved]
     with np.errstate(invalid="ignore", divide="ignore"):
         out.sigma_moments[index] = h * np.sqrt(variance)
         out.skewness[index] = third / variance**1.5
-    out.moment_error[index] = error
+    out.moment_error[index], out.skewness_error[index] = errors
     if mean_shift is not None:  # a uniform release stays centred on v_mean t
         out.mean_shift_moments[index] = mean_shift
 

@@ -44,10 +44,11 @@ from .moments import TALBOT_CHECK_POINTS, talbot_contour
 #: About 800-1500 cells; the finer mesh of the error estimate has sqrt(RATIO), WIDEST/2 and first
 #: cells a quarter the size.
 STIFFEST = 1e6
-#: A first cell smaller than this is refused (ValueError): D vanishing at a wall about as fast as
-#: the square of the distance (Savage–Dai alpha -> 3 at the surface) makes the boundary layer
-#: ``tau^(1/(3 - alpha))`` thinner than any mesh (alpha = 2.99: 1e-800), which the solver cannot
-#: resolve and its error estimate would not see. 1e-30 keeps alpha = 2.5 down to tau ~ 2e-9 (its
+#: A first cell smaller than this at the release height is refused (ValueError): D vanishing there
+#: about as fast as the square of the distance (Savage–Dai alpha -> 3, released at the surface)
+#: makes the boundary layer ``tau^(1/(3 - alpha))`` thinner than any mesh (alpha = 2.99: 1e-800),
+#: which the solver cannot resolve and its error estimate would not see. At a wall away from the
+#: release the grading stops there instead (it refused every release at alpha >~ 2.8 before). 1e-30 keeps alpha = 2.5 down to tau ~ 2e-9 (its
 #: layer is (tau/STIFFEST)^2) at ~1600 graded cells more.
 SMALLEST_CELL = 1e-30
 RATIO = 1.04
@@ -95,14 +96,19 @@ def floor_layer(alpha: float, phi: float) -> Layer:
     return Layer(power.w_integral, D_integral, lambda s: np.maximum(s ** (alpha - 1.0), phi))
 
 
-def diffusion_length(D_at, s0: float, tau: float, limit: float = 1.0) -> float:
+def diffusion_length(D_at, s0: float, tau: float, limit: float = 1.0, direction: float | None = None) -> float:
     """How far a tracer released at ``s0`` has diffused by ``tau``: the ``l`` with
-    ``l^2 = Dt(s0 +- l) tau`` (into the layer from a wall; the larger side inside it), found by
-    bisection in log l, at most ``limit`` (D is not looked at beyond it: a release inside the
-    layer must not see D diverge at the surface). Where D vanishes at s0 like ``|s - s0|^beta``
-    (beta < 2) that is ``tau^(1/(2 - beta))``: the surface's entrance boundary, Savage–Dai
-    alpha < 3."""
-    sides = np.array([-1.0, 1.0]) if 0.0 < s0 < 1.0 else np.array([1.0 if s0 <= 0.0 else -1.0])
+    ``l^2 = Dt(s0 + direction l) tau`` (``direction`` +1 or -1; None: into the layer from a
+    wall, the larger of the two sides inside it), found by bisection in log l, at most ``limit``
+    (D is not looked at beyond it, so a probe towards one segment never sees D diverge at the
+    other end of the layer). Where D vanishes at s0 like ``|s - s0|^beta`` (beta < 2) that is
+    ``tau^(1/(2 - beta))``: the surface's entrance boundary, Savage–Dai alpha < 3."""
+    if direction is not None:
+        sides = np.array([float(direction)])
+    elif 0.0 < s0 < 1.0:
+        sides = np.array([-1.0, 1.0])
+    else:
+        sides = np.array([1.0 if s0 <= 0.0 else -1.0])
 
     def D_near(l):
         return float(np.max(D_at(np.clip(s0 + sides * l, 0.0, 1.0))))
@@ -146,13 +152,23 @@ def graded_cells(D_at, s0: float, tau: float, ratio: float = RATIO, widest: floa
     centre, an error of first order in its size)."""
     anchors = sorted({0.0, float(s0), 1.0})
     edges = list(anchors)
-    for left, right in zip(anchors[:-1], anchors[1:]):
+    segments = list(zip(anchors[:-1], anchors[1:]))
+    firsts: dict = {}  # per anchor the smaller over its sides: equal cells either side of a release
+    for left, right in segments:
         half = 0.5 * (right - left)
         for anchor, direction in ((left, 1.0), (right, -1.0)):
-            first = first_scale * diffusion_length(D_at, anchor, tau / STIFFEST, half)
+            length = first_scale * diffusion_length(D_at, anchor, tau / STIFFEST, half, direction)
+            firsts[anchor] = min(firsts.get(anchor, length), length)
+    for left, right in segments:
+        half = 0.5 * (right - left)
+        for anchor, direction in ((left, 1.0), (right, -1.0)):
+            first = min(firsts[anchor], half)
             if first < SMALLEST_CELL:
-                raise ValueError(f"the boundary layer at s = {anchor:g} is thinner than {SMALLEST_CELL:g} of the "
-                                 "depth (D vanishes there about as fast as the square of the distance)")
+                if anchor == s0:  # the tracer starts in a layer no mesh resolves
+                    raise ValueError(f"the boundary layer at the release (s = {anchor:g}) is thinner than "
+                                     f"{SMALLEST_CELL:g} of the depth (D vanishes there about as fast as the square of "
+                                     "the distance)")
+                first = SMALLEST_CELL  # a wall the tracer reaches later, by then smoothly: graded as far as useful
             edges.extend(anchor + direction * _distances(first, half, ratio, widest))
         edges.append(left + half)
     edges = np.unique(np.clip(np.array(edges), 0.0, 1.0))
@@ -192,6 +208,8 @@ def _solve_at(layer: Layer, edges, s0: float, tau: float, Pe: float, points: int
     factors, zeroth = [], []
     for zi in z:
         f = zgttrf(lower.astype(complex), diagonal + zi, upper.astype(complex))
+        if f[5] != 0:
+            raise np.linalg.LinAlgError(f"singular finite-volume matrix at z = {zi}")
         factors.append(f)
         zeroth.append(solve(f, zi, start))
     # the frame moving with the tracer's mean over [0, tau]: w less m1(tau)/tau
@@ -236,7 +254,7 @@ def point_release_moments(layer: Layer, s0: float, tau: float, Pe: float) -> Mom
     checks = (_solve_at(layer, graded_cells(layer.D_at, s0, tau), s0, tau, Pe, POINTS[0]),
               _solve_at(layer, fine_edges, s0, tau, Pe, POINTS[1]))
     skewness = third / variance**1.5
-    with np.errstate(invalid="ignore"):
-        sigma_error = max(abs(np.sqrt(v / variance) - 1.0) for _, v, _ in checks)
-        skewness_error = max(abs(t / v**1.5 - skewness) for _, v, t in checks)
+    with np.errstate(invalid="ignore"):  # np.max keeps a nan (a check whose variance is not positive)
+        sigma_error = np.max([abs(np.sqrt(v / variance) - 1.0) for _, v, _ in checks])
+        skewness_error = np.max([abs(t / v**1.5 - skewness) for _, v, t in checks])
     return Moments(mean, variance, third, float(sigma_error), float(skewness_error))

@@ -262,13 +262,18 @@ class MomentModel:
         moments cancel whenever the offset dwarfs the spread (a release at one height before
         mixing), as in :meth:`~granudisp.physics.resolvent.ResolventModel.central_parts`."""
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
-        shift = 0.0
-        if not self.uniform:
-            shift = self.raw_moments(tau, Pe, points)[0] / (float(Pe) * tau)
+        Pe = float(np.asarray(Pe, dtype=float).reshape(-1)[0]) if np.size(Pe) == 1 else Pe
+        shift = np.zeros(tau.size)
+        if not self.uniform and np.all(np.asarray(Pe) != 0.0):  # the mean alone first: one product a point
+            for i, t in enumerate(tau):
+                z, dz = talbot_contour(t, points)
+                R = 1.0 / (z[None, :] + self.rates[:, None])
+                mean = (R * (self.W @ (R * self.g[:, None])))[0]
+                shift[i] = (2.0 / points) * np.sum(np.imag(np.exp(z * t) * mean * dz)) / t
         M1, M2, M3 = self.raw_moments(tau, Pe, points, shift)
         variance = M2 - M1**2
         third = M3 - 3.0 * M1 * M2 + 2.0 * M1**3
-        return M1 + float(Pe) * shift * tau, variance, third
+        return M1 + Pe * shift * tau, variance, third
 
     def skewness(self, tau, Pe):
         """Skewness of the depth-averaged concentration along the flow at ``tau``."""
@@ -397,11 +402,11 @@ def power_runout_moments(alpha: float, c: float, b: float, release_s, tau, Pe) -
     if release_s is not None:  # the contour too: the moments of a release at one height can be steep in time
         checks.append(fine.central_moments(tau, Pe, TALBOT_CHECK_POINTS))
     sigma_error, skewness_error, third_error = (np.zeros(tau.shape) for _ in range(3))
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore"):  # np.maximum keeps a nan (a check whose variance is not positive)
         for _, rough_variance, rough_third in checks:
-            sigma_error = np.fmax(sigma_error, np.abs(np.sqrt(rough_variance / variance) - 1.0))
-            skewness_error = np.fmax(skewness_error, np.abs(skewness - rough_third / rough_variance**1.5))
-            third_error = np.fmax(third_error, np.abs(rough_third - third) / np.maximum(np.abs(third), 1e-300))
+            sigma_error = np.maximum(sigma_error, np.abs(np.sqrt(rough_variance / variance) - 1.0))
+            skewness_error = np.maximum(skewness_error, np.abs(skewness - rough_third / rough_variance**1.5))
+            third_error = np.maximum(third_error, np.abs(rough_third - third) / np.maximum(np.abs(third), 1e-300))
     return RunoutMoments(mean=mean, variance=variance, third=third, skewness=skewness, sigma_error=sigma_error,
                          skewness_error=skewness_error, third_error=third_error)
 

@@ -59,14 +59,22 @@ BATCHES = 20
 CHUNK = 4096
 #: The skewness's batch interval needs its third moment spread over many tracers. Where the
 #: farthest TAIL_FRACTION of them carry more than TAIL_SHARE of ``sum |x - mean|^3``, it is not
-#: judged. Measured coverage of the nominal 95 % interval (40960 draws, 20 batches, 200 repeats,
-#: median share in brackets): exponential 0.92 (0.14), gamma(0.5) 0.94 (0.20), gamma(0.1) 0.92
-#: (0.39), lognormal(0.75) 0.81 (0.33), Weibull(0.5) 0.79 (0.49), lognormal(1) 0.57 (0.53),
-#: gamma(0.02) 0.68 (0.67). A surface release on Savage–Dai alpha = 2.5 before mixing (lag ~ t^6
-#: with a stretched-exponential tail): 0.95 of the weight in the farthest 41 of 40960, skewness
-#: -10.7 [-13.1, -8.4] where an independent finite-volume solve of the moments gives -26.6.
+#: judged. The share is itself measured on the sample, so the samples judged are those whose tail
+#: happened to come out light, and there the interval is too narrow: the threshold must keep heavy
+#: tails out almost always. Coverage of the nominal 95 % interval among the samples judged
+#: (20 batches; fraction judged in brackets; 200 repeats at 40960 draws, 400 at 4096):
+#:   40960: normal 0.96 (1.00), exponential 0.93 (1.00), gamma(0.5) 0.94 (0.99), lognormal(0.5)
+#:          0.91 (0.99); gamma(0.1), lognormal(0.75), lognormal(1), Weibull(0.5): judged 0-1 %;
+#:   4096:  normal 0.95 (1.00), exponential 0.88 (0.97), gamma(0.5) 0.83 (0.78), lognormal(0.5)
+#:          0.85 (0.93), lognormal(0.75) 0.08 (0.28), gamma(0.1) 0.00 (0.02), lognormal(1) and
+#:          Weibull(0.5) judged 1 %.
+#: So with fewer particles a moderately heavy tail still passes with an interval that is too
+#: narrow (the README says so). 0.4 had judged lognormal(1) at 4096 29 % of the time with coverage
+#: 0; 0.2 left gamma(0.5) unjudged half the time. A surface release on Savage–Dai alpha = 2.5
+#: before mixing (lag ~ t^6, a stretched-exponential tail): 0.95 in the farthest 41 of 40960,
+#: skewness -10.7 [-13.1, -8.4] where an independent finite-volume solve gives -26.6.
 TAIL_FRACTION = 1e-3
-TAIL_SHARE = 0.4
+TAIL_SHARE = 0.25
 
 
 # ------------------------------------------------------------------------------ models
