@@ -397,11 +397,7 @@ def _model_moments(out, columns, rows, h, tau_all, Pe_all, s0_all):
                 checks = [coarse.central_moments(tau[j:j + 1], Pe[j])]
                 if s0 is not None:
                     checks.append(fine.central_moments(tau[j:j + 1], Pe[j], moment_method.TALBOT_CHECK_POINTS))
-                skewness = third_j[0] / variance_j[0] ** 1.5
-                for _, check_variance, check_third in checks:
-                    with np.errstate(invalid="ignore"):
-                        skewness_error[j] = np.maximum(skewness_error[j],
-                                                       abs(check_third[0] / check_variance[0] ** 1.5 - skewness))
+                skewness_error[j] = moment_method.check_errors(variance_j, third_j, checks)[1][0]
         except _REFUSED as problem:
             out.add_note(i, f"the moments at the runout could not be computed ({problem})")
             continue

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .moments import TALBOT_CHECK_POINTS, talbot_contour
+from .moments import TALBOT_CHECK_POINTS, talbot_contour, talbot_sum
 
 #: The mesh (:func:`graded_cells`): geometric grading away from the release height and the
 #: walls, each cell RATIO times the last, up to WIDEST; the first cell there the diffusion length
@@ -196,10 +196,9 @@ def _solve_at(layer: Layer, edges, s0: float, tau: float, Pe: float, points: int
     for cell in cells:
         start[cell] = 1.0 / (len(cells) * width[cell])
     z, dz = talbot_contour(tau, points)
-    weights = (2.0 / points) * np.exp(z * tau) * dz
 
     def invert(values):  # the Talbot sum of one transform's values on the contour
-        return float(np.sum(np.imag(weights * values)))
+        return float(talbot_sum(values, z, dz, tau))
 
     def solve(f, zi, rhs):  # (z - L)^-1 rhs (no correction of its integral: where the patch sits in
         # cells 1e-12 wide, setting the integral to <1, rhs>/z through a constant put 1e3 into the skewness)

@@ -79,6 +79,13 @@ def talbot_contour(t: float, points: int = TALBOT_POINTS):
     return z, dz
 
 
+def talbot_sum(values, z, dz, t: float):
+    """The inverse Laplace transform at time ``t`` from a transform's ``values`` at the contour's
+    points ``z`` (:func:`talbot_contour`, which holds half of them): ``(2/points) sum Im(exp(z t)
+    F(z) dz)`` along the last axis."""
+    return (2.0 / (2 * z.size)) * np.sum(np.imag(np.exp(z * t) * values * dz), axis=-1)
+
+
 # ----------------------------------------------------------- exponential divided differences
 def _simplex_integral(Z):
     """``I_n(Z) = int_simplex exp(-sum_i Z_i u_i) du`` for rows of Z (shape (M, n+1)), Z >= 0.
@@ -251,7 +258,7 @@ class MomentModel:
         for i, t in enumerate(tau):
             z, dz = talbot_contour(t, points)
             for p, F in enumerate(self.laplace(z, Pe, float(shift[i]))):
-                out[p, i] = (2.0 / points) * np.sum(np.imag(np.exp(z * t) * F * dz))
+                out[p, i] = talbot_sum(F, z, dz, t)
         return out
 
     def central_moments(self, tau, Pe, points: int = TALBOT_POINTS):
@@ -269,7 +276,7 @@ class MomentModel:
                 z, dz = talbot_contour(t, points)
                 R = 1.0 / (z[None, :] + self.rates[:, None])
                 mean = (R * (self.W @ (R * self.g[:, None])))[0]
-                shift[i] = (2.0 / points) * np.sum(np.imag(np.exp(z * t) * mean * dz)) / t
+                shift[i] = talbot_sum(mean, z, dz, t) / t
         M1, M2, M3 = self.raw_moments(tau, Pe, points, shift)
         variance = M2 - M1**2
         third = M3 - 3.0 * M1 * M2 + 2.0 * M1**3
@@ -401,14 +408,26 @@ def power_runout_moments(alpha: float, c: float, b: float, release_s, tau, Pe) -
     checks = [coarse.central_moments(tau, Pe)]
     if release_s is not None:  # the contour too: the moments of a release at one height can be steep in time
         checks.append(fine.central_moments(tau, Pe, TALBOT_CHECK_POINTS))
-    sigma_error, skewness_error, third_error = (np.zeros(tau.shape) for _ in range(3))
-    with np.errstate(invalid="ignore"):  # np.maximum keeps a nan (a check whose variance is not positive)
+    sigma_error, skewness_error, third_error = check_errors(variance, third, checks)
+    return RunoutMoments(mean=mean, variance=variance, third=third, skewness=skewness, sigma_error=sigma_error,
+                         skewness_error=skewness_error, third_error=third_error)
+
+
+def check_errors(variance, third, checks):
+    """``(sigma_error, skewness_error, third_error)`` of a variance and third central moment (arrays
+    over times) against each check ``(mean, variance, third)`` of ``checks`` (a coarser basis, a
+    finer contour), the largest: relative in sigma, absolute in the skewness, relative in the third
+    moment. A check whose variance is not positive gives nan, which is kept (np.maximum, not fmax:
+    dropped, it had stated a row converged)."""
+    variance, third = np.asarray(variance, dtype=float), np.asarray(third, dtype=float)
+    skewness = third / variance**1.5
+    sigma_error, skewness_error, third_error = (np.zeros(variance.shape) for _ in range(3))
+    with np.errstate(invalid="ignore"):
         for _, rough_variance, rough_third in checks:
             sigma_error = np.maximum(sigma_error, np.abs(np.sqrt(rough_variance / variance) - 1.0))
             skewness_error = np.maximum(skewness_error, np.abs(skewness - rough_third / rough_variance**1.5))
             third_error = np.maximum(third_error, np.abs(rough_third - third) / np.maximum(np.abs(third), 1e-300))
-    return RunoutMoments(mean=mean, variance=variance, third=third, skewness=skewness, sigma_error=sigma_error,
-                         skewness_error=skewness_error, third_error=third_error)
+    return sigma_error, skewness_error, third_error
 
 
 def uniform_release_moments(alpha, c, b, tau, Pe):

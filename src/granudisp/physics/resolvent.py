@@ -40,7 +40,7 @@ from functools import cache, lru_cache
 import numpy as np
 
 from .mixing import EDGE_MERGE, merged_edges
-from .moments import TALBOT_POINTS, talbot_contour, speed_deviation
+from .moments import TALBOT_POINTS, speed_deviation, talbot_contour, talbot_sum
 from .quadrature import gauss_jacobi_01, gauss_legendre_01
 
 #: Geometric grading: ratio of successive element sizes. Each graded sequence (towards the
@@ -233,9 +233,9 @@ class ResolventModel:
             a0 = self._release(factors, z)
             if self.load is not None:  # a uniform release has m1 = 0: the mean-speed frame is its own
                 mean = np.sum(self._apply(self.Mw, a0)[::self.p], axis=0) / z
-                shifts[i] = (2.0 / points) * np.sum(np.imag(np.exp(z * t) * mean * dz)) / t
+                shifts[i] = talbot_sum(mean, z, dz, t) / t
             F = self.laplace_parts(z, shifts[i], factors, a0)
-            raw[:, i] = (2.0 / points) * np.sum(np.imag(np.exp(z * t) * F * dz), axis=1)
+            raw[:, i] = talbot_sum(F, z, dz, t)
         m1, m2, d2, m3, e3 = raw  # in the shifted frame, m1 ~ 1e-13 of the offset: the central moments do not cancel
         return m1 + shifts * tau, m2 - m1**2, d2, m3 - 3.0 * m1 * m2 + 2.0 * m1**3, e3 - 3.0 * m1 * d2
 
